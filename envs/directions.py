@@ -1,0 +1,116 @@
+"""Directions, episodes and splits as data.
+
+A direction step knows two things, how to say itself (``text``) and where it is complete
+(``region``), so the words a robot reads and the waypoints it is paid for can never drift apart.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Mapping
+
+from envs.house import House
+
+Node = tuple[int, int]
+Pose = tuple[int, int, int]
+
+
+@dataclass(frozen=True)
+class Step:
+    """One step of a direction: its text fragment and the nodes where it is complete."""
+
+    text: str
+    region: frozenset[Node]
+
+    def __post_init__(self) -> None:
+        if not self.region:
+            raise ValueError(f"step {self.text!r} has an empty waypoint region")
+
+
+@dataclass(frozen=True)
+class Direction:
+    """An ordered list of steps in one house, valid from any pose of ``start_region``."""
+
+    id: str
+    house: str
+    steps: tuple[Step, ...]
+    start_region: tuple[Pose, ...]
+    writer: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.steps:
+            raise ValueError(f"direction {self.id!r} has no steps")
+        if not self.start_region:
+            raise ValueError(f"direction {self.id!r} has an empty start region")
+
+    @property
+    def text(self) -> str:
+        return " ".join(step.text for step in self.steps)
+
+    @property
+    def waypoints(self) -> tuple[frozenset[Node], ...]:
+        return tuple(step.region for step in self.steps)
+
+    @property
+    def goal(self) -> frozenset[Node]:
+        return self.steps[-1].region
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One robot episode of a split: which house, which direction, from which pose."""
+
+    index: int
+    house: str
+    direction: str
+    start: Pose
+
+
+@dataclass(frozen=True)
+class Split:
+    """A fixed, seeded list of episodes over some houses and directions.
+
+    ``robots`` is the default number of robots that share a house; ``step_limit`` truncates an
+    episode. ``rounds(robots)`` groups the episodes into what one house plays at once.
+    """
+
+    name: str
+    houses: Mapping[str, House]
+    directions: Mapping[str, Direction]
+    episodes: tuple[Episode, ...]
+    step_limit: int
+    robots: int = 1
+    seed: int = 0
+    description: str = ""
+    metadata: Mapping[str, object] = field(default_factory=lambda: MappingProxyType({}))
+
+    def direction_of(self, episode: Episode) -> Direction:
+        return self.directions[episode.direction]
+
+    def house_of(self, episode: Episode) -> House:
+        return self.houses[episode.house]
+
+    def rounds(self, robots: int | None = None) -> list[tuple[Episode, ...]]:
+        """Episodes grouped, in order, into rounds of up to ``robots`` episodes of one house.
+
+        Episodes are taken in split order; an episode joins the open round of its house unless
+        that round is full or another episode of it starts on the same node, in which case the
+        round is closed and a new one opened. Rounds are listed in the order they are closed
+        (then the still-open ones, by house first seen), so the grouping is a pure function of the
+        split and ``robots``: every agent meets the same companions.
+        """
+        robots = self.robots if robots is None else int(robots)
+        if robots < 1:
+            raise ValueError(f"robots must be >= 1, got {robots}")
+        open_rounds: dict[str, list[Episode]] = {}
+        closed: list[tuple[Episode, ...]] = []
+        for episode in self.episodes:
+            current = open_rounds.setdefault(episode.house, [])
+            taken = {e.start[:2] for e in current}
+            if len(current) >= robots or episode.start[:2] in taken:
+                closed.append(tuple(current))
+                current = open_rounds[episode.house] = []
+            current.append(episode)
+        closed.extend(tuple(r) for r in open_rounds.values() if r)
+        return closed

@@ -1,0 +1,60 @@
+"""The house model: walls, doors, walkability, JSON round trip and format errors."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from envs.house import House, HouseFormatError
+
+TINY = {
+    "schema_version": 1,
+    "name": "tiny",
+    "grid_shape": [3, 5],
+    "rooms": [{"key": "A", "name": "kitchen", "type": "kitchen"}, {"key": "B", "name": "hall", "type": "hallway"}],
+    "room_map": ["AAB..", "AAB..", "AABBB"],
+    "doors": [{"cells": [[1, 1], [1, 2]]}],
+    "furniture": [{"kind": "fridge", "footprint": [0, 0, 0.8, 0.7], "height": 1.9}],
+}
+
+
+def test_walls_doors_and_walkability():
+    house = House.from_dict(TINY)
+    assert house.grid_shape == (3, 5)
+    assert house.wall_between((0, 1), (0, 2))  # different rooms, no door
+    assert not house.wall_between((1, 1), (1, 2))  # the door
+    assert not house.wall_between((2, 2), (2, 3))  # same room
+    assert house.wall_between((1, 2), (1, 3))  # room next to outside
+    assert not house.walkable[0, 0]  # the fridge covers the node's centre
+    assert house.neighbours((1, 1)) == [(0, 1), (1, 2), (2, 1), (1, 0)]
+    assert house.neighbours((0, 1)) == [(1, 1)]  # west is the fridge, east a wall
+    assert house.furniture_at(0) == ((0, 1), (1, 0))
+    assert house.is_connected()
+    assert house.lintel_segments.tolist() == [[2.0, 1.0, 2.0, 2.0]]
+
+
+def test_json_round_trip_is_exact():
+    house = House.from_dict(TINY)
+    again = House.from_json(house.to_json())
+    assert again.to_json() == house.to_json()
+    assert (again.blocked == house.blocked).all()
+
+
+@pytest.mark.parametrize(
+    "patch, message",
+    [
+        ({"schema_version": 9}, "schema_version: expected 1, got 9"),
+        ({"rooms": [{"key": "A", "name": "k", "type": "kichen"}]}, "rooms[0].type: unknown room type 'kichen'"),
+        ({"room_map": ["AAB..", "AAB.."]}, "room_map: expected 3 rows"),
+        ({"room_map": ["AAB..", "AXB..", "AABBB"]}, "room_map[1][1]: unknown room key 'X'"),
+        ({"doors": [{"cells": [[0, 0], [0, 1]]}]}, "doors[0].cells: both cells are in room 'kitchen'"),
+        ({"doors": [{"cells": [[0, 0], [1, 1]]}]}, "doors[0].cells: cells [0, 0] and [1, 1] are not 4-neighbours"),
+        ({"furniture": [{"kind": "sofa", "footprint": [0, 0, 1, 1]}]}, "furniture[0].kind: unknown furniture kind 'sofa'"),
+        ({"furniture": [{"kind": "couch", "footprint": [0, 0, 9, 1]}]}, "furniture[0].footprint"),
+    ],
+)
+def test_malformed_files_name_the_field(patch, message):
+    with pytest.raises(HouseFormatError) as error:
+        House.from_json(json.dumps({**TINY, **patch}), source="bad.json")
+    assert f"bad.json: {message}" in str(error.value)
