@@ -1,0 +1,1 @@
+"""Agents: the privileged oracle, baselines and learned FollowNet agents."""

@@ -1,0 +1,157 @@
+"""The oracle: optimal (not greedy) routes through ordered waypoints, and the privileged agent."""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+import pytest
+
+from agents.oracle import OracleAgent, Unreachable, build_table, shortest_actions, shortest_length
+from envs.house import DELTAS, House
+
+E, S, W, N = 1, 2, 3, 0
+
+
+def corridor(length: int = 8, width: int = 1) -> House:
+    return House.from_dict({
+        "schema_version": 1, "name": f"corridor{width}x{length}", "grid_shape": [width, length],
+        "rooms": [{"key": "A", "name": "hall", "type": "hallway"}],
+        "room_map": ["A" * length] * width,
+    })
+
+
+TWO_ROOMS = {
+    "schema_version": 1, "name": "two", "grid_shape": [3, 5],
+    "rooms": [{"key": "A", "name": "kitchen", "type": "kitchen"}, {"key": "B", "name": "hall", "type": "hallway"}],
+    "room_map": ["AABBB", "AABBB", "AABBB"],
+    "doors": [{"cells": [[2, 1], [2, 2]]}],
+}
+
+
+def simulate(house: House, pose, actions, waypoints) -> tuple[tuple, int]:
+    """Apply actions with the engine's rules (one robot); return the final pose and waypoints reached."""
+    r, c, h = pose
+    k = 0
+    for a in actions:
+        if a == 0:
+            h = (h - 1) % 4
+        elif a == 2:
+            h = (h + 1) % 4
+        elif not house.blocked[r, c, h]:
+            r, c = r + DELTAS[h][0], c + DELTAS[h][1]
+        while k < len(waypoints) and (r, c) in waypoints[k]:
+            k += 1
+    return (r, c, h), k
+
+
+def reference_length(house: House, start, waypoints) -> int:
+    """Plain breadth-first search over (pose, k), written independently of the oracle."""
+    n = len(waypoints)
+    first = (tuple(start), 0)
+    seen = {first: 0}
+    queue = deque([first])
+    while queue:
+        (pose, k) = state = queue.popleft()
+        if k == n:
+            return seen[state]
+        for a in (0, 1, 2):
+            nxt, got = simulate(house, pose, [a], waypoints[k:])
+            nstate = (nxt, k + got)
+            if nstate not in seen:
+                seen[nstate] = seen[state] + 1
+                queue.append(nstate)
+    return -1
+
+
+def test_straight_and_turns_known_answers():
+    house = corridor(5)
+    assert shortest_actions(house, (0, 0, E), [{(0, 4)}]) == [1, 1, 1, 1]
+    assert shortest_length(house, (0, 0, N), [{(0, 4)}]) == 5  # one right turn, four forward
+    assert shortest_length(house, (0, 2, E), [{(0, 4)}, {(0, 0)}]) == 8  # 2 + two turns + 4
+
+
+def test_later_region_crossed_early_does_not_count():
+    house = corridor(5)
+    # (0, 3) is passed on the way to (0, 4) but only counts after (0, 4): 4 + 2 turns + 1.
+    assert shortest_length(house, (0, 0, E), [{(0, 4)}, {(0, 3)}]) == 7
+
+
+def test_optimal_over_the_whole_route_not_greedy():
+    house = corridor(8)
+    # Facing west, the nearest node of the first region is (0, 1) (one move), but then the goal costs
+    # two turns and five moves (8 in all). Turning to (0, 4) first gives 2 + 2 + 2 = 6.
+    waypoints = [{(0, 1), (0, 4)}, {(0, 6)}]
+    actions = shortest_actions(house, (0, 2, W), waypoints)
+    assert len(actions) == 6
+    assert simulate(house, (0, 2, W), actions, waypoints)[1] == 2
+
+
+def test_walls_and_doors():
+    house = House.from_dict(TWO_ROOMS)
+    # From (0, 0) facing east to the hall's far corner: the only way is the door at row 2.
+    actions = shortest_actions(house, (0, 0, E), [{(0, 4)}])
+    assert simulate(house, (0, 0, E), actions, [{(0, 4)}]) == ((0, 4, N), 1)
+    # right, 2 south, left, 1 east to (2, 1), through the door, 2 east, left, 2 north = 11
+    assert len(actions) == reference_length(house, (0, 0, E), [{(0, 4)}]) == 11
+
+
+def test_matches_reference_bfs_on_random_starts():
+    house = House.from_dict(TWO_ROOMS)
+    rng = np.random.default_rng(0)
+    nodes = house.walkable_nodes()
+    for _ in range(25):
+        start = (*nodes[rng.integers(len(nodes))], int(rng.integers(4)))
+        picks = rng.choice(len(nodes), size=(3, 2))
+        waypoints = [{nodes[i] for i in row} for row in picks]
+        got = shortest_actions(house, start, waypoints)
+        assert len(got) == reference_length(house, start, waypoints)
+        assert simulate(house, start, got, waypoints)[1] == 3
+
+
+def test_unreachable_is_named():
+    house = House.from_dict({**TWO_ROOMS, "doors": []})
+    with pytest.raises(Unreachable, match=r"unreachable from pose \(0, 0, 1\)"):
+        shortest_length(house, (0, 0, E), [{(0, 4)}])
+
+
+def test_occupied_nodes_block_forward():
+    house = corridor(4, width=2)
+    free = build_table(house, [{(0, 3)}])
+    assert free.distance((0, 0, E)) == 3
+    blocked = build_table(house, [{(0, 3)}], occupied=[(0, 1)])
+    # right, south, left, 3 east, left, north: around the robot standing at (0, 1)
+    assert blocked.distance((0, 0, E)) == 8
+
+
+def info(house, start, waypoints, slot="h0"):
+    return {"house": house, "start": start, "waypoints": waypoints, "house_slot": slot}
+
+
+def test_agent_dead_reckons_alone():
+    house = House.from_dict(TWO_ROOMS)
+    waypoints = [{(2, 2)}, {(0, 4)}]
+    agent = OracleAgent()
+    agent.reset({"h0/robot_0": info(house, (0, 0, S), waypoints)})
+    actions = []
+    for _ in range(30):
+        action = agent.act({"h0/robot_0": {}})["h0/robot_0"]
+        actions.append(action)
+        if simulate(house, (0, 0, S), actions, waypoints)[1] == 2:
+            break
+    assert len(actions) == shortest_length(house, (0, 0, S), waypoints)
+
+
+def test_agent_replans_around_a_robot_and_needs_privileged_keys():
+    house = corridor(4, width=2)
+    agent = OracleAgent()
+    agent.reset({"h0/robot_0": info(house, (0, 0, E), [{(0, 3)}])})
+    agent.observe_privileged({"h0/robot_0": (0, 0, E), "h0/robot_1": (0, 1, S)})
+    assert agent.act({"h0/robot_0": {}})["h0/robot_0"] == 2  # turns to go round, not forward into it
+    assert agent.replans == 1
+    # A robot in another house does not block.
+    agent.reset({"h1/robot_0": info(house, (0, 0, E), [{(0, 3)}], slot="h1")})
+    agent.observe_privileged({"h0/robot_0": (0, 0, S), "h0/robot_1": (0, 1, S), "h1/robot_0": (0, 0, E)})
+    assert agent.act({"h1/robot_0": {}})["h1/robot_0"] == 1
+    with pytest.raises(KeyError, match="lacks privileged keys"):
+        agent.reset({"h2/robot_0": {"direction": "go"}})
