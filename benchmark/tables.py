@@ -1,0 +1,299 @@
+"""The leaderboard: tables rebuilt from the stored episode logs, byte for byte.
+
+``python -m benchmark tables`` reads every ``episodes.jsonl.gz`` (and ``episodes.jsonl``) under
+``results/logs/`` (the committed, compressed logs; ``results/runs/`` is scratch and is not read
+unless asked), groups the records by (split, agent, seed) *from the records themselves*, and
+writes
+
+- ``results/leaderboard.md``: full success per agent and split, the IQM across splits, and one
+  detailed table per split;
+- ``results/leaderboard.csv``: one row per (split, agent), every metric with its interval;
+- ``results/tables/<split>.md``: the detailed table of one split and its breakdown by number of
+  waypoints.
+
+Rows are ordered oracle, random, forward, turn-at-wall, follownet, no-attention, then any other
+agent by name, then the paper's published figures on the paper splits; splits are sorted by name.
+Floats have fixed formats and the bootstrap has a fixed seed, so the same logs always give the
+same bytes.
+
+One seed: rates carry 95% Wilson intervals, means 95% bootstrap intervals. Several seeds: the
+value is the mean over seeds of the per-seed value and the interval is the 95% t interval across
+seeds.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections import defaultdict
+from importlib import resources
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from benchmark import metrics as M
+from benchmark.records import RecordError, read_records, write_atomic
+
+__all__ = [
+    "AGENT_ORDER",
+    "METRICS",
+    "build_tables",
+    "find_logs",
+    "group_records",
+    "paper_results",
+    "split_table",
+    "write_tables",
+]
+
+AGENT_ORDER: tuple[str, ...] = ("oracle", "random", "forward", "turn-at-wall", "follownet", "no-attention")
+#: (column key in summaries, column title, is a rate shown in percent)
+METRICS: tuple[tuple[str, str, bool], ...] = (
+    ("full_success", "full", True),
+    ("partial_success", "partial", True),
+    ("no_success", "none", True),
+    ("spl", "SPL", False),
+    ("ndtw", "nDTW", False),
+    ("sdtw", "SDTW", False),
+)
+_PAPER_KEYS = {"full_success": "full", "partial_success": "partial", "no_success": "none"}
+# Two-sided 95% Student t quantiles by degrees of freedom (no scipy here).
+_T975 = (
+    12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145,
+    2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048,
+    2.045, 2.042,
+)
+
+Groups = dict[tuple[str, str], dict[int, list[dict[str, Any]]]]
+
+
+def find_logs(root: str | Path, include_runs: bool = False) -> list[Path]:
+    """Episode logs under ``root/logs`` (and ``root/runs`` if asked), sorted by path."""
+    root = Path(root)
+    folders = [root / "logs"] + ([root / "runs"] if include_runs else [])
+    found: set[Path] = set()
+    for folder in folders:
+        if folder.is_dir():
+            found.update(folder.rglob("episodes.jsonl.gz"))
+            found.update(folder.rglob("episodes.jsonl"))
+    return sorted(found)
+
+
+def group_records(paths: Iterable[str | Path]) -> Groups:
+    """Records of all logs keyed by ``(split, agent)`` then seed, sorted by episode index.
+
+    The same (split, agent, seed, episode) in two places is an error naming both files.
+    """
+    seen: dict[tuple[str, str, int, int], Path] = {}
+    groups: Groups = defaultdict(lambda: defaultdict(list))
+    for path in paths:
+        path = Path(path)
+        for record in read_records(path):
+            key = (record["split"], record["agent"], record["seed"], record["episode"])
+            if key in seen:
+                raise RecordError(
+                    f"{path}: episode {key[3]} of split {key[0]!r}, agent {key[1]!r}, seed {key[2]} "
+                    f"is also in {seen[key]}"
+                )
+            seen[key] = path
+            groups[(record["split"], record["agent"])][record["seed"]].append(record)
+    for by_seed in groups.values():
+        for records in by_seed.values():
+            records.sort(key=lambda r: r["episode"])
+    return {k: dict(v) for k, v in groups.items()}
+
+
+def paper_results() -> list[dict[str, Any]]:
+    """The paper's published figures (``benchmark/data/paper_results.json``, ``results`` list)."""
+    text = resources.files("benchmark").joinpath("data/paper_results.json").read_text(encoding="utf-8")
+    return json.loads(text)["results"]
+
+
+def agent_sort_key(agent: str) -> tuple[int, str]:
+    return (AGENT_ORDER.index(agent), "") if agent in AGENT_ORDER else (len(AGENT_ORDER), agent)
+
+
+def _t_interval(values: Sequence[float]) -> tuple[float, float]:
+    x = np.asarray(values, dtype=float)
+    if x.size < 2:
+        return (math.nan, math.nan)
+    t = _T975[min(x.size - 2, len(_T975) - 1)] if x.size - 1 <= len(_T975) else M.Z95
+    half = t * float(x.std(ddof=1)) / math.sqrt(x.size)
+    return (float(x.mean()) - half, float(x.mean()) + half)
+
+
+def score(by_seed: Mapping[int, list[dict[str, Any]]]) -> dict[str, Any]:
+    """One leaderboard cell set: ``{metric: (value, lo, hi)}`` plus ``seeds`` and ``episodes``."""
+    seeds = sorted(by_seed)
+    summaries = [M.summarize(by_seed[s]) for s in seeds]
+    out: dict[str, Any] = {"seeds": len(seeds), "episodes": sum(s["episodes"] for s in summaries)}
+    for key, _, _ in METRICS:
+        if len(seeds) == 1:
+            lo, hi = summaries[0]["intervals"][key]
+            out[key] = (summaries[0][key], lo, hi)
+        else:
+            values = [s[key] for s in summaries]
+            lo, hi = _t_interval(values)
+            # Every leaderboard metric lies in [0, 1]; a t interval from few seeds can overshoot.
+            out[key] = (float(np.mean(values)), max(0.0, lo), min(1.0, hi))
+    return out
+
+
+def _fmt(value: float, percent: bool) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "—"
+    return f"{100 * value:.1f}" if percent else f"{value:.3f}"
+
+
+def _cell(triple: tuple[float, float, float] | None, percent: bool) -> str:
+    if triple is None:
+        return "—"
+    value, lo, hi = triple
+    if math.isnan(lo):
+        return _fmt(value, percent)
+    return f"{_fmt(value, percent)} [{_fmt(lo, percent)}, {_fmt(hi, percent)}]"
+
+
+def _csv_num(value: Any) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return ""
+    return f"{value:.6f}" if isinstance(value, float) else str(value)
+
+
+def _paper_by_split() -> dict[str, list[dict[str, Any]]]:
+    out: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for row in paper_results():
+        out[row["split"]].append(row)
+    return out
+
+
+def split_table(split: str, scores: Mapping[str, dict[str, Any]], paper: Sequence[dict[str, Any]]) -> list[str]:
+    """Markdown lines of one split's table (agents in leaderboard order, paper rows last)."""
+    head = "| agent | seeds | episodes | " + " | ".join(title for _, title, _ in METRICS) + " |"
+    lines = [head, "|" + "---|" * (3 + len(METRICS))]
+    for agent in sorted(scores, key=agent_sort_key):
+        s = scores[agent]
+        cells = [_cell(s[key], pct) for key, _, pct in METRICS]
+        lines.append(f"| {agent} | {s['seeds']} | {s['episodes']} | " + " | ".join(cells) + " |")
+    for row in paper:
+        cells = [_fmt(row[_PAPER_KEYS[key]], pct) if key in _PAPER_KEYS else "—" for key, _, pct in METRICS]
+        episodes = row["episodes"] if row["episodes"] is not None else "—"
+        lines.append(f"| paper: {row['agent']} | — | {episodes} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _waypoint_lines(split: str, groups: Groups, agents: Sequence[str]) -> list[str]:
+    counts = sorted({r["waypoints"] for a in agents for recs in groups[(split, a)].values() for r in recs})
+    lines = ["| agent | " + " | ".join(f"{k} wp" for k in counts) + " |", "|" + "---|" * (1 + len(counts))]
+    for agent in agents:
+        pooled = [r for recs in groups[(split, agent)].values() for r in recs]
+        rows = {row["waypoints"]: row for row in M.by_waypoints(pooled)}
+        cells = [
+            f"{_fmt(rows[k]['full'], True)} (n={rows[k]['episodes']})" if k in rows else "—" for k in counts
+        ]
+        lines.append(f"| {agent} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def build_tables(groups: Groups) -> dict[str, str]:
+    """Every table file's text, keyed by its path relative to ``results/``."""
+    paper = _paper_by_split()
+    splits = sorted({split for split, _ in groups})
+    agents = sorted({agent for _, agent in groups}, key=agent_sort_key)
+    scores: dict[str, dict[str, dict[str, Any]]] = {
+        split: {a: score(groups[(split, a)]) for a in agents if (split, a) in groups} for split in splits
+    }
+    # IQM across splits of full success; strata are (split, seed), resampled within themselves.
+    aggregate: dict[str, tuple[float, float, float, int]] = {}
+    for agent in agents:
+        strata = {
+            (split, seed): [1.0 if r["outcome"] == "full" else 0.0 for r in recs]
+            for (split, a), by_seed in groups.items() if a == agent for seed, recs in by_seed.items()
+        }
+        point, lo, hi = M.iqm_aggregate(strata, np.random.default_rng(M.BOOTSTRAP_SEED), reps=1000)
+        aggregate[agent] = (point, lo, hi, len({s for s, _ in strata}))
+
+    intro = [
+        "<!-- Generated by `python -m benchmark tables` from results/logs/; do not edit by hand. -->",
+        "",
+        "Rates in percent. full: every waypoint reached; partial: some but not all; none: no waypoint"
+        " (full + partial + none = 100; the paper's \"partially\" is full + partial). SPL (lengths in"
+        " actions), nDTW and SDTW (Euclidean node distance, threshold 3 nodes) are means in [0, 1]."
+        " Brackets: 95% intervals (one seed: Wilson for rates, bootstrap for means; several seeds: t"
+        " interval across seeds). `paper:` rows are the published figures on the paper's own SUNCG"
+        " houses, a reference rather than the same experiment.",
+        "",
+    ]
+    md = ["# Leaderboard", "", *intro, "## Full success by split", ""]
+    md.append("| agent | " + " | ".join(splits) + " | IQM across splits |")
+    md.append("|" + "---|" * (2 + len(splits)))
+    for agent in agents:
+        cells = [_fmt(scores[s][agent]["full_success"][0], True) if agent in scores[s] else "—" for s in splits]
+        point, lo, hi, n = aggregate[agent]
+        md.append(f"| {agent} | " + " | ".join(cells) + f" | {_cell((point, lo, hi), True)} ({n} splits) |")
+    for split in splits:
+        for row in paper.get(split, []):
+                row_cells = [_fmt(row["full"], True) if s == split else "—" for s in splits]
+                md.append(f"| paper: {row['agent']} | " + " | ".join(row_cells) + " | — |")
+    files: dict[str, str] = {}
+    csv = [
+        "split,agent,source,seeds,episodes,"
+        + ",".join(f"{key},{key}_lo,{key}_hi" for key, _, _ in METRICS)
+    ]
+    for split in splits:
+        table = split_table(split, scores[split], paper.get(split, []))
+        md += ["", f"## {split}", "", *table]
+        present = [a for a in agents if a in scores[split]]
+        files[f"tables/{split}.md"] = "\n".join(
+            [f"# {split}", "", *intro, *table, "", "## Full success by number of waypoints", "",
+             *_waypoint_lines(split, groups, present), ""]
+        )
+        for agent in present:
+            s = scores[split][agent]
+            nums = [_csv_num(v) for key, _, _ in METRICS for v in s[key]]
+            csv.append(",".join([split, agent, "measured", str(s["seeds"]), str(s["episodes"]), *nums]))
+        for row in paper.get(split, []):
+            nums = []
+            for key, _, _ in METRICS:
+                nums += [_csv_num(float(row[_PAPER_KEYS[key]])) if key in _PAPER_KEYS else "", "", ""]
+            csv.append(",".join([split, row["agent"], "paper", "", _csv_num(row["episodes"]), *nums]))
+    for agent in agents:
+        point, lo, hi, n = aggregate[agent]
+        nums = [_csv_num(point), _csv_num(lo), _csv_num(hi)] + [""] * (3 * (len(METRICS) - 1))
+        csv.append(",".join([f"IQM({n} splits)", agent, "aggregate", "", "", *nums]))
+    files["leaderboard.md"] = "\n".join(md) + "\n"
+    files["leaderboard.csv"] = "\n".join(csv) + "\n"
+    return files
+
+
+def write_tables(results: str | Path = "results", include_runs: bool = False) -> list[Path]:
+    """Rebuild every table under ``results`` from its logs; returns the files written (sorted)."""
+    results = Path(results)
+    logs = find_logs(results, include_runs=include_runs)
+    if not logs:
+        raise FileNotFoundError(f"no episode logs (episodes.jsonl[.gz]) under {results / 'logs'}")
+    files = build_tables(group_records(logs))
+    written = []
+    for rel, text in sorted(files.items()):
+        write_atomic(results / rel, text)
+        written.append(results / rel)
+    return written
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m benchmark tables [--results DIR] [--include-runs]``."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m benchmark tables", description=__doc__.splitlines()[0])
+    parser.add_argument("--results", default="results", help="results folder (reads DIR/logs)")
+    parser.add_argument("--include-runs", action="store_true", help="also read the scratch logs in DIR/runs")
+    args = parser.parse_args(argv)
+    try:
+        written = write_tables(args.results, include_runs=args.include_runs)
+    except (FileNotFoundError, RecordError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    for path in written:
+        print(path)
+    return 0

@@ -1,0 +1,117 @@
+"""Episode records: schema checks, byte-stable writing, atomic files and readable errors."""
+
+from __future__ import annotations
+
+import gzip
+import json
+
+import pytest
+
+from benchmark.records import (
+    RecordError,
+    append_record,
+    dumps_record,
+    make_record,
+    read_records,
+    validate_record,
+    write_atomic,
+    write_records,
+)
+
+
+def record(episode: int = 0, reached=(2, None), path=None, **extra):
+    path = path or [[1, 1, 0], [1, 1, 1], [1, 2, 1]]
+    return make_record(
+        split="toy-v0", episode=episode, house="h", direction="d0", text="go ahead, then stop.",
+        start=path[0], reached=list(reached), path=path, shortest=2, bumps=0, return_=0.05,
+        agent="forward", version="0.1.0", seed=0, **extra,
+    )
+
+
+def test_make_record_derives_fields():
+    r = record()
+    assert r["waypoints"] == 2 and r["steps"] == 2 and r["outcome"] == "partial"
+    assert record(reached=(1, 2))["outcome"] == "full"
+    assert record(reached=(None, None))["outcome"] == "none"
+    assert validate_record(r) is r
+
+
+def test_dumps_is_schema_ordered_and_compact():
+    line = dumps_record(record(reference=[[1, 1], [1, 2]]))
+    keys = list(json.loads(line))
+    assert keys[:3] == ["split", "episode", "house"] and keys[-1] == "reference"
+    assert ", " not in line.replace("go ahead, then", "")
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"episode": -1}, "'episode'"),
+        ({"outcome": "full"}, "'outcome' is 'full'"),
+        ({"steps": 5}, "'path' has 3 poses but 'steps' is 5"),
+        ({"reached": [1]}, "'reached' has 1 entries"),
+        ({"start": [1, 1]}, "'start'"),
+        ({"return": float("nan")}, "'return'"),
+    ],
+)
+def test_validate_names_the_field(change, message):
+    r = record()
+    r.update(change)
+    with pytest.raises(RecordError, match=message.replace("[", r"\[").replace("(", r"\(")):
+        validate_record(r, "where")
+
+
+def test_missing_field():
+    r = record()
+    del r["seed"]
+    with pytest.raises(RecordError, match="missing field.*seed"):
+        validate_record(r)
+
+
+def test_append_and_read_round_trip(tmp_path):
+    path = tmp_path / "a" / "episodes.jsonl"
+    for i in range(3):
+        append_record(path, record(episode=i))
+    back = read_records(path)
+    assert [r["episode"] for r in back] == [0, 1, 2]
+    assert back[1] == record(episode=1)
+
+
+def test_read_errors_name_file_and_line(tmp_path):
+    path = tmp_path / "episodes.jsonl"
+    path.write_text(dumps_record(record()) + "\n{not json\n")
+    with pytest.raises(RecordError, match=r"episodes.jsonl:2: not valid JSON"):
+        read_records(path)
+    bad = record()
+    bad["outcome"] = "none"
+    path.write_text(dumps_record(record()) + "\n\n" + json.dumps(bad) + "\n")
+    with pytest.raises(RecordError, match=r"episodes.jsonl:3: 'outcome'"):
+        read_records(path)
+    with pytest.raises(RecordError, match="no such episode log"):
+        read_records(tmp_path / "missing.jsonl")
+
+
+def test_partial_last_line_can_be_dropped(tmp_path):
+    path = tmp_path / "episodes.jsonl"
+    path.write_text(dumps_record(record()) + "\n" + dumps_record(record(episode=1))[:20])
+    with pytest.raises(RecordError):
+        read_records(path)
+    assert len(read_records(path, allow_partial_last=True)) == 1
+
+
+def test_gzip_is_byte_identical_and_readable(tmp_path):
+    recs = [record(episode=i) for i in range(4)]
+    a, b = tmp_path / "a.jsonl.gz", tmp_path / "b.jsonl.gz"
+    write_records(a, recs)
+    write_records(b, recs)
+    assert a.read_bytes() == b.read_bytes()
+    assert gzip.decompress(a.read_bytes()).decode().count("\n") == 4
+    assert read_records(a) == recs
+
+
+def test_write_atomic_leaves_no_temporary(tmp_path):
+    target = tmp_path / "summary.json"
+    write_atomic(target, "{}")
+    write_atomic(target, '{"a": 1}')
+    assert target.read_text() == '{"a": 1}'
+    assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]

@@ -1,0 +1,82 @@
+"""Leaderboard tables: built from made-up logs, byte-identical on rebuild, numbers traceable."""
+
+from __future__ import annotations
+
+import pytest
+
+from benchmark import tables as T
+from benchmark.records import RecordError, make_record, write_records
+
+
+def rec(split, agent, episode, outcome, seed=0):
+    reached = {"full": [1, 2], "partial": [1, None], "none": [None, None]}[outcome]
+    path = [[0, c, 1] for c in range(3)]
+    return make_record(
+        split=split, episode=episode, house="h", direction="d", text="turn left, then exit.", start=path[0],
+        reached=reached, path=path, shortest=2, bumps=0, return_=0.0, agent=agent, version="0", seed=seed,
+        reference=[[0, 0], [0, 1], [0, 2]],
+    )
+
+
+@pytest.fixture
+def results(tmp_path):
+    logs = tmp_path / "logs"
+    # oracle: 4/4 full; random: 1 full, 1 partial, 2 none; follownet: two seeds, 3/4 and 1/4 full.
+    write_records(logs / "oracle/paper-novel-v0/episodes.jsonl.gz",
+                  [rec("paper-novel-v0", "oracle", i, "full") for i in range(4)])
+    write_records(logs / "random/paper-novel-v0/episodes.jsonl.gz",
+                  [rec("paper-novel-v0", "random", i, o) for i, o in enumerate(["none", "full", "partial", "none"])])
+    for seed, outs in ((0, ["full", "full", "full", "none"]), (1, ["full", "none", "none", "none"])):
+        write_records(logs / f"follownet/paper-novel-v0/seed{seed}/episodes.jsonl.gz",
+                      [rec("paper-novel-v0", "follownet", i, o, seed) for i, o in enumerate(outs)])
+    write_records(logs / "oracle/gen-unseen-v0/episodes.jsonl",
+                  [rec("gen-unseen-v0", "oracle", i, "full") for i in range(3)])
+    return tmp_path
+
+
+def test_tables_are_byte_identical_and_complete(results):
+    first = T.write_tables(results)
+    contents = {p: p.read_bytes() for p in first}
+    second = T.write_tables(results)
+    assert first == second and {p: p.read_bytes() for p in second} == contents
+    names = sorted(p.relative_to(results).as_posix() for p in first)
+    assert names == ["leaderboard.csv", "leaderboard.md", "tables/gen-unseen-v0.md", "tables/paper-novel-v0.md"]
+
+
+def test_numbers_in_the_tables(results):
+    T.write_tables(results)
+    md = (results / "leaderboard.md").read_text()
+    table = (results / "tables/paper-novel-v0.md").read_text()
+    # random: 1/4 full with Wilson [4.6, 69.9]; 1/4 partial; 2/4 none.
+    assert "| random | 1 | 4 | 25.0 [4.6, 69.9] | 25.0 [4.6, 69.9] | 50.0 [15.0, 85.0] |" in table
+    # follownet: mean over two seeds of 75% and 25%; the t interval 50 +- 12.706 * 0.3536 / sqrt(2)
+    # = 50 +- 317.6 is clipped to [0, 100].
+    assert "| follownet | 2 | 8 | 50.0 [0.0, 100.0]" in table
+    assert "| paper: follownet | — | 100 | 52.0 | 9.0 | 39.0 | — | — | — |" in table
+    assert "| paper: no-attention | — | 100 | 40.0 | 15.0 | 45.0 |" in table
+    rows = [line.split(" | ")[0] for line in table.splitlines() if line.startswith("| ") and "agent" not in line]
+    assert rows[:3] == ["| oracle", "| random", "| follownet"]
+    assert md.index("## gen-unseen-v0") < md.index("## paper-novel-v0")
+    csv = (results / "leaderboard.csv").read_text().splitlines()
+    assert csv[0].startswith("split,agent,source,seeds,episodes,full_success,full_success_lo")
+    assert any(line.startswith("paper-novel-v0,oracle,measured,1,4,1.000000,") for line in csv)
+    assert any(line.startswith("IQM(2 splits),oracle,aggregate,,,1.000000,1.000000,1.000000") for line in csv)
+
+
+def test_duplicate_episode_is_an_error(results):
+    write_records(results / "logs/copy/episodes.jsonl.gz", [rec("paper-novel-v0", "oracle", 0, "full")])
+    with pytest.raises(RecordError, match="episode 0 of split 'paper-novel-v0', agent 'oracle', seed 0 is also in"):
+        T.write_tables(results)
+
+
+def test_runs_are_scratch_unless_asked(results):
+    write_records(results / "runs/x/paper-novel-v0/episodes.jsonl", [rec("paper-novel-v0", "x", 0, "full")])
+    T.write_tables(results)
+    assert "| x |" not in (results / "leaderboard.md").read_text()
+    T.write_tables(results, include_runs=True)
+    assert "| x |" in (results / "leaderboard.md").read_text()
+
+
+def test_no_logs(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no episode logs"):
+        T.write_tables(tmp_path)
