@@ -1,0 +1,645 @@
+"""Every split of the benchmark, defined by one table of data (``envs/data/splits.json``).
+
+A row names a split (a versioned public id such as ``paper-novel-v0``) and says where its houses and
+directions come from, how its episodes are drawn, its step limit, its default number of robots per
+house and its seed. A row may name a ``base`` row and override some of its fields (nested objects
+merge key by key), as lm-evaluation-harness task configs do; rows marked ``abstract`` only serve as
+bases. Each split fixes its list of episodes from its own seed through ``numpy.random.SeedSequence``
+children, so the same name always yields the same episodes, in any process.
+
+Row fields (after merging with the base):
+
+* ``role``: ``"train"`` or ``"eval"``. The vocabulary is built from the directions of the training
+  rows; evaluation rows must use only that vocabulary, and their seeds never overlap the seeds of
+  training rows (checked when the table is read).
+* ``houses``: ``{"shipped": [names]}`` or ``{"generate": {"seed", "count", "prefix", "params"}}``
+  (``params`` go to :func:`envs.generate.generate_house`).
+* ``directions``: ``{"source": "paper", "select": {metadata: value}}`` (hand-written directions of
+  the paper houses, filtered by their metadata) or ``{"source": "generated", "per_house", "steps":
+  [lo, hi], "exclude_texts_of": [split names]}`` (:func:`envs.route_language.generate_directions`;
+  candidates whose text appears in an excluded split, or that use a word outside the vocabulary when
+  the row is an evaluation row, are dropped and more are drawn).
+* ``episodes``: ``{"mode": "starts", "per_direction": [lo, hi], "hold_out": f}`` (for each direction,
+  lo..hi distinct start nodes, leaving at least a fraction f of its start nodes unused),
+  ``{"mode": "held_out", "from": split, "per_direction": [lo, hi]}`` (start nodes the other split
+  does not use for that direction) or ``{"mode": "sampled", "count": n}`` (n episodes spread evenly
+  over the directions, start poses drawn from the start regions).
+* ``step_limit``, ``robots``, ``seed``, ``description``.
+
+Start nodes are never inside the direction's first waypoint region (the first step would be done
+before the robot moves).
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import gzip
+import json
+import math
+from collections import Counter
+from dataclasses import replace
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from envs.directions import Direction, Episode, Split, Step
+from envs.house import House, load_house
+
+Node = tuple[int, int]
+Pose = tuple[int, int, int]
+TABLE_SCHEMA = 1
+ROLES = ("train", "eval")
+EPISODE_MODES = ("starts", "held_out", "sampled")
+
+
+class UnknownSplitError(KeyError):
+    """No split of that name; the message lists the closest names."""
+
+    def __str__(self) -> str:  # KeyError would print the message in quotes
+        return str(self.args[0])
+
+
+class SplitDataError(ValueError):
+    """A house or direction given to :func:`build_split` (or a table row) is unusable; names the entry."""
+
+
+# ------------------------------------------------------------------------------------------ the table
+def table_path() -> Path:
+    return Path(str(resources.files("envs") / "data" / "splits.json"))
+
+
+def generated_dir() -> Path:
+    return Path(str(resources.files("envs") / "data" / "generated"))
+
+
+def _merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    out = copy.deepcopy(dict(base))
+    for key, value in over.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def resolve_table(raw: Mapping[str, Any], source: str = "splits.json") -> dict[str, dict[str, Any]]:
+    """Rows by name, each merged with its chain of bases; checks fields and the seed rule."""
+    if raw.get("schema_version") != TABLE_SCHEMA:
+        raise SplitDataError(f"{source}: schema_version: expected {TABLE_SCHEMA}, got {raw.get('schema_version')!r}")
+    rows_raw: dict[str, dict[str, Any]] = {}
+    for i, row in enumerate(raw.get("splits", [])):
+        name = row.get("name")
+        if not isinstance(name, str) or not name:
+            raise SplitDataError(f"{source}: splits[{i}]: missing name")
+        if name in rows_raw:
+            raise SplitDataError(f"{source}: split {name!r} is defined twice")
+        rows_raw[name] = row
+
+    def resolved(name: str, chain: tuple[str, ...] = ()) -> dict[str, Any]:
+        if name in chain:
+            raise SplitDataError(f"{source}: split {name!r}: base cycle {' -> '.join(chain + (name,))}")
+        row = rows_raw[name]
+        base = row.get("base")
+        if base is None:
+            merged = dict(row)
+        else:
+            if base not in rows_raw:
+                raise SplitDataError(f"{source}: split {name!r}: unknown base {base!r}")
+            merged = _merge(resolved(base, chain + (name,)), row)
+        merged["abstract"] = bool(row.get("abstract", False))  # not inherited
+        merged["name"] = name
+        merged["base"] = base
+        return merged
+
+    table = {name: resolved(name) for name in rows_raw}
+    for name, row in table.items():
+        if row["abstract"]:
+            continue
+        for key in ("role", "houses", "directions", "episodes", "step_limit", "robots", "seed"):
+            if key not in row:
+                raise SplitDataError(f"{source}: split {name!r}: missing field {key!r}")
+        if row["role"] not in ROLES:
+            raise SplitDataError(f"{source}: split {name!r}: role must be one of {ROLES}, got {row['role']!r}")
+        if row["episodes"].get("mode") not in EPISODE_MODES:
+            raise SplitDataError(f"{source}: split {name!r}: episodes.mode must be one of {EPISODE_MODES}, got {row['episodes'].get('mode')!r}")
+        for key in ("step_limit", "robots", "seed"):
+            if not isinstance(row[key], int) or row[key] < (0 if key == "seed" else 1):
+                raise SplitDataError(f"{source}: split {name!r}: {key} must be a positive integer, got {row[key]!r}")
+    check_seeds(table)
+    return table
+
+
+def _house_seed(row: Mapping[str, Any]) -> int | None:
+    gen = row["houses"].get("generate")
+    return None if gen is None else int(gen["seed"])
+
+
+def check_seeds(table: Mapping[str, Mapping[str, Any]]) -> None:
+    """Evaluation seeds never overlap training seeds.
+
+    Every concrete row has its own seed, and no two rows share one. A generated house seed of an
+    evaluation row may equal a training row's only when the whole house spec is the same (the
+    evaluation then runs *in the training houses*, e.g. gen-novel); otherwise an evaluation house
+    seed must differ from every training seed, so unseen houses are never training houses.
+    """
+    rows = [row for row in table.values() if not row["abstract"]]
+    by_seed: dict[int, str] = {}
+    for row in rows:
+        if row["seed"] in by_seed:
+            raise SplitDataError(f"splits {by_seed[row['seed']]!r} and {row['name']!r} share seed {row['seed']}")
+        by_seed[row["seed"]] = row["name"]
+    train = [row for row in rows if row["role"] == "train"]
+    train_seeds = {row["seed"] for row in train} | {s for row in train if (s := _house_seed(row)) is not None}
+    train_house_specs = [row["houses"] for row in train]
+    for row in rows:
+        if row["role"] != "eval":
+            continue
+        if row["seed"] in train_seeds:
+            raise SplitDataError(f"evaluation split {row['name']!r} uses seed {row['seed']}, a training seed")
+        hs = _house_seed(row)
+        if hs is not None and hs in train_seeds and row["houses"] not in train_house_specs:
+            raise SplitDataError(f"evaluation split {row['name']!r} generates new houses from seed {hs}, a training seed")
+        if hs is not None and hs in {r["seed"] for r in rows}:
+            raise SplitDataError(f"split {row['name']!r}: house seed {hs} equals a split seed")
+
+
+@lru_cache(maxsize=1)
+def _table() -> dict[str, dict[str, Any]]:
+    path = table_path()
+    return resolve_table(json.loads(path.read_text()), source=path.name)
+
+
+def split_row(name: str) -> dict[str, Any]:
+    """The resolved table row of a split (a copy)."""
+    table = _table()
+    if name not in table or table[name]["abstract"]:
+        known = list_splits()
+        close = difflib.get_close_matches(name, known, n=3, cutoff=0.5)
+        hint = f"; did you mean {' or '.join(close)}?" if close else ""
+        raise UnknownSplitError(f"unknown split {name!r}{hint} (known: {', '.join(known)})")
+    return copy.deepcopy(table[name])
+
+
+def list_splits() -> list[str]:
+    """Names of every registered split, in table order."""
+    return [name for name, row in _table().items() if not row["abstract"]]
+
+
+def training_splits() -> list[str]:
+    return [name for name in list_splits() if _table()[name]["role"] == "train"]
+
+
+def training_directions() -> list[Direction]:
+    """Every direction of every training split (the vocabulary's corpus), in table order."""
+    out: list[Direction] = []
+    for name in training_splits():
+        out.extend(_directions_of(name).values())
+    return out
+
+
+@lru_cache(maxsize=None)
+def training_texts() -> frozenset[str]:
+    return frozenset(d.text for d in training_directions())
+
+
+# ------------------------------------------------------------------------------------ providers
+# The house generator, the paper direction files and the direction generator belong to other
+# modules; they are imported lazily so this module (and the paper splits) work without them.
+@lru_cache(maxsize=None)
+def _shipped_house(name: str) -> House:
+    return load_house(name)
+
+
+@lru_cache(maxsize=None)
+def _generated_houses(spec_json: str) -> tuple[House, ...]:
+    from envs.generate import generate_house
+
+    spec = json.loads(spec_json)
+    children = np.random.SeedSequence(int(spec["seed"])).spawn(int(spec["count"]))
+    prefix = spec.get("prefix", f"gen{spec['seed']}-")
+    params = spec.get("params", {})
+    return tuple(generate_house(np.random.default_rng(child), name=f"{prefix}{i}", **params)
+                 for i, child in enumerate(children))
+
+
+def _houses_of_row(row: Mapping[str, Any]) -> dict[str, House]:
+    spec = row["houses"]
+    if "shipped" in spec:
+        return {name: _shipped_house(name) for name in spec["shipped"]}
+    if "generate" in spec:
+        return {h.name: h for h in _generated_houses(json.dumps(spec["generate"], sort_keys=True))}
+    raise SplitDataError(f"split {row['name']!r}: houses must be {{'shipped': [...]}} or {{'generate': {{...}}}}, got {spec!r}")
+
+
+@lru_cache(maxsize=None)
+def _paper_records() -> tuple[tuple[Direction, Mapping[str, Any]], ...]:
+    """(direction, metadata) of every hand-written paper direction, in file order."""
+    from envs import direction_files
+
+    return tuple(direction_files.paper_directions_with_metadata())
+
+
+def _select_paper(select: Mapping[str, Any]) -> list[Direction]:
+    out = []
+    for direction, meta in _paper_records():
+        if all(meta.get(key) == value for key, value in select.items()):
+            out.append(direction)
+    return out
+
+
+def _generate(house: House, rng: np.random.Generator, count: int, steps: tuple[int, int]) -> list[Direction]:
+    from envs.route_language import generate_directions
+
+    return list(generate_directions(house, rng, count, steps=steps))
+
+
+# ------------------------------------------------------------------------------------ directions
+@lru_cache(maxsize=None)
+def _directions_of(name: str, fresh: bool = False) -> dict[str, Direction]:
+    """Directions of a registered split; from its shipped file unless ``fresh`` (rebuild from the row)."""
+    if not fresh and generated_file(name).exists():
+        return dict(load_split(name).directions)
+    row = split_row(name)
+    houses = _houses_of_row(row)
+    spec = row["directions"]
+    source = spec.get("source")
+    if source == "paper":
+        directions = [d for d in _select_paper(spec.get("select", {})) if d.house in houses]
+    elif source == "generated":
+        directions = _generated_directions(row, houses, fresh)
+    else:
+        raise SplitDataError(f"split {name!r}: directions.source must be 'paper' or 'generated', got {source!r}")
+    if "count" in spec and len(directions) != spec["count"]:
+        raise SplitDataError(f"split {name!r}: expected {spec['count']} directions, found {len(directions)}")
+    out: dict[str, Direction] = {}
+    for direction in directions:
+        if direction.id in out:
+            raise SplitDataError(f"split {name!r}: direction id {direction.id!r} appears twice")
+        out[direction.id] = direction
+    if row["role"] == "eval":
+        from envs.language import load_vocabulary
+
+        vocab = load_vocabulary()
+        for direction in out.values():
+            unknown = vocab.unknown_tokens(direction.text)
+            if unknown:
+                raise SplitDataError(f"split {name!r}: direction {direction.id!r} uses words outside the training vocabulary: {unknown}")
+    return out
+
+
+def _generated_directions(row: Mapping[str, Any], houses: Mapping[str, House], fresh: bool) -> list[Direction]:
+    spec = row["directions"]
+    per_house = int(spec["per_house"])
+    steps = tuple(int(s) for s in spec.get("steps", (1, 5)))
+    excluded: set[str] = set()
+    for other in spec.get("exclude_texts_of", []):
+        excluded |= {d.text for d in _directions_of(other, fresh).values()}
+    vocab = None
+    if row["role"] == "eval":
+        from envs.language import load_vocabulary
+
+        vocab = load_vocabulary()
+    children = np.random.SeedSequence(row["seed"]).spawn(2)[0].spawn(len(houses))
+    out: list[Direction] = []
+    for (house_name, house), child in zip(houses.items(), children):
+        rng = np.random.default_rng(child)
+        kept: list[Direction] = []
+        seen: set[str] = set()
+        for _attempt in range(int(spec.get("max_rounds", 8))):
+            for direction in _generate(house, rng, per_house, steps):  # type: ignore[arg-type]
+                text = direction.text
+                if text in excluded or text in seen or (vocab is not None and vocab.unknown_tokens(text)):
+                    continue
+                if not steps[0] <= len(direction.steps) <= steps[1]:
+                    continue
+                seen.add(text)
+                kept.append(replace(direction, id=f"{house_name}/{len(kept):03d}", house=house_name))
+                if len(kept) == per_house:
+                    break
+            if len(kept) == per_house:
+                break
+        out.extend(kept)
+    return out
+
+
+# -------------------------------------------------------------------------------------- episodes
+def start_nodes(direction: Direction, house: House) -> dict[Node, tuple[int, ...]]:
+    """Usable start nodes of a direction with their headings, sorted.
+
+    A node is usable when it is walkable and not in the first waypoint region.
+    """
+    first = direction.steps[0].region
+    headings: dict[Node, set[int]] = {}
+    for r, c, h in direction.start_region:
+        node = (int(r), int(c))
+        if house.in_bounds(node) and house.walkable[node] and node not in first:
+            headings.setdefault(node, set()).add(int(h) % 4)
+    return {node: tuple(sorted(hs)) for node, hs in sorted(headings.items())}
+
+
+def _pose(rng: np.random.Generator, node: Node, headings: Sequence[int]) -> Pose:
+    return (node[0], node[1], int(headings[int(rng.integers(len(headings)))]))
+
+
+def _train_starts(rng: np.random.Generator, nodes: Mapping[Node, tuple[int, ...]], lo: int, hi: int,
+                  hold_out: float) -> list[Pose]:
+    order = list(nodes)
+    n = len(order)
+    reserve = min(n - 1, max(1, math.ceil(hold_out * n))) if hold_out > 0 and n > 1 else 0
+    k = min(int(rng.integers(lo, hi + 1)), n - reserve)
+    picks = rng.permutation(n)[:k]
+    return [_pose(rng, order[i], nodes[order[i]]) for i in sorted(picks)]
+
+
+def _episodes_of(name: str, row: Mapping[str, Any], houses: Mapping[str, House],
+                 directions: Mapping[str, Direction]) -> tuple[Episode, ...]:
+    spec = row["episodes"]
+    mode = spec["mode"]
+    rng = np.random.default_rng(np.random.SeedSequence(row["seed"]).spawn(2)[1])
+    pairs: list[tuple[str, Pose]] = []
+    if mode == "starts":
+        lo, hi = spec["per_direction"]
+        for d in directions.values():
+            nodes = start_nodes(d, houses[d.house])
+            pairs.extend((d.id, pose) for pose in _train_starts(rng, nodes, lo, hi, float(spec.get("hold_out", 0.0))))
+    elif mode == "held_out":
+        source = load_split(spec["from"])
+        used: dict[str, set[Node]] = {}
+        for e in source.episodes:
+            used.setdefault(e.direction, set()).add(e.start[:2])
+        lo, hi = spec["per_direction"]
+        for d in directions.values():
+            nodes = {n: hs for n, hs in start_nodes(d, houses[d.house]).items() if n not in used.get(d.id, set())}
+            order = list(nodes)
+            k = min(int(rng.integers(lo, hi + 1)), len(order))
+            for i in sorted(rng.permutation(len(order))[:k]):
+                pairs.append((d.id, _pose(rng, order[i], nodes[order[i]])))
+    else:  # sampled: the count spread evenly over the directions, the remainder to random ones
+        count = int(spec["count"])
+        ids = list(directions)
+        if not ids:
+            raise SplitDataError(f"split {name!r} has no directions")
+        share = [count // len(ids)] * len(ids)
+        for i in rng.permutation(len(ids))[: count % len(ids)]:
+            share[i] += 1
+        for d_id, n_eps in zip(ids, share):
+            d = directions[d_id]
+            nodes = start_nodes(d, houses[d.house])
+            order = list(nodes)
+            if not order:
+                raise SplitDataError(f"split {name!r}: direction {d_id!r} has no usable start node")
+            # Distinct nodes while they last, then repeats.
+            picks = [int(i) for i in rng.permutation(len(order))]
+            while len(picks) < n_eps:
+                picks.extend(int(i) for i in rng.permutation(len(order)))
+            pairs.extend((d_id, _pose(rng, order[i], nodes[order[i]])) for i in picks[:n_eps])
+    for d_id, _ in pairs:
+        if not start_nodes(directions[d_id], houses[directions[d_id].house]):
+            raise SplitDataError(f"split {name!r}: direction {d_id!r} has no usable start node")
+    if mode != "starts":
+        # Interleave directions and houses so that rounds mix companions; train order stays grouped.
+        pairs = [pairs[i] for i in rng.permutation(len(pairs))]
+    return tuple(Episode(i, directions[d_id].house, d_id, pose) for i, (d_id, pose) in enumerate(pairs))
+
+
+# ------------------------------------------------------------------------------------------ loading
+@lru_cache(maxsize=None)
+def load_split(name: str) -> Split:
+    """The registered split ``name`` (cached: loading twice returns the same object)."""
+    row = split_row(name)
+    shipped = _load_generated_file(name)
+    if shipped is not None:
+        return shipped
+    return _build_registered(name, row)
+
+
+def _build_registered(name: str, row: Mapping[str, Any], fresh: bool = False) -> Split:
+    all_houses = _houses_of_row(row)
+    directions = _directions_of(name, fresh)
+    used = {d.house for d in directions.values()}
+    houses = {h: house for h, house in all_houses.items() if h in used}
+    episodes = _episodes_of(name, row, houses, directions)
+    meta = {"role": row["role"], "base": row.get("base"), "family": row.get("family", ""),
+            "episodes_spec": row["episodes"]}
+    return Split(name=name, houses=MappingProxyType(houses), directions=MappingProxyType(directions),
+                 episodes=episodes, step_limit=int(row["step_limit"]), robots=int(row["robots"]),
+                 seed=int(row["seed"]), description=row.get("description", ""),
+                 metadata=MappingProxyType(meta))
+
+
+def describe_split(name_or_split: str | Split) -> dict[str, Any]:
+    """A summary of a split: houses, directions, episodes, steps per direction, vocabulary, limits."""
+    split = load_split(name_or_split) if isinstance(name_or_split, str) else name_or_split
+    from envs.language import load_vocabulary, tokenize
+
+    tokens = {t for d in split.directions.values() for t in tokenize(d.text)}
+    vocab = load_vocabulary()
+    steps = Counter(len(d.steps) for d in split.directions.values())
+    return {
+        "name": split.name,
+        "description": split.description,
+        "role": split.metadata.get("role", ""),
+        "houses": len(split.houses),
+        "house_names": sorted(split.houses),
+        "directions": len(split.directions),
+        "episodes": len(split.episodes),
+        "steps_per_direction": {int(k): int(v) for k, v in sorted(steps.items())},
+        "vocabulary_size": len(tokens),
+        "unknown_words": sorted(t for t in tokens if t not in vocab),
+        "step_limit": split.step_limit,
+        "robots": split.robots,
+        "rounds": len(split.rounds()),
+        "seed": split.seed,
+    }
+
+
+# ------------------------------------------------------------------------- shipped generated data
+def _split_to_dict(split: Split) -> dict[str, Any]:
+    return {
+        "schema_version": TABLE_SCHEMA,
+        "name": split.name,
+        "houses": [split.houses[h].to_dict() for h in split.houses],
+        "directions": [direction_to_dict(d) for d in split.directions.values()],
+        "episodes": [[e.house, e.direction, list(e.start)] for e in split.episodes],
+    }
+
+
+def direction_to_dict(direction: Direction) -> dict[str, Any]:
+    """A plain JSON form of a direction (regions as sorted node lists)."""
+    return {
+        "id": direction.id, "house": direction.house, "writer": direction.writer,
+        "steps": [{"text": s.text, "region": [list(n) for n in sorted(s.region)]} for s in direction.steps],
+        "start_region": [list(p) for p in direction.start_region],
+    }
+
+
+def direction_from_dict(data: Mapping[str, Any]) -> Direction:
+    return Direction(
+        id=data["id"], house=data["house"], writer=data.get("writer", ""),
+        steps=tuple(Step(s["text"], frozenset((int(n[0]), int(n[1])) for n in s["region"])) for s in data["steps"]),
+        start_region=tuple((int(p[0]), int(p[1]), int(p[2])) for p in data["start_region"]),
+    )
+
+
+def generated_file(name: str) -> Path:
+    return generated_dir() / f"{name}.json.gz"
+
+
+def _load_generated_file(name: str) -> Split | None:
+    path = generated_file(name)
+    if not path.exists():
+        return None
+    row = split_row(name)
+    data = json.loads(gzip.decompress(path.read_bytes()))
+    houses = {h["name"]: House.from_dict(h, source=f"{path.name}:{h['name']}") for h in data["houses"]}
+    directions = {d["id"]: direction_from_dict(d) for d in data["directions"]}
+    episodes = tuple(Episode(i, h, d, (int(p[0]), int(p[1]), int(p[2]))) for i, (h, d, p) in enumerate(data["episodes"]))
+    meta = {"role": row["role"], "base": row.get("base"), "family": row.get("family", ""),
+            "episodes_spec": row["episodes"], "shipped_file": path.name}
+    return Split(name=name, houses=MappingProxyType(houses), directions=MappingProxyType(directions),
+                 episodes=episodes, step_limit=int(row["step_limit"]), robots=int(row["robots"]),
+                 seed=int(row["seed"]), description=row.get("description", ""),
+                 metadata=MappingProxyType(meta))
+
+
+def regenerate(name: str) -> bytes:
+    """The compressed JSON of a split built from its row (ignoring any shipped file)."""
+    split = _build_registered(name, split_row(name), fresh=True)
+    text = json.dumps(_split_to_dict(split), separators=(",", ":"), sort_keys=False)
+    return gzip.compress(text.encode(), compresslevel=9, mtime=0)
+
+
+# --------------------------------------------------------------------------------- user splits
+def build_split(name: str, houses: Sequence[House | str | Path], directions: str | Path | Sequence[Direction],
+                episodes: int | None = None, seed: int = 0, step_limit: int | None = None, robots: int = 1,
+                check_vocabulary: bool = True, vocabulary: Any = None, description: str = "") -> Split:
+    """A split over your own houses and directions (as SUMO-RL users bring their own networks).
+
+    ``houses``: House objects or house JSON files. ``directions``: a direction file (the format of
+    :mod:`envs.direction_files`) or Direction objects. ``episodes``: how many, spread evenly over the
+    directions (default 5 per direction). ``step_limit`` defaults to ``max(50, 3 x`` the oracle's
+    longest episode``)``. Everything is checked and a bad entry is refused with a
+    :class:`SplitDataError` naming it: a direction in an unknown house, a waypoint or start node that
+    is outside the house or not walkable, a goal the oracle cannot reach from a start pose, a word
+    outside the vocabulary (the shipped one, or ``vocabulary``; unless ``check_vocabulary=False``), a direction longer than the encoder's
+    limit.
+    """
+    from agents.oracle import value_table
+    from envs.language import MAX_TOKENS, load_vocabulary, tokenize
+
+    house_map: dict[str, House] = {}
+    for item in houses:
+        house = item if isinstance(item, House) else load_house(Path(item))
+        if house.name in house_map:
+            raise SplitDataError(f"build_split {name!r}: two houses are named {house.name!r}")
+        house_map[house.name] = house
+    if isinstance(directions, (str, Path)):
+        from envs import direction_files
+
+        directions = list(direction_files.load_directions(Path(directions), houses=house_map))
+    direction_map: dict[str, Direction] = {}
+    vocab = (vocabulary or load_vocabulary()) if check_vocabulary else None
+    for d in directions:
+        where = f"build_split {name!r}: direction {d.id!r}"
+        if d.id in direction_map:
+            raise SplitDataError(f"{where}: the id appears twice")
+        if d.house not in house_map:
+            raise SplitDataError(f"{where}: unknown house {d.house!r} (houses: {', '.join(house_map)})")
+        house = house_map[d.house]
+        for i, step in enumerate(d.steps):
+            bad = sorted(n for n in step.region if not (house.in_bounds(n) and house.walkable[n]))
+            if bad:
+                raise SplitDataError(f"{where}: step {i} ({step.text!r}) waypoint nodes {bad[:5]} are outside house {d.house!r} or not walkable")
+        bad_starts = sorted(p for p in d.start_region if not (house.in_bounds(p[:2]) and house.walkable[p[:2]]))
+        if bad_starts:
+            raise SplitDataError(f"{where}: start poses {bad_starts[:5]} are outside house {d.house!r} or not walkable")
+        nodes = start_nodes(d, house)
+        if not nodes:
+            raise SplitDataError(f"{where}: no start node outside its first waypoint region")
+        n_tokens = len(tokenize(d.text))
+        if n_tokens > MAX_TOKENS:
+            raise SplitDataError(f"{where}: {n_tokens} tokens, more than MAX_TOKENS={MAX_TOKENS}")
+        if vocab is not None:
+            unknown = vocab.unknown_tokens(d.text)
+            if unknown:
+                raise SplitDataError(f"{where}: words outside the vocabulary: {sorted(set(unknown))}")
+        table = value_table(house, d.waypoints)
+        for node, heads in nodes.items():
+            for h in heads:
+                if table.distance((*node, h)) < 0:
+                    raise SplitDataError(f"{where}: its waypoints cannot be reached in order from start pose {(*node, h)}"
+                                         f" (first unreachable step: {_first_unreachable(house, d, (*node, h))})")
+        direction_map[d.id] = d
+    if not direction_map:
+        raise SplitDataError(f"build_split {name!r}: no directions")
+    count = 5 * len(direction_map) if episodes is None else int(episodes)
+    row = {"name": name, "seed": int(seed), "episodes": {"mode": "sampled", "count": count}}
+    used_houses = {h: house_map[h] for h in house_map if any(d.house == h for d in direction_map.values())}
+    eps = _episodes_of(name, row, used_houses, direction_map)
+    if step_limit is None:
+        longest = max(value_table(used_houses[e.house], direction_map[e.direction].waypoints).distance(e.start) for e in eps)
+        step_limit = max(50, 3 * longest)
+    return Split(name=name, houses=MappingProxyType(used_houses), directions=MappingProxyType(direction_map),
+                 episodes=eps, step_limit=int(step_limit), robots=int(robots), seed=int(seed),
+                 description=description, metadata=MappingProxyType({"role": "user"}))
+
+
+def _first_unreachable(house: House, d: Direction, pose: Pose) -> str:
+    from agents.oracle import value_table
+
+    for i in range(1, len(d.steps) + 1):
+        if value_table(house, d.waypoints[:i]).distance(pose) < 0:
+            return f"{i - 1} ({d.steps[i - 1].text!r})"
+    return "?"
+
+
+# ------------------------------------------------------------------------------------------ command
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m envs.splits build-generated [NAME...] | check-generated | oracle``."""
+    import argparse
+    import time
+
+    parser = argparse.ArgumentParser(prog="python -m envs.splits")
+    sub = parser.add_subparsers(dest="command", required=True)
+    build = sub.add_parser("build-generated", help="write envs/data/generated/<split>.json.gz for generated splits")
+    build.add_argument("names", nargs="*")
+    sub.add_parser("check-generated", help="check the shipped generated files equal a fresh build")
+    oracle = sub.add_parser("oracle", help="oracle's longest episode and feasibility per split")
+    oracle.add_argument("names", nargs="*")
+    args = parser.parse_args(argv)
+    generated = [n for n in list_splits() if split_row(n)["directions"].get("source") == "generated"]
+    if args.command == "build-generated":
+        generated_dir().mkdir(parents=True, exist_ok=True)
+        for name in args.names or generated:
+            start = time.perf_counter()
+            data = regenerate(name)
+            generated_file(name).write_bytes(data)
+            print(f"{generated_file(name)}: {len(data)} bytes in {time.perf_counter() - start:.1f} s")
+        return 0
+    if args.command == "check-generated":
+        stale = [n for n in generated if generated_file(n).exists() and generated_file(n).read_bytes() != regenerate(n)]
+        print("stale: " + ", ".join(stale) if stale else "all shipped generated splits are up to date")
+        return 1 if stale else 0
+    from agents.oracle import value_table
+
+    for name in args.names or list_splits():
+        start = time.perf_counter()
+        split = load_split(name)
+        loaded = time.perf_counter() - start
+        lengths = [value_table(split.house_of(e), split.direction_of(e).waypoints).distance(e.start) for e in split.episodes]
+        bad = sum(1 for x in lengths if x < 0)
+        print(f"{name}: load {loaded:.2f} s, {len(lengths)} episodes, oracle longest {max(lengths)}, "
+              f"mean {np.mean(lengths):.1f}, infeasible {bad}, step_limit {split.step_limit} "
+              f"(suggested {max(50, 3 * max(lengths))})")
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())
