@@ -1,0 +1,639 @@
+"""The rules of the world as plain numpy: K house slots x N robots, no API glue.
+
+Every face of the benchmark (``envs.parallel``, ``envs.single``, ``envs.batched``) drives one
+:class:`Engine`; the engine knows houses, directions, poses and views, never Gymnasium or PettingZoo.
+
+Layout. Robot ``b = k * N + i`` is robot ``i`` of house slot ``k``. Each slot holds one house (an index
+into ``engine.houses``) that may change between rounds. Per-robot state is a set of flat arrays of
+length ``B = K * N``; a robot is *active* while it plays an episode. A robot whose episode ended is
+inactive: it has left the house (it no longer blocks nor appears in views) but its last pose and
+episode statistics stay readable until the slot starts a new episode.
+
+Views. The static view tables of all houses are flattened into one table of every walkable pose
+(plus one blank view for idle slots), so a single ``np.take`` gathers all robots' views. Other robots
+are drawn in only for the (viewer, other) pairs whose offset has a visible sprite
+(:class:`envs.views.RobotSprites`); walls and furniture occlude them by a per-pixel depth test.
+
+Rules (one call to :meth:`Engine.step`, all active robots simultaneously):
+
+1. Action ``0`` turns left (``h - 1 mod 4``), ``2`` turns right (``h + 1 mod 4``), ``1`` moves one node
+   forward. Turns always succeed.
+2. A forward move is *refused* (the robot stays and one bump is counted) when
+   a. a wall stands on the edge or the target node is not walkable (``House.blocked``), or
+   b. the target is claimed by two or more robots this step (a contested node goes to nobody), or
+   c. the target is held by a robot that does not leave it this step. A robot leaves iff its own
+      move succeeds, so moves are resolved as a least fixed point: a move into a free node succeeds;
+      a move into a held node succeeds iff the holder's move succeeds. Chains (A follows B follows a
+      robot moving into a free node) therefore all move; swaps (A <-> B) and any closed cycle of
+      moves are refused, since none of their holders can leave first.
+   Every test is a set operation over all robots at once, so the outcome does not depend on the
+   order robots are listed in.
+3. After moving, a robot's next waypoint ``j`` counts when it stands in the region of step ``j``
+   (all earlier ones being reached); several may count in one step if regions overlap. Reward
+   ``+0.05`` per intermediate waypoint, ``+1.0`` for the final one; each is paid once, in order. The
+   start pose is checked after the robot's first action, like every other pose.
+4. The episode terminates when the final waypoint counts, and is truncated when the robot has taken
+   ``step_limit`` actions without terminating. Either way the robot leaves the house.
+
+Statistics per robot: return, steps, bumps, step number at which each waypoint counted (-1 when not
+reached), the path of poses (start included) and the outcome (``"full"``: all waypoints,
+``"partial"``: some, ``"none"``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from envs.catalog import NUM_CLASSES
+from envs.directions import Direction
+from envs.house import DELTAS, House
+
+LEFT, FORWARD, RIGHT = 0, 1, 2
+NUM_ACTIONS = 3
+INTERMEDIATE_REWARD = 0.05
+FINAL_REWARD = 1.0
+OUTCOMES = ("none", "partial", "full")
+
+_DR = np.asarray([d[0] for d in DELTAS], dtype=np.int64)
+_DC = np.asarray([d[1] for d in DELTAS], dtype=np.int64)
+
+
+def max_return(waypoints: int) -> float:
+    """The largest return a direction with ``waypoints`` steps can pay: 1 + 0.05 x (waypoints - 1)."""
+    return FINAL_REWARD + INTERMEDIATE_REWARD * (waypoints - 1)
+
+
+def outcome_of(reached: int, waypoints: int) -> str:
+    """``"full"`` when every waypoint was reached, ``"partial"`` when some were, ``"none"`` otherwise."""
+    return "full" if reached >= waypoints else ("partial" if reached > 0 else "none")
+
+
+def check_action(robot: str, value: Any) -> int:
+    """The action ``value`` of ``robot`` as an int in {0, 1, 2}; ``ValueError`` naming both otherwise.
+
+    Accepted: Python or numpy integers, 0-d / one-element integer arrays, and floats with an integral
+    value (``1.0``). Rejected: bools, NaN, non-integral floats, anything else, and values outside
+    {0, 1, 2}.
+    """
+    original = value
+    if isinstance(value, np.ndarray):
+        if value.size != 1:
+            raise ValueError(f"action of {robot} must be one number in {{0, 1, 2}}, got an array of shape {value.shape}")
+        value = value.reshape(()).item() if value.dtype != object else value.reshape(-1)[0]
+    elif isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, bool) or value is None:
+        raise ValueError(f"action of {robot} must be an integer in {{0, 1, 2}}, got {original!r}")
+    if isinstance(value, float):
+        if math.isnan(value) or not value.is_integer():
+            raise ValueError(f"action of {robot} must be an integer in {{0, 1, 2}}, got {original!r}")
+        value = int(value)
+    if not isinstance(value, int):
+        raise ValueError(f"action of {robot} must be an integer in {{0, 1, 2}}, got {type(original).__name__} {original!r}")
+    if not 0 <= value < NUM_ACTIONS:
+        raise ValueError(f"action of {robot} must be 0 (left), 1 (forward) or 2 (right), got {original!r}")
+    return value
+
+
+def check_action_array(actions: Any, expected: int, active: np.ndarray | None = None,
+                       names: Sequence[str] | None = None) -> np.ndarray:
+    """int64 [expected] actions from an array-like; ``ValueError`` naming the first bad robot and value.
+
+    Only entries where ``active`` is True are checked (inactive slots are ignored by the engine).
+    """
+    array = np.asarray(actions)
+    if array.shape != (expected,):
+        raise ValueError(f"actions must have shape ({expected},), got {array.shape}")
+    mask = np.ones(expected, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+    if array.dtype == np.bool_ or array.dtype == object or not np.issubdtype(array.dtype, np.number):
+        bad = np.nonzero(mask)[0]
+        if bad.size:
+            b = int(bad[0])
+            name = names[b] if names is not None else f"slot {b}"
+            value = array[b].item() if isinstance(array[b], np.generic) else array[b]
+            raise ValueError(f"action of {name} must be an integer in {{0, 1, 2}}, got {value!r} (dtype {array.dtype})")
+        return np.zeros(expected, dtype=np.int64)
+    if np.issubdtype(array.dtype, np.floating):
+        ok = np.isfinite(array) & (array == np.round(array))
+    else:
+        ok = np.ones(expected, dtype=bool)
+    ok &= (array >= 0) & (array < NUM_ACTIONS)
+    bad = np.nonzero(mask & ~ok)[0]
+    if bad.size:
+        b = int(bad[0])
+        name = names[b] if names is not None else f"slot {b}"
+        raise ValueError(f"action of {name} must be 0 (left), 1 (forward) or 2 (right), got {array[b].item()!r}")
+    out = np.where(mask, array, 0)
+    return out.astype(np.int64, copy=False)
+
+
+@dataclass(frozen=True)
+class EpisodeStats:
+    """What one robot did in one episode."""
+
+    episode: int
+    direction: str
+    start: tuple[int, int, int]
+    waypoints: int
+    ret: float
+    steps: int
+    bumps: int
+    reached: list[int | None]
+    path: list[list[int]]
+    terminated: bool
+    truncated: bool
+
+    @property
+    def outcome(self) -> str:
+        return outcome_of(sum(r is not None for r in self.reached), self.waypoints)
+
+
+class Engine:
+    """State and rules of ``slots`` houses with ``robots`` robots each; see the module docstring.
+
+    ``houses``: every house any slot may hold (slot houses are indices into it). ``directions``: every
+    direction an episode may follow (episodes name one by index). ``encode(direction) -> int64 [L]``
+    gives the instruction tokens; each direction is encoded once, at construction.
+    ``view_tables``: one table per house with ``semantic`` uint8 / ``depth`` float32
+    ``[rows, cols, 4, H, W]`` (default: :func:`envs.views.view_table`); ``sprites``: a
+    :class:`envs.views.RobotSprites`, or ``None`` to draw no robots.
+    """
+
+    def __init__(
+        self,
+        houses: Sequence[House],
+        directions: Sequence[Direction],
+        slots: int,
+        robots: int,
+        step_limit: int,
+        encode: Callable[[Direction], np.ndarray],
+        view_tables: Sequence[Any] | None = None,
+        sprites: Any = "default",
+        camera: Any = None,
+    ) -> None:
+        if slots < 1 or robots < 1:
+            raise ValueError(f"need at least one house slot and one robot, got slots={slots}, robots={robots}")
+        if step_limit < 1:
+            raise ValueError(f"step_limit must be at least 1, got {step_limit}")
+        self.houses: tuple[House, ...] = tuple(houses)
+        self.directions: tuple[Direction, ...] = tuple(directions)
+        self.slots, self.robots, self.step_limit = int(slots), int(robots), int(step_limit)
+        self.num_robots = B = self.slots * self.robots
+        house_index = {house.name: i for i, house in enumerate(self.houses)}
+        if len(house_index) != len(self.houses):
+            raise ValueError(f"house names are not unique: {[h.name for h in self.houses]}")
+        for d in self.directions:
+            if d.house not in house_index:
+                raise ValueError(f"direction {d.id!r} is in house {d.house!r}, which the engine was not given")
+        if view_tables is None or sprites == "default":
+            from envs.render import Camera
+            from envs.views import robot_sprites, view_table
+
+            camera = Camera() if camera is None else camera
+            if view_tables is None:
+                view_tables = [view_table(house, camera) for house in self.houses]
+            if sprites == "default":
+                sprites = robot_sprites(camera)
+        self.sprites = sprites
+        self.camera = camera
+
+        # --- per-house static tables, flattened: pose key = pose_offset[h] + (r * cols + c) * 4 + heading
+        shapes = [house.grid_shape for house in self.houses]
+        self._cols = np.asarray([s[1] for s in shapes], dtype=np.int64)
+        cells = np.asarray([s[0] * s[1] for s in shapes], dtype=np.int64)
+        self._cell_offset = np.concatenate([[0], np.cumsum(cells)[:-1]]).astype(np.int64)
+        self._pose_offset = self._cell_offset * 4
+        self._max_cells = int(cells.max())
+        self._blocked = np.concatenate([h.blocked.reshape(-1) for h in self.houses])
+        self._walkable = np.concatenate([h.walkable.reshape(-1) for h in self.houses])
+        # Compact view table: only walkable poses, then one blank view (index V) for idle robots.
+        view_of_pose = np.full(self._blocked.size, -1, dtype=np.int64)
+        sem_parts, dep_parts = [], []
+        count = 0
+        H = W = None
+        for h, (house, table) in enumerate(zip(self.houses, view_tables)):
+            sem = np.asarray(table.semantic)
+            dep = np.asarray(table.depth)
+            rows, cols = house.grid_shape
+            if sem.shape[:3] != (rows, cols, 4) or dep.shape != sem.shape:
+                raise ValueError(f"view table of house {house.name!r} has shape {sem.shape}, expected ({rows}, {cols}, 4, H, W)")
+            H, W = sem.shape[3], sem.shape[4]
+            walk = np.repeat(house.walkable.reshape(-1), 4)
+            n = int(walk.sum())
+            view_of_pose[self._pose_offset[h] + np.nonzero(walk)[0]] = count + np.arange(n)
+            sem_parts.append(sem.reshape(-1, H, W)[walk])
+            dep_parts.append(dep.reshape(-1, H, W)[walk])
+            count += n
+        self.height, self.width = int(H), int(W)
+        self.blank_view = count
+        self._semantic_table = np.ascontiguousarray(np.concatenate(sem_parts + [np.zeros((1, H, W), np.uint8)]))
+        self._depth_table = np.ascontiguousarray(np.concatenate(dep_parts + [np.zeros((1, H, W), np.float32)]).astype(np.float32))
+        self._view_of_pose = view_of_pose
+        self.max_depth = float(self._depth_table.max()) if self._depth_table.size else 0.0
+
+        # --- directions: waypoint region masks over each house's cells, flattened
+        self.num_waypoints = np.asarray([len(d.steps) for d in self.directions], dtype=np.int64)
+        wmax = int(self.num_waypoints.max()) if len(self.directions) else 1
+        self._dir_house = np.asarray([house_index[d.house] for d in self.directions], dtype=np.int64)
+        masks = []
+        self._wp_offset = np.zeros((max(len(self.directions), 1), wmax), dtype=np.int64)
+        total = 0
+        for i, d in enumerate(self.directions):
+            house = self.houses[self._dir_house[i]]
+            rows, cols = house.grid_shape
+            for j, step in enumerate(d.steps):
+                mask = np.zeros(rows * cols, dtype=bool)
+                for (r, c) in step.region:
+                    if 0 <= r < rows and 0 <= c < cols:
+                        mask[r * cols + c] = True
+                masks.append(mask)
+                self._wp_offset[i, j] = total
+                total += rows * cols
+        self._wp_flat = np.concatenate(masks) if masks else np.zeros(1, dtype=bool)
+        tokens = [np.asarray(encode(d), dtype=np.int64) for d in self.directions]
+        self.max_tokens = int(tokens[0].shape[0]) if tokens else 0
+        self._tokens = np.stack(tokens) if tokens else np.zeros((1, 0), np.int64)
+
+        # --- per-robot state
+        self.active = np.zeros(B, dtype=bool)
+        self.slot_house = np.zeros(self.slots, dtype=np.int64)
+        self.pose = np.zeros((B, 3), dtype=np.int64)  # row, col, heading
+        self.direction = np.full(B, -1, dtype=np.int64)
+        self.episode = np.full(B, -1, dtype=np.int64)
+        self.next_waypoint = np.zeros(B, dtype=np.int64)
+        self.steps = np.zeros(B, dtype=np.int64)
+        self.bumps = np.zeros(B, dtype=np.int64)
+        self.ret = np.zeros(B, dtype=np.float64)
+        self.terminated = np.zeros(B, dtype=bool)
+        self.truncated = np.zeros(B, dtype=bool)
+        self.reached = np.full((B, wmax), -1, dtype=np.int64)
+        self.path = np.zeros((B, self.step_limit + 1, 3), dtype=np.int16)
+        self.start_pose = np.zeros((B, 3), dtype=np.int64)
+        self._slot_of = np.repeat(np.arange(self.slots), self.robots)
+        # occupancy: robot index holding key = slot * max_cells + cell, or -1
+        self._occ = np.full(self.slots * self._max_cells, -1, dtype=np.int64)
+        self._claim = np.full(self.slots * self._max_cells, -1, dtype=np.int64)
+        self._contested = np.zeros(self.slots * self._max_cells, dtype=bool)
+        self._moved = np.zeros(B, dtype=bool)
+        self._reward = np.zeros(B, dtype=np.float64)
+        # every (viewer, other) pair of one slot, viewer-major
+        if self.robots > 1:
+            i, j = np.nonzero(~np.eye(self.robots, dtype=bool))
+            base = (np.arange(self.slots) * self.robots)[:, None]
+            self._pair_viewer = (base + i[None, :]).reshape(-1)
+            self._pair_other = (base + j[None, :]).reshape(-1)
+        else:
+            self._pair_viewer = self._pair_other = np.zeros(0, dtype=np.int64)
+
+    @classmethod
+    def from_split(cls, split: Any, slots: int, robots: int, step_limit: int | None = None,
+                   camera: Any = None, vocabulary: Any = None, sprites: Any = "default") -> "Engine":
+        """An engine over every house and direction of ``split`` (houses and directions in split order).
+
+        ``engine.house_index[name]`` / ``engine.direction_index[id]`` map names to indices.
+        ``vocabulary`` defaults to the shipped one (:func:`envs.language.load_vocabulary`).
+        """
+        vocab = default_vocabulary(split) if vocabulary is None else vocabulary
+        houses = list(split.houses.values())
+        directions = list(split.directions.values())
+        engine = cls(houses, directions, slots, robots, split.step_limit if step_limit is None else step_limit,
+                     encode=lambda d: vocab.encode(d.text, name=d.id), sprites=sprites, camera=camera)
+        engine.vocabulary = vocab
+        return engine
+
+    @property
+    def house_index(self) -> dict[str, int]:
+        return {house.name: i for i, house in enumerate(self.houses)}
+
+    @property
+    def direction_index(self) -> dict[str, int]:
+        return {d.id: i for i, d in enumerate(self.directions)}
+
+    # ------------------------------------------------------------------------------- helpers
+    def _cell_key(self, b: np.ndarray, rows_cols: np.ndarray | None = None) -> np.ndarray:
+        """Occupancy keys of robots ``b`` at their current (or given [.., 2]) nodes."""
+        rc = self.pose[b, :2] if rows_cols is None else rows_cols
+        cols = self._cols[self.slot_house[self._slot_of[b]]]
+        return self._slot_of[b] * self._max_cells + rc[:, 0] * cols + rc[:, 1]
+
+    def _pose_key(self, b: np.ndarray) -> np.ndarray:
+        h = self.slot_house[self._slot_of[b]]
+        p = self.pose[b]
+        return self._pose_offset[h] + (p[:, 0] * self._cols[h] + p[:, 1]) * 4 + p[:, 2]
+
+    def house_of(self, b: int) -> House:
+        """The house robot ``b`` is (or was last) in."""
+        return self.houses[int(self.slot_house[b // self.robots])]
+
+    def holder(self, slot: int, node: tuple[int, int]) -> int:
+        """Index of the active robot standing on ``node`` of ``slot``, or -1."""
+        house = self.houses[int(self.slot_house[slot])]
+        return int(self._occ[slot * self._max_cells + node[0] * house.grid_shape[1] + node[1]])
+
+    def slot_idle(self, slot: int) -> bool:
+        """Whether no robot of ``slot`` is active."""
+        return not self.active[slot * self.robots:(slot + 1) * self.robots].any()
+
+    # ------------------------------------------------------------------------------- episodes
+    def set_house(self, slot: int, house: int) -> None:
+        """Put house ``house`` into ``slot``; the slot must be idle."""
+        if not self.slot_idle(slot):
+            raise ValueError(f"slot {slot} still has active robots; it cannot change house")
+        if not 0 <= house < len(self.houses):
+            raise ValueError(f"house index {house} is out of range (engine has {len(self.houses)} houses)")
+        self.slot_house[slot] = house
+
+    def start(self, robots: np.ndarray, directions: np.ndarray, starts: np.ndarray, episodes: np.ndarray | None = None) -> None:
+        """Begin episodes: robot ``robots[m]`` follows direction ``directions[m]`` from pose ``starts[m]``.
+
+        The robots must be inactive, their slot must hold the direction's house, and start nodes must
+        be walkable and free (not held by an active robot nor by another robot starting now).
+        """
+        robots = np.asarray(robots, dtype=np.int64).reshape(-1)
+        directions = np.asarray(directions, dtype=np.int64).reshape(-1)
+        starts = np.asarray(starts, dtype=np.int64).reshape(-1, 3)
+        episodes = np.full(robots.size, -1, np.int64) if episodes is None else np.asarray(episodes, np.int64).reshape(-1)
+        if not (robots.size == directions.size == starts.shape[0] == episodes.size):
+            raise ValueError("start: robots, directions, starts and episodes must have the same length")
+        if robots.size == 0:
+            return
+        if self.active[robots].any():
+            b = int(robots[self.active[robots]][0])
+            raise ValueError(f"robot slot {b} is still in an episode; it cannot start another")
+        if np.unique(robots).size != robots.size:
+            raise ValueError(f"start: robot slots repeat: {robots.tolist()}")
+        slot_h = self.slot_house[self._slot_of[robots]]
+        wrong = self._dir_house[directions] != slot_h
+        if wrong.any():
+            m = int(np.nonzero(wrong)[0][0])
+            raise ValueError(f"direction {self.directions[directions[m]].id!r} is not in the house of robot slot {int(robots[m])} "
+                             f"({self.houses[slot_h[m]].name!r})")
+        rows = np.asarray([self.houses[h].grid_shape[0] for h in slot_h])
+        inside = (starts[:, 0] >= 0) & (starts[:, 0] < rows) & (starts[:, 1] >= 0) & (starts[:, 1] < self._cols[slot_h])
+        if not inside.all():
+            m = int(np.nonzero(~inside)[0][0])
+            raise ValueError(f"start pose {starts[m].tolist()} of robot slot {int(robots[m])} is outside its house")
+        keys = self._cell_key(robots, starts[:, :2])
+        walk = self._walkable[self._cell_offset[slot_h] + starts[:, 0] * self._cols[slot_h] + starts[:, 1]]
+        if not walk.all():
+            m = int(np.nonzero(~walk)[0][0])
+            raise ValueError(f"start pose {starts[m].tolist()} of robot slot {int(robots[m])} is not walkable")
+        taken = self._occ[keys] >= 0
+        if taken.any() or np.unique(keys).size != keys.size:
+            m = int(np.nonzero(taken)[0][0]) if taken.any() else 0
+            raise ValueError(f"start node {starts[m, :2].tolist()} of robot slot {int(robots[m])} is held by another robot")
+        self.pose[robots] = starts
+        self.pose[robots, 2] %= 4
+        self.start_pose[robots] = self.pose[robots]
+        self.direction[robots] = directions
+        self.episode[robots] = episodes
+        self.next_waypoint[robots] = 0
+        self.steps[robots] = 0
+        self.bumps[robots] = 0
+        self.ret[robots] = 0.0
+        self.terminated[robots] = False
+        self.truncated[robots] = False
+        self.reached[robots] = -1
+        self.path[robots, 0] = self.pose[robots]
+        self.active[robots] = True
+        self._occ[keys] = robots
+
+    def stop(self, robots: np.ndarray) -> None:
+        """Take robots out of their episodes (they leave the house) without terminating them."""
+        robots = np.asarray(robots, dtype=np.int64).reshape(-1)
+        robots = robots[self.active[robots]]
+        self._occ[self._cell_key(robots)] = -1
+        self.active[robots] = False
+
+    def free_start(self, slot: int, node: tuple[int, int]) -> bool:
+        """Whether ``node`` of ``slot`` is free for a robot to start on."""
+        return self.holder(slot, node) < 0
+
+    # ------------------------------------------------------------------------------- step
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Apply int actions [B] (already validated; inactive robots' entries are ignored).
+
+        Returns ``(reward float64 [B], terminated bool [B], truncated bool [B])`` for this transition;
+        entries of robots that were inactive before the step are 0 / False. Robots whose episode ended
+        become inactive.
+        """
+        act = np.asarray(actions)
+        live = np.nonzero(self.active)[0]
+        reward = self._reward
+        reward[:] = 0.0
+        term = np.zeros(self.num_robots, dtype=bool)
+        trunc = np.zeros(self.num_robots, dtype=bool)
+        if live.size == 0:
+            return reward.copy(), term, trunc
+        a = act[live]
+        pose = self.pose
+        # turns
+        turn = a != FORWARD
+        if turn.any():
+            tb = live[turn]
+            pose[tb, 2] = (pose[tb, 2] + (a[turn] - 1)) & 3
+        fwd = live[~turn]
+        if fwd.size:
+            self._move(fwd)
+        # bookkeeping, waypoints, rewards
+        self.steps[live] += 1
+        self.path[live, self.steps[live]] = pose[live]
+        h = self.slot_house[self._slot_of[live]]
+        cell = pose[live, 0] * self._cols[h] + pose[live, 1]
+        d = self.direction[live]
+        nw = self.num_waypoints[d]
+        todo = np.arange(live.size)
+        while todo.size:
+            j = self.next_waypoint[live[todo]]
+            hit = self._wp_flat[self._wp_offset[d[todo], j] + cell[todo]]
+            todo = todo[hit]
+            if todo.size == 0:
+                break
+            b = live[todo]
+            j = j[hit]
+            final = j + 1 >= nw[todo]
+            reward[b] += np.where(final, FINAL_REWARD, INTERMEDIATE_REWARD)
+            self.reached[b, j] = self.steps[b]
+            self.next_waypoint[b] = j + 1
+            todo = todo[~final]
+        self.ret[live] += reward[live]
+        done_t = self.next_waypoint[live] >= nw
+        done_tr = ~done_t & (self.steps[live] >= self.step_limit)
+        term[live] = done_t
+        trunc[live] = done_tr
+        self.terminated[live] = done_t
+        self.truncated[live] = done_tr
+        ended = live[done_t | done_tr]
+        if ended.size:
+            self._occ[self._cell_key(ended)] = -1
+            self.active[ended] = False
+        return reward.copy(), term, trunc
+
+    def _move(self, fwd: np.ndarray) -> None:
+        """Resolve the forward moves of robots ``fwd`` (see rule 2 of the module docstring)."""
+        pose = self.pose
+        blocked = self._blocked[self._pose_key(fwd)]
+        self.bumps[fwd[blocked]] += 1
+        movers = fwd[~blocked]
+        if movers.size == 0:
+            return
+        hd = pose[movers, 2]
+        target = np.stack([pose[movers, 0] + _DR[hd], pose[movers, 1] + _DC[hd]], axis=1)
+        tkey = self._cell_key(movers, target)
+        # contested targets: whichever claim the scatter kept, every other claimant marks the key
+        claim = self._claim
+        claim[tkey] = movers
+        lost = claim[tkey] != movers
+        self._contested[tkey[lost]] = True
+        ok_claim = ~self._contested[tkey]
+        self._contested[tkey[lost]] = False
+        claim[tkey] = -1
+        holder = self._occ[tkey]
+        free = holder < 0
+        safe_holder = np.where(free, 0, holder)
+        moved = self._moved
+        ok = ok_claim & free
+        while True:
+            moved[movers[ok]] = True
+            new_ok = ok_claim & (free | moved[safe_holder])
+            if (new_ok == ok).all():
+                break
+            ok = new_ok
+        moved[movers] = False
+        go = movers[ok]
+        self.bumps[movers[~ok]] += 1
+        if go.size:
+            self._occ[self._cell_key(go)] = -1
+            pose[go, :2] = target[ok]
+            self._occ[tkey[ok]] = go
+
+    # ------------------------------------------------------------------------------- observe
+    def observe(self, robots: np.ndarray | None = None, include_inactive: bool = False,
+                out: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+        """Observations of ``robots`` (default: all B): ``semantic`` uint8 [M, H, W], ``depth`` float32
+        [M, H, W], ``instruction`` int64 [M, L].
+
+        Inactive robots get a blank observation (zeros) unless ``include_inactive``, in which case the
+        view from their last pose is given (the final observation of an episode). Only active robots
+        are drawn into views.
+        """
+        if robots is None:
+            b = np.arange(self.num_robots)
+            viewer, other = self._pair_viewer, self._pair_other
+            full = True
+        else:
+            b = np.asarray(robots, dtype=np.int64).reshape(-1)
+            full = False
+        m = b.size
+        if out is None:
+            out = {
+                "semantic": np.empty((m, self.height, self.width), dtype=np.uint8),
+                "depth": np.empty((m, self.height, self.width), dtype=np.float32),
+                "instruction": np.empty((m, self.max_tokens), dtype=np.int64),
+            }
+        seen = np.ones(m, dtype=bool) if include_inactive else self.active[b]
+        vidx = np.full(m, self.blank_view, dtype=np.int64)
+        vidx[seen] = self._view_of_pose[self._pose_key(b[seen])]
+        np.take(self._semantic_table, vidx, axis=0, out=out["semantic"])
+        np.take(self._depth_table, vidx, axis=0, out=out["depth"])
+        instr = out["instruction"]
+        np.take(self._tokens, np.maximum(self.direction[b], 0), axis=0, out=instr)
+        has_dir = seen & (self.direction[b] >= 0)
+        instr[~has_dir] = 0
+        if self.sprites is None or self.robots == 1:
+            return out
+        if full:
+            pv, po = viewer, other
+            row = pv
+        else:
+            n = self.robots
+            pv = np.repeat(b, n)
+            po = (np.repeat(self._slot_of[b] * n, n) + np.tile(np.arange(n), m))
+            row = np.repeat(np.arange(m), n)
+            keep = po != pv
+            pv, po, row = pv[keep], po[keep], row[keep]
+        keep = self.active[po] & seen[row]
+        if not keep.any():
+            return out
+        pv, po, row = pv[keep], po[keep], row[keep]
+        # cheap visibility pre-test with the sprite table, so compositing touches only real sightings
+        vp = self.pose[pv]
+        d_r = self.pose[po, 0] - vp[:, 0]
+        d_c = self.pose[po, 1] - vp[:, 1]
+        h = vp[:, 2]
+        f = d_r * _DR[h] + d_c * _DC[h]
+        r1 = (h + 1) & 3
+        lat = d_r * _DR[r1] + d_c * _DC[r1]
+        reach = self.sprites.reach
+        ok = (f >= 0) & (f <= reach) & (np.abs(lat) <= reach)
+        ok[ok] = self.sprites.visible[f[ok], lat[ok] + reach]
+        if not ok.any():
+            return out
+        from envs.views import composite_robots
+
+        composite_robots(out["semantic"], out["depth"], vp[ok], self.pose[po[ok], :2], self.sprites, view_index=row[ok])
+        return out
+
+    # ------------------------------------------------------------------------------- records
+    def stats(self, b: int) -> EpisodeStats:
+        """The statistics of robot ``b``'s current (or last) episode."""
+        d = int(self.direction[b])
+        if d < 0:
+            raise ValueError(f"robot slot {b} has not played an episode")
+        nw = int(self.num_waypoints[d])
+        steps = int(self.steps[b])
+        reached = [int(x) if x >= 0 else None for x in self.reached[b, :nw]]
+        return EpisodeStats(
+            episode=int(self.episode[b]),
+            direction=self.directions[d].id,
+            start=tuple(int(x) for x in self.start_pose[b]),
+            waypoints=nw,
+            ret=float(self.ret[b]),
+            steps=steps,
+            bumps=int(self.bumps[b]),
+            reached=reached,
+            path=self.path[b, : steps + 1].tolist(),
+            terminated=bool(self.terminated[b]),
+            truncated=bool(self.truncated[b]),
+        )
+
+    def observation_bounds(self) -> dict[str, tuple[float, float]]:
+        """(low, high) of each observation key as the engine's data imply (faces use the camera's
+        ``max_depth`` and the vocabulary size, which bound these)."""
+        return {
+            "semantic": (0, NUM_CLASSES - 1),
+            "depth": (0.0, self.max_depth),
+            "instruction": (0, int(self._tokens.max()) if self._tokens.size else 0),
+        }
+
+
+def default_vocabulary(split: Any = None) -> Any:
+    """The shipped vocabulary; if its file is not there yet, one built from ``split``'s texts."""
+    from envs.language import Vocabulary, load_vocabulary
+
+    try:
+        return load_vocabulary()
+    except FileNotFoundError:
+        if split is None:
+            raise
+        return Vocabulary.from_corpus(d.text for d in split.directions.values())
+
+
+def stats_dict(stats: EpisodeStats) -> Mapping[str, Any]:
+    """An :class:`EpisodeStats` as the plain dict the faces put in infos."""
+    return {
+        "episode": stats.episode,
+        "direction_id": stats.direction,
+        "start": list(stats.start),
+        "waypoints": stats.waypoints,
+        "return": stats.ret,
+        "steps": stats.steps,
+        "bumps": stats.bumps,
+        "reached": stats.reached,
+        "path": stats.path,
+        "outcome": stats.outcome,
+    }
