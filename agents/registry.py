@@ -1,0 +1,159 @@
+"""``load_agent(spec)``: turn an ``--agent`` argument into an agent object.
+
+A spec is one of
+
+- a registered name: ``oracle``, ``random``, ``forward``, ``turn-at-wall``, ``follownet``,
+  ``no-attention`` (the last two import :mod:`agents.follownet`, and torch, only when asked);
+- ``path/to/file.py:Name``: ``Name`` from a Python file (loaded as a fresh module);
+- ``package.module:name``: ``name`` from an importable module.
+
+``Name`` is a class built with no arguments, a factory function returning an agent, or an agent
+object itself. When the class or factory accepts a ``seed`` keyword it is given the ``seed``
+passed to :func:`load_agent` (if any). The result must have callable ``reset`` and ``act``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import inspect
+import re
+import sys
+from pathlib import Path
+from typing import Any, Callable
+
+__all__ = ["REGISTERED", "AgentSpecError", "agent_name", "load_agent"]
+
+
+class AgentSpecError(ValueError):
+    """An ``--agent`` spec that cannot be turned into an agent; the message names the spec."""
+
+
+def _oracle() -> Callable[..., Any]:
+    from agents.oracle import OracleAgent
+
+    return OracleAgent
+
+
+def _baseline(name: str) -> Callable[[], Callable[..., Any]]:
+    def get() -> Callable[..., Any]:
+        from agents import baselines
+
+        return getattr(baselines, name)
+
+    return get
+
+
+def _follownet(attribute: str, checkpoint: str) -> Callable[[], Callable[..., Any]]:
+    def get() -> Callable[..., Any]:
+        try:
+            module = importlib.import_module("agents.follownet")
+        except ImportError as error:
+            raise AgentSpecError(f"agent {attribute!r} needs agents.follownet, which failed to import: {error}") from None
+        directory = Path(getattr(module, "CHECKPOINT_DIR", Path(module.__file__).parent / "checkpoints"))
+        if not (directory / checkpoint).exists():
+            raise AgentSpecError(
+                f"agent {attribute.replace('_', '-')!r}: checkpoint {directory / checkpoint} is missing "
+                "(train one with `python -m agents.train`, or pass path/to/file.py:Name)"
+            )
+        return getattr(module, attribute)
+
+    return get
+
+
+#: Registered name -> a function returning the class or factory (imports lazily).
+REGISTERED: dict[str, Callable[[], Callable[..., Any]]] = {
+    "oracle": _oracle,
+    "random": _baseline("RandomAgent"),
+    "forward": _baseline("ForwardAgent"),
+    "turn-at-wall": _baseline("TurnAtWallAgent"),
+    "follownet": _follownet("follownet", "follownet.pt"),
+    "no-attention": _follownet("no_attention", "no-attention.pt"),
+}
+
+
+def _accepts_seed(factory: Callable[..., Any]) -> bool:
+    try:
+        params = inspect.signature(factory).parameters
+    except (TypeError, ValueError):
+        return False
+    return "seed" in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
+
+
+def _import_file(path: Path, spec: str) -> Any:
+    if not path.is_file():
+        raise AgentSpecError(f"agent spec {spec!r}: no such file {path}")
+    module_name = "_agent_" + re.sub(r"\W", "_", str(path.resolve()))
+    loader_spec = importlib.util.spec_from_file_location(module_name, path)
+    if loader_spec is None or loader_spec.loader is None:
+        raise AgentSpecError(f"agent spec {spec!r}: cannot load {path} as Python")
+    module = importlib.util.module_from_spec(loader_spec)
+    sys.modules[module_name] = module
+    try:
+        loader_spec.loader.exec_module(module)
+    except Exception as error:
+        del sys.modules[module_name]
+        raise AgentSpecError(f"agent spec {spec!r}: importing {path} failed: {type(error).__name__}: {error}") from None
+    return module
+
+
+def _resolve(spec: str) -> tuple[Any, str]:
+    """The class/factory/object named by ``spec`` and the agent's default name."""
+    if spec in REGISTERED:
+        return REGISTERED[spec](), spec
+    if ":" not in spec:
+        raise AgentSpecError(
+            f"unknown agent {spec!r}: use one of {', '.join(REGISTERED)}, path/to/file.py:Name or package.module:name"
+        )
+    where, _, attribute = spec.rpartition(":")
+    if not attribute or not where:
+        raise AgentSpecError(f"agent spec {spec!r}: expected path/to/file.py:Name or package.module:name")
+    if where.endswith(".py") or "/" in where or "\\" in where:
+        module = _import_file(Path(where), spec)
+    else:
+        try:
+            module = importlib.import_module(where)
+        except ImportError as error:
+            raise AgentSpecError(f"agent spec {spec!r}: cannot import module {where!r}: {error}") from None
+    if not hasattr(module, attribute):
+        raise AgentSpecError(f"agent spec {spec!r}: {where} has no attribute {attribute!r}")
+    return getattr(module, attribute), attribute
+
+
+def agent_name(agent: Any, default: str = "agent") -> str:
+    """A file-system-safe name: the agent's ``name`` attribute, else ``default``."""
+    name = getattr(agent, "name", None)
+    name = name if isinstance(name, str) and name else default
+    return re.sub(r"[^A-Za-z0-9._-]+", "-", name).strip("-") or "agent"
+
+
+def load_agent(spec: str, seed: int | None = None) -> Any:
+    """Build the agent named by ``spec`` (see the module docstring).
+
+    The returned agent has a ``name`` attribute (set from the registered name or ``Name`` when it
+    has none). Raises :class:`AgentSpecError` naming the spec when it cannot be built.
+    """
+    target, default_name = _resolve(spec)
+    if hasattr(target, "reset") and hasattr(target, "act") and not inspect.isclass(target):
+        agent = target
+    elif callable(target):
+        kwargs = {"seed": int(seed)} if seed is not None and _accepts_seed(target) else {}
+        try:
+            agent = target(**kwargs)
+        except AgentSpecError:
+            raise
+        except Exception as error:
+            raise AgentSpecError(f"agent spec {spec!r}: building it failed: {type(error).__name__}: {error}") from None
+    else:
+        raise AgentSpecError(f"agent spec {spec!r}: {default_name} is neither a class, a factory nor an agent")
+    for method in ("reset", "act"):
+        if not callable(getattr(agent, method, None)):
+            raise AgentSpecError(f"agent spec {spec!r}: the agent has no callable {method}() (see agents/base.py)")
+    name = agent_name(agent, default_name)
+    if spec in REGISTERED:
+        name = spec
+    try:
+        agent.name = name
+    except AttributeError:
+        pass
+    return agent

@@ -1,0 +1,86 @@
+"""load_agent specs, the baselines' determinism and their use of observations only."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.base import Agent
+from agents.baselines import ForwardAgent, RandomAgent, TurnAtWallAgent
+from agents.registry import REGISTERED, AgentSpecError, load_agent
+
+HERE = Path(__file__).resolve().parent
+
+
+def obs(depth_value=5.0):
+    return {"semantic": np.zeros((32, 32), np.uint8), "depth": np.full((32, 32), depth_value, np.float32),
+            "instruction": np.zeros(64, np.int64)}
+
+
+def test_registered_names():
+    assert set(REGISTERED) >= {"oracle", "random", "forward", "turn-at-wall", "follownet", "no-attention"}
+    for name in ("random", "forward", "turn-at-wall", "oracle"):
+        agent = load_agent(name)
+        assert isinstance(agent, Agent) and agent.name == name
+
+
+def test_file_and_module_specs():
+    agent = load_agent(f"{HERE / 'example_agent.py'}:ExampleAgent")
+    assert agent.name == "example"
+    agent.reset({"h0/robot_0": {"direction": "go", "episode": 0}})
+    assert agent.act({"h0/robot_0": obs(5.0)}) == {"h0/robot_0": 1}
+    assert agent.act({"h0/robot_0": obs(0.5)}) == {"h0/robot_0": 2}
+    assert load_agent(f"{HERE / 'example_agent.py'}:make_agent").name == "example"
+    assert isinstance(load_agent("agents.baselines:ForwardAgent"), ForwardAgent)
+    assert load_agent("agents.baselines:RandomAgent", seed=5).seed == 5
+
+
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        ("nope", "unknown agent 'nope': use one of oracle"),
+        ("missing_file.py:X", "no such file missing_file.py"),
+        ("agents.baselines:Nope", "has no attribute 'Nope'"),
+        ("no_such_module_xyz:X", "cannot import module 'no_such_module_xyz'"),
+        ("agents.base:ACTIONS", "neither a class, a factory nor an agent"),
+        ("agents.base:Observation", "building it failed|no callable"),
+    ],
+)
+def test_bad_specs(spec, message):
+    with pytest.raises(AgentSpecError, match=message):
+        load_agent(spec)
+
+
+def test_missing_checkpoint_is_clear(monkeypatch, tmp_path):
+    import agents.follownet as follownet
+
+    monkeypatch.setattr(follownet, "CHECKPOINT_DIR", tmp_path)
+    with pytest.raises(AgentSpecError, match="checkpoint .*no-attention.pt is missing"):
+        load_agent("no-attention")
+
+
+def test_random_is_per_episode_deterministic():
+    ids = ["h0/robot_0", "h1/robot_0"]
+    a, b = RandomAgent(seed=3), RandomAgent(seed=3)
+    a.reset({ids[0]: {"episode": 7}, ids[1]: {"episode": 8}})
+    b.reset({ids[1]: {"episode": 7}})  # same episode under another id, alone
+    seq_a = [a.act({i: obs() for i in ids})[ids[0]] for _ in range(30)]
+    seq_b = [b.act({ids[1]: obs()})[ids[1]] for _ in range(30)]
+    assert seq_a == seq_b and set(seq_a) == {0, 1, 2}
+    c = RandomAgent(seed=4)
+    c.reset({ids[0]: {"episode": 7}})
+    assert [c.act({ids[0]: obs()})[ids[0]] for _ in range(30)] != seq_a
+
+
+def test_forward_and_turn_at_wall():
+    assert ForwardAgent().act({"x": obs(), "y": obs()}) == {"x": 1, "y": 1}
+    agent = TurnAtWallAgent(seed=0)
+    agent.reset({"r": {"episode": 0}})
+    assert agent.act({"r": obs(5.0)}) == {"r": 1}
+    # Unchanged view after a forward: a bump, so it turns.
+    assert agent.act({"r": obs(5.0)})["r"] in (0, 2)
+    near = obs(5.0)
+    near["depth"][:, 14:18] = 0.5  # a wall 0.5 m ahead
+    assert agent.act({"r": near})["r"] in (0, 2)
