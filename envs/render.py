@@ -21,7 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from envs.catalog import CEILING, CEILING_HEIGHT, CLASS_ID, DOOR_FRAME, DOOR_HEIGHT, FLOOR, ROBOT, ROBOT_HEIGHT, ROBOT_RADIUS, WALL
+from envs.catalog import (
+    CEILING, CEILING_HEIGHT, CLASS_ID, DOOR_FRAME, DOOR_HEIGHT, FLOOR, ROBOT, ROBOT_HEIGHT, ROBOT_RADIUS, WALL,
+)
 
 # Forward unit vectors (x, y) per heading: north = -y, east = +x, south = +y, west = -x.
 FORWARD_XY = np.array([(0.0, -1.0), (1.0, 0.0), (0.0, 1.0), (-1.0, 0.0)], dtype=np.float64)
@@ -102,7 +104,9 @@ def render_views(house, poses, camera: Camera = Camera(), instances: bool = Fals
     """
     origins, headings = pose_origins(poses)
     geo = house_geometry(house)
-    semantic, depth, index = raycast(origins, headings, camera, geo["walls"], geo["lintels"], geo["boxes"], geo["box_classes"])
+    semantic, depth, index = raycast(
+        origins, headings, camera, geo["walls"], geo["lintels"], geo["boxes"], geo["box_classes"]
+    )
     return (semantic, depth, index) if instances else (semantic, depth)
 
 
@@ -181,7 +185,9 @@ def _segment_hits(ox, oy, dx, dy, segments: np.ndarray) -> np.ndarray:
     return np.where(ok, t, np.inf)
 
 
-def _raycast_chunk(origins, headings, u, v, z0, t_rows, row_class, walls, lintels, boxes, box_classes, floor_and_ceiling):
+def _raycast_chunk(
+    origins, headings, u, v, z0, t_rows, row_class, walls, lintels, boxes, box_classes, floor_and_ceiling
+):
     n = origins.shape[0]
     h_px, w_px = v.shape[0], u.shape[0]
     fwd = FORWARD_XY[headings]  # [n, 2]

@@ -23,7 +23,9 @@ WALL_COLOR = (40, 40, 50)
 FRAME_COLOR = CLASS_COLORS[CLASS_ID["door_frame"]]
 ROBOT_COLOR = CLASS_COLORS[CLASS_ID["robot"]]
 # Distinguishable colours for paths / highlighted regions, cycled.
-PATH_COLORS: tuple[tuple[int, int, int], ...] = ((30, 90, 220), (230, 120, 0), (150, 40, 170), (0, 150, 140), (200, 30, 90))
+PATH_COLORS: tuple[tuple[int, int, int], ...] = (
+    (30, 90, 220), (230, 120, 0), (150, 40, 170), (0, 150, 140), (200, 30, 90),
+)
 HIGHLIGHT_COLOR = (255, 200, 0)
 SHORT_NAMES = {
     "dining_table": "table", "kitchen_counter": "counter", "coffee_table": "c.table", "washing_machine": "washer",
@@ -93,7 +95,8 @@ def _draw_background(house: House, scale: int, labels: bool) -> np.ndarray:
 
     thick = max(2, scale // 8)
     for x0, y0, x1, y1 in house.wall_segments:
-        _fill_rect(image, x0 * scale - thick / 2, y0 * scale - thick / 2, x1 * scale + thick / 2, y1 * scale + thick / 2, WALL_COLOR)
+        half = thick / 2
+        _fill_rect(image, x0 * scale - half, y0 * scale - half, x1 * scale + half, y1 * scale + half, WALL_COLOR)
     # Doors are gaps in the walls; a "door" (with a frame) gets a frame mark at both jambs.
     for door in house.doors:
         if door.kind != "door":
@@ -134,7 +137,8 @@ def _draw_labels(house: House, image: np.ndarray, scale: int) -> np.ndarray:
         mean = cells.mean(axis=0)
         r, c = cells[np.argmin(((cells - mean) ** 2).sum(axis=1))]
         ax.text((c + 0.5) * scale, (r + 0.5) * scale, room.name.replace("_", " "), ha="center", va="center",
-                fontsize=max(5.0, 0.42 * scale * points_per_pixel), color=(0.1, 0.1, 0.15), fontweight="bold", clip_on=True)
+                fontsize=max(5.0, 0.42 * scale * points_per_pixel), color=(0.1, 0.1, 0.15), fontweight="bold",
+                clip_on=True)
     for item in house.furniture:
         cx, cy = item.center
         ax.text(cx * scale, cy * scale, SHORT_NAMES.get(item.kind, item.kind), ha="center", va="center",

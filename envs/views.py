@@ -218,7 +218,10 @@ def composite_robots(
     other_nodes = np.asarray(other_nodes, dtype=np.int64).reshape(-1, 2)
     if viewer_poses.shape[0] != other_nodes.shape[0]:
         raise ValueError(f"viewer_poses has {viewer_poses.shape[0]} rows but other_nodes has {other_nodes.shape[0]}")
-    views = np.arange(viewer_poses.shape[0]) if view_index is None else np.asarray(view_index, dtype=np.int64).reshape(-1)
+    if view_index is None:
+        views = np.arange(viewer_poses.shape[0])
+    else:
+        views = np.asarray(view_index, dtype=np.int64).reshape(-1)
     if views.shape[0] != viewer_poses.shape[0]:
         raise ValueError(f"view_index has {views.shape[0]} entries for {viewer_poses.shape[0]} pairs")
     f, l = sprites.offsets(viewer_poses, other_nodes)

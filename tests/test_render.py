@@ -128,7 +128,8 @@ def test_door_shows_the_room_beyond_and_the_frame_above():
 
 
 def test_four_right_turns_give_back_the_view_and_a_symmetric_room_looks_the_same_every_way():
-    plants = [{"kind": "plant", "footprint": [x, y, x + 0.5, y + 0.5]} for x, y in ((0.25, 0.25), (2.25, 0.25), (0.25, 2.25), (2.25, 2.25))]
+    corners = ((0.25, 0.25), (2.25, 0.25), (0.25, 2.25), (2.25, 2.25))  # binary-exact, symmetric
+    plants = [{"kind": "plant", "footprint": [x, y, x + 0.5, y + 0.5]} for x, y in corners]
     square = room(3, 3, plants)
     sem, dep = render_views(square, np.array([[1, 1, h] for h in range(4)]))
     for h in range(1, 4):

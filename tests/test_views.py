@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import gc
+import weakref
 
 import numpy as np
 import pytest
 
-from envs.catalog import ROBOT, ROBOT_HEIGHT, ROBOT_RADIUS
+from envs.catalog import CLASS_ID, ROBOT, ROBOT_HEIGHT, ROBOT_RADIUS
 from envs.house import House
 from envs.render import Camera, raycast, render_views, robot_box
 from envs.views import (
@@ -63,8 +64,10 @@ def test_memo_is_per_house_object_and_camera():
     small = Camera(width=8, height=6)
     assert view_table(a, small).semantic.shape == (7, 4, 4, 6, 8)
     assert view_table(a) is ta
+    ref = weakref.ref(a)
     del a, ta
-    gc.collect()  # the memo holds houses weakly, so it does not grow without bound
+    gc.collect()
+    assert ref() is None  # the memo holds houses weakly, so it does not keep them (or grow) forever
 
 
 def test_robot_two_metres_ahead_is_composited_at_its_depth(house):
@@ -83,7 +86,7 @@ def test_robot_two_metres_ahead_is_composited_at_its_depth(house):
     # Only pixels where the robot is nearer changed, and it matches a full render with a robot box.
     geo_walls, geo_lintels = house.wall_segments, house.lintel_segments
     boxes = np.array([(*f.footprint, f.height) for f in house.furniture] + [robot_box(1.5, 3.5)])
-    classes = np.array([8, 8, ROBOT])
+    classes = np.array([CLASS_ID["plant"], CLASS_ID["plant"], ROBOT])
     ref_sem, ref_dep, _ = raycast(np.array([[1.5, 5.5]]), np.array([0]), CAM, geo_walls, geo_lintels, boxes, classes)
     assert np.array_equal(sem[0], ref_sem[0])
     assert np.allclose(dep[0], ref_dep[0], atol=1e-5)
@@ -111,14 +114,16 @@ def test_several_robots_in_one_view_occlude_each_other(house):
     sem, dep = table.lookup(viewer[None])
     sem, dep = sem.copy(), dep.copy()
     # Two robots straight ahead at 1 m and 2 m, both drawn onto view 0; the near one hides the far one.
-    composite_robots(sem, dep, np.stack([viewer, viewer]), np.array([[3, 1], [4, 1]]), sprites, view_index=np.array([0, 0]))
+    composite_robots(sem, dep, np.stack([viewer, viewer]), np.array([[3, 1], [4, 1]]), sprites,
+                     view_index=np.array([0, 0]))
     near_front = 1.0 - ROBOT_RADIUS
     side = (CAM.z + V * near_front >= 0) & (CAM.z + V * near_front <= ROBOT_HEIGHT)
     assert np.all(dep[0, side, MID] == np.float32(near_front)) and (sem[0, side, MID] == ROBOT).all()
     # Same result whichever order the pairs come in.
     sem2, dep2 = table.lookup(viewer[None])
     sem2, dep2 = sem2.copy(), dep2.copy()
-    composite_robots(sem2, dep2, np.stack([viewer, viewer]), np.array([[4, 1], [3, 1]]), sprites, view_index=np.array([0, 0]))
+    composite_robots(sem2, dep2, np.stack([viewer, viewer]), np.array([[4, 1], [3, 1]]), sprites,
+                     view_index=np.array([0, 0]))
     assert np.array_equal(sem, sem2) and np.array_equal(dep, dep2)
 
 

@@ -1,0 +1,1 @@
+"""FollowNet-bench command-line tools: evaluation, metrics, tables, figures and speed benchmarks."""
