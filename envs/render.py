@@ -17,6 +17,7 @@ heading only through an exact permutation of axes (no trigonometry, no rounding 
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,7 +49,7 @@ class Camera:
     max_depth: float = 30.0
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.width, int) and self.width > 0 and isinstance(self.height, int) and self.height > 0):
+        if not all(isinstance(n, numbers.Integral) and n > 0 for n in (self.width, self.height)):
             raise ValueError(f"camera size must be positive integers, got {self.width} x {self.height}")
         if not 0.0 < self.hfov < 180.0:
             raise ValueError(f"camera hfov must be in (0, 180) degrees, got {self.hfov}")
