@@ -69,6 +69,7 @@ MS = 2
 MIN_AREA = 6
 ASPECT = 3.0
 MAX_ROOM_RATIO = 2.5  # a zone's mean room area is at most this times the plan's mean room area
+NOTCH_CHANCE = 0.25  # a house's outline is an L (one corner left outside)
 FREE_FRACTION = 0.5  # furniture leaves at least this share of a room's nodes walkable
 WALL_GAP = 0.05  # metres between a wall and the back of an against-wall piece
 
@@ -582,9 +583,32 @@ def _assign_types(plan: _Plan, adjacency: dict[tuple[int, int], list], rng: np.r
     # The rest by size: larger types to larger rooms, with a little shuffling for variety.
     rest = sorted(program, key=lambda t: (SIZE_RANK[t] + rng.uniform(0.0, 1.5), t))
     rooms_by_area = sorted(free, key=lambda i: (areas[i] * rng.uniform(0.85, 1.15), i))
-    for rtype, i in zip(rest, rooms_by_area):
-        types[i] = rtype
+    # A dead-end type (bathroom, laundry, storage) never goes where it would be the only way
+    # through to other rooms, when another room can take it.
+    cut = [_is_cut(i, neighbours) for i in range(n)]
+    for rtype in rest:
+        pick = rooms_by_area[0]
+        if rtype in DEAD_END:
+            pick = next((i for i in rooms_by_area if not cut[i]), pick)
+        types[pick] = rtype
+        rooms_by_area.remove(pick)
     return [t if t is not None else "storage" for t in types]
+
+
+def _is_cut(room: int, neighbours: list[set[int]]) -> bool:
+    """Whether removing ``room`` splits the other rooms of the adjacency graph."""
+    others = [i for i in range(len(neighbours)) if i != room]
+    if not others:
+        return False
+    seen = {others[0]}
+    todo = [others[0]]
+    while todo:
+        i = todo.pop()
+        for j in sorted(neighbours[i]):
+            if j != room and j not in seen:
+                seen.add(j)
+                todo.append(j)
+    return len(seen) < len(others)
 
 
 # ------------------------------------------------------------------------------------ doors
@@ -858,6 +882,37 @@ def _reachable(span: list[Cell], free: set[Cell]) -> bool:
     return False
 
 
+def _cut_corner(plan: _Plan, rng: np.random.Generator) -> _Plan | None:
+    """Turn one corner room outside (the plan loses a room), or None if none can go.
+
+    The room must touch two outer walls at a corner of the grid, not be a hallway or a fixed
+    open-plan room, and not be the only way between other rooms; some room must still touch each
+    outer wall, so the grid keeps its size.
+    """
+    grid = plan.grid
+    rows, cols = grid.shape
+    corners = [int(grid[0, 0]), int(grid[0, cols - 1]), int(grid[rows - 1, 0]), int(grid[rows - 1, cols - 1])]
+    neighbours: list[set[int]] = [set() for _ in plan.kinds]
+    for i, j in _adjacency(grid):
+        neighbours[i].add(j)
+        neighbours[j].add(i)
+    options = []
+    for room in dict.fromkeys(corners):
+        if plan.kinds[room] != "room" or _is_cut(room, neighbours):
+            continue
+        rest = grid != room
+        if not (rest[0].any() and rest[-1].any() and rest[:, 0].any() and rest[:, -1].any()):
+            continue
+        options.append(room)
+    if not options:
+        return None
+    room = options[int(rng.integers(len(options)))]
+    out = grid.copy()
+    out[grid == room] = -1
+    out[grid > room] -= 1
+    return _Plan(out, plan.kinds[:room] + plan.kinds[room + 1:], plan.layout)
+
+
 # ------------------------------------------------------------------------------------ house
 def _orient(grid: np.ndarray, rows: int, rng: np.random.Generator) -> np.ndarray:
     """Turn a canonical plan (rows <= cols) to the requested shape and mirror it at random."""
@@ -930,9 +985,15 @@ def generate_house(rng: np.random.Generator, *, rooms: int | None = None, size: 
             if other != layout:
                 families += [other] * 20
     for family in families:
-        plan = _LAYOUT_FUNCS[family](short, long, n_rooms, rng)
+        # Sometimes plan one room more and leave a corner room out: an L-shaped outline.
+        notch = n_rooms < MAX_ROOMS and rng.random() < NOTCH_CHANCE
+        plan = _LAYOUT_FUNCS[family](short, long, n_rooms + notch, rng)
         if plan is None:
             continue
+        if notch:
+            plan = _cut_corner(plan, rng)
+            if plan is None:
+                continue
         grid = _orient(plan.grid, n_rows, rng)
         plan = _Plan(grid, plan.kinds, plan.layout)
         adjacency = _adjacency(grid)
