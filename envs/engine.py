@@ -413,6 +413,15 @@ class Engine:
         """Whether ``node`` of ``slot`` is free for a robot to start on."""
         return self.holder(slot, node) < 0
 
+    def start_keys(self, robots: np.ndarray, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(occupancy keys, free bool) of ``nodes [M, 2]`` in the slots of ``robots [M]``.
+
+        Two entries of one slot with the same node share a key; callers starting several robots at
+        once must keep one per key.
+        """
+        keys = self._cell_key(np.asarray(robots, dtype=np.int64), np.asarray(nodes, dtype=np.int64))
+        return keys, self._occ[keys] < 0
+
     # ------------------------------------------------------------------------------- step
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Apply int actions [B] (already validated; inactive robots' entries are ignored).

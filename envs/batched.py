@@ -1,0 +1,265 @@
+"""Batched environment: a ``gymnasium.vector.VectorEnv`` over K houses x N robots (the trainer's and the
+evaluator's environment). The contract is in ``docs/architecture.md`` ("Batched environment").
+
+```python
+env = envs.batched_env(split, houses=K, robots=N, seed=0, mode="train" | "eval", camera=None)
+obs, infos = env.reset()
+obs, reward, terminated, truncated, infos = env.step(actions)   # int64 [K * N]
+```
+
+Slot ``b = k * N + i`` is robot ``i`` of house slot ``k``. Autoreset is ``SAME_STEP``
+(``metadata["autoreset_mode"]``): when an episode ends, ``obs[b]`` is already the first observation
+of the slot's next episode (or blank when the slot goes idle) and ``infos["final_obs"]`` /
+``infos["final_info"]`` (valid where ``infos["_final_obs"]`` / ``infos["_final_info"]``) hold the
+last observation and the episode's record. These four keys are in every step's infos (masks all
+False when no episode ended), so consumers never need a key test.
+
+``mode="train"``: house slot ``k`` holds house ``perm[k % H]`` of the split's ``H`` houses (``perm``
+drawn from the generator at each reset); each robot plays episodes of its house sampled from the
+env's generator, forever, restarting at once from a start node no robot holds (if every start of
+the house is taken, the robot waits idle and tries again the next step). ``mode="eval"``: house
+slots take ``split.rounds(robots)`` in order, each episode is played exactly once, ``env.done`` is
+True when all rounds are finished.
+
+Observations are fresh arrays at every call (safe to keep); pass ``copy=False`` to get views of
+the env's own buffers instead, overwritten by the next step (faster; copy what you keep).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+from envs.engine import NUM_ACTIONS, Engine, check_action_array, outcome_of
+from envs.single import default_camera, resolve_split, robot_observation_space
+
+MODES = ("train", "eval")
+_START_TRIES = 16
+
+
+class BatchedEnv(gymnasium.vector.VectorEnv):
+    """K house slots x N robots of one split; see the module docstring and docs/architecture.md."""
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(self, split: Any, houses: int = 1, robots: int | None = None, seed: int | None = 0,
+                 mode: str = "train", camera: Any = None, vocabulary: Any = None, copy: bool = True) -> None:
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        self.split = resolve_split(split)
+        self.mode = mode
+        self.camera = default_camera(camera)
+        K = int(houses)
+        N = int(self.split.robots if robots is None else robots)
+        if K < 1 or N < 1:
+            raise ValueError(f"need houses >= 1 and robots >= 1, got houses={houses}, robots={robots}")
+        self.houses, self.robots = K, N
+        self.num_envs = B = K * N
+        self.copy = bool(copy)
+        self.engine = e = Engine.from_split(self.split, K, N, camera=self.camera, vocabulary=vocabulary)
+        self.single_observation_space = robot_observation_space(self.camera, len(e.vocabulary), e.max_tokens)
+        self.single_action_space = spaces.Discrete(NUM_ACTIONS)
+        self.observation_space = batch_space(self.single_observation_space, B)
+        self.action_space = spaces.MultiDiscrete(np.full(B, NUM_ACTIONS))
+        self._seed = seed
+        self._rng = np.random.default_rng(self.split.seed if seed is None else seed)
+        self._np_random = self._rng
+        self._np_random_seed = seed
+        self.robot_ids = np.asarray([f"h{b // N}/robot_{b % N}" for b in range(B)])
+
+        # episodes as arrays (engine indices)
+        eps = self.split.episodes
+        self._ep_dir = np.asarray([e.direction_index[ep.direction] for ep in eps], dtype=np.int64)
+        self._ep_house = np.asarray([e.house_index[ep.house] for ep in eps], dtype=np.int64)
+        self._ep_start = np.asarray([ep.start for ep in eps], dtype=np.int64).reshape(-1, 3)
+        self._ep_id = np.asarray([ep.index for ep in eps], dtype=np.int64)
+        self._ep_pos = {ep.index: i for i, ep in enumerate(eps)}
+        self._dir_text = np.asarray([d.text for d in e.directions] + [""], dtype=object)
+        self._wp = e.num_waypoints
+        # train: episodes per house, flattened
+        order = np.argsort(self._ep_house, kind="stable")
+        counts = np.bincount(self._ep_house, minlength=len(e.houses))
+        self._eph_flat = order
+        self._eph_count = counts
+        self._eph_first = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+        self._train_houses = np.nonzero(counts)[0]
+        if mode == "train" and self._train_houses.size == 0:
+            raise ValueError(f"split {self.split.name!r} has no episodes")
+        # eval: rounds in order
+        self.rounds = self.split.rounds(N) if mode == "eval" else []
+        self._slot_dir = np.full(B, len(e.directions), dtype=np.int64)  # index into _dir_text ("" when idle)
+        self._pending = np.zeros(B, dtype=bool)  # train: waiting for a free start
+        self._ready = False
+        self._next_round = 0
+        self._slot_round = np.full(K, -1, dtype=np.int64)
+        self.rounds_played = 0
+        self._buffers = [e.observe() for _ in range(1)] if not self.copy else None
+
+    # ---------------------------------------------------------------------------- properties
+    @property
+    def done(self) -> bool:
+        """Eval mode: every round has been played to its end. Train mode: always False."""
+        if self.mode != "eval":
+            return False
+        return self._ready and self._next_round >= len(self.rounds) and not self.engine.active.any()
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        return self._rng
+
+    # ---------------------------------------------------------------------------- episodes
+    def _start(self, robots: np.ndarray, episodes: np.ndarray) -> None:
+        """Start split episodes (positions in ``split.episodes``) on robot slots."""
+        if robots.size == 0:
+            return
+        self.engine.start(robots, self._ep_dir[episodes], self._ep_start[episodes], self._ep_id[episodes])
+        self._slot_dir[robots] = self._ep_dir[episodes]
+        self._started[robots] = True
+
+    def _sample_starts(self, robots: np.ndarray) -> None:
+        """Train mode: start a sampled episode of its house on each robot slot, from a free start."""
+        e = self.engine
+        todo = robots
+        for _ in range(_START_TRIES):
+            if todo.size == 0:
+                break
+            h = e.slot_house[todo // self.robots]
+            pick = self._rng.integers(0, self._eph_count[h])
+            ep = self._eph_flat[self._eph_first[h] + pick]
+            keys, free = e.start_keys(todo, self._ep_start[ep, :2])
+            # one robot per key among those starting now: the first in slot order
+            _, first = np.unique(keys, return_index=True)
+            unique = np.zeros(todo.size, dtype=bool)
+            unique[first] = True
+            ok = free & unique
+            self._start(todo[ok], ep[ok])
+            todo = todo[~ok]
+        self._pending[:] = False
+        self._pending[todo] = True
+
+    def _fill_idle_slots(self) -> None:
+        """Eval mode: every house slot whose robots are all done takes the next unplayed round."""
+        e = self.engine
+        idle = ~e.active.reshape(self.houses, self.robots).any(axis=1)
+        for k in np.nonzero(idle)[0]:
+            if self._slot_round[k] >= 0:
+                self.rounds_played += 1
+                self._slot_round[k] = -1
+            if self._next_round >= len(self.rounds):
+                continue
+            rnd = self.rounds[self._next_round]
+            self._slot_round[k] = self._next_round
+            self._next_round += 1
+            e.set_house(int(k), e.house_index[rnd[0].house])
+            robots = k * self.robots + np.arange(len(rnd))
+            self._start(robots, np.asarray([self._ep_pos[ep.index] for ep in rnd], dtype=np.int64))
+
+    # ---------------------------------------------------------------------------- API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start over: train mode samples fresh episodes, eval mode restarts the rounds from the first."""
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+            self._np_random = self._rng
+            self._np_random_seed = seed
+        e = self.engine
+        e.stop(np.arange(self.num_envs))
+        self._slot_dir[:] = len(e.directions)
+        self._started = np.zeros(self.num_envs, dtype=bool)
+        self._pending[:] = False
+        if self.mode == "train":
+            perm = self._rng.permutation(self._train_houses)
+            for k in range(self.houses):
+                e.set_house(k, int(perm[k % perm.size]))
+            self._sample_starts(np.arange(self.num_envs))
+        else:
+            self._next_round = 0
+            self._slot_round[:] = -1
+            self.rounds_played = 0
+            self._fill_idle_slots()
+        self._ready = True
+        return self._observe(), self._infos()
+
+    def step(self, actions: Any):
+        if not self._ready:
+            raise ValueError("step() before reset(): call reset() first")
+        e = self.engine
+        act = check_action_array(actions, self.num_envs, active=e.active, names=self.robot_ids)
+        reward, term, trunc = e.step(act)
+        self._started = np.zeros(self.num_envs, dtype=bool)
+        ended = np.nonzero(term | trunc)[0]
+        extra = self._final(ended)
+        if ended.size:
+            self._slot_dir[ended] = len(e.directions)
+        if self.mode == "train":
+            retry = np.nonzero(self._pending)[0]
+            todo = np.concatenate([retry, ended]) if retry.size else ended
+            if todo.size:
+                self._sample_starts(np.sort(todo))
+        elif ended.size:
+            self._fill_idle_slots()
+        obs = self._observe()
+        infos = self._infos()
+        infos.update(extra)
+        return obs, reward, term, trunc, infos
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        if self.copy:
+            return self.engine.observe()
+        return self.engine.observe(out=self._buffers[0])
+
+    def _infos(self) -> dict[str, Any]:
+        e = self.engine
+        active = e.active.copy()
+        return {
+            "active": active,
+            "episode_start": self._started.copy(),
+            "episode": np.where(active, e.episode, -1),
+            "robot_id": self.robot_ids,
+            "direction": self._dir_text[self._slot_dir],
+        }
+
+    def _final(self, ended: np.ndarray) -> dict[str, Any]:
+        """``final_obs`` / ``final_info`` (full-batch arrays valid at ``ended``) for the episodes that ended."""
+        e = self.engine
+        B = self.num_envs
+        final_obs = {key: np.zeros(space.shape, dtype=space.dtype) for key, space in self.observation_space.items()}
+        if ended.size:
+            last = e.observe(ended, include_inactive=True)
+            for key, value in last.items():
+                final_obs[key][ended] = value
+        mask = np.zeros(B, dtype=bool)
+        mask[ended] = True
+        episode = np.full(B, -1, dtype=np.int64)
+        episode[ended] = e.episode[ended]
+        ret = np.zeros(B, dtype=np.float64)
+        ret[ended] = e.ret[ended]
+        steps = np.zeros(B, dtype=np.int64)
+        steps[ended] = e.steps[ended]
+        bumps = np.zeros(B, dtype=np.int64)
+        bumps[ended] = e.bumps[ended]
+        outcome = np.full(B, None, dtype=object)
+        reached = np.full(B, None, dtype=object)
+        path = np.full(B, None, dtype=object)
+        nw = self._wp[e.direction[ended]]
+        for b, n in zip(ended.tolist(), nw.tolist()):
+            r = e.reached[b, :n]
+            reached[b] = [int(x) if x >= 0 else None for x in r]
+            outcome[b] = outcome_of(int((r >= 0).sum()), n)
+            path[b] = e.path[b, : e.steps[b] + 1].tolist()
+        final_info = {"episode": episode, "return": ret, "steps": steps, "bumps": bumps, "outcome": outcome,
+                      "reached": reached, "path": path}
+        return {"final_obs": final_obs, "_final_obs": mask, "final_info": final_info, "_final_info": mask.copy()}
+
+    def close(self, **kwargs: Any) -> None:
+        self.closed = True
+
+
+def batched_env(split: Any, houses: int = 1, robots: int | None = None, seed: int | None = 0,
+                mode: str = "train", camera: Any = None, **kwargs: Any) -> BatchedEnv:
+    """The batched environment of ``split`` (name or Split); see :class:`BatchedEnv` and docs/architecture.md."""
+    return BatchedEnv(split, houses=houses, robots=robots, seed=seed, mode=mode, camera=camera, **kwargs)

@@ -1,0 +1,179 @@
+"""The batched VectorEnv against the contract of docs/architecture.md, on the fixture split."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+from envs.batched import batched_env
+from envs.language import Vocabulary
+from envs.views import view_table
+
+from conftest import fixture_split
+
+
+def make(houses=2, robots=3, mode="train", seed=0, step_limit=12, **kw):
+    split = fixture_split(step_limit=step_limit)
+    vocab = Vocabulary.from_corpus(d.text for d in split.directions.values())
+    return batched_env(split, houses=houses, robots=robots, seed=seed, mode=mode, vocabulary=vocab, **kw)
+
+
+def test_contract_shapes_spaces_and_metadata():
+    env = make()
+    assert env.num_envs == 6
+    assert env.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    obs, infos = env.reset()
+    assert obs["semantic"].shape == (6, 32, 32) and obs["semantic"].dtype == np.uint8
+    assert obs["depth"].shape == (6, 32, 32) and obs["depth"].dtype == np.float32
+    assert obs["instruction"].shape == (6, 64) and obs["instruction"].dtype == np.int64
+    assert env.observation_space.contains(obs)
+    assert infos["robot_id"].tolist() == ["h0/robot_0", "h0/robot_1", "h0/robot_2", "h1/robot_0", "h1/robot_1", "h1/robot_2"]
+    assert infos["active"].all() and infos["episode_start"].all()
+    assert set(infos["episode"].tolist()) <= set(range(6))
+    texts = {d.text for d in env.split.directions.values()}
+    assert all(t in texts for t in infos["direction"])
+    # robots of one house start on distinct nodes
+    poses = env.engine.pose.reshape(2, 3, 3)
+    for k in range(2):
+        assert len({tuple(p[:2]) for p in poses[k]}) == 3
+
+
+def test_train_mode_autoresets_same_step_with_final_obs_and_info():
+    env = make(step_limit=6)
+    obs, infos = env.reset(seed=5)
+    rng = np.random.default_rng(0)
+    ends = 0
+    for t in range(40):
+        prev_episode = infos["episode"].copy()
+        actions = rng.integers(0, 3, size=env.num_envs)
+        obs, reward, term, trunc, infos = env.step(actions)
+        assert env.observation_space.contains(obs)
+        done = term | trunc
+        assert (infos["_final_obs"] == done).all() and (infos.get("_final_info", done) == done).all()
+        if done.any():
+            ends += int(done.sum())
+            fi = infos["final_info"]
+            for b in np.nonzero(done)[0]:
+                assert fi["episode"][b] == prev_episode[b]
+                assert fi["steps"][b] <= 6 and len(fi["path"][b]) == fi["steps"][b] + 1
+                assert fi["outcome"][b] in ("full", "partial", "none")
+                assert (fi["outcome"][b] == "full") == bool(term[b])
+                # final obs is the view from the final pose; obs is the first of the next episode
+                r, c, h = fi["path"][b][-1]
+                static = view_table(env.engine.houses[0]).semantic[r, c, h]
+                plain = infos["final_obs"]["semantic"][b] != 13  # draw-over pixels aside
+                assert (infos["final_obs"]["semantic"][b][plain] == static[plain]).mean() > 0.5
+                if infos["active"][b]:
+                    assert infos["episode_start"][b]
+        assert (infos["episode_start"] == (done & infos["active"])).all()
+    assert ends >= 6  # every robot hits the 6-step limit at least once
+
+
+def test_inactive_slots_get_blank_obs_and_ignore_actions():
+    env = make(houses=1, robots=3, mode="eval")
+    # with 3 robots the fixture split has rounds of up to 3 episodes: check a short one exists or not
+    obs, infos = env.reset()
+    idle = ~infos["active"]
+    assert (obs["semantic"][idle] == 0).all()
+    bad = np.full(env.num_envs, 7)
+    bad[infos["active"]] = 1
+    env.step(bad)  # inactive entries are not checked
+
+
+def test_bad_actions_name_the_robot():
+    env = make()
+    env.reset()
+    acts = np.ones(6, dtype=np.int64)
+    acts[4] = 3
+    with pytest.raises(ValueError, match=r"h1/robot_1.*got 3"):
+        env.step(acts)
+    with pytest.raises(ValueError, match=r"h0/robot_0.*nan"):
+        env.step(np.array([np.nan, 1, 1, 1, 1, 1]))
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.ones(5, dtype=np.int64))
+    fresh = make()
+    with pytest.raises(ValueError, match="reset"):
+        fresh.step(np.ones(6, dtype=np.int64))
+
+
+def test_eval_mode_plays_every_episode_exactly_once():
+    for houses, robots in [(1, 1), (1, 3), (2, 2), (4, 3)]:
+        env = make(houses=houses, robots=robots, mode="eval", step_limit=8)
+        split = env.split
+        obs, infos = env.reset()
+        played = []
+        rng = np.random.default_rng(1)
+        started = [int(x) for x in infos["episode"][infos["active"]]]
+        for t in range(1000):
+            if env.done:
+                break
+            obs, reward, term, trunc, infos = env.step(rng.integers(0, 3, size=env.num_envs))
+            done = term | trunc
+            played += infos["final_info"]["episode"][done].tolist() if done.any() else []
+            started += infos["episode"][infos["episode_start"]].tolist()
+        assert env.done
+        assert sorted(played) == sorted(e.index for e in split.episodes), (houses, robots)
+        assert sorted(started) == sorted(played)
+        assert not infos["active"].any()
+        assert env.rounds_played == len(split.rounds(robots))
+
+
+def test_eval_rounds_keep_their_companions():
+    env = make(houses=1, robots=3, mode="eval", step_limit=3)
+    _, infos = env.reset()
+    first = env.split.rounds(3)[0]
+    assert infos["episode"][: len(first)].tolist() == [e.index for e in first]
+
+
+def test_same_seed_same_run_and_different_seed_differs():
+    def run(seed):
+        env = make(seed=seed)
+        obs, _ = env.reset()
+        rng = np.random.default_rng(9)
+        out = [obs["semantic"].copy()]
+        for _ in range(30):
+            obs, r, te, tr, info = env.step(rng.integers(0, 3, size=env.num_envs))
+            out.append(obs["semantic"].copy())
+            out.append(info["episode"].copy())
+        return out
+
+    a, b, c = run(1), run(1), run(2)
+    assert all((x == y).all() for x, y in zip(a, b))
+    assert not all((x == y).all() for x, y in zip(a, c))
+
+
+def test_copy_false_reuses_buffers():
+    env = make(copy=False)
+    o1, _ = env.reset()
+    o2, *_ = env.step(np.ones(6, dtype=np.int64))
+    assert o1["semantic"] is o2["semantic"]
+    env2 = make()
+    p1, _ = env2.reset()
+    p2, *_ = env2.step(np.ones(6, dtype=np.int64))
+    assert not np.shares_memory(p1["semantic"], p2["semantic"])
+
+
+def test_solo_robot_is_identical_alone_or_batched_with_255_houses():
+    """A robot alone in its house: same trajectory and observations in a 1-house and a 256-house env."""
+    alone = make(houses=1, robots=1, mode="eval", step_limit=12)
+    crowd = make(houses=256, robots=1, mode="eval", step_limit=12)
+    oa, ia = alone.reset()
+    oc, ic = crowd.reset()
+    rng = np.random.default_rng(4)
+    for t in range(12):
+        for key in oa:
+            assert (oa[key][0] == oc[key][0]).all()
+        assert ia["episode"][0] == ic["episode"][0]
+        a = rng.integers(0, 3, size=crowd.num_envs)
+        oa, ra, ta, ua, ia = alone.step(a[:1])
+        oc, rc, tc, uc, ic = crowd.step(a)
+        assert (ra[0], ta[0], ua[0]) == (rc[0], tc[0], uc[0])
+        if ta[0] or ua[0]:
+            assert ia["final_info"]["path"][0] == ic["final_info"]["path"][0]
+            for key in oa:
+                assert (ia["final_obs"][key][0] == ic["final_obs"][key][0]).all()
+            break
+        assert (alone.engine.pose[0] == crowd.engine.pose[0]).all()
+    else:
+        raise AssertionError("the episode should end within its 12-step limit")
