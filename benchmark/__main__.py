@@ -1,0 +1,75 @@
+"""``python -m benchmark <command> [args]`` (also the ``follownet-bench`` script).
+
+Commands:
+
+  evaluate ...          score an agent on a split (same as ``python -m benchmark.evaluate``)
+  splits [NAME]         list the splits, or describe one
+  tables                rebuild results/leaderboard.{md,csv} and results/tables/ from results/logs/
+  figures               draw results/figures/*.png from results/logs/
+  replay RUN EPISODE    write an animated GIF of one episode of a run folder or episode log
+  baselines             evaluate oracle, random, forward, turn-at-wall on every split into results/logs/
+  bench world|env|eval|train   speed benchmarks
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from typing import Callable, Sequence
+
+COMMANDS: dict[str, str] = {
+    "evaluate": "benchmark.evaluate",
+    "splits": "benchmark.splits_cli",
+    "tables": "benchmark.tables",
+    "figures": "benchmark.figures",
+    "replay": "benchmark.replay",
+    "baselines": "benchmark.baselines",
+}
+BENCHES: dict[str, str] = {
+    "world": "benchmark.bench_world",
+    "env": "benchmark.bench_env",
+    "eval": "benchmark.bench_eval",
+    "train": "agents.bench_train",
+}
+
+
+def _entry(module_name: str, what: str) -> Callable[[Sequence[str]], int] | None:
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as error:
+        if error.name and module_name.startswith(error.name):
+            print(f"error: {what} is not available: module {module_name} is missing", file=sys.stderr)
+            return None
+        raise
+    main = getattr(module, "main", None)
+    if main is None:
+        print(f"error: {what} is not available: {module_name} has no main()", file=sys.stderr)
+    return main
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Dispatch to the command's module (imported only when used)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ("-h", "--help", "help"):
+        print(__doc__.strip())
+        return 0 if args else 2
+    command, rest = args[0], args[1:]
+    if command == "bench":
+        if not rest or rest[0] not in BENCHES:
+            print(f"usage: python -m benchmark bench {{{'|'.join(BENCHES)}}} [args]", file=sys.stderr)
+            return 2
+        entry = _entry(BENCHES[rest[0]], f"bench {rest[0]}")
+        rest = rest[1:]
+    elif command in COMMANDS:
+        entry = _entry(COMMANDS[command], command)
+    else:
+        print(f"error: unknown command {command!r}; commands: {', '.join([*COMMANDS, 'bench'])}", file=sys.stderr)
+        return 2
+    if entry is None:
+        return 2
+    code = entry(rest)
+    return int(code or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

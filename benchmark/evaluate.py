@@ -1,0 +1,444 @@
+"""Score an agent on a split: every agent meets the identical, seeded episodes and companions.
+
+``benchmark.evaluate(agent, split, ...)`` and ``python -m benchmark.evaluate --agent SPEC --split
+NAME [--robots N] [--episodes N] [--seed S] [--out DIR] [--resume]``.
+
+What is played. The split's episodes are grouped into rounds by ``split.rounds(robots)`` (robots
+per house: the split's default unless given); each round is what one house plays at once, so every
+agent meets the same companions. ``houses`` house slots (default ``min(rounds, 64)``) are stepped
+together by the batched env in eval mode, which plays every round exactly once. With
+``episodes=N`` only the split's first ``N`` episodes (``split.episodes[:N]``) are played, grouped
+into rounds by the same rule (a prefix of the split: identical rounds except that the last round of
+a house may hold fewer robots).
+
+What is written, in ``out`` (default ``results/runs/<agent>/<split>/``):
+
+- ``episodes.jsonl``: one record per robot episode (:mod:`benchmark.records`), appended and fsynced
+  as each episode finishes, then, at the end, rewritten atomically in episode-index order, so the
+  same agent, split and seed give byte-identical files however the run was interrupted or resumed.
+  Records carry ``shortest`` (the oracle's fewest actions) and ``reference`` (the oracle's shortest
+  node path, for nDTW).
+- ``summary.json``, written atomically at the end: :func:`benchmark.metrics.summarize` of the records
+  (full / partial / no success, SPL, nDTW, SDTW, ... with 95% intervals), the waypoint-fraction
+  histogram and the breakdown by number of waypoints.
+
+Bad agents. An action outside {0, 1, 2}, a non-integer, a missing or an unknown robot id raises
+:class:`AgentError` naming the robot, the value and the episode; an exception raised by the agent
+raises :class:`AgentError` with the agent's own message. Episodes finished before that stay in
+``episodes.jsonl``; ``resume=True`` (``--resume``) keeps them and replays every round that is not
+completely finished (a round's companions must be replayed together), keeping the first record of
+each episode. The CLI prints one line and exits with status 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from benchmark import metrics as M
+from benchmark.records import RecordError, append_record, make_record, read_records, write_atomic, write_records
+
+__all__ = ["AgentError", "DEFAULT_RUNS", "MAX_HOUSES", "Report", "evaluate", "main", "package_version"]
+
+DEFAULT_RUNS = Path("results") / "runs"
+MAX_HOUSES = 64
+_FALLBACK_VERSION = "0.1.0"
+
+
+class AgentError(RuntimeError):
+    """The agent misbehaved (bad action, bad robot id, or an exception); the message is one line."""
+
+
+def package_version() -> str:
+    """The installed ``follownet-bench`` version, or the source tree's version when not installed."""
+    try:
+        from importlib.metadata import PackageNotFoundError, version
+
+        return version("follownet-bench")
+    except PackageNotFoundError:
+        return _FALLBACK_VERSION
+
+
+@dataclass
+class Report:
+    """What :func:`evaluate` returns: the run's summary, its records and where they are."""
+
+    agent: str
+    split: str
+    seed: int
+    out: Path
+    summary: dict[str, Any]
+    records: list[dict[str, Any]] = field(repr=False)
+
+    def table(self) -> str:
+        """The headline metrics as a small text table (what the CLI prints)."""
+        s, iv = self.summary, self.summary["intervals"]
+        lines = [f"{self.agent} on {self.split} (seed {self.seed}, {s['episodes']} episodes) -> {self.out}"]
+        rows = [
+            ("full success", "full_success", True),
+            ("partial (not full)", "partial_success", True),
+            ("no success", "no_success", True),
+            ("SPL", "spl", False),
+            ("nDTW", "ndtw", False),
+            ("SDTW", "sdtw", False),
+            ("waypoint progress", "waypoint_progress", False),
+            ("steps", "steps", None),
+            ("bumps", "bumps", None),
+        ]
+        for title, key, percent in rows:
+            value, (lo, hi) = s[key], iv[key]
+            if percent:
+                text = f"{100 * value:6.1f}%  [{100 * lo:5.1f}, {100 * hi:5.1f}]"
+            elif percent is False:
+                text = f"{value:7.3f}  [{lo:.3f}, {hi:.3f}]"
+            else:
+                text = f"{value:7.2f}  [{lo:.2f}, {hi:.2f}]"
+            lines.append(f"  {title:<20}{text}")
+        return "\n".join(lines)
+
+
+def _fixed_rounds_split(split: Any, rounds: Sequence[tuple[Any, ...]]) -> Any:
+    """A copy of ``split`` holding only the episodes of ``rounds``, whose ``rounds()`` returns them.
+
+    Regrouping a subset of episodes with the split's rule could merge rounds differently, so the
+    copy answers ``rounds(robots)`` with exactly the given rounds.
+    """
+    base = type(split)
+    fixed = tuple(tuple(r) for r in rounds)
+
+    class _FixedRounds(base):  # type: ignore[misc, valid-type]
+        def rounds(self, robots: int | None = None) -> list[tuple[Any, ...]]:
+            return list(fixed)
+
+    _FixedRounds.__name__ = _FixedRounds.__qualname__ = f"Fixed{base.__name__}"
+    episodes = tuple(e for r in fixed for e in r)
+    values = {f.name: getattr(split, f.name) for f in dataclasses.fields(split)}
+    values["episodes"] = episodes
+    return _FixedRounds(**values)
+
+
+class _Oracle:
+    """Shortest lengths and reference node paths from :mod:`agents.oracle`, cached per start."""
+
+    def __init__(self, split: Any) -> None:
+        self.split = split
+        self.cache: dict[tuple[str, tuple[int, int, int]], tuple[int, list[list[int]]]] = {}
+
+    def __call__(self, episode: Any) -> tuple[int, list[list[int]]]:
+        key = (episode.direction, tuple(int(v) for v in episode.start))
+        if key not in self.cache:
+            from agents.oracle import value_table
+
+            house = self.split.house_of(episode)
+            table = value_table(house, self.split.direction_of(episode).waypoints)
+            pose, k = key[1], 0
+            nodes = [[pose[0], pose[1]]]
+            for action in table.actions(pose, 0):
+                pose, k = table.step(pose, k, action)
+                if [pose[0], pose[1]] != nodes[-1]:
+                    nodes.append([int(pose[0]), int(pose[1])])
+            self.cache[key] = (table.distance(key[1], 0), nodes)
+        return self.cache[key]
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split()) or "(no message)"
+
+
+def _check_actions(result: Any, active_ids: Sequence[str], episode_of: Mapping[str, int], agent: str, split: str) -> list[int]:
+    """The actions for ``active_ids`` in order, or :class:`AgentError` naming what was wrong."""
+    if not isinstance(result, Mapping):
+        raise AgentError(f"agent {agent!r} act() returned {type(result).__name__} {_one_line(repr(result))[:80]}, "
+                         "expected a dict robot id -> action")
+    unknown = [k for k in result if k not in episode_of]
+    if unknown:
+        raise AgentError(f"agent {agent!r} returned action {result[unknown[0]]!r} for unknown robot "
+                         f"{unknown[0]!r}, which is not in an episode (split {split})")
+    actions = []
+    for robot_id in active_ids:
+        if robot_id not in result:
+            raise AgentError(f"agent {agent!r} returned no action for robot {robot_id!r} in episode "
+                             f"{episode_of[robot_id]} (split {split})")
+        value = result[robot_id]
+        ok_type = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+        if not ok_type or int(value) not in (0, 1, 2):
+            what = "a non-integer" if not ok_type else "an action outside {0, 1, 2}"
+            raise AgentError(f"agent {agent!r} returned {what}, {value!r} ({type(value).__name__}), for robot "
+                             f"{robot_id!r} in episode {episode_of[robot_id]} (split {split}): actions are "
+                             "0 (turn left), 1 (forward), 2 (turn right)")
+        actions.append(int(value))
+    return actions
+
+
+def _json_clean(value: Any) -> Any:
+    if isinstance(value, float):
+        return None if math.isnan(value) else value
+    if isinstance(value, dict):
+        return {str(k): _json_clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_clean(v) for v in value]
+    return value
+
+
+def build_summary(records: Sequence[Mapping[str, Any]], meta: Mapping[str, Any]) -> dict[str, Any]:
+    """The summary.json content: metadata, headline metrics with intervals, histogram, breakdown."""
+    summary = dict(meta)
+    summary.update(M.summarize(records))
+    summary["waypoint_fraction_histogram"] = {f"{k:.3f}": v for k, v in M.waypoint_fraction_histogram(records).items()}
+    summary["by_waypoints"] = M.by_waypoints(records)
+    return _json_clean(summary)
+
+
+def _load_split(split: Any) -> Any:
+    if isinstance(split, str):
+        from envs.splits import load_split
+
+        return load_split(split)
+    return split
+
+
+def evaluate(
+    agent: Any,
+    split: Any,
+    robots: int | None = None,
+    episodes: int | None = None,
+    seed: int = 0,
+    out: str | Path | None = None,
+    resume: bool = False,
+    houses: int | None = None,
+    progress: bool = True,
+) -> Report:
+    """Play ``agent`` on ``split`` and write ``out/episodes.jsonl`` and ``out/summary.json``.
+
+    ``agent`` is an agent object or a spec for :func:`agents.registry.load_agent` (given ``seed``);
+    ``split`` a split name or :class:`envs.directions.Split`. See the module docstring for what is
+    played and written. Raises :class:`AgentError` when the agent misbehaves (finished episodes are
+    kept; call again with ``resume=True`` to continue).
+    """
+    from agents.registry import agent_name, load_agent
+    from envs.batched import batched_env
+
+    if isinstance(agent, str):
+        agent = load_agent(agent, seed=seed)
+    name = agent_name(agent)
+    split = _load_split(split)
+    robots = int(split.robots if robots is None else robots)
+    if robots < 1:
+        raise ValueError(f"robots must be >= 1, got {robots}")
+    chosen = split
+    if episodes is not None:
+        if int(episodes) < 1:
+            raise ValueError(f"episodes must be >= 1, got {episodes}")
+        chosen = dataclasses.replace(split, episodes=split.episodes[: int(episodes)])
+    all_rounds = chosen.rounds(robots)
+    wanted = {e.index for r in all_rounds for e in r}
+    out = Path(out) if out is not None else DEFAULT_RUNS / name / split.name
+    log, summary_path = out / "episodes.jsonl", out / "summary.json"
+    version = package_version()
+
+    kept: dict[int, dict[str, Any]] = {}
+    if resume and log.exists():
+        for i, record in enumerate(read_records(log, allow_partial_last=True), start=1):
+            mismatch = [(k, v) for k, v in (("agent", name), ("split", split.name), ("seed", int(seed)))
+                        if record[k] != v]
+            if mismatch:
+                key, value = mismatch[0]
+                raise RecordError(f"{log}:{i}: cannot resume: the record's {key} is {record[key]!r}, this run's is "
+                                  f"{value!r} (use another --out)")
+            if record["episode"] in wanted:
+                kept.setdefault(record["episode"], record)
+        # Rewrite the log with the kept records only (drops a torn last line or duplicates).
+        write_records(log, sorted(kept.values(), key=lambda r: r["episode"]))
+    else:
+        for path in (log, summary_path):
+            if path.exists():
+                path.unlink()
+    to_play = [r for r in all_rounds if not all(e.index in kept for e in r)]
+
+    if to_play:
+        try:
+            _play(agent, name, split, _fixed_rounds_split(split, to_play), robots, houses, seed, log, kept, version,
+                  progress, len(all_rounds))
+        except AgentError as error:
+            error.log, error.kept = log, len(kept)  # type: ignore[attr-defined]
+            raise
+
+    records = sorted(kept.values(), key=lambda r: r["episode"])
+    write_records(log, records)
+    meta = {"agent": name, "split": split.name, "seed": int(seed), "robots": robots, "version": version,
+            "episodes_requested": None if episodes is None else int(episodes)}
+    summary = build_summary(records, meta)
+    write_atomic(summary_path, json.dumps(summary, indent=1, sort_keys=True, allow_nan=False) + "\n")
+    return Report(agent=name, split=split.name, seed=int(seed), out=out, summary=summary, records=records)
+
+
+def _robot_poses(env: Any, active: np.ndarray, ids: np.ndarray) -> dict[str, tuple[int, int, int]]:
+    """Current poses of the active robots, for privileged agents only (from the env's engine)."""
+    engine = getattr(env, "engine", None) or getattr(getattr(env, "unwrapped", env), "engine", None)
+    poses = getattr(engine, "pose", None)
+    if poses is None:
+        poses = getattr(engine, "poses", None)
+    if poses is None:
+        raise RuntimeError("the batched env exposes no robot poses (env.engine.pose); the oracle needs them")
+    poses = np.asarray(poses)
+    return {str(ids[b]): tuple(int(v) for v in poses[b]) for b in np.flatnonzero(active)}
+
+
+def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int | None, seed: int, log: Path,
+          kept: dict[int, dict[str, Any]], version: str, progress: bool, total_rounds: int) -> None:
+    from envs.batched import batched_env
+
+    rounds = play.rounds(robots)
+    slots = int(houses) if houses is not None else min(len(rounds), MAX_HOUSES)
+    slots = max(1, min(slots, len(rounds)))
+    by_index = {e.index: e for r in rounds for e in r}
+    privileged = bool(getattr(agent, "privileged", False))
+    oracle = _Oracle(split)
+    env = batched_env(play, houses=slots, robots=robots, seed=int(seed), mode="eval", copy=False)
+    try:
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(by_index), desc=f"{name} on {split.name}", unit="ep", file=sys.stderr,
+                       dynamic_ncols=True)
+        done = full = 0
+        episode_of: dict[str, int] = {}
+        obs, infos = env.reset(seed=int(seed))
+        ids = np.asarray(infos["robot_id"]).astype(str)
+
+        def start_episodes(infos: Mapping[str, Any]) -> None:
+            starting = np.flatnonzero(np.asarray(infos["episode_start"]) & np.asarray(infos["active"]))
+            if starting.size == 0:
+                return
+            reset_infos = {}
+            for b in starting:
+                episode = by_index[int(infos["episode"][b])]
+                info = {"direction": str(infos["direction"][b]), "episode": episode.index, "split": split.name}
+                if privileged:
+                    from agents.oracle import privileged_info
+
+                    info.update(privileged_info(split, episode))
+                reset_infos[str(ids[b])] = info
+                episode_of[str(ids[b])] = episode.index
+            try:
+                agent.reset(reset_infos)
+            except Exception as error:
+                first = next(iter(reset_infos))
+                raise AgentError(f"agent {name!r} raised {type(error).__name__} in reset() for robot {first!r} "
+                                 f"in episode {episode_of[first]}: {_one_line(str(error))}") from None
+
+        start_episodes(infos)
+        if privileged and hasattr(agent, "observe_privileged"):
+            agent.observe_privileged(_robot_poses(env, np.asarray(infos["active"]), ids))
+        limit = (len(rounds) // slots + 2) * (split.step_limit + 1) + 10
+        for _ in range(limit):
+            if env.done:
+                break
+            active = np.asarray(infos["active"], dtype=bool)
+            active_slots = np.flatnonzero(active)
+            active_ids = [str(ids[b]) for b in active_slots]
+            current = {rid: episode_of[rid] for rid in active_ids}
+            observations = {
+                rid: {key: obs[key][b] for key in ("semantic", "depth", "instruction")}
+                for rid, b in zip(active_ids, active_slots)
+            }
+            try:
+                result = agent.act(observations)
+            except Exception as error:
+                first = active_ids[0] if active_ids else "-"
+                raise AgentError(f"agent {name!r} raised {type(error).__name__} in act() (robot {first!r}, "
+                                 f"episode {current.get(first, '-')}, {len(active_ids)} robots): "
+                                 f"{_one_line(str(error))}") from None
+            chosen = _check_actions(result, active_ids, current, name, split.name)
+            actions = np.zeros(len(ids), dtype=np.int64)
+            actions[active_slots] = chosen
+            obs, _, _, _, infos = env.step(actions)
+            if "_final_info" in infos:
+                final, mask = infos["final_info"], np.asarray(infos["_final_info"], dtype=bool)
+                for b in np.flatnonzero(mask):
+                    index = int(final["episode"][b])
+                    episode = by_index[index]
+                    record = _record(split, episode, final, b, name, version, seed, oracle)
+                    if index not in kept:
+                        kept[index] = record
+                        append_record(log, record)
+                    done += 1
+                    full += record["outcome"] == "full"
+                    if bar is not None:
+                        bar.update(1)
+                        bar.set_postfix(full=f"{full / done:.1%}")
+            start_episodes(infos)
+            if privileged and hasattr(agent, "observe_privileged"):
+                agent.observe_privileged(_robot_poses(env, np.asarray(infos["active"], dtype=bool), ids))
+        else:
+            raise RuntimeError(f"the batched env did not finish {len(rounds)} rounds within {limit} steps")
+    finally:
+        if progress and bar is not None:
+            bar.close()
+        env.close()
+
+
+def _record(split: Any, episode: Any, final: Mapping[str, Any], b: int, name: str, version: str, seed: int,
+            oracle: _Oracle) -> dict[str, Any]:
+    direction = split.direction_of(episode)
+    shortest, reference = oracle(episode)
+    path = [list(map(int, p)) for p in final["path"][b]]
+    record = make_record(
+        split=split.name, episode=episode.index, house=episode.house, direction=direction.id, text=direction.text,
+        start=episode.start, reached=list(final["reached"][b]), path=path, shortest=shortest,
+        bumps=int(final["bumps"][b]), return_=float(final["return"][b]), agent=name, version=version, seed=int(seed),
+        reference=reference,
+    )
+    if record["outcome"] != str(final["outcome"][b]) or record["steps"] != int(final["steps"][b]):
+        raise RuntimeError(f"env and record disagree on episode {episode.index}: outcome {final['outcome'][b]!r} vs "
+                           f"{record['outcome']!r}, steps {final['steps'][b]} vs {record['steps']}")
+    return record
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The ``python -m benchmark.evaluate`` command line."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m benchmark.evaluate", description="Score an agent on a split.")
+    parser.add_argument("--agent", required=True, help="registered name, path/to/file.py:Name or package.module:name")
+    parser.add_argument("--split", required=True, help="split name (python -m benchmark splits lists them)")
+    parser.add_argument("--robots", type=int, default=None, help="robots per house (default: the split's)")
+    parser.add_argument("--episodes", type=int, default=None, help="play only the split's first N episodes")
+    parser.add_argument("--seed", type=int, default=0, help="evaluation seed (given to the env and seeded agents)")
+    parser.add_argument("--houses", type=int, default=None, help=f"houses stepped at once (default min(rounds, {MAX_HOUSES}))")
+    parser.add_argument("--out", default=None, help="output folder (default results/runs/<agent>/<split>/)")
+    parser.add_argument("--resume", action="store_true", help="keep finished episodes in --out and play the rest")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    from agents.registry import AgentSpecError
+
+    try:
+        report = evaluate(args.agent, args.split, robots=args.robots, episodes=args.episodes, seed=args.seed,
+                          out=args.out, resume=args.resume, houses=args.houses, progress=not args.no_progress)
+    except AgentError as error:
+        kept = getattr(error, "kept", 0)
+        hint = f" [{kept} finished episodes kept in {error.log}; --resume continues]" if hasattr(error, "log") else ""
+        print(f"error: {_one_line(str(error))}{hint}", file=sys.stderr)
+        return 2
+    except (AgentSpecError, RecordError) as error:
+        print(f"error: {_one_line(str(error))}", file=sys.stderr)
+        return 2
+    except (KeyError, ValueError) as error:
+        # Unknown split names and bad arguments: the message is the useful part.
+        message = error.args[0] if isinstance(error, KeyError) and error.args else error
+        print(f"error: {_one_line(str(message))}", file=sys.stderr)
+        return 2
+    print(report.table())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,189 @@
+"""The evaluator: records, determinism, bad agents (one-line errors), resume, the oracle's score."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from benchmark.evaluate import AgentError, evaluate
+from benchmark.records import FIELDS, read_records
+from conftest import fixture_split
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+
+FLAKY = textwrap.dedent(
+    """
+    import os
+
+    class Flaky:
+        '''Forward, except that with FLAKY=<mode> it misbehaves at its 3rd step of episode 4.'''
+        name = "flaky"
+
+        def __init__(self):
+            self.mode = os.environ.get("FLAKY", "")
+            self.episode, self.count = {}, {}
+
+        def reset(self, infos):
+            for rid, info in infos.items():
+                self.episode[rid], self.count[rid] = info["episode"], 0
+
+        def act(self, observations):
+            out = {rid: 1 for rid in observations}
+            for rid in observations:
+                self.count[rid] += 1
+                if self.episode[rid] == 4 and self.count[rid] == 3:
+                    if self.mode == "action":
+                        out[rid] = 3
+                    elif self.mode == "float":
+                        out[rid] = 1.0
+                    elif self.mode == "missing":
+                        del out[rid]
+                    elif self.mode == "unknown":
+                        out["h9/robot_9"] = 1
+                    elif self.mode == "crash":
+                        raise RuntimeError("the flaky agent fell over\\nsecond line")
+            return out
+    """
+)
+
+# Runs the CLI in a fresh interpreter on the fixture split (no shipped data needed).
+DRIVER = textwrap.dedent(
+    """
+    import sys
+    sys.path.insert(0, {tests!r})
+    from conftest import fixture_split
+    import benchmark.evaluate
+    ev = sys.modules["benchmark.evaluate"]  # the name benchmark.evaluate is the function
+    ev._load_split = lambda name: fixture_split()
+    sys.exit(ev.main(sys.argv[1:]))
+    """
+)
+
+
+@pytest.fixture
+def flaky(tmp_path):
+    path = tmp_path / "flaky.py"
+    path.write_text(FLAKY)
+    return f"{path}:Flaky"
+
+
+def run_cli(tmp_path, *args, env_extra=None):
+    driver = tmp_path / "driver.py"
+    driver.write_text(DRIVER.format(tests=str(HERE)))
+    env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg", **(env_extra or {}))
+    return subprocess.run([sys.executable, str(driver), "--split", "fixture-v0", "--no-progress", *args],
+                          capture_output=True, text=True, cwd=ROOT, env=env, timeout=120)
+
+
+def test_records_and_summary(tmp_path):
+    report = evaluate("forward", fixture_split(), out=tmp_path, progress=False)
+    records = read_records(tmp_path / "episodes.jsonl")
+    assert [r["episode"] for r in records] == [0, 1, 2, 3, 4, 5]
+    assert all(set(FIELDS) <= set(r) and r["agent"] == "forward" and r["split"] == "fixture-v0" for r in records)
+    first = records[0]
+    assert first["start"] == [1, 0, 1] and first["waypoints"] == 3 and first["path"][0] == [1, 0, 1]
+    assert first["reference"][0] == [1, 0] and first["reference"][-1][1] == 5
+    assert first["text"] == "walk to the door. go into the hall. stop at the end."
+    # The forward robot of episode 0 walks east along row 1 to the end of the hall: full success.
+    assert first["outcome"] == "full" and first["steps"] == 5 == first["shortest"]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    for key in ("full_success", "partial_success", "no_success", "spl", "ndtw", "sdtw", "episodes", "intervals"):
+        assert key in summary
+    assert summary["episodes"] == 6 and summary == report.summary
+    assert summary["full_success"] == sum(r["outcome"] == "full" for r in records) / 6
+
+
+def test_oracle_is_perfect_on_the_fixture(tmp_path):
+    report = evaluate("oracle", fixture_split(), out=tmp_path, progress=False)
+    assert report.summary["full_success"] == 1.0
+
+
+def test_example_agent_from_the_readme_contract(tmp_path):
+    report = evaluate(f"{HERE / 'example_agent.py'}:ExampleAgent", fixture_split(), out=tmp_path, progress=False)
+    assert report.agent == "example" and report.summary["episodes"] == 6
+    assert {r["agent"] for r in report.records} == {"example"}
+
+
+def test_byte_identical_and_independent_of_batching(tmp_path):
+    runs = []
+    for i, houses in enumerate((None, None, 1)):
+        out = tmp_path / str(i)
+        evaluate("random", fixture_split(), seed=3, out=out, houses=houses, progress=False)
+        runs.append(((out / "episodes.jsonl").read_bytes(), (out / "summary.json").read_bytes()))
+    assert runs[0] == runs[1] == runs[2]
+    other = tmp_path / "seed4"
+    evaluate("random", fixture_split(), seed=4, out=other, progress=False)
+    assert (other / "episodes.jsonl").read_bytes() != runs[0][0]
+
+
+def test_episodes_prefix(tmp_path):
+    report = evaluate("forward", fixture_split(), episodes=4, out=tmp_path, progress=False)
+    assert [r["episode"] for r in report.records] == [0, 1, 2, 3]
+    full = evaluate("forward", fixture_split(), out=tmp_path / "all", progress=False)
+    # Episodes 0-2 form the same round either way, so their records are the same.
+    assert report.records[:3] == full.records[:3]
+
+
+@pytest.mark.parametrize(
+    "mode, expect",
+    [
+        ("action", ["returned an action outside {0, 1, 2}, 3", "'h0/robot_0'", "episode 4"]),
+        ("float", ["returned a non-integer, 1.0 (float)", "'h0/robot_0'", "episode 4"]),
+        ("missing", ["returned no action for robot 'h0/robot_0' in episode 4"]),
+        ("unknown", ["unknown robot 'h9/robot_9'", "returned action 1"]),
+        ("crash", ["raised RuntimeError in act()", "'h0/robot_0'", "episode 4",
+                   "the flaky agent fell over second line"]),
+    ],
+)
+def test_bad_agents_give_one_line_and_keep_finished(tmp_path, flaky, mode, expect):
+    out = tmp_path / "run"
+    proc = run_cli(tmp_path, "--agent", flaky, "--robots", "1", "--houses", "1", "--out", str(out),
+                   env_extra={"FLAKY": mode})
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    for fragment in expect:
+        assert fragment in lines[0]
+    assert [r["episode"] for r in read_records(out / "episodes.jsonl")] == [0, 1, 2, 3]
+    assert not (out / "summary.json").exists()
+
+
+@pytest.mark.parametrize("robots", [1, 3])
+def test_resume_equals_uninterrupted(tmp_path, flaky, robots):
+    cut, whole = tmp_path / "cut", tmp_path / "whole"
+    args = ("--agent", flaky, "--robots", str(robots), "--houses", "1")
+    assert run_cli(tmp_path, *args, "--out", str(cut), env_extra={"FLAKY": "crash"}).returncode == 2
+    kept = [r["episode"] for r in read_records(cut / "episodes.jsonl")]
+    assert 4 not in kept and len(kept) >= 3
+    resumed = run_cli(tmp_path, *args, "--out", str(cut), "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    assert "full success" in resumed.stdout
+    assert run_cli(tmp_path, *args, "--out", str(whole)).returncode == 0
+    for name in ("episodes.jsonl", "summary.json"):
+        assert (cut / name).read_bytes() == (whole / name).read_bytes()
+
+
+def test_resume_refuses_another_agents_log(tmp_path):
+    evaluate("forward", fixture_split(), out=tmp_path, progress=False)
+    with pytest.raises(ValueError, match="the record's agent is 'forward', this run's is 'random'"):
+        evaluate("random", fixture_split(), out=tmp_path, resume=True, progress=False)
+
+
+def test_bad_agent_in_process_raises_agent_error(tmp_path, flaky, monkeypatch):
+    monkeypatch.setenv("FLAKY", "action")
+    with pytest.raises(AgentError, match="episode 4"):
+        evaluate(flaky, fixture_split(), robots=1, houses=1, out=tmp_path, progress=False)
+
+
+def test_unknown_split_and_agent_on_the_cli(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "benchmark.evaluate", "--agent", "nope", "--split", "fixture-v0",
+                           "--out", str(tmp_path)], capture_output=True, text=True, cwd=ROOT, timeout=60,
+                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert proc.returncode == 2 and "unknown agent 'nope'" in proc.stderr and "Traceback" not in proc.stderr
