@@ -1,0 +1,499 @@
+"""FollowNet (Shah et al., Fig. 2) and its no-attention baseline, as torch modules and as agents.
+
+The network maps one robot's observation -- a semantic image, a depth image and the direction's token
+ids -- to three action values (turn left, forward, turn right):
+
+- semantic ids -> one-hot (``num_classes`` channels) -> conv 3 ch k1 s1 -> conv 8 ch k4 s2 ->
+  conv 16 ch k3 s1 -> fully connected -> ``v_S``;
+- depth (divided by ``max_depth``) -> conv 8 ch k4 s2 -> conv 16 ch k3 s1 -> fully connected -> ``v_D``;
+- token ids -> word embeddings -> one-layer bidirectional GRU (32 units, zero initial state) ->
+  outputs ``o_i`` and final states ``h_F``, ``h_B`` (packed, so padding changes neither);
+- attention: ``v_C = [v_S, v_D, h_B, h_F]``, ``e_i = FF_A(v_C, o_i)`` (16 hidden units),
+  ``alpha = softmax(e)`` over the real tokens, ``v_A = (1/k) sum_i alpha_i o_i``, ``v_L = FF_L(v_A)``;
+  the baseline takes ``v_L = FF_L([h_F, h_B])`` instead;
+- ``Q = FF_Q([v_S, v_D, v_L])`` with hidden layers of 16 and 8 units.
+
+Two exact shortcuts keep it fast without changing what it computes:
+
+- a 1x1 convolution of a one-hot image is a lookup of the class id's column of the kernel, so the
+  first semantic layer is evaluated as an embedding lookup (``naive=True`` materialises the one-hot);
+- a batch holds few distinct directions, so each distinct token row is encoded once and indexed back.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+from torch.nn.utils.rnn import pack_padded_sequence, pad_packed_sequence
+
+CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
+CHECKPOINT_FORMAT = "follownet-checkpoint-v1"
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Sizes of a FollowNet network; the defaults are the paper's where it states them."""
+
+    vocab_size: int
+    num_classes: int
+    attention: bool = True
+    image_shape: tuple[int, int] = (32, 32)
+    embed_dim: int = 32  # word embedding size (not stated in the paper)
+    gru_units: int = 32  # d_L: the GRU state size (Fig. 2: 32)
+    d_s: int = 32  # length of v_S (not stated)
+    d_d: int = 32  # length of v_D (not stated)
+    attention_hidden: int = 16  # FF_A's hidden units (Fig. 2: 16)
+    q_hidden: tuple[int, int] = (16, 8)  # FF_Q's hidden layers (Fig. 2: 16 and 8)
+    max_depth: float = 10.0  # depth is divided by this (the camera's clipping distance)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (lists for tuples) that ``torch.load(weights_only=True)`` accepts."""
+        out = asdict(self)
+        out["image_shape"] = list(self.image_shape)
+        out["q_hidden"] = list(self.q_hidden)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> ModelConfig:
+        """Inverse of :meth:`to_dict`."""
+        data = dict(data)
+        data["image_shape"] = tuple(data["image_shape"])
+        data["q_hidden"] = tuple(data["q_hidden"])
+        return cls(**data)
+
+
+def _conv_out(size: int, kernel: int, stride: int) -> int:
+    return (size - kernel) // stride + 1
+
+
+class _Lookup(torch.autograd.Function):
+    """``table[ids]`` whose backward is one ``index_add_`` (torch's embedding backward is far slower here)."""
+
+    @staticmethod
+    def forward(ctx, table: torch.Tensor, flat_ids: torch.Tensor) -> torch.Tensor:
+        ctx.save_for_backward(flat_ids)
+        ctx.rows = table.shape[0]
+        return table.index_select(0, flat_ids)
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor):
+        (flat_ids,) = ctx.saved_tensors
+        return grad.new_zeros(ctx.rows, grad.shape[1]).index_add_(0, flat_ids, grad), None
+
+
+class _StackedGRU(torch.autograd.Function):
+    """``D`` independent one-layer GRUs (PyTorch's gate equations), run together with batched matmuls.
+
+    ``x [D, U, T, E]``, ``w_ih [D, 3H, E]``, ``w_hh [D, 3H, H]``, ``b_ih, b_hh [D, 3H]`` -> hidden
+    states ``[D, U, T, H]`` from a zero initial state. The backward pass is written by hand: all the
+    gate derivatives are computed for every step at once, so the loop over time only carries the
+    state gradient (about five small ops a step); autograd through a per-step loop costs several
+    times more on CPU. Every sequence runs all ``T`` steps: callers read each one's states only up
+    to its length.
+    """
+
+    @staticmethod
+    def forward(ctx, x, w_ih, w_hh, b_ih, b_hh):
+        d, u, t_len, e = x.shape
+        hs = w_hh.shape[2]
+        gi = torch.baddbmm(b_ih.unsqueeze(1), x.reshape(d, u * t_len, e), w_ih.transpose(1, 2))
+        gi = gi.view(d, u, t_len, 3 * hs).permute(2, 0, 1, 3)  # [T, D, U, 3H]
+        gi_rz = gi[..., : 2 * hs].contiguous()
+        gi_n = gi[..., 2 * hs :].contiguous()
+        w_hh_t = w_hh.transpose(1, 2)
+        b_hh_u = b_hh.unsqueeze(1)
+        h = x.new_zeros(d, u, hs)
+        rz_list, n_list, ghn_list, h_list = [], [], [], [h]
+        for t in range(t_len):
+            gh = torch.baddbmm(b_hh_u, h, w_hh_t)
+            rz = torch.sigmoid(gi_rz[t] + gh[..., : 2 * hs])
+            ghn = gh[..., 2 * hs :]
+            n = torch.tanh(torch.addcmul(gi_n[t], rz[..., :hs], ghn))
+            h = torch.addcmul(n, rz[..., hs:], h - n)  # (1 - z) n + z h
+            rz_list.append(rz)
+            n_list.append(n)
+            ghn_list.append(ghn)
+            h_list.append(h)
+        states = torch.stack(h_list)  # [T + 1, D, U, H]; states[t] is the state before step t
+        ctx.save_for_backward(x, w_ih, w_hh, states, torch.stack(rz_list), torch.stack(n_list), torch.stack(ghn_list))
+        return states[1:].permute(1, 2, 0, 3)
+
+    @staticmethod
+    def backward(ctx, grad_out):
+        x, w_ih, w_hh, states, rz, n, ghn = ctx.saved_tensors
+        d, u, t_len, e = x.shape
+        hs = w_hh.shape[2]
+        r, z = rz[..., :hs], rz[..., hs:]
+        # With g = dL/dh_t: d a_n = g (1 - z)(1 - n^2); d a_r = d a_n ghn r (1 - r);
+        # d a_z = g (h_prev - n) z (1 - z); d gh = [d a_r, d a_z, d a_n r]; dL/dh_prev = g z + d gh W_hh.
+        a_n = (1 - z) * (1 - n * n)
+        rz_slope = rz * (1 - rz)
+        coef = torch.stack(
+            [a_n * ghn * rz_slope[..., :hs], (states[:-1] - n) * rz_slope[..., hs:], a_n * r], dim=3
+        )  # [T, D, U, 3, H]: d gh = g * coef
+        grad_out = grad_out.permute(2, 0, 1, 3)  # [T, D, U, H]
+        dh = grad_out[t_len - 1]
+        g_list = [None] * t_len
+        for t in range(t_len - 1, -1, -1):
+            if t < t_len - 1:
+                dh = dh + grad_out[t]
+            g_list[t] = dh
+            if t > 0:
+                dgh = (dh.unsqueeze(2) * coef[t]).view(d, u, 3 * hs)
+                dh = torch.baddbmm(dh * z[t], dgh, w_hh)
+        g = torch.stack(g_list)  # [T, D, U, H]: total gradient of each state
+        d_gh = (g.unsqueeze(3) * coef).view(t_len, d, u, 3 * hs)
+        d_gi = torch.cat([d_gh[..., : 2 * hs], g * a_n], dim=3)
+        flat_gh = d_gh.permute(1, 3, 0, 2).reshape(d, 3 * hs, t_len * u)
+        flat_gi = d_gi.permute(1, 0, 2, 3).reshape(d, t_len * u, 3 * hs)  # rows ordered (t, u)
+        prev = states[:-1].permute(1, 0, 2, 3).reshape(d, t_len * u, hs)
+        x_tu = x.permute(0, 2, 1, 3).reshape(d, t_len * u, e)
+        g_w_hh = torch.bmm(flat_gh, prev)
+        g_b_hh = flat_gh.sum(2)
+        g_w_ih = torch.bmm(flat_gi.transpose(1, 2), x_tu)
+        g_b_ih = flat_gi.sum(1)
+        g_x = torch.bmm(flat_gi, w_ih).view(d, t_len, u, e).permute(0, 2, 1, 3)
+        return g_x, g_w_ih, g_w_hh, g_b_ih, g_b_hh
+
+
+def _gru_weights(gru: nn.GRU, detach: bool) -> list[torch.Tensor]:
+    """[w_ih, w_hh, b_ih, b_hh] of a bidirectional ``gru``, each stacked [2, ...] (forward, backward)."""
+    names = ("weight_ih_l0", "weight_hh_l0", "bias_ih_l0", "bias_hh_l0")
+    out = []
+    for name in names:
+        pair = torch.stack([getattr(gru, name), getattr(gru, name + "_reverse")])
+        out.append(pair.detach() if detach else pair)
+    return out
+
+
+def encode_instructions(
+    models: list[FollowNet], tokens: torch.Tensor, grad: list[bool] | None = None
+) -> list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
+    """:meth:`FollowNet.encode_instruction` of the same token rows for several models at once.
+
+    All models' forward and backward GRUs run as one stacked recurrence (the backward direction reads
+    each row's real tokens reversed). ``grad[m]`` False detaches model ``m``'s weights (a DQN target).
+    """
+    grad = grad if grad is not None else [True] * len(models)
+    mask = tokens != 0
+    lengths = mask.sum(1).clamp(min=1)
+    longest = int(lengths.max())
+    tokens = tokens[:, :longest]
+    mask = mask[:, :longest].clone()
+    mask[:, 0] |= lengths == 1
+    positions = torch.arange(longest, device=tokens.device).expand(tokens.shape[0], longest)
+    last = (lengths - 1).unsqueeze(1)
+    reverse = torch.where(positions <= last, last - positions, positions)  # flips each row's real part
+    xs, weights = [], [[], [], [], []]
+    for model, g in zip(models, grad):
+        emb_weight = model.embedding.weight if g else model.embedding.weight.detach()
+        emb = F.embedding(tokens, emb_weight, padding_idx=0)
+        xs += [emb, emb.gather(1, reverse.unsqueeze(2).expand_as(emb))]
+        for slot, w in zip(weights, _gru_weights(model.gru, detach=not g)):
+            slot.append(w)
+    stacked = [torch.cat(ws) for ws in weights]
+    hidden = _StackedGRU.apply(torch.stack(xs), *stacked)  # [2M, U, T, H]
+    results = []
+    gather_last = last.unsqueeze(2).expand(-1, 1, hidden.shape[3])
+    keep = mask.unsqueeze(2).to(hidden.dtype)
+    for m in range(len(models)):
+        fwd, bwd = hidden[2 * m], hidden[2 * m + 1]
+        h_f = fwd.gather(1, gather_last).squeeze(1)
+        h_b = bwd.gather(1, gather_last).squeeze(1)
+        back = bwd.gather(1, reverse.unsqueeze(2).expand_as(bwd))
+        outputs = torch.cat([fwd, back], dim=2) * keep
+        results.append((outputs, torch.cat([h_f, h_b], dim=1), mask))
+    return results
+
+
+class FollowNet(nn.Module):
+    """The FollowNet Q-network (``attention=True``) or the no-attention baseline (``attention=False``).
+
+    ``forward(semantic uint8/int [B,H,W], depth float [B,H,W], instruction int64 [B,L]) -> Q [B,3]``.
+    Token id 0 is padding. After each forward pass ``last_attention`` holds the attention weights
+    ``[B, L]`` (zero on padding; ``None`` for the baseline).
+    """
+
+    def __init__(
+        self,
+        vocab_size: int,
+        num_classes: int,
+        attention: bool = True,
+        image_shape: tuple[int, int] = (32, 32),
+        **sizes: Any,
+    ) -> None:
+        super().__init__()
+        self.config = ModelConfig(
+            vocab_size=vocab_size, num_classes=num_classes, attention=attention, image_shape=tuple(image_shape), **sizes
+        )
+        cfg = self.config
+        if vocab_size < 2:
+            raise ValueError(f"vocab_size must be at least 2 (padding plus one word), got {vocab_size}")
+        height, width = cfg.image_shape
+        h2, w2 = _conv_out(height, 4, 2), _conv_out(width, 4, 2)
+        h3, w3 = _conv_out(h2, 3, 1), _conv_out(w2, 3, 1)
+        if h3 < 1 or w3 < 1:
+            raise ValueError(f"image_shape {cfg.image_shape} is too small for the convolutions (needs >= 7 x 7)")
+        flat = 16 * h3 * w3
+        # Semantic tower. sem_conv1 is a real Conv2d (its weights are those of the 1x1 conv over the
+        # one-hot image) but is evaluated as an embedding lookup unless ``naive`` is asked for.
+        self.sem_conv1 = nn.Conv2d(num_classes, 3, kernel_size=1, stride=1)
+        self.sem_conv2 = nn.Conv2d(3, 8, kernel_size=4, stride=2)
+        self.sem_conv3 = nn.Conv2d(8, 16, kernel_size=3, stride=1)
+        self.sem_fc = nn.Linear(flat, cfg.d_s)
+        # Depth tower.
+        self.depth_conv1 = nn.Conv2d(1, 8, kernel_size=4, stride=2)
+        self.depth_conv2 = nn.Conv2d(8, 16, kernel_size=3, stride=1)
+        self.depth_fc = nn.Linear(flat, cfg.d_d)
+        # Language.
+        self.embedding = nn.Embedding(vocab_size, cfg.embed_dim, padding_idx=0)
+        self.gru = nn.GRU(cfg.embed_dim, cfg.gru_units, num_layers=1, batch_first=True, bidirectional=True)
+        d_l = cfg.gru_units
+        if attention:
+            # FF_A([v_C, o_i]) = w2 . relu(W_c v_C + W_o o_i + b) + b2: the v_C part is computed once
+            # per row and the o_i part once per distinct direction (a split of the same linear map).
+            self.att_context = nn.Linear(cfg.d_s + cfg.d_d + 2 * d_l, cfg.attention_hidden)
+            self.att_token = nn.Linear(2 * d_l, cfg.attention_hidden, bias=False)
+            self.att_score = nn.Linear(cfg.attention_hidden, 1)
+        self.lang_fc = nn.Linear(2 * d_l, d_l)  # FF_L: from v_A (attention) or [h_F, h_B] (baseline)
+        q1, q2 = cfg.q_hidden
+        self.q_net = nn.Sequential(
+            nn.Linear(cfg.d_s + cfg.d_d + d_l, q1), nn.ReLU(), nn.Linear(q1, q2), nn.ReLU(), nn.Linear(q2, 3)
+        )
+        self.last_attention: torch.Tensor | None = None
+
+    # -- pieces -------------------------------------------------------------------------------
+    def encode_semantic(self, semantic: torch.Tensor, naive: bool = False) -> torch.Tensor:
+        """``v_S`` [B, d_S] from class ids [B, H, W]."""
+        ids = semantic.long()
+        if naive:
+            onehot = F.one_hot(ids, self.config.num_classes).permute(0, 3, 1, 2).float()
+            x = self.sem_conv1(onehot)
+        else:
+            # conv1x1(one_hot(id))[o] = W[o, id] + b[o]: a row lookup of (W^T + b), exactly. The
+            # result is [B, H, W, 3]; permuting gives NCHW in channels_last memory.
+            table = (self.sem_conv1.weight[:, :, 0, 0].t() + self.sem_conv1.bias).contiguous()  # row-major: fast gather
+            x = _Lookup.apply(table, ids.reshape(-1)).view(*ids.shape, 3).permute(0, 3, 1, 2)
+        x = F.relu(x)
+        x = F.relu(self.sem_conv2(x))
+        x = F.relu(self.sem_conv3(x))
+        return F.relu(self.sem_fc(x.flatten(1)))
+
+    def encode_depth(self, depth: torch.Tensor) -> torch.Tensor:
+        """``v_D`` [B, d_D] from metric depth [B, H, W]."""
+        x = (depth.float() / self.config.max_depth).unsqueeze(1)
+        x = F.relu(self.depth_conv1(x))
+        x = F.relu(self.depth_conv2(x))
+        return F.relu(self.depth_fc(x.flatten(1)))
+
+    def encode_instruction(self, tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """GRU outputs ``o`` [U, T, 2 d_L], final states ``[h_F, h_B]`` [U, 2 d_L] and the real-token mask
+        [U, T] for token rows [U, L] (0 = padding), with ``nn.GRU`` on packed sequences; ``T`` is the
+        longest real length.
+
+        Tokens are taken to be left-aligned (padding after the words); an all-padding row is read as
+        one padding token so that it still has a well-defined encoding.
+        """
+        mask = tokens != 0
+        lengths = mask.sum(1).clamp(min=1)
+        longest = int(lengths.max())
+        tokens = tokens[:, :longest]
+        mask = mask[:, :longest].clone()
+        mask[:, 0] |= lengths == 1  # an empty row attends to its one (padding) token
+        packed = pack_padded_sequence(self.embedding(tokens), lengths.cpu(), batch_first=True, enforce_sorted=False)
+        out, h_n = self.gru(packed)
+        out, _ = pad_packed_sequence(out, batch_first=True, total_length=longest)
+        final = torch.cat([h_n[0], h_n[1]], dim=1)  # h_n[0]: forward (h_F), h_n[1]: backward (h_B)
+        return out, final, mask
+
+    def head(
+        self,
+        v_s: torch.Tensor,
+        v_d: torch.Tensor,
+        language: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+        inverse: torch.Tensor | None,
+        length: int,
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Q [B, 3] and attention [B, length] (or None) from the image codes and the language encoding
+        of the distinct rows (``inverse[b]`` is row ``b``'s distinct row; None: one row each)."""
+        outputs, final, mask = language
+        if inverse is not None:
+            final, mask = final[inverse], mask[inverse]
+        if not self.config.attention:
+            v_l = F.relu(self.lang_fc(final))
+            return self.q_net(torch.cat([v_s, v_d, v_l], dim=1)), None
+        d_l = self.config.gru_units
+        v_c = torch.cat([v_s, v_d, final[:, d_l:], final[:, :d_l]], dim=1)  # [v_S, v_D, h_B, h_F]
+        token_part = self.att_token(outputs)  # once per distinct row
+        if inverse is not None:
+            outputs, token_part = outputs[inverse], token_part[inverse]
+        hidden = F.relu(self.att_context(v_c).unsqueeze(1) + token_part)
+        scores = self.att_score(hidden).squeeze(2).masked_fill(~mask, float("-inf"))
+        alpha = torch.softmax(scores, dim=1)
+        k = mask.sum(1, keepdim=True).to(alpha.dtype)
+        v_a = torch.bmm(alpha.unsqueeze(1), outputs).squeeze(1) / k  # (1/k) sum_i alpha_i o_i
+        v_l = F.relu(self.lang_fc(v_a))
+        q = self.q_net(torch.cat([v_s, v_d, v_l], dim=1))
+        return q, F.pad(alpha, (0, length - alpha.shape[1]))
+
+    # -- forward ------------------------------------------------------------------------------
+    def forward(
+        self,
+        semantic: torch.Tensor,
+        depth: torch.Tensor,
+        instruction: torch.Tensor,
+        return_attention: bool = False,
+        naive: bool = False,
+    ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor | None]:
+        """Action values [B, 3] (and the attention weights [B, L] when ``return_attention``).
+
+        ``naive=True`` runs the textbook computation (one-hot image, ``nn.GRU`` on every row's
+        direction separately); it gives the same numbers and exists to test and time the shortcuts.
+        """
+        if semantic.dim() != 3 or depth.shape != semantic.shape or instruction.dim() != 2:
+            raise ValueError(
+                f"expected semantic [B,H,W], depth [B,H,W], instruction [B,L]; got {tuple(semantic.shape)}, "
+                f"{tuple(depth.shape)}, {tuple(instruction.shape)}"
+            )
+        v_s = self.encode_semantic(semantic, naive=naive)
+        v_d = self.encode_depth(depth)
+        if naive:
+            language, inverse = self.encode_instruction(instruction), None
+        else:
+            unique, inverse = torch.unique(instruction, dim=0, return_inverse=True)
+            language = encode_instructions([self], unique)[0]
+        q, alpha = self.head(v_s, v_d, language, inverse, instruction.shape[1])
+        self.last_attention = None if alpha is None else alpha.detach()
+        if return_attention:
+            return q, alpha
+        return q
+
+
+def dqn_q_values(
+    online: FollowNet,
+    target: FollowNet,
+    batch: dict[str, torch.Tensor],
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``online(obs)`` [B, 3] (with gradients) and ``target(next_obs)`` [B, 3] (without) for a DQN update.
+
+    ``batch`` holds ``semantic, depth, next_semantic, next_depth`` [B, H, W], ``tokens`` [U, L] (the
+    distinct directions) and ``inverse`` [B] (each transition's row of ``tokens``). An observation and
+    its successor always carry the same direction (one episode), so both networks encode the same
+    ``U`` rows, in one stacked GRU recurrence. Numerically this is ``online(...)``, ``target(...)``.
+    """
+    tokens, inverse = batch["tokens"], batch["inverse"]
+    lang_online, lang_target = encode_instructions([online, target], tokens, grad=[True, False])
+    length = tokens.shape[1]
+    q, _ = online.head(
+        online.encode_semantic(batch["semantic"]), online.encode_depth(batch["depth"]), lang_online, inverse, length
+    )
+    with torch.no_grad():
+        v_s = target.encode_semantic(batch["next_semantic"])
+        v_d = target.encode_depth(batch["next_depth"])
+        q_next, _ = target.head(v_s, v_d, tuple(t.detach() for t in lang_target), inverse, length)
+    return q, q_next
+
+
+def count_parameters(model: nn.Module) -> int:
+    """Number of trainable scalars in ``model``."""
+    return sum(p.numel() for p in model.parameters() if p.requires_grad)
+
+
+# -- checkpoints ------------------------------------------------------------------------------
+def make_checkpoint(
+    model: FollowNet, vocabulary: list[str], metadata: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """A checkpoint dict (tensors, dicts, lists, str, int, float only) for :func:`save_checkpoint`."""
+    if len(vocabulary) != model.config.vocab_size:
+        raise ValueError(f"vocabulary has {len(vocabulary)} tokens but the model expects {model.config.vocab_size}")
+    return {
+        "format": CHECKPOINT_FORMAT,
+        "config": model.config.to_dict(),
+        "state_dict": {k: v.detach().clone().contiguous() for k, v in model.state_dict().items()},
+        "vocabulary": list(vocabulary),
+        "metadata": dict(metadata or {}),
+    }
+
+
+def save_checkpoint(path: str | Path, model: FollowNet, vocabulary: list[str], metadata: dict | None = None) -> None:
+    """Write a small, pickle-free checkpoint of ``model`` (loadable with ``weights_only=True``)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(make_checkpoint(model, vocabulary, metadata), path)
+
+
+def load_checkpoint(path: str | Path) -> tuple[FollowNet, dict[str, Any]]:
+    """The model stored at ``path`` (in eval mode) and the checkpoint dict (vocabulary, metadata...)."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no FollowNet checkpoint at {path}")
+    data = torch.load(path, map_location="cpu", weights_only=True)
+    if data.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"{path} is not a FollowNet checkpoint (format {data.get('format')!r})")
+    cfg = ModelConfig.from_dict(data["config"])
+    sizes = {k: v for k, v in asdict(cfg).items() if k not in ("vocab_size", "num_classes", "attention", "image_shape")}
+    model = FollowNet(cfg.vocab_size, cfg.num_classes, cfg.attention, cfg.image_shape, **sizes)
+    model.load_state_dict(data["state_dict"])
+    model.eval()
+    return model, data
+
+
+# -- agent --------------------------------------------------------------------------------------
+class FollowNetAgent:
+    """Greedy FollowNet (or baseline) policy implementing the agent contract (``reset`` / ``act``).
+
+    All robots of one ``act`` call go through one forward pass. ``checkpoint`` is a path; without it
+    the shipped checkpoint for ``attention`` is loaded. Observations must carry token ids from the
+    vocabulary the checkpoint was trained with (the env's default vocabulary).
+    """
+
+    def __init__(self, checkpoint: str | Path | None = None, attention: bool = True, model: FollowNet | None = None):
+        if model is None:
+            if checkpoint is None:
+                checkpoint = CHECKPOINT_DIR / ("follownet.pt" if attention else "no-attention.pt")
+            model, data = load_checkpoint(checkpoint)
+            self.vocabulary: list[str] | None = data["vocabulary"]
+            self.metadata: dict[str, Any] = data.get("metadata", {})
+        else:
+            self.vocabulary, self.metadata = None, {}
+        self.model = model.eval()
+        self.name = "follownet" if self.model.config.attention else "no-attention"
+        self.last_attention: dict[str, np.ndarray] = {}
+
+    def reset(self, infos: dict[str, dict]) -> None:
+        """Nothing to reset: the policy is memoryless (each step sees the whole direction)."""
+
+    def act(self, observations: dict[str, dict[str, np.ndarray]]) -> dict[str, int]:
+        """Greedy actions for every robot in ``observations``; attention weights go to ``last_attention``."""
+        if not observations:
+            return {}
+        ids = list(observations)
+        semantic = torch.from_numpy(np.stack([observations[r]["semantic"] for r in ids]))
+        depth = torch.from_numpy(np.stack([observations[r]["depth"] for r in ids]).astype(np.float32, copy=False))
+        instruction = torch.from_numpy(np.stack([observations[r]["instruction"] for r in ids]).astype(np.int64))
+        with torch.inference_mode():
+            q, alpha = self.model(semantic, depth, instruction, return_attention=True)
+        actions = q.argmax(1).tolist()
+        self.last_attention = {} if alpha is None else {r: alpha[i].numpy().copy() for i, r in enumerate(ids)}
+        return {r: int(a) for r, a in zip(ids, actions)}
+
+
+def load_follownet(checkpoint: str | Path | None = None) -> FollowNetAgent:
+    """The shipped FollowNet agent (agents/checkpoints/follownet.pt unless ``checkpoint`` is given)."""
+    return FollowNetAgent(checkpoint, attention=True)
+
+
+def load_no_attention(checkpoint: str | Path | None = None) -> FollowNetAgent:
+    """The shipped no-attention baseline (agents/checkpoints/no-attention.pt unless ``checkpoint``)."""
+    return FollowNetAgent(checkpoint, attention=False)
+
+
+# Registry entry points: ``agents.follownet:follownet`` and ``agents.follownet:no_attention``.
+follownet = load_follownet
+no_attention = load_no_attention

@@ -1,0 +1,205 @@
+"""FollowNet and the no-attention baseline: shapes, attention, exact shortcuts, checkpoints, agent."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+from torch.nn import functional as F
+
+from agents.follownet import (
+    FollowNet,
+    FollowNetAgent,
+    count_parameters,
+    dqn_q_values,
+    encode_instructions,
+    load_checkpoint,
+    save_checkpoint,
+)
+
+VOCAB, CLASSES, B, L = 40, 29, 12, 64
+
+
+def _batch(seed: int = 0, rows: int = 4):
+    """B observations sharing ``rows`` distinct directions of different lengths (left-aligned)."""
+    g = torch.Generator().manual_seed(seed)
+    semantic = torch.randint(0, CLASSES, (B, 32, 32), generator=g, dtype=torch.uint8)
+    depth = torch.rand(B, 32, 32, generator=g) * 10
+    table = torch.zeros(rows, L, dtype=torch.long)
+    for r in range(rows):
+        n = 3 + 5 * r
+        table[r, :n] = torch.randint(1, VOCAB, (n,), generator=g)
+    inverse = torch.arange(B) % rows
+    return semantic, depth, table[inverse], table, inverse
+
+
+def _model(attention: bool = True, seed: int = 0) -> FollowNet:
+    torch.manual_seed(seed)
+    return FollowNet(VOCAB, CLASSES, attention=attention)
+
+
+@pytest.mark.parametrize("attention", [True, False])
+def test_output_shapes_and_parameter_count(attention):
+    model = _model(attention)
+    semantic, depth, instruction, _, _ = _batch()
+    q, alpha = model(semantic, depth, instruction, return_attention=True)
+    assert q.shape == (B, 3) and q.dtype == torch.float32
+    if attention:
+        assert alpha.shape == (B, L)
+        assert model.last_attention.shape == (B, L)
+    else:
+        assert alpha is None and model.last_attention is None
+    # Two 2704 -> 32 fully connected layers dominate: 16 x 13 x 13 features after the convolutions.
+    assert model.sem_fc.in_features == 16 * 13 * 13
+    assert 150_000 < count_parameters(model) < 250_000
+
+
+def test_attention_sums_to_one_over_real_tokens_and_is_zero_on_padding():
+    model = _model()
+    semantic, depth, instruction, _, _ = _batch()
+    _, alpha = model(semantic, depth, instruction, return_attention=True)
+    real = instruction != 0
+    torch.testing.assert_close(alpha.sum(1), torch.ones(B))
+    assert torch.all(alpha[~real] == 0)
+    assert torch.all(alpha[real] > 0)
+
+
+@pytest.mark.parametrize("attention", [True, False])
+def test_padding_does_not_change_q(attention):
+    model = _model(attention)
+    semantic, depth, instruction, _, _ = _batch()
+    q = model(semantic, depth, instruction)
+    longest = int((instruction != 0).sum(1).max())
+    shorter = instruction[:, :longest]  # less padding
+    longer = F.pad(instruction, (0, 30))  # more padding
+    torch.testing.assert_close(model(semantic, depth, shorter), q, rtol=0, atol=1e-6)
+    torch.testing.assert_close(model(semantic, depth, longer), q, rtol=0, atol=1e-6)
+    # A row's values do not depend on which other (longer or shorter) rows share its batch.
+    alone = model(semantic[:1], depth[:1], instruction[:1])
+    torch.testing.assert_close(alone, q[:1], rtol=0, atol=1e-6)
+    # The reference nn.GRU on packed sequences agrees too.
+    torch.testing.assert_close(model(semantic, depth, longer, naive=True), q, rtol=0, atol=1e-6)
+
+
+def test_padding_matters_when_it_is_a_word():
+    """Guard against a mask that ignores everything: changing a real token changes Q."""
+    model = _model()
+    semantic, depth, instruction, _, _ = _batch()
+    changed = instruction.clone()
+    changed[:, 0] = torch.where(changed[:, 0] == 5, 6, 5)
+    assert not torch.allclose(model(semantic, depth, changed), model(semantic, depth, instruction))
+
+
+def test_embedding_lookup_equals_one_hot_conv_exactly():
+    model = _model()
+    semantic, _, _, _, _ = _batch()
+    ids = semantic.long()
+    onehot = F.one_hot(ids, CLASSES).permute(0, 3, 1, 2).float()
+    reference = model.sem_conv1(onehot)
+    table = (model.sem_conv1.weight[:, :, 0, 0].t() + model.sem_conv1.bias).contiguous()
+    lookup = F.embedding(ids, table).permute(0, 3, 1, 2)
+    assert torch.equal(lookup, reference)
+    torch.testing.assert_close(
+        model.encode_semantic(semantic), model.encode_semantic(semantic, naive=True), rtol=0, atol=1e-6
+    )
+
+
+@pytest.mark.parametrize("attention", [True, False])
+def test_unique_encoding_equals_per_row_encoding_values_and_gradients(attention):
+    model = _model(attention)
+    semantic, depth, instruction, _, _ = _batch(rows=3)
+    q_fast = model(semantic, depth, instruction)
+    grads = torch.autograd.grad(q_fast.square().sum(), list(model.parameters()), allow_unused=True)
+    q_naive = model(semantic, depth, instruction, naive=True)
+    grads_naive = torch.autograd.grad(q_naive.square().sum(), list(model.parameters()), allow_unused=True)
+    torch.testing.assert_close(q_fast, q_naive, rtol=0, atol=1e-6)
+    for (name, _), g, g_ref in zip(model.named_parameters(), grads, grads_naive):
+        assert (g is None) == (g_ref is None), name
+        if g is not None:
+            torch.testing.assert_close(g, g_ref, rtol=1e-4, atol=1e-6, msg=name)
+
+
+def test_stacked_gru_matches_torch_gru_outputs_and_final_states():
+    model = _model()
+    _, _, _, table, _ = _batch(rows=4)
+    outputs, final, mask = encode_instructions([model], table)[0]
+    ref_out, ref_final, ref_mask = model.encode_instruction(table)
+    assert torch.equal(mask, ref_mask)
+    torch.testing.assert_close(outputs, ref_out, rtol=0, atol=1e-6)
+    torch.testing.assert_close(final, ref_final, rtol=0, atol=1e-6)
+
+
+def test_fused_online_target_values_equal_separate_calls():
+    online, target = _model(seed=0), _model(seed=1)
+    semantic, depth, instruction, table, inverse = _batch()
+    next_semantic, next_depth, _, _, _ = _batch(seed=5)
+    batch = dict(
+        semantic=semantic, depth=depth, next_semantic=next_semantic, next_depth=next_depth,
+        tokens=table, inverse=inverse,
+    )
+    q, q_next = dqn_q_values(online, target, batch)
+    torch.testing.assert_close(q, online(semantic, depth, instruction), rtol=0, atol=1e-6)
+    torch.testing.assert_close(q_next, target(next_semantic, next_depth, instruction), rtol=0, atol=1e-6)
+    assert q.requires_grad and not q_next.requires_grad
+    q.sum().backward()
+    assert all(p.grad is None for p in target.parameters())
+    assert online.sem_fc.weight.grad is not None and online.gru.weight_hh_l0.grad is not None
+
+
+def test_empty_instruction_row_is_finite():
+    model = _model()
+    semantic, depth, instruction, _, _ = _batch()
+    instruction[0] = 0  # an idle slot's blank observation
+    q, alpha = model(semantic, depth, instruction, return_attention=True)
+    assert torch.isfinite(q).all() and torch.isfinite(alpha).all()
+
+
+@pytest.mark.parametrize("attention", [True, False])
+def test_checkpoint_round_trip_gives_identical_q(tmp_path, attention):
+    model = _model(attention)
+    vocabulary = ["<pad>", "<unk>"] + [f"w{i}" for i in range(VOCAB - 2)]
+    path = tmp_path / "model.pt"
+    save_checkpoint(path, model, vocabulary, {"env_steps": 123, "split": "toy"})
+    raw = torch.load(path, weights_only=True)
+    assert raw["vocabulary"] == vocabulary and raw["metadata"]["env_steps"] == 123
+    loaded, data = load_checkpoint(path)
+    semantic, depth, instruction, _, _ = _batch()
+    assert torch.equal(loaded(semantic, depth, instruction), model(semantic, depth, instruction))
+    assert loaded.config == model.config
+    assert path.stat().st_size < 1_000_000
+
+
+def test_checkpoint_vocabulary_must_match(tmp_path):
+    with pytest.raises(ValueError, match="vocabulary"):
+        save_checkpoint(tmp_path / "x.pt", _model(), ["<pad>", "<unk>"])
+
+
+def test_agent_acts_greedily_for_every_robot(tmp_path):
+    model = _model()
+    vocabulary = ["<pad>", "<unk>"] + [f"w{i}" for i in range(VOCAB - 2)]
+    save_checkpoint(tmp_path / "m.pt", model, vocabulary)
+    agent = FollowNetAgent(tmp_path / "m.pt")
+    semantic, depth, instruction, _, _ = _batch()
+    ids = [f"h{i // 4}/robot_{i % 4}" for i in range(B)]
+    obs = {
+        r: {"semantic": semantic[i].numpy(), "depth": depth[i].numpy(), "instruction": instruction[i].numpy()}
+        for i, r in enumerate(ids)
+    }
+    agent.reset({r: {"direction": "x"} for r in ids})
+    actions = agent.act(obs)
+    expected = model(semantic, depth, instruction).argmax(1).tolist()
+    assert actions == {r: expected[i] for i, r in enumerate(ids)}
+    assert all(type(a) is int for a in actions.values())
+    assert set(agent.last_attention) == set(ids)
+    np.testing.assert_allclose(agent.last_attention[ids[0]].sum(), 1.0, rtol=1e-5)
+    assert agent.act({}) == {}
+
+
+def test_deepcopy_target_is_independent():
+    online = _model()
+    target = copy.deepcopy(online)
+    with torch.no_grad():
+        online.sem_fc.weight.add_(1.0)
+    assert not torch.equal(online.sem_fc.weight, target.sem_fc.weight)
