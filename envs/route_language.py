@@ -18,14 +18,16 @@ Truth rules (left/right are relative to the heading the robot has when it reache
 route, which after the first door does not depend on the start pose):
 
 - ``turn left``: the route's heading changes by -1 (mod 4) there.
-- ``take the second left``: counted along the straight run, the turn node lies in the second
-  opening (maximal run of wall-free edges) on the left; the run's first node is walled on the left.
+- ``take the second left``: counted along the straight run ahead of the robot (an opening beside
+  its start node, such as the door it came through, is not counted), the turn node lies in the
+  second opening (maximal run of wall-free edges) on the left.
 - ``until you see the X``: an X is visible (``envs.views.visible_furniture``) from the pose where the
   step ends and from no earlier pose of that run.
 - ``the door in front of you``: the run is straight from the point where it is said to the door edge.
 - ``until you hit the wall``: the edge ahead of the end node is a wall.
-- ``after the corner of the wall, turn left``: the run is walled on the left up to the node before
-  the turn and the turn node's left edge is open wall (not a door): the wall ends there.
+- ``after the corner of the wall, turn left``: the run is walled on the left from the node after its
+  start up to the node before the turn, and the turn node's left edge is open (not a door or an
+  open-plan passage): the wall ends there.
 - ``go straight across the R and through the door on the far side``: the run enters R through a door
   and leaves it through another without turning.
 - ``enter the R`` / ``go through the door``: the run's first room change is into R.
@@ -102,6 +104,7 @@ LEXICON: dict[str, tuple[str, ...]] = {
 _OWN_TURN = frozenset({"turn", "turn_again"})
 # Kinds that can only be said with no turn at their start.
 _STRAIGHT_ONLY = frozenset({"across", "across_into", "across_only", "through_that"})
+_TURN_INTO_GOAL = frozenset({"turn", "turn_again", "ordinal", "corner_turn", "landmark_turn"})
 PHRASE_KINDS: tuple[str, ...] = tuple(k for k in LEXICON if k not in ("see", "turn_prefix"))
 
 
@@ -585,8 +588,12 @@ def clause_candidates(ctx: _Context, i: int, history: Sequence[_Draft]) -> list[
         if not region or nodes[i] in region:
             return
         if end == n_last:
-            if ctx.goal.kind == "room" and kind not in ("through_door", "through_that", "enter", "across",
-                                                        "across_into"):
+            if ctx.goal.kind == "room" and kind in _TURN_INTO_GOAL:
+                # The route ends on entering the goal room, so a turn through its door completes
+                # there: "take the second left" into the bathroom ends in the bathroom.
+                region = ctx.goal_region
+            elif ctx.goal.kind == "room" and kind not in ("through_door", "through_that", "enter", "across",
+                                                          "across_into"):
                 return
             if ctx.goal.kind == "thing" and kind != "to_thing":
                 return
@@ -658,15 +665,20 @@ def clause_candidates(ctx: _Context, i: int, history: Sequence[_Draft]) -> list[
             nxt = _add(nxt, h)
             line.append(nxt)
         runs = openings(house, line, hs)
-        if not _side_open(house, line[0], hs):
+        # Openings are counted ahead of the robot: one beside its start node (the door it just came
+        # through) is not counted, unless it runs on ahead, which would make the count ambiguous.
+        if runs and runs[0][0] == 0:
+            runs = None if len(runs[0]) > 1 else runs[1:]
+        if runs is not None:
             k_turn = next((k for k, run in enumerate(runs) if (r - i) in run), None)
             if k_turn is not None and k_turn < len(ORDINALS):
                 region = frozenset(_add(line[m], hs) for m in runs[k_turn]
                                    if not house.blocked[line[m][0], line[m][1], hs])
                 add("ordinal", r + 1, region, end_turn=sigma, ordinal=k_turn + 1)
-            walled = all(not _side_open(house, n, hs) for n in nodes[i:r])
-            if walled and _side_open(house, nodes[r], hs) and _door_kind(house, nodes[r], _add(nodes[r], hs)) is None:
-                add("corner_turn", r + 1, frozenset({nodes[r + 1]}), end_turn=sigma)
+        # The wall on that side runs from the node after the start up to the turn, and ends there.
+        walled = r > i + 1 and all(not _side_open(house, n, hs) for n in nodes[i + 1:r])
+        if walled and _side_open(house, nodes[r], hs) and _door_kind(house, nodes[r], _add(nodes[r], hs)) is None:
+            add("corner_turn", r + 1, frozenset({nodes[r + 1]}), end_turn=sigma)
         for index in range(len(house.furniture)):
             at = house.furniture_at(index)
             if nodes[r] in at and all(n not in at for n in nodes[i:r]) and unique_in_room(house, index) \
@@ -760,7 +772,7 @@ def _assemble(phrases: list[list[str]], rng: np.random.Generator) -> list[str]:
             if c.startswith("then "):
                 body += ", " + c
             else:
-                body += (" and " if rng.random() < 0.5 and " and " not in c else ", then ") + c
+                body += (" and " if rng.random() < 0.5 and " and " not in c + body else ", then ") + c
         bodies.append(body)
     texts = []
     new_sentence = True
@@ -850,7 +862,7 @@ def _try_direction(house: House, start: Start, goal: Goal, k: int, rng: np.rando
                 p = 0.35 if s == k - 1 else 0.12
                 if kinds and rng.random() < p:
                     thing = final_thing if final_thing in kinds else kinds[int(rng.integers(len(kinds)))]
-                    if g[-1].kind != "to_thing":
+                    if g[-1].kind != "to_thing" and g[-1].thing != thing:
                         sees[s] = thing
                         phrases[s][-1] += " and " + _say("see", rng, thing=thing_word(thing))
         texts = _assemble(phrases, rng)
