@@ -187,3 +187,39 @@ def test_unknown_split_and_agent_on_the_cli(tmp_path):
                            "--out", str(tmp_path)], capture_output=True, text=True, cwd=ROOT, timeout=60,
                           env=dict(os.environ, PYTHONPATH=str(ROOT)))
     assert proc.returncode == 2 and "unknown agent 'nope'" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_replay_gif_of_a_record(tmp_path):
+    from PIL import Image
+
+    from benchmark.replay import find_record, replay
+
+    split = fixture_split()
+    evaluate("oracle", split, out=tmp_path, progress=False)
+    record = find_record(tmp_path, 0)
+    gif = replay(record, tmp_path / "r.gif", house=split.houses["fixture-house"],
+                 regions=[sorted(r) for r in split.directions["d0"].waypoints])
+    with Image.open(gif) as image:
+        assert image.n_frames == record["steps"] + 1
+
+
+PAPER_SPLITS = ("paper-novel-v0", "paper-table1-v0", "paper-newstart-v0", "paper-train-v0")
+
+
+@pytest.mark.parametrize("name", PAPER_SPLITS)
+def test_oracle_full_success_on_paper_splits(tmp_path, name):
+    report = evaluate("oracle", name, out=tmp_path, progress=False)
+    assert report.summary["episodes"] > 0
+    assert report.summary["full_success"] == 1.0, [r["episode"] for r in report.records if r["outcome"] != "full"]
+
+
+@pytest.mark.slow
+def test_oracle_full_success_on_every_split(tmp_path):
+    from envs.splits import list_splits
+
+    failed = {}
+    for name in list_splits():
+        report = evaluate("oracle", name, out=tmp_path / name, progress=False)
+        if report.summary["full_success"] != 1.0:
+            failed[name] = [r["episode"] for r in report.records if r["outcome"] != "full"][:10]
+    assert not failed

@@ -80,3 +80,14 @@ def test_runs_are_scratch_unless_asked(results):
 def test_no_logs(tmp_path):
     with pytest.raises(FileNotFoundError, match="no episode logs"):
         T.write_tables(tmp_path)
+
+
+def test_figures_are_drawn(results):
+    from benchmark.figures import draw_figures
+
+    written = draw_figures(results, splits=["paper-novel-v0"])
+    assert sorted(p.name for p in written) == [
+        "fig4b_waypoint_fraction.png", "fig6_success_per_word.png", "fig7a_steps_successful.png",
+        "fig7b_turning.png", "fig7c_success_vs_waypoints.png",
+    ]
+    assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size < 200_000 for p in written)
