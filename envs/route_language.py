@@ -886,12 +886,14 @@ def _try_direction(house: House, start: Start, goal: Goal, k: int, rng: np.rando
 
 def generate_annotated(house: House, rng: np.random.Generator, count: int, steps: tuple[int, int] | int = (1, 5),
                        camera=None, id_prefix: str = "", max_tokens: int = MAX_TOKENS,
-                       attempts: int = 300) -> list[tuple[Direction, tuple[StepPlan, ...]]]:
+                       attempts: int = 300, min_start_nodes: int = 1) -> list[tuple[Direction, tuple[StepPlan, ...]]]:
     """``count`` generated directions with their annotations, drawn from ``rng`` alone.
 
     ``steps``: exact number of steps, or an inclusive ``(min, max)`` range drawn per direction.
     Each direction is tried up to ``attempts`` times (random start, goal, phrasing); a ``ValueError``
     names the house and the step count when none succeeds. Distinct texts are preferred.
+    ``min_start_nodes`` drops starts whose region has fewer distinct nodes (a "facing" start can be
+    a single pose; splits that hold start nodes out need several).
     """
     if not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
@@ -899,9 +901,10 @@ def generate_annotated(house: House, rng: np.random.Generator, count: int, steps
         raise ValueError(f"count must be a non-negative int, got count={count!r}")
     lo, hi = _parse_steps(steps)
     starts = start_options(house)
-    starts = [s for s in starts if s.poses]
+    starts = [s for s in starts if len({p[:2] for p in s.poses}) >= max(1, min_start_nodes)]
     if not starts:
-        raise ValueError(f"house {house.name!r} has no start for a direction (no door with a clear run to it)")
+        raise ValueError(f"house {house.name!r} has no start for a direction with at least "
+                         f"{min_start_nodes} start nodes (no door with a clear run to it)")
     goals = {id(s): goal_options(house, s) for s in starts}
     visible = visible_kinds_table(house, camera)
     out: list[tuple[Direction, tuple[StepPlan, ...]]] = []
@@ -948,6 +951,7 @@ def generate_annotated(house: House, rng: np.random.Generator, count: int, steps
 
 
 def generate_directions(house: House, rng: np.random.Generator, count: int, steps: tuple[int, int] | int = (1, 5),
-                        camera=None, id_prefix: str = "") -> list[Direction]:
+                        camera=None, id_prefix: str = "", min_start_nodes: int = 1) -> list[Direction]:
     """``count`` directions true of ``house``, each with 1-5 steps (see :func:`generate_annotated`)."""
-    return [d for d, _ in generate_annotated(house, rng, count, steps, camera, id_prefix)]
+    return [d for d, _ in generate_annotated(house, rng, count, steps, camera, id_prefix,
+                                             min_start_nodes=min_start_nodes)]

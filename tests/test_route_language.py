@@ -411,6 +411,15 @@ def test_exact_step_counts_and_clear_error():
         generate_directions(house, np.random.default_rng(0), 1, steps=7)
 
 
+def test_min_start_nodes_drops_small_start_regions():
+    house = House.from_dict(CORRIDOR)
+    out = generate_directions(house, np.random.default_rng(0), 30, min_start_nodes=5)
+    assert all(len({p[:2] for p in d.start_region}) >= 5 for d in out)
+    # Without the floor, single-node "facing" starts (the 1-wide hallway, into a room) do occur.
+    small = generate_directions(house, np.random.default_rng(0), 30, steps=1)
+    assert any(len({p[:2] for p in d.start_region}) == 1 for d in small)
+
+
 def test_deterministic_given_the_seed():
     house = House.from_dict(CORRIDOR)
     a = generate_directions(house, np.random.default_rng(5), 15)
