@@ -353,7 +353,8 @@ def test_start_options_exit_and_facing():
     assert sorted(house.rooms[s.room].name for s in exits) == ["bathroom", "bedroom", "kids", "kitchen", "study"]
     facing = [s for s in starts if s.kind == "facing" and house.rooms[s.room].name == "hall" and s.turn == 0]
     # In the 1-wide hallway, each door is faced only from the node in front of it.
-    assert sorted(s.poses for s in facing) == sorted([((3, 1, 0),), ((3, 4, 0),), ((3, 7, 0),), ((3, 2, 2),), ((3, 6, 2),)])
+    expected = [((3, 1, 0),), ((3, 4, 0),), ((3, 7, 0),), ((3, 2, 2),), ((3, 6, 2),)]
+    assert sorted(s.poses for s in facing) == sorted(expected)
 
 
 # ------------------------------------------------------------------------ whole-direction checks
