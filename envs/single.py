@@ -94,7 +94,10 @@ def render_house(engine: Engine, slot: int, robots: np.ndarray, mode: str | None
     else:
         figure._follownet_image.set_data(image)  # type: ignore[attr-defined]
     figure.canvas.draw_idle()
-    plt.pause(0.001)
+    import matplotlib
+
+    if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg", "ps", "cairo", "template"):
+        plt.pause(0.001)  # let an interactive window repaint; headless backends just draw
     return None, figure
 
 

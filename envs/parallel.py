@@ -1,0 +1,312 @@
+"""PettingZoo environment: N robots share one house, each following its own direction.
+
+(The table of splits below is generated from ``envs/data/splits.json`` when this module is imported.)
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+from pettingzoo.utils import wrappers
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+
+from envs.catalog import ROOM_TYPES
+from envs.engine import NUM_ACTIONS, Engine, check_action, stats_dict
+from envs.single import RENDER_MODES, default_camera, render_house, resolve_split, robot_observation_space
+
+_DOC = """PettingZoo environment: N robots share one house, each following its own direction.
+
+``envs.parallel_env(split, robots=N)`` or ``pettingzoo.make("parallel", "FollowNet/<split>", robots=N)``
+(after ``import envs``); ``envs.parallel.env(split)`` / ``pettingzoo.make("aec", "FollowNet/<split>")``
+for the AEC version.
+
+| | |
+|---|---|
+| Import | ``from envs.parallel import parallel_env`` |
+| Actions | Discrete |
+| Parallel API | Yes |
+| Manual control | No |
+| Agents | ``agents = ["robot_0", ..., "robot_{N-1}"]`` (N = ``robots``, default: the split's) |
+| Agents count | 1 to N (a round of the split may be short) |
+| Action shape | ``()`` |
+| Action values | ``Discrete(3)``: 0 turn left, 1 forward, 2 turn right |
+| Observation shape | ``Dict(semantic: (H, W), depth: (H, W), instruction: (64,))``, H = W = 32 by default |
+| Observation values | ``semantic`` uint8 class ids in [0, NUM_CLASSES - 1]; ``depth`` float32 metres in [0, camera.max_depth]; ``instruction`` int64 token ids in [0, vocabulary size - 1] |
+| State shape | ``(rows, cols, 6)`` uint8 (largest house of the split) |
+
+## Description
+
+Robots live on a grid of nodes 1 m apart in a house (rooms, thin walls, doors, furniture). Every
+``reset`` draws, from the env's seeded generator, one round of the split (``split.rounds(N)``, up
+to N episodes of one house with distinct start nodes; full rounds are preferred), or plays
+``options={"round": i}``. Each robot follows its own natural-language direction. A robot whose
+episode ends (terminated or truncated) leaves ``agents`` and the house: it no longer blocks anyone
+nor appears in views. ``reset(seed=s)`` is reproducible; an env never seeded starts from the
+split's seed (no clock-based seeds).
+
+## Observations
+
+First-person, from cached static views with the other robots drawn in (class ``robot``):
+``semantic`` [H, W] semantic class ids (``envs.catalog.SEMANTIC_CLASSES``), ``depth`` [H, W] z-depth
+in metres, ``instruction`` [64] the direction's tokens (``envs.language``) padded with 0. Nothing
+privileged (pose, house, waypoints) is in an observation; the direction text is in the robot's
+info at reset (``info["direction"]``, also ``direction_id``, ``episode``, ``house``). When a robot's
+episode ends its info holds ``episode_stats`` (return, steps, bumps, reached, path, outcome).
+
+## State (centralised training)
+
+``state()`` is uint8 ``[rows, cols, 6]`` over the split's largest house (smaller houses padded with
+zeros): 0 room type + 1 (0 outside), 1 walkable, 2 blocked-move bits (bit h: a forward move along
+heading h is impossible), 3 robot index + 1 standing there (0 none), 4 that robot's heading + 1,
+5 *privileged*: bit i set where robot i's next waypoint region lies (robots 0 to 7). Channel 5
+reveals the waypoints: it is meant for a centralised critic, never for a policy.
+
+## Actions
+
+0 turn left 90 degrees, 1 move forward one node, 2 turn right 90 degrees. A forward move into a
+wall, furniture, or a node another robot holds (and does not leave) or also claims this step is
+refused (a bump); see ``envs.engine``. Bad actions (outside {0, 1, 2}, non-integral floats, NaN,
+bools), unknown robot ids, missing actions of live robots and actions for robots whose episode
+ended raise ``ValueError`` naming the robot and the value.
+
+## Rewards
+
++0.05 for each intermediate waypoint, +1.0 for the final one, each paid once and in order. The
+episode terminates at the final waypoint; it is truncated after the split's step limit (or
+``max_cycles`` if smaller). The return is at most 1 + 0.05 x (waypoints - 1).
+
+## Arguments
+
+``parallel_env(split, robots=None, render_mode=None, max_cycles=None, camera=None, vocabulary=None)``
+
+- ``split``: a split name (table below) or an ``envs.directions.Split``.
+- ``robots``: robots per house (default: the split's ``robots``).
+- ``render_mode``: ``"rgb_array"`` (top-down picture, ``envs.topdown``) or ``"human"`` (opens a
+  matplotlib figure and redraws it at every step).
+- ``max_cycles``: truncate episodes after this many steps (default: the split's step limit).
+- ``camera``: an ``envs.render.Camera`` (default 32 x 32 pixels, 90 degrees, 1 m high).
+- ``vocabulary``: an ``envs.language.Vocabulary`` (default: the shipped one).
+
+## Splits
+
+{splits}
+
+## Version history
+
+- v0: initial release.
+"""
+
+
+def _split_table() -> str:
+    try:
+        from envs.splits import list_splits, split_row
+
+        rows = ["| Split | Role | Robots | Step limit | Description |", "|---|---|---|---|---|"]
+        for name in list_splits():
+            row = split_row(name)
+            rows.append(f"| ``{name}`` | {row.get('role', '')} | {row.get('robots', 1)} | {row.get('step_limit', '')} | "
+                        f"{row.get('description', '')} |")
+        return "\n".join(rows)
+    except Exception as error:  # the table is documentation only; never break the import for it
+        return f"(split table unavailable: {error})"
+
+
+__doc__ = _DOC.replace("{splits}", _split_table())
+
+STATE_CHANNELS = ("room", "walkable", "blocked", "robot", "heading", "waypoint")
+
+
+class FollowNetParallelEnv(ParallelEnv):
+    """N robots in one house of a split; see the module docstring (the environment's page)."""
+
+    metadata = {"name": "follownet_v0", "render_modes": RENDER_MODES, "render_fps": 4, "is_parallelizable": True}
+
+    def __init__(self, split: Any, robots: int | None = None, render_mode: str | None = None,
+                 max_cycles: int | None = None, camera: Any = None, vocabulary: Any = None) -> None:
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be one of {RENDER_MODES} or None, got {render_mode!r}")
+        self.split = resolve_split(split)
+        N = int(self.split.robots if robots is None else robots)
+        if N < 1:
+            raise ValueError(f"robots must be at least 1, got {robots!r}")
+        self.camera = default_camera(camera)
+        limit = self.split.step_limit if max_cycles is None else min(self.split.step_limit, int(max_cycles))
+        if limit < 1:
+            raise ValueError(f"max_cycles must be at least 1, got {max_cycles!r}")
+        self.max_cycles = limit
+        self.engine = Engine.from_split(self.split, 1, N, step_limit=limit, camera=self.camera, vocabulary=vocabulary)
+        self.render_mode = render_mode
+        self.possible_agents = [f"robot_{i}" for i in range(N)]
+        self.agents: list[str] = []
+        self._index = {name: i for i, name in enumerate(self.possible_agents)}
+        obs_space = robot_observation_space(self.camera, len(self.engine.vocabulary), self.engine.max_tokens)
+        # one space object per robot, built once: PettingZoo requires the same object at every call
+        self.observation_spaces = {a: obs_space if i == 0 else _copy_space(obs_space) for i, a in enumerate(self.possible_agents)}
+        self.action_spaces = {a: spaces.Discrete(NUM_ACTIONS) for a in self.possible_agents}
+        self._rounds = self.split.rounds(N)
+        longest = max(len(r) for r in self._rounds)
+        self._full_rounds = [i for i, r in enumerate(self._rounds) if len(r) == longest]
+        self._ep_pos = {ep.index: ep for ep in self.split.episodes}
+        self._rng: np.random.Generator | None = None
+        self._figure = None
+        self._static_state = self._build_static_state()
+        self.state_space = spaces.Box(0, self._state_high, self._static_state.shape, dtype=np.uint8)
+        self._episode_infos: dict[str, dict[str, Any]] = {}
+
+    # ------------------------------------------------------------------------ spaces
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self.action_spaces[agent]
+
+    # ------------------------------------------------------------------------ state
+    def _build_static_state(self) -> np.ndarray:
+        houses = self.engine.houses
+        rows = max(h.grid_shape[0] for h in houses)
+        cols = max(h.grid_shape[1] for h in houses)
+        self._state_high = np.zeros((rows, cols, len(STATE_CHANNELS)), dtype=np.uint8)
+        self._state_high[..., :] = np.array([len(ROOM_TYPES), 1, 15, len(self.possible_agents), 4, 255], dtype=np.uint8)
+        self._house_state = []
+        for house in houses:
+            r, c = house.grid_shape
+            layer = np.zeros((rows, cols, 3), dtype=np.uint8)
+            types = np.asarray([ROOM_TYPES.index(room.type) + 1 for room in house.rooms], dtype=np.uint8)
+            rm = house.room_map
+            layer[:r, :c, 0] = np.where(rm >= 0, types[np.maximum(rm, 0)], 0)
+            layer[:r, :c, 1] = house.walkable
+            layer[:r, :c, 2] = (house.blocked.astype(np.uint8) << np.arange(4, dtype=np.uint8)).sum(axis=2)
+            self._house_state.append(layer)
+        return np.zeros((rows, cols, len(STATE_CHANNELS)), dtype=np.uint8)
+
+    def state(self) -> np.ndarray:
+        """The global top-down state (see the module docstring; channel 5 is privileged)."""
+        e = self.engine
+        h = int(e.slot_house[0])
+        out = self._static_state.copy()
+        out[..., :3] = self._house_state[h]
+        for i in np.nonzero(e.active[: e.robots])[0]:
+            r, c, hd = (int(x) for x in e.pose[i])
+            out[r, c, 3] = i + 1
+            out[r, c, 4] = hd + 1
+            if i < 8:
+                d = int(e.direction[i])
+                j = int(e.next_waypoint[i])
+                for (wr, wc) in e.directions[d].steps[j].region:
+                    out[wr, wc, 5] |= np.uint8(1 << i)
+        return out
+
+    # ------------------------------------------------------------------------ API
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        elif self._rng is None:
+            self._rng = np.random.default_rng(self.split.seed)
+        options = options or {}
+        if "round" in options:
+            index = int(options["round"])
+            if not 0 <= index < len(self._rounds):
+                raise ValueError(f"round {index} is out of range: split {self.split.name!r} has {len(self._rounds)} "
+                                 f"rounds of up to {len(self.possible_agents)} robots")
+        else:
+            index = self._full_rounds[int(self._rng.integers(len(self._full_rounds)))]
+        rnd = self._rounds[index]
+        e = self.engine
+        e.stop(np.arange(e.num_robots))
+        e.set_house(0, e.house_index[rnd[0].house])
+        n = len(rnd)
+        e.start(np.arange(n), [e.direction_index[ep.direction] for ep in rnd], [ep.start for ep in rnd],
+                [ep.index for ep in rnd])
+        self.round = index
+        self.agents = self.possible_agents[:n]
+        infos = {
+            a: {"direction": self.split.directions[ep.direction].text, "direction_id": ep.direction,
+                "episode": ep.index, "house": ep.house}
+            for a, ep in zip(self.agents, rnd)
+        }
+        if self.render_mode == "human":
+            self.render()
+        return self._observations(self.agents), infos
+
+    def _observations(self, agents: list[str]) -> dict[str, dict[str, np.ndarray]]:
+        idx = np.asarray([self._index[a] for a in agents], dtype=np.int64)
+        out = self.engine.observe(idx, include_inactive=True)
+        return {a: {key: value[m] for key, value in out.items()} for m, a in enumerate(agents)}
+
+    def step(self, actions: dict[str, Any]):
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions must be a dict robot id -> action, got {type(actions).__name__} {actions!r}")
+        e = self.engine
+        act = np.zeros(e.num_robots, dtype=np.int64)
+        live = set(self.agents)
+        for agent, value in actions.items():
+            if agent not in self._index:
+                raise ValueError(f"unknown robot id {agent!r} (action {value!r}); robots are {self.possible_agents}")
+            if agent not in live:
+                raise ValueError(f"{agent}: step after its episode ended (action {value!r}); call reset()")
+            act[self._index[agent]] = check_action(agent, value)
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"missing action for {', '.join(missing)} (every live robot acts each step)")
+        acting = list(self.agents)
+        reward, term, trunc = e.step(act)
+        obs = self._observations(acting)
+        rewards, terms, truncs, infos = {}, {}, {}, {}
+        for a in acting:
+            i = self._index[a]
+            rewards[a] = float(reward[i])
+            terms[a] = bool(term[i])
+            truncs[a] = bool(trunc[i])
+            infos[a] = {"episode_stats": dict(stats_dict(e.stats(i)))} if (term[i] or trunc[i]) else {}
+        self.agents = [a for a in acting if not (terms[a] or truncs[a])]
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terms, truncs, infos
+
+    def render(self):
+        if self.render_mode is None:
+            import gymnasium
+
+            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        image, self._figure = render_house(self.engine, 0, np.arange(self.engine.robots), self.render_mode, self._figure)
+        return image
+
+    def close(self) -> None:
+        if self._figure is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._figure)
+            self._figure = None
+
+    def __str__(self) -> str:
+        return f"follownet_v0({self.split.name})"
+
+
+def _copy_space(space: spaces.Dict) -> spaces.Dict:
+    return spaces.Dict({k: spaces.Box(s.low, s.high, s.shape, dtype=s.dtype) for k, s in space.items()})
+
+
+def parallel_env(split: Any, robots: int | None = None, render_mode: str | None = None, max_cycles: int | None = None,
+                 camera: Any = None, **options: Any) -> FollowNetParallelEnv:
+    """The PettingZoo ParallelEnv of ``split``; ``options``: ``vocabulary``. See the module docstring."""
+    unknown = set(options) - {"vocabulary"}
+    if unknown:
+        raise TypeError(f"parallel_env() got unknown options {sorted(unknown)}; known: ['vocabulary']")
+    return FollowNetParallelEnv(split, robots=robots, render_mode=render_mode, max_cycles=max_cycles, camera=camera, **options)
+
+
+def raw_env(split: Any, **kwargs: Any) -> parallel_to_aec_wrapper:
+    """The AEC version (``parallel_to_aec``), without wrappers."""
+    return parallel_to_aec_wrapper(parallel_env(split, **kwargs))
+
+
+def env(split: Any, **kwargs: Any):
+    """The AEC version with PettingZoo's standard wrappers (out-of-bounds assertion, order enforcing)."""
+    aec = raw_env(split, **kwargs)
+    aec = wrappers.AssertOutOfBoundsWrapper(aec)
+    return wrappers.OrderEnforcingWrapper(aec)
+

@@ -1,0 +1,236 @@
+"""The PettingZoo face: PettingZoo's own test battery, registry, bad input, state, wrappers, SuperSuit."""
+
+from __future__ import annotations
+
+import functools
+import warnings
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from pettingzoo.test import (api_test, max_cycles_test, parallel_api_test, parallel_seed_test, render_test, seed_test,
+                             state_test)
+
+from envs import parallel
+from envs.language import Vocabulary
+
+from conftest import fixture_split
+
+SPLIT = fixture_split()
+VOCAB = Vocabulary.from_corpus(d.text for d in SPLIT.directions.values())
+
+
+def battery(split, robots: int, cycles: int = 200, vocabulary=None) -> None:
+    """PettingZoo's whole battery on one split and robot count."""
+    kw = {"robots": robots} if vocabulary is None else {"robots": robots, "vocabulary": vocabulary}
+    par = functools.partial(parallel.parallel_env, split, **kw)
+    aec = functools.partial(parallel.env, split, **kw)
+    parallel_api_test(par(), num_cycles=cycles)
+    api_test(aec(), num_cycles=cycles)
+    parallel_seed_test(par, num_cycles=cycles)
+    seed_test(aec, num_cycles=cycles)
+    render_test(aec)
+    max_cycles_test(SimpleNamespace(parallel_env=par, env=aec))
+    state_test(aec(), par())
+
+
+@pytest.mark.parametrize("robots", [1, 3])
+def test_pettingzoo_battery_on_the_fixture_split(robots):
+    battery(SPLIT, robots, vocabulary=VOCAB)
+
+
+def load_or_skip(name: str):
+    """The split, or a skip naming the data that is not there yet (houses, directions, vocabulary)."""
+    try:
+        return _load(name)
+    except (FileNotFoundError, ModuleNotFoundError) as error:
+        pytest.skip(f"split {name} cannot load yet: {error}")
+    except KeyError as error:
+        if "unknown house" in str(error):
+            pytest.skip(f"split {name} cannot load yet: {error}")
+        raise
+
+
+@functools.lru_cache(maxsize=None)
+def _load(name: str):
+    from envs.splits import load_split
+
+    return load_split(name)
+
+
+def split_names() -> list[str]:
+    from envs.splits import list_splits
+
+    return list_splits()
+
+
+@pytest.mark.parametrize("robots", [1, 3])
+def test_pettingzoo_battery_on_the_first_split(robots):
+    battery(load_or_skip(split_names()[0]), robots, cycles=60)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robots", [1, 3])
+@pytest.mark.parametrize("name", split_names())
+def test_pettingzoo_battery_on_every_split(name, robots):
+    battery(load_or_skip(name), robots, cycles=200)
+
+
+def test_registry_make_parallel_and_aec():
+    import pettingzoo
+
+    import envs
+
+    name = split_names()[0]
+    load_or_skip(name)
+    par = pettingzoo.make("parallel", f"FollowNet/{name}", robots=2)
+    assert isinstance(par, parallel.FollowNetParallelEnv) and par.possible_agents == ["robot_0", "robot_1"]
+    aec = envs.make("aec", f"FollowNet/{name}", robots=2)
+    aec.reset(seed=0)
+    assert aec.agent_selection == "robot_0"
+
+
+def test_every_split_is_registered_without_loading_it():
+    import gymnasium
+    import pettingzoo
+
+    import envs  # noqa: F401
+
+    for name in split_names():
+        assert f"FollowNet/{name}" in gymnasium.registry
+        assert f"FollowNet/{name}" in pettingzoo.parallel_registry
+        assert f"FollowNet/{name}" in pettingzoo.aec_registry
+
+
+def make(robots=3, **kw):
+    return parallel.parallel_env(SPLIT, robots=robots, vocabulary=VOCAB, **kw)
+
+
+def test_agents_leave_when_their_episode_ends_and_spaces_are_cached():
+    env = make(max_cycles=5)
+    obs, infos = env.reset(seed=0)
+    assert env.agents == ["robot_0", "robot_1", "robot_2"]
+    assert all(infos[a]["direction"] in {d.text for d in SPLIT.directions.values()} for a in env.agents)
+    assert env.observation_space("robot_1") is env.observation_space("robot_1")
+    assert env.action_space("robot_2") is env.action_space("robot_2")
+    for t in range(5):
+        obs, rew, term, trunc, infos = env.step({a: 0 for a in env.agents})  # spinning never reaches a goal
+    assert all(trunc.values()) and env.agents == []
+    assert infos["robot_0"]["episode_stats"]["steps"] == 5
+    assert infos["robot_0"]["episode_stats"]["outcome"] == "none"
+
+
+def test_a_finished_robot_stops_blocking():
+    # round 0 of the fixture split with 3 robots: episodes 0 (d0 from (1, 0) east), 1 (d1 from (1, 1) north),
+    # 2 (d2 from (2, 3) west)
+    env = make()
+    env.reset(options={"round": 0})
+    assert env.engine.episode[:3].tolist() == [0, 1, 2]
+    # robot_1 goes north to (0, 1), turns west and reaches its goal (0, 0): it leaves
+    for acts in ({"robot_0": 0, "robot_1": 1, "robot_2": 0}, {"robot_0": 2, "robot_1": 0, "robot_2": 0}):
+        env.step(acts)
+    obs, rew, term, trunc, infos = env.step({"robot_0": 0, "robot_1": 1, "robot_2": 0})
+    assert term["robot_1"] and rew["robot_1"] == 1.0 and "robot_1" not in env.agents
+    assert env.engine.holder(0, (0, 0)) == -1
+
+
+@pytest.mark.parametrize("actions, message", [
+    ({"robot_0": 3, "robot_1": 1, "robot_2": 1}, r"robot_0.*got 3"),
+    ({"robot_0": 1, "robot_1": 0.5, "robot_2": 1}, r"robot_1.*0\.5"),
+    ({"robot_0": 1, "robot_1": 1, "robot_2": float("nan")}, r"robot_2.*nan"),
+    ({"robot_0": True, "robot_1": 1, "robot_2": 1}, r"robot_0.*True"),
+    ({"robot_0": 1, "robot_1": 1, "robot_2": 1, "robot_9": 1}, r"unknown robot id 'robot_9'"),
+    ({"robot_0": 1, "robot_2": 1}, r"missing action for robot_1"),
+])
+def test_bad_input_names_the_robot_and_value(actions, message):
+    env = make()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=message):
+        env.step(actions)
+
+
+def test_action_after_episode_end_is_an_error():
+    env = make(robots=1, max_cycles=2)
+    env.reset(seed=0)
+    env.step({"robot_0": 0})
+    env.step({"robot_0": 0})
+    with pytest.raises(ValueError, match=r"robot_0: step after its episode ended \(action 1\)"):
+        env.step({"robot_0": 1})
+
+
+def test_integral_float_actions_are_accepted():
+    env = make(robots=1)
+    env.reset(seed=0)
+    env.step({"robot_0": 2.0})
+    env.step({"robot_0": np.int8(1)})
+
+
+def test_state_shows_robots_and_privileged_waypoints():
+    env = make()
+    env.reset(options={"round": 0})
+    s = env.state()
+    assert env.state_space.contains(s) and s.shape == (3, 6, 6)
+    assert s[1, 0, 3] == 1 and s[1, 0, 4] == 2  # robot_0 at (1, 0) heading east
+    assert s[1, 1, 3] == 2 and s[1, 1, 4] == 1
+    assert s[2, 0, 1] == 0 and s[1, 0, 1] == 1  # the lamp node is not walkable
+    assert s[1, 3, 5] & 1 and s[0, 0, 5] & 2 and s[2, 2, 5] & 4  # next waypoints of robots 0, 1, 2
+    assert s[0, 3, 2] & 2  # a wall east of (0, 3)
+
+
+def test_rgb_render_is_a_picture():
+    env = make(render_mode="rgb_array")
+    env.reset(seed=0)
+    image = env.render()
+    assert image.ndim == 3 and image.shape[2] == 3 and image.dtype == np.uint8
+
+
+def test_flatten_wrapper_and_supersuit_vector_env():
+    import supersuit as ss
+    from pettingzoo.utils.wrappers import BlackDeathParallelV4, FlattenObservationParallelV1
+
+    flat = FlattenObservationParallelV1(make())
+    obs, _ = flat.reset(seed=0)
+    assert obs["robot_0"].shape == (32 * 32 * 2 + 64,)
+    # agents leave when their episode ends; SuperSuit's Markov vector env needs a fixed agent set,
+    # which PettingZoo's black-death wrapper provides (it needs Box observations: flatten first)
+    vec = ss.pettingzoo_env_to_vec_env_v1(BlackDeathParallelV4(FlattenObservationParallelV1(make())))
+    vec = ss.concat_vec_envs_v1(vec, 2, num_cpus=0, base_class="gymnasium")
+    obs, _ = vec.reset(seed=0)
+    assert obs.shape == (6, 2112)
+    rng = np.random.default_rng(0)
+    total, ends = 0.0, 0
+    for _ in range(300):
+        obs, rew, term, trunc, _ = vec.step(rng.choice(3, size=6, p=[0.2, 0.6, 0.2]))
+        total += float(rew.sum())
+        ends += int((term | trunc).sum())
+    assert ends >= 6 * (300 // 12) - 6  # every house restarts at least every 12 steps
+    assert total > 0  # random robots in this tiny house do reach waypoints
+
+
+def test_plain_supersuit_vector_env_runs_while_all_robots_live():
+    import supersuit as ss
+
+    vec = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(make(max_cycles=4)), 2, num_cpus=0, base_class="gymnasium")
+    obs, _ = vec.reset(seed=0)
+    assert obs["semantic"].shape == (6, 32, 32)
+    for _ in range(12):  # spinning robots all truncate together at 4 steps: the Markov env is happy
+        obs, rew, term, trunc, _ = vec.step(np.zeros(6, dtype=np.int64))
+    assert obs["instruction"].shape == (6, 64)
+
+
+def test_module_docstring_is_the_environment_page():
+    doc = parallel.__doc__
+    for heading in ("## Observations", "## Actions", "## Rewards", "## Arguments", "## Version history", "## State"):
+        assert heading in doc
+    for name in split_names():
+        assert f"``{name}``" in doc
+
+
+def test_human_render_draws_a_figure():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = make(render_mode="human")
+        env.reset(seed=0)
+        assert env.render() is None
+        assert env._figure is not None
+        env.close()

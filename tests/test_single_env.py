@@ -1,0 +1,86 @@
+"""The Gymnasium face: one robot alone in a house; check_env, registration, wrappers, bad input."""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from gymnasium.wrappers import FlattenObservation
+
+import envs  # noqa: F401  (registers the splits)
+from envs.language import Vocabulary
+from envs.single import FollowNetEnv
+
+from conftest import fixture_split
+from test_parallel_env import load_or_skip, split_names
+
+SPLIT = fixture_split()
+VOCAB = Vocabulary.from_corpus(d.text for d in SPLIT.directions.values())
+
+
+def make(**kw) -> FollowNetEnv:
+    return FollowNetEnv(SPLIT, vocabulary=VOCAB, **kw)
+
+
+def test_check_env_on_the_fixture_split():
+    check_env(make(render_mode="rgb_array"), skip_render_check=False)
+
+
+def test_gymnasium_make_and_check_env_on_the_first_split():
+    name = split_names()[0]
+    load_or_skip(name)
+    env = gymnasium.make(f"FollowNet/{name}")
+    check_env(env.unwrapped)
+    obs, info = env.reset(seed=3)
+    assert env.observation_space.contains(obs) and isinstance(info["direction"], str)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", split_names())
+def test_gymnasium_make_and_check_env_on_every_split(name):
+    load_or_skip(name)
+    check_env(gymnasium.make(f"FollowNet/{name}").unwrapped)
+
+
+def test_reset_is_reproducible_and_the_robot_is_alone():
+    a, b = make(), make()
+    oa, ia = a.reset(seed=11)
+    ob, ib = b.reset(seed=11)
+    assert ia == ib and all((oa[k] == ob[k]).all() for k in oa)
+    assert a.engine.robots == 1
+
+
+def test_episode_plays_to_termination_with_the_right_return():
+    env = make()
+    obs, info = env.reset(options={"episode": 0})  # d0 from (1, 0) east: straight to (1, 5)
+    assert info["episode"] == 0 and info["direction_id"] == "d0"
+    rewards = []
+    for _ in range(5):
+        obs, r, term, trunc, info = env.step(1)
+        rewards.append(r)
+    assert rewards == pytest.approx([0, 0, 0.05, 0.05, 1.0])
+    assert term and not trunc and info["episode_stats"]["outcome"] == "full"
+    with pytest.raises(ValueError, match="robot_0: step\\(\\) after its episode ended"):
+        env.step(1)
+
+
+@pytest.mark.parametrize("value", [3, -1, 0.5, float("nan"), True])
+def test_bad_actions(value):
+    env = make()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="robot_0"):
+        env.step(value)
+
+
+def test_flatten_observation_wrapper():
+    env = FlattenObservation(make())
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (32 * 32 * 2 + 64,) and env.observation_space.contains(obs)
+
+
+def test_truncation_at_the_step_limit():
+    env = make(max_episode_steps=4)
+    env.reset(seed=0)
+    out = [env.step(0)[3] for _ in range(4)]
+    assert out == [False, False, False, True]
