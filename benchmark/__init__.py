@@ -6,8 +6,18 @@
 
 from __future__ import annotations
 
-# Importing the function binds the name ``evaluate`` over the submodule attribute of the same name,
-# so ``benchmark.evaluate(...)`` is the function; ``from benchmark.evaluate import X`` still works.
-from benchmark.evaluate import AgentError, Report, evaluate
+import importlib
+from typing import Any
 
 __all__ = ["AgentError", "Report", "evaluate"]
+
+
+def __getattr__(name: str) -> Any:
+    # Lazy, so that ``python -m benchmark.evaluate`` does not import the module twice. The module
+    # benchmark.evaluate is callable (it forwards to its evaluate() function), so
+    # ``benchmark.evaluate(agent, split)`` works whether or not the submodule was imported first.
+    if name == "evaluate":
+        return importlib.import_module("benchmark.evaluate")
+    if name in ("AgentError", "Report"):
+        return getattr(importlib.import_module("benchmark.evaluate"), name)
+    raise AttributeError(f"module 'benchmark' has no attribute {name!r}")

@@ -36,6 +36,7 @@ import dataclasses
 import json
 import math
 import sys
+import types
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -308,7 +309,7 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
             from tqdm import tqdm
 
             bar = tqdm(total=len(by_index), desc=f"{name} on {split.name}", unit="ep", file=sys.stderr,
-                       dynamic_ncols=True)
+                       dynamic_ncols=True, mininterval=0.5)
         done = full = 0
         episode_of: dict[str, int] = {}
         obs, infos = env.reset(seed=int(seed))
@@ -440,5 +441,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
+class _CallableModule(types.ModuleType):
+    """Lets ``benchmark.evaluate(...)`` call :func:`evaluate` although ``benchmark.evaluate`` is this module.
+
+    ``import benchmark.evaluate`` binds the package attribute ``evaluate`` to the module, which would
+    shadow the function; making the module callable keeps both spellings working.
+    """
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Report:
+        return evaluate(*args, **kwargs)
+
+
 if __name__ == "__main__":
     sys.exit(main())
+else:
+    sys.modules[__name__].__class__ = _CallableModule

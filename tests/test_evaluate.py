@@ -223,3 +223,11 @@ def test_oracle_full_success_on_every_split(tmp_path):
         if report.summary["full_success"] != 1.0:
             failed[name] = [r["episode"] for r in report.records if r["outcome"] != "full"][:10]
     assert not failed
+
+
+def test_package_level_evaluate_is_callable(tmp_path):
+    import benchmark
+    import benchmark.evaluate  # binds the package attribute to the (callable) module
+
+    report = benchmark.evaluate("forward", fixture_split(), out=tmp_path, episodes=2, progress=False)
+    assert isinstance(report, benchmark.Report) and report.summary["episodes"] == 2
