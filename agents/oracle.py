@@ -220,18 +220,93 @@ def privileged_info(split: Any, episode: Any) -> dict[str, Any]:
     }
 
 
+def space_time_plan(table: ValueTable, pose: Sequence[int], k: int, reserved: Sequence[frozenset[Node]],
+                    forbidden: Sequence[frozenset[tuple[Node, Node]]], horizon: int) -> list[int] | None:
+    """Fewest actions to the goal that keep off nodes other robots will hold, or ``None``.
+
+    ``reserved[t]`` are the nodes taken by other robots at time ``t`` (t = 0 is now; times past the
+    end of the list are free); ``forbidden[t]`` are moves ``(from, to)`` not allowed between times
+    ``t`` and ``t + 1`` (the reverse of another robot's move: a swap, which the engine refuses).
+    Waiting is done by turning. A breadth-first search over ``(time, k, pose)`` up to ``horizon`` steps.
+    """
+    rows, cols = table.house.grid_shape
+    n = table.n
+    plane = rows * cols * 4
+    start = table.state(pose, k)
+    layers: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (states, parent states, actions)
+    frontier = np.array([start], dtype=np.int64)
+    node_of = lambda states: (states % plane) // 4  # noqa: E731  (r * cols + c)
+    for t in range(horizon):
+        nxt_parts, par_parts, act_parts = [], [], []
+        res = reserved[t + 1] if t + 1 < len(reserved) else frozenset()
+        res_keys = np.array([r * cols + c for r, c in res], dtype=np.int64)
+        bad = forbidden[t] if t < len(forbidden) else frozenset()
+        bad_keys = np.array([(a[0] * cols + a[1]) * plane + b[0] * cols + b[1] for a, b in bad], dtype=np.int64)
+        for action in (FORWARD, LEFT, RIGHT):
+            nxt = table.successor[action, frontier]
+            ok = np.ones(nxt.size, dtype=bool)
+            if res_keys.size:
+                ok &= ~np.isin(node_of(nxt), res_keys)
+            if bad_keys.size and action == FORWARD:
+                ok &= ~np.isin(node_of(frontier) * plane + node_of(nxt), bad_keys)
+            nxt_parts.append(nxt[ok])
+            par_parts.append(frontier[ok])
+            act_parts.append(np.full(int(ok.sum()), action, dtype=np.int8))
+        nxt = np.concatenate(nxt_parts)
+        if nxt.size == 0:
+            return None
+        states, first = np.unique(nxt, return_index=True)
+        parents = np.concatenate(par_parts)[first]
+        actions = np.concatenate(act_parts)[first]
+        layers.append((states, parents, actions))
+        done = states[states // plane == n]
+        if done.size:
+            state = int(done[0])
+            out: list[int] = []
+            for states_t, parents_t, actions_t in reversed(layers):
+                i = int(np.searchsorted(states_t, state))
+                out.append(int(actions_t[i]))
+                state = int(parents_t[i])
+            return out[::-1]
+        frontier = states
+    return None
+
+
+def rollout(table: ValueTable, pose: Pose, k: int, actions: Sequence[int]) -> list[Node]:
+    """Nodes held after each action (index 0 = now); the list ends when the goal is reached."""
+    nodes = [pose[:2]]
+    for action in actions:
+        pose, k = table.step(pose, k, action)
+        nodes.append(pose[:2])
+    return nodes  # type: ignore[return-value]
+
+
+def _conflict(paths: Sequence[list[Node]], static: set[Node]) -> bool:
+    """Whether planned node sequences meet (same node at one time, or a swap), or hit a static robot."""
+    for i, path in enumerate(paths):
+        if static & set(path[1:]):
+            return True
+        for j in range(i + 1, len(paths)):
+            other = paths[j]
+            for t in range(1, min(len(path), len(other))):
+                if path[t] == other[t] or (path[t] == other[t - 1] and path[t - 1] == other[t]):
+                    return True
+    return False
+
+
 @dataclass
 class _Robot:
     group: str
     table: ValueTable
     pose: Pose
+    order: int
     k: int = 0
     last: tuple[int, int] | None = None  # (k before the last action, the action) until its pose is observed
 
 
 @dataclass
 class OracleAgent:
-    """A privileged agent that follows the waypoints by shortest paths.
+    """A privileged agent that follows the waypoints by shortest paths, and gives way to other robots.
 
     What the evaluator must pass (and nothing else is read):
 
@@ -243,22 +318,29 @@ class OracleAgent:
       the robot id's prefix before ``/`` (``"h3/robot_1"`` -> ``"h3"``).
     * After every environment step (and, optionally, after reset) the evaluator calls
       :meth:`observe_privileged` with the current pose of *every* robot that is in an episode
-      (robots absent from the mapping are taken to have left their house). Robots of one house are
-      then treated as obstacles: when another robot stands on the oracle's planned path, it
-      re-plans with their nodes blocked (falling back to the free plan if that is impossible).
+      (robots absent from the mapping are taken to have left their house).
     * Without :meth:`observe_privileged` the oracle dead-reckons its pose from its own actions and
       the house's walls. That is exact for a robot alone in its house, and wrong once a robot bumps
       into another robot.
 
+    Among other robots: each robot's free shortest plan is used unless the plans of the robots of
+    one house (all acting in one :meth:`act` call) meet within ``window`` steps or cross a robot
+    that is not the oracle's. Then the robots plan one after the other, by priority (earlier reset
+    first, then robot id), each by a space-time search that keeps off the nodes the robots before it
+    will hold and never asks for a swap (:func:`space_time_plan`); a robot that finds no such plan
+    takes its free action, but turns instead of claiming a node a robot before it will take.
     :meth:`act` returns an action for every robot id in ``observations``; the observations
     themselves are not read.
     """
 
     privileged: bool = field(default=True, init=False)
     name: str = "oracle"
+    window: int = 30
+    slack: int = 40
     replans: int = field(default=0, init=False)
     _robots: dict[str, _Robot] = field(default_factory=dict, init=False, repr=False)
     _others: dict[str, dict[str, Node]] = field(default_factory=dict, init=False, repr=False)
+    _counter: int = field(default=0, init=False, repr=False)
 
     def reset(self, infos: Mapping[str, Mapping[str, Any]]) -> None:
         """Begin episodes for the robots in ``infos`` (each info holds house, start, waypoints)."""
@@ -270,7 +352,8 @@ class OracleAgent:
             group = str(info.get("house_slot", robot_id.split("/")[0]))
             table = value_table(info["house"], info["waypoints"])
             start = tuple(int(v) for v in info["start"])
-            self._robots[robot_id] = _Robot(group, table, start)  # type: ignore[arg-type]
+            self._counter += 1
+            self._robots[robot_id] = _Robot(group, table, start, self._counter)  # type: ignore[arg-type]
             self._others.setdefault(group, {})[robot_id] = start[:2]  # type: ignore[assignment]
 
     def observe_privileged(self, poses: Mapping[str, Sequence[int]]) -> None:
@@ -292,34 +375,65 @@ class OracleAgent:
 
     def act(self, observations: Mapping[str, Any]) -> dict[str, int]:
         """One action per robot id in ``observations``."""
-        actions: dict[str, int] = {}
+        groups: dict[str, list[str]] = {}
         for robot_id in observations:
             robot = self._robots.get(robot_id)
             if robot is None:
                 raise KeyError(f"OracleAgent.act: robot {robot_id!r} was never reset (or has left)")
-            action = self._choose(robot_id, robot)
-            actions[robot_id] = action
-            robot.last = (robot.k, action)
-            robot.pose, robot.k = robot.table.step(robot.pose, robot.k, action)
-        return actions
+            groups.setdefault(robot.group, []).append(robot_id)
+        actions: dict[str, int] = {}
+        for group, members in groups.items():
+            actions.update(self._act_group(group, members))
+        for robot_id in observations:
+            robot = self._robots[robot_id]
+            robot.last = (robot.k, actions[robot_id])
+            robot.pose, robot.k = robot.table.step(robot.pose, robot.k, actions[robot_id])
+        return {robot_id: actions[robot_id] for robot_id in observations}
 
-    def _choose(self, robot_id: str, robot: _Robot) -> int:
-        table = robot.table
-        if table.values[robot.k][robot.pose] == 0:
-            return LEFT  # already at the goal (the engine ends the episode; any action is fine)
-        others = {node for rid, node in self._others.get(robot.group, {}).items() if rid != robot_id}
-        if not others or not self._path_hits(table, robot.pose, robot.k, others):
-            return table.best_action(robot.pose, robot.k)
+    def _act_group(self, group: str, members: list[str]) -> dict[str, int]:
+        members = sorted(members, key=lambda rid: (self._robots[rid].order, rid))
+        static = {node for rid, node in self._others.get(group, {}).items() if rid not in self._robots}
+        # Robots of this agent in the house that do not act now stand still, as far as we know.
+        static |= {self._robots[rid].pose[:2] for rid in self._others.get(group, {})
+                   if rid in self._robots and rid not in members}
+        plans = {}
+        for rid in members:
+            robot = self._robots[rid]
+            if robot.table.values[robot.k][robot.pose] == 0:
+                plans[rid] = [LEFT]  # already at the goal (the engine ends the episode; any action will do)
+            else:
+                plans[rid] = robot.table.actions(robot.pose, robot.k)
+        if len(members) == 1 and not static:
+            return {members[0]: plans[members[0]][0]}
+        paths = [rollout(self._robots[rid].table, self._robots[rid].pose, self._robots[rid].k,
+                         plans[rid][: self.window]) for rid in members]
+        if not _conflict(paths, static):
+            return {rid: plans[rid][0] for rid in members}
         self.replans += 1
-        detour = _build(table.house, table.waypoints, frozenset(others))
-        if detour.values[robot.k][robot.pose] < INF:
-            return detour.best_action(robot.pose, robot.k)
-        return table.best_action(robot.pose, robot.k)
-
-    @staticmethod
-    def _path_hits(table: ValueTable, pose: Pose, k: int, others: set[Node]) -> bool:
-        for action in table.actions(pose, k):
-            pose, k = table.step(pose, k, action)
-            if pose[:2] in others:
-                return True
-        return False
+        reserved: list[set[Node]] = [set() for _ in range(1)]
+        forbidden: list[set[tuple[Node, Node]]] = []
+        out: dict[str, int] = {}
+        for rid in members:
+            robot = self._robots[rid]
+            horizon = len(plans[rid]) + self.slack
+            res = [frozenset(r | static) for r in reserved] + [frozenset(static)] * (horizon + 1 - len(reserved))
+            plan = space_time_plan(robot.table, robot.pose, robot.k, res, [frozenset(f) for f in forbidden], horizon)
+            if plan is None:
+                action = plans[rid][0]
+                nxt = robot.table.step(robot.pose, robot.k, action)[0][:2]
+                if len(res) > 1 and nxt in res[1] and nxt != robot.pose[:2]:
+                    action = LEFT
+                plan = [action]
+                path = [robot.pose[:2]] * (horizon + 1)  # assume it stays: the others go round it
+            else:
+                path = rollout(robot.table, robot.pose, robot.k, plan)
+            out[rid] = plan[0]
+            while len(reserved) < len(path):
+                reserved.append(set())
+            while len(forbidden) < len(path) - 1:
+                forbidden.append(set())
+            for t, node in enumerate(path):
+                reserved[t].add(node)
+                if t + 1 < len(path) and path[t + 1] != node:
+                    forbidden[t].add((path[t + 1], node))
+        return out

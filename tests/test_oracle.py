@@ -155,3 +155,85 @@ def test_agent_replans_around_a_robot_and_needs_privileged_keys():
     assert agent.act({"h1/robot_0": {}})["h1/robot_0"] == 1
     with pytest.raises(KeyError, match="lacks privileged keys"):
         agent.reset({"h2/robot_0": {"direction": "go"}})
+
+
+def oracle_lengths(name):
+    from agents.oracle import value_table
+    from envs.splits import load_split
+
+    split = load_split(name)
+    return split, [value_table(split.house_of(e), split.direction_of(e).waypoints).distance(e.start) for e in split.episodes]
+
+
+@pytest.mark.parametrize("name", ["paper-train-v0", "paper-newstart-v0", "paper-novel-v0", "paper-table1-v0"])
+def test_oracle_completes_every_paper_episode_within_the_step_limit(name):
+    split, lengths = oracle_lengths(name)
+    assert min(lengths) > 0, [e for e, n in zip(split.episodes, lengths) if n <= 0][:3]
+    assert 3 * max(lengths) <= split.step_limit
+
+
+@pytest.mark.slow
+def test_oracle_completes_every_episode_of_every_split():
+    from envs.splits import list_splits, load_split
+
+    for name in list_splits():
+        split, lengths = oracle_lengths(name)
+        assert min(lengths) > 0, (name, [e for e, n in zip(split.episodes, lengths) if n <= 0][:3])
+        assert 3 * max(lengths) <= split.step_limit, name
+        # And the actions really do it, replayed with the engine's rules.
+        for e in split.episodes[:: max(1, len(split.episodes) // 40)]:
+            d = split.direction_of(e)
+            actions = shortest_actions(split.house_of(e), e.start, d.waypoints)
+            assert simulate(split.house_of(e), e.start, actions, d.waypoints)[1] == len(d.steps)
+
+
+def play_round(house: House, tasks, step_limit: int = 80):
+    """Play robots together with the real engine (blank views); return (outcomes, steps) per robot."""
+    import types
+
+    from envs.directions import Direction, Step
+    from envs.engine import Engine
+
+    directions = [Direction(f"d{i}", house.name, tuple(Step("go.", frozenset(r)) for r in regions), (start,))
+                  for i, (start, regions) in enumerate(tasks)]
+    blank = types.SimpleNamespace(semantic=np.zeros((*house.grid_shape, 4, 1, 1), np.uint8),
+                                  depth=np.zeros((*house.grid_shape, 4, 1, 1), np.float32))
+    engine = Engine([house], directions, slots=1, robots=len(tasks), step_limit=step_limit,
+                    encode=lambda d: np.zeros(64, np.int64), view_tables=[blank], sprites=None)
+    robots = np.arange(len(tasks))
+    engine.start(robots, robots, np.array([start for start, _ in tasks]))
+    agent = OracleAgent()
+    agent.reset({f"h0/robot_{i}": info(house, start, regions) for i, (start, regions) in enumerate(tasks)})
+    while engine.active.any():
+        live = np.flatnonzero(engine.active)
+        chosen = agent.act({f"h0/robot_{i}": {} for i in live})
+        actions = np.zeros(len(tasks), np.int64)
+        for i in live:
+            actions[i] = chosen[f"h0/robot_{i}"]
+        engine.step(actions)
+        agent.observe_privileged({f"h0/robot_{i}": tuple(engine.pose[i]) for i in np.flatnonzero(engine.active)})
+    return [engine.stats(i).outcome for i in robots], [engine.stats(i).steps for i in robots]
+
+
+def test_two_robots_claiming_one_node_do_not_deadlock():
+    # Both want (1, 1) next; the engine gives a contested node to nobody, so one must give way.
+    house = corridor(3, width=3)
+    outcomes, steps = play_round(house, [((1, 0, E), [{(1, 2)}]), ((0, 1, S), [{(2, 1)}])])
+    assert outcomes == ["full", "full"]
+    assert sorted(steps) == [2, 4]  # one goes straight; the other waits two turns (a left and a right)
+
+
+def test_head_on_in_a_one_wide_corridor():
+    # Room (3x3) - corridor (1x4) - room (3x3); the robots cross in opposite directions.
+    house = House.from_dict({
+        "schema_version": 1, "name": "dumbbell", "grid_shape": [3, 10],
+        "rooms": [{"key": "A", "name": "west", "type": "bedroom"}, {"key": "B", "name": "hall", "type": "hallway"},
+                  {"key": "C", "name": "east", "type": "study"}],
+        "room_map": ["AAA....CCC", "AAABBBBCCC", "AAA....CCC"],
+        "doors": [{"cells": [[1, 2], [1, 3]]}, {"cells": [[1, 6], [1, 7]]}],
+    })
+    tasks = [((1, 1, E), [{(1, 9)}]), ((1, 8, W), [{(1, 0)}])]
+    outcomes, steps = play_round(house, tasks)
+    assert outcomes == ["full", "full"]
+    alone = [shortest_length(house, start, regions) for start, regions in tasks]
+    assert steps[0] == alone[0] and alone[1] < steps[1] <= alone[1] + 12

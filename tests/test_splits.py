@@ -1,0 +1,259 @@
+"""The split table: bases and overrides, seeds, names, user splits, and the shipped splits' promises."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+
+from envs.directions import Direction, Step
+from envs.house import House
+from envs.language import Vocabulary, tokenize
+from envs.splits import (SplitDataError, UnknownSplitError, build_split, describe_split, list_splits, load_split,
+                         resolve_table, split_row, start_nodes)
+
+REQUIRED = ["paper-train-v0", "paper-newstart-v0", "paper-novel-v0", "paper-table1-v0", "gen-train-v0", "gen-novel-v0",
+            "gen-unseen-v0", *(f"gen-steps{k}-v0" for k in range(1, 6))]
+
+TWO_ROOMS = {
+    "schema_version": 1, "name": "two", "grid_shape": [3, 5],
+    "rooms": [{"key": "A", "name": "kitchen", "type": "kitchen"}, {"key": "B", "name": "hall", "type": "hallway"}],
+    "room_map": ["AABBB", "AABBB", "AABBB"],
+    "doors": [{"cells": [[2, 1], [2, 2]]}],
+    "furniture": [{"kind": "plant", "footprint": [4.1, 0.1, 4.9, 0.9]}],
+}
+KITCHEN_POSES = tuple((r, c, h) for r in range(3) for c in range(2) for h in range(4))
+VOCAB = Vocabulary.from_corpus(["exit the room, turn left and go to the corner."])
+
+
+def direction(id="d0", house="two", regions=({(2, 2)}, {(0, 3)}), texts=("exit the room,", "turn left."),
+              start=KITCHEN_POSES) -> Direction:
+    return Direction(id, house, tuple(Step(t, frozenset(r)) for t, r in zip(texts, regions)), start)
+
+
+# ---------------------------------------------------------------------------------- table machinery
+def row(name, **fields):
+    return {"name": name, **fields}
+
+
+BASE = dict(role="train", houses={"shipped": ["h"]}, directions={"source": "paper", "select": {"a": 1}},
+            episodes={"mode": "sampled", "count": 5}, step_limit=50, robots=2)
+
+
+def test_rows_inherit_from_base_and_override_nested_fields():
+    table = resolve_table({"schema_version": 1, "splits": [
+        row("_b", abstract=True, **BASE),
+        row("x-v0", base="_b", seed=1, directions={"select": {"a": 2}}),
+        row("y-v0", base="x-v0", role="eval", seed=1001, robots=4),
+    ]})
+    assert table["_b"]["abstract"] and not table["x-v0"]["abstract"]
+    assert table["x-v0"]["directions"] == {"source": "paper", "select": {"a": 2}}
+    assert table["y-v0"]["robots"] == 4 and table["y-v0"]["step_limit"] == 50
+    assert table["y-v0"]["directions"]["select"] == {"a": 2}
+
+
+def test_table_errors_name_the_row():
+    with pytest.raises(SplitDataError, match="split 'x-v0': unknown base '_nope'"):
+        resolve_table({"schema_version": 1, "splits": [row("x-v0", base="_nope", seed=1)]})
+    with pytest.raises(SplitDataError, match="split 'x-v0': missing field 'seed'"):
+        resolve_table({"schema_version": 1, "splits": [row("x-v0", **BASE)]})
+    with pytest.raises(SplitDataError, match="splits 'x-v0' and 'y-v0' share seed 1"):
+        resolve_table({"schema_version": 1, "splits": [row("x-v0", seed=1, **BASE), row("y-v0", seed=1, **BASE)]})
+
+
+def test_evaluation_seeds_never_overlap_training_seeds():
+    gen_train = {**BASE, "houses": {"generate": {"seed": 21, "count": 2}}}
+    ok = [row("t-v0", seed=1, **gen_train), row("e-v0", seed=1001, **{**gen_train, "role": "eval"})]
+    resolve_table({"schema_version": 1, "splits": ok})  # same training houses: allowed
+    with pytest.raises(SplitDataError, match="evaluation split 'e-v0' generates new houses from seed 21, a training seed"):
+        resolve_table({"schema_version": 1, "splits": [ok[0], row("e-v0", seed=1001, **{
+            **gen_train, "role": "eval", "houses": {"generate": {"seed": 21, "count": 3}}})]})
+    with pytest.raises(SplitDataError, match="evaluation split 'e-v0' uses seed 21, a training seed"):
+        resolve_table({"schema_version": 1, "splits": [ok[0], row("e-v0", seed=21, **{**BASE, "role": "eval"})]})
+
+
+def test_shipped_table_lists_the_required_splits_and_keeps_seeds_apart():
+    names = list_splits()
+    assert set(REQUIRED) <= set(names)
+    assert not any(name.startswith("_") for name in names)
+    train = {split_row(n)["seed"] for n in names if split_row(n)["role"] == "train"}
+    evaluation = {split_row(n)["seed"] for n in names if split_row(n)["role"] == "eval"}
+    assert train and evaluation and not train & evaluation
+
+
+def test_unknown_split_suggests_the_closest_name():
+    with pytest.raises(UnknownSplitError, match=r"unknown split 'paper-novl-v0'; did you mean paper-novel-v0"):
+        load_split("paper-novl-v0")
+    with pytest.raises(KeyError):
+        load_split("_paper")  # abstract rows are not splits
+
+
+# -------------------------------------------------------------------------------------- user splits
+def test_build_split_is_seeded_and_starts_outside_the_first_waypoint():
+    house = House.from_dict(TWO_ROOMS)
+    # The first waypoint covers (2, 1): it is never a start node.
+    d = direction(regions=({(2, 1), (2, 2)}, {(0, 3)}))
+    a = build_split("mine", [house], [d], episodes=9, seed=5, vocabulary=VOCAB, robots=2)
+    b = build_split("mine", [house], [d], episodes=9, seed=5, vocabulary=VOCAB, robots=2)
+    c = build_split("mine", [house], [d], episodes=9, seed=6, vocabulary=VOCAB, robots=2)
+    assert a.episodes == b.episodes and a.episodes != c.episodes
+    assert len(a.episodes) == 9 and all(e.start in KITCHEN_POSES and e.start[:2] != (2, 1) for e in a.episodes)
+    # 5 usable nodes: the first five episodes use distinct nodes.
+    assert len({e.start[:2] for e in a.episodes[:5]}) == 5
+    assert a.step_limit == 50 and a.robots == 2
+    assert all(len({e.start[:2] for e in r}) == len(r) <= 2 for r in a.rounds())
+    info = describe_split(a)
+    assert info["episodes"] == 9 and info["steps_per_direction"] == {2: 1} and info["houses"] == 1
+
+
+def test_build_split_from_files(tmp_path):
+    house = House.from_dict(TWO_ROOMS)
+    path = tmp_path / "two.json"
+    house.save(path)
+    split = build_split("mine", [path], [direction()], episodes=3, vocabulary=VOCAB)
+    assert list(split.houses) == ["two"] and len(split.episodes) == 3
+
+
+@pytest.mark.parametrize("bad, message", [
+    (direction(house="three"), "direction 'd0': unknown house 'three'"),
+    (direction(regions=({(2, 2)}, {(0, 4)})), r"direction 'd0': step 1 \('turn left.'\) waypoint nodes \[\(0, 4\)\] .* not walkable"),
+    (direction(regions=({(2, 2)}, {(5, 4)})), r"step 1 .* waypoint nodes \[\(5, 4\)\] are outside house 'two'"),
+    (direction(texts=("exit the room,", "turn right.")), r"direction 'd0': words outside the vocabulary: \['right'\]"),
+    (direction(start=((0, 4, 0),)), r"direction 'd0': start poses \[\(0, 4, 0\)\]"),
+    (direction(start=((2, 2, 0),), regions=({(2, 2)}, {(0, 3)})), "no start node outside its first waypoint region"),
+])
+def test_build_split_refuses_bad_entries_by_name(bad, message):
+    with pytest.raises(SplitDataError, match=message):
+        build_split("mine", [House.from_dict(TWO_ROOMS)], [bad], vocabulary=VOCAB)
+
+
+def test_build_split_refuses_unreachable_waypoints():
+    walled = House.from_dict({**TWO_ROOMS, "doors": []})
+    with pytest.raises(SplitDataError, match=r"direction 'd0': its waypoints cannot be reached in order from start pose \(0, 0, 0\)"
+                                             r" \(first unreachable step: 0 \('exit the room,'\)\)"):
+        build_split("mine", [walled], [direction()], vocabulary=VOCAB)
+
+
+# ------------------------------------------------------------------------------- the shipped splits
+PAPER = ["paper-train-v0", "paper-newstart-v0", "paper-novel-v0", "paper-table1-v0"]
+GENERATED = [n for n in REQUIRED if n.startswith("gen-")]
+TRAINING = ["paper-train-v0", "gen-train-v0"]
+NOVEL = ["paper-novel-v0", "gen-novel-v0", *(f"gen-steps{k}-v0" for k in range(1, 6))]
+
+
+def episode_lists(names):
+    return {n: [[e.house, e.direction, list(e.start)] for e in load_split(n).episodes] for n in names}
+
+
+def test_paper_split_sizes():
+    train = load_split("paper-train-v0")
+    assert len(train.directions) == 58 and len(train.houses) == 2
+    per_direction = {d: 0 for d in train.directions}
+    for e in train.episodes:
+        per_direction[e.direction] += 1
+    assert min(per_direction.values()) >= 5 and max(per_direction.values()) <= 10
+    novel = load_split("paper-novel-v0")
+    assert len(novel.directions) == 15 and len(novel.episodes) == 100
+    assert all(len(d.steps) == 2 for d in novel.directions.values())
+    assert len(load_split("paper-table1-v0").directions) == 10
+    assert set(load_split("paper-table1-v0").directions) <= set(train.directions)
+    assert set(load_split("paper-newstart-v0").directions) == set(train.directions)
+
+
+@pytest.mark.parametrize("held_out", ["paper-newstart-v0", "paper-table1-v0"])
+def test_held_out_starts_are_disjoint_from_training_starts(held_out):
+    train = {(e.direction, e.start[:2]) for e in load_split("paper-train-v0").episodes}
+    held = {(e.direction, e.start[:2]) for e in load_split(held_out).episodes}
+    assert held and not held & train
+
+
+@pytest.mark.parametrize("name", PAPER)
+def test_same_seed_same_episodes(name):
+    from envs.splits import _build_registered
+
+    again = _build_registered(name, split_row(name), fresh=True)
+    assert again.episodes == load_split(name).episodes
+    assert [d.text for d in again.directions.values()] == [d.text for d in load_split(name).directions.values()]
+
+
+def test_episodes_do_not_depend_on_the_hash_seed():
+    names = PAPER + GENERATED
+    code = ("import json; from envs.splits import load_split; names = json.loads(input());"
+            "print(json.dumps({n: [[e.house, e.direction, list(e.start)] for e in load_split(n).episodes] for n in names}))")
+    outs = []
+    for hash_seed in ("0", "4242"):
+        env = {**os.environ, "PYTHONHASHSEED": hash_seed}
+        done = subprocess.run([sys.executable, "-c", code], input=json.dumps(names), capture_output=True, text=True,
+                              env=env, cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))), check=True)
+        outs.append(json.loads(done.stdout))
+    assert outs[0] == outs[1] == episode_lists(names)
+
+
+@pytest.mark.parametrize("name", REQUIRED)
+def test_episodes_start_inside_their_start_region(name):
+    split = load_split(name)
+    assert split.episodes and [e.index for e in split.episodes] == list(range(len(split.episodes)))
+    for e in split.episodes:
+        d = split.direction_of(e)
+        assert e.house == d.house and e.house in split.houses
+        assert e.start in d.start_region, (e, d.id)
+        assert e.start[:2] not in d.steps[0].region
+        assert split.house_of(e).walkable[e.start[:2]]
+
+
+def test_vocabulary_file_is_up_to_date():
+    from envs.language import Vocabulary, build_vocabulary
+
+    assert Vocabulary.load().tokens == build_vocabulary().tokens, "run: python -m envs.language build-vocab"
+
+
+@pytest.mark.parametrize("name", [n for n in REQUIRED if n not in TRAINING])
+def test_evaluation_splits_use_only_training_vocabulary(name):
+    from envs.language import load_vocabulary
+
+    vocab = load_vocabulary()
+    assert describe_split(name)["unknown_words"] == []
+    for d in load_split(name).directions.values():
+        assert all(t in vocab for t in tokenize(d.text)), d.id
+
+
+@pytest.mark.parametrize("name", NOVEL)
+def test_novel_texts_appear_in_no_training_split(name):
+    training = {d.text for t in TRAINING for d in load_split(t).directions.values()}
+    novel = {d.text for d in load_split(name).directions.values()}
+    assert novel and not novel & training
+
+
+def test_generated_splits_share_training_houses_and_unseen_is_new():
+    train = load_split("gen-train-v0")
+    for name in ["gen-novel-v0", *(f"gen-steps{k}-v0" for k in range(1, 6))]:
+        assert set(load_split(name).houses) <= set(train.houses), name
+    unseen = load_split("gen-unseen-v0")
+    assert unseen.houses and not set(unseen.houses) & set(train.houses)
+    train_plans = {json.dumps(h.to_dict()["room_map"]) for h in train.houses.values()}
+    assert not {json.dumps(h.to_dict()["room_map"]) for h in unseen.houses.values()} & train_plans
+    for k in range(1, 6):
+        assert {len(d.steps) for d in load_split(f"gen-steps{k}-v0").directions.values()} == {k}
+
+
+def test_describe_and_load_time():
+    for name in REQUIRED:
+        start = time.perf_counter()
+        load_split(name)
+        assert time.perf_counter() - start < 5.0, name
+        info = describe_split(name)
+        assert info["episodes"] == len(load_split(name).episodes) and info["step_limit"] >= 50
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", GENERATED)
+def test_shipped_generated_file_equals_regeneration(name):
+    from envs.splits import generated_file, regenerate
+
+    if not generated_file(name).exists():
+        pytest.skip(f"{name} is generated at load time (no shipped file)")
+    assert generated_file(name).read_bytes() == regenerate(name), "run: python -m envs.splits build-generated"
