@@ -455,7 +455,7 @@ HOUSE_NOTES: dict[int, dict[str, Any]] = {
             {"text": "Go out the door and forward until you see the plant. Then turn left and go through the door in front of you. Turn left and you should see the tv.",
              "route": "bathroom -> door [15,10]-[15,9] (exit heading W) -> forward [15,8], the plant at [15,7] straight ahead -> turn left (S) -> [16,8] -> living-room door [16,8]-[17,8] in front -> [17,8] -> turn left (E): tv on the east wall",
              "doors": [[[15, 9], [15, 10]], [[16, 8], [17, 8]]], "corners": [],
-             "why": "The bathroom door is in the hallway's east wall; leaving it you face W and the plant stands against the west wall of that row, straight ahead (it cannot be seen from inside the bathroom). Heading W, left is S and the living-room door is in the south wall right there ([16,8]-[17,8]). Entering heading S, left is E, and the tv hangs on the east wall (x=17.6-18, rows 18-19), in view from [17,8] facing E."},
+             "why": "The bathroom door is in the hallway's east wall; leaving it you face W and the plant stands against the west wall of that row, straight ahead (from inside the bathroom it shows only through the doorway, and not at all from the bathroom's north half). Heading W, left is S and the living-room door is in the south wall right there ([16,8]-[17,8]). Entering heading S, left is E, and the tv hangs on the east wall (x=17.6-18, rows 18-19), in view from [17,8] facing E."},
         ],
     },
     2: {

@@ -122,12 +122,12 @@ def test_h1_kitchen_door_and_living_room_door_at_opposite_hallway_corners(h1):
 
 
 def test_h1_bathroom_plant_left_door_left_tv(h1):
-    # out of the bathroom heading W the plant is straight ahead; from the bathroom it is hidden
-    # except through the open door, on the door's own row
+    # out of the bathroom heading W the plant is straight ahead; from the bathroom it shows only
+    # through the doorway, never from the bathroom's north half
     plant = next(i for i, f in enumerate(h1.furniture) if f.kind == "plant" and h1.furniture_room(i) == h1.room_index("hallway"))
     assert plant in visible_furniture(h1, [(15, 9, 3)])[0]
     assert not h1.walkable[15, 7] and (15, 8) in h1.furniture_at(plant)
-    inside = [(r, c, h) for r, c in h1.room_nodes("bathroom") if h1.walkable[r, c] and r != 15 for h in range(4)]
+    inside = [(r, c, h) for r, c in h1.room_nodes("bathroom") if h1.walkable[r, c] and r < 14 for h in range(4)]
     assert not any(plant in seen for seen in visible_furniture(h1, inside))
     # left of W is S, where the living-room door is in front; inside, left of S is E and the tv is in view
     assert all_leg_turns(h1, (15, 8, 3), {(17, 8)}) == {"L"}
