@@ -27,7 +27,8 @@ the env's own buffers instead, overwritten by the next step (faster; copy what y
 
 from __future__ import annotations
 
-from typing import Any
+import sys
+from typing import Any, Callable
 
 import gymnasium
 import numpy as np
@@ -40,6 +41,45 @@ from envs.single import default_camera, resolve_split, robot_observation_space
 
 MODES = ("train", "eval")
 _START_TRIES = 16
+
+
+def _refcounts(arrays: dict[str, np.ndarray]) -> list[int]:
+    return [sys.getrefcount(value) for value in arrays.values()]
+
+
+class _BufferPool:
+    """Observation arrays recycled once nobody else holds them (CPython reference counts).
+
+    Fresh 20 MB arrays at every step cost page faults that are as slow as the gather itself; an
+    array the caller dropped (the usual ``obs = env.step(...)[0]`` loop) can be reused safely, and
+    one the caller still holds (directly, through a view, a dict or ``torch.from_numpy``) never is.
+    ``zero_rows``: sets are kept zero except the rows the last user wrote (``final_obs``).
+    """
+
+    def __init__(self, factory: Callable[[], dict[str, np.ndarray]], size: int = 4, zeroed: bool = False) -> None:
+        self._factory = factory
+        self._size = size
+        self._zeroed = zeroed
+        self._sets: list[dict[str, np.ndarray]] = []
+        self._dirty: list[np.ndarray | None] = []
+        probe = factory()
+        self._free = _refcounts(probe)  # what an unreferenced set in our list counts
+
+    def get(self, dirty_rows: np.ndarray | None = None, reuse: bool = False) -> dict[str, np.ndarray]:
+        """A set of arrays nobody else holds (``reuse``: the first set, held or not); ``dirty_rows``
+        are the rows the caller will write."""
+        for i, arrays in enumerate(self._sets):
+            if reuse or _refcounts(arrays) == self._free:
+                if self._zeroed and self._dirty[i] is not None and self._dirty[i].size:
+                    for value in arrays.values():
+                        value[self._dirty[i]] = 0
+                self._dirty[i] = dirty_rows
+                return arrays
+        arrays = self._factory()
+        if len(self._sets) < self._size:
+            self._sets.append(arrays)
+            self._dirty.append(dirty_rows)
+        return arrays
 
 
 class BatchedEnv(gymnasium.vector.VectorEnv):
@@ -98,7 +138,11 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
         self._next_round = 0
         self._slot_round = np.full(K, -1, dtype=np.int64)
         self.rounds_played = 0
-        self._buffers = [e.observe() for _ in range(1)] if not self.copy else None
+        self._obs_pool = _BufferPool(lambda: self._empty(np.empty), size=4 if self.copy else 1)
+        self._final_pool = _BufferPool(lambda: self._empty(np.zeros), size=4 if self.copy else 1, zeroed=True)
+
+    def _empty(self, make: Callable[..., np.ndarray]) -> dict[str, np.ndarray]:
+        return {key: make(space.shape, dtype=space.dtype) for key, space in self.observation_space.items()}
 
     # ---------------------------------------------------------------------------- properties
     @property
@@ -208,9 +252,7 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
         return obs, reward, term, trunc, infos
 
     def _observe(self) -> dict[str, np.ndarray]:
-        if self.copy:
-            return self.engine.observe()
-        return self.engine.observe(out=self._buffers[0])
+        return dict(self.engine.observe(out=self._obs_pool.get(reuse=not self.copy)))
 
     def _infos(self) -> dict[str, Any]:
         e = self.engine
@@ -227,7 +269,7 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
         """``final_obs`` / ``final_info`` (full-batch arrays valid at ``ended``) for the episodes that ended."""
         e = self.engine
         B = self.num_envs
-        final_obs = {key: np.zeros(space.shape, dtype=space.dtype) for key, space in self.observation_space.items()}
+        final_obs = dict(self._final_pool.get(ended, reuse=not self.copy))
         if ended.size:
             last = e.observe(ended, include_inactive=True)
             for key, value in last.items():

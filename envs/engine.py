@@ -42,13 +42,14 @@ reached), the path of poses (start included) and the outcome (``"full"``: all wa
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from envs.catalog import NUM_CLASSES
+from envs.catalog import NUM_CLASSES, ROBOT
 from envs.directions import Direction
 from envs.house import DELTAS, House
 
@@ -234,6 +235,8 @@ class Engine:
         self._depth_table = np.ascontiguousarray(np.concatenate(dep_parts + [np.zeros((1, H, W), np.float32)]).astype(np.float32))
         self._view_of_pose = view_of_pose
         self.max_depth = float(self._depth_table.max()) if self._depth_table.size else 0.0
+        if self.sprites is not None:
+            self._build_sprite_tables()
 
         # --- directions: waypoint region masks over each house's cells, flattened
         self.num_waypoints = np.asarray([len(d.steps) for d in self.directions], dtype=np.int64)
@@ -289,6 +292,64 @@ class Engine:
         else:
             self._pair_viewer = self._pair_other = np.zeros(0, dtype=np.int64)
 
+    def _build_sprite_tables(self) -> None:
+        """Sparse sprites (pixel lists) and per-view column depth maxima, for fast compositing.
+
+        A robot is drawn only where it is nearer than the view; a sprite whose nearest point lies
+        beyond the farthest static depth of every column it touches is wholly occluded (walls are
+        full height) and is skipped before any pixel is touched.
+        """
+        sp = self.sprites
+        n_f, n_l = sp.mask.shape[:2]
+        H, W = self.height, self.width
+        if sp.mask.shape[2:] != (H, W):
+            raise ValueError(f"sprites are {sp.mask.shape[2:]} pixels but views are {(H, W)}")
+        masks = np.asarray(sp.mask).reshape(n_f * n_l, H * W)
+        depths = np.asarray(sp.depth, dtype=np.float32).reshape(n_f * n_l, H * W)
+        self._sp_len = masks.sum(axis=1).astype(np.int64)
+        self._sp_start = np.concatenate([[0], np.cumsum(self._sp_len)[:-1]]).astype(np.int64)
+        s_idx, pix = np.nonzero(masks)
+        self._sp_pix = pix.astype(np.int64)
+        self._sp_dep = depths[s_idx, pix]
+        self._sp_cols = np.asarray(sp.mask).reshape(n_f * n_l, H, W).any(axis=1)  # [S, W]
+        with np.errstate(invalid="ignore"):
+            self._sp_near = np.where(self._sp_len > 0, np.where(masks, depths, np.inf).min(axis=1), np.inf).astype(np.float32)
+        self._sp_nl = n_l
+        self._view_colmax = self._depth_table.max(axis=1)  # [V + 1, W]
+
+    def _composite(self, out: dict[str, np.ndarray], vidx: np.ndarray, row: np.ndarray, sprite: np.ndarray) -> None:
+        """Draw sprite ``sprite[p]`` onto output row ``row[p]`` (static view ``vidx[row[p]]``), depth-tested."""
+        cm = self._view_colmax[vidx[row]]  # [P, W]
+        far = np.where(self._sp_cols[sprite], cm, -np.inf).max(axis=1)
+        keep = far > self._sp_near[sprite]
+        if not keep.any():
+            return
+        row, sprite = row[keep], sprite[keep]
+        hw = self.height * self.width
+        depth = out["depth"].reshape(-1)
+        semantic = out["semantic"].reshape(-1)
+        # pairs sharing an output row are drawn in successive rounds so that every round's pixel
+        # indices are distinct (a plain fancy assignment is then exact)
+        order = np.argsort(row, kind="stable")
+        row, sprite = row[order], sprite[order]
+        first = np.r_[True, row[1:] != row[:-1]]
+        rank = np.arange(row.size) - np.maximum.accumulate(np.where(first, np.arange(row.size), 0))
+        for k in range(int(rank.max()) + 1):
+            m = rank == k
+            r_k, s_k = row[m], sprite[m]
+            lens = self._sp_len[s_k]
+            total = int(lens.sum())
+            if total == 0:
+                continue
+            ends = np.cumsum(lens)
+            elem = np.arange(total) - np.repeat(ends - lens - self._sp_start[s_k], lens)
+            target = np.repeat(r_k * hw, lens) + self._sp_pix[elem]
+            d = self._sp_dep[elem]
+            nearer = d < depth[target]
+            target = target[nearer]
+            depth[target] = d[nearer]
+            semantic[target] = ROBOT
+
     @classmethod
     def from_split(cls, split: Any, slots: int, robots: int, step_limit: int | None = None,
                    camera: Any = None, vocabulary: Any = None, sprites: Any = "default") -> "Engine":
@@ -305,12 +366,14 @@ class Engine:
         engine.vocabulary = vocab
         return engine
 
-    @property
+    @functools.cached_property
     def house_index(self) -> dict[str, int]:
+        """House name -> index into ``houses``."""
         return {house.name: i for i, house in enumerate(self.houses)}
 
-    @property
+    @functools.cached_property
     def direction_index(self) -> dict[str, int]:
+        """Direction id -> index into ``directions``."""
         return {d.id: i for i, d in enumerate(self.directions)}
 
     # ------------------------------------------------------------------------------- helpers
@@ -544,13 +607,15 @@ class Engine:
                 "depth": np.empty((m, self.height, self.width), dtype=np.float32),
                 "instruction": np.empty((m, self.max_tokens), dtype=np.int64),
             }
-        seen = np.ones(m, dtype=bool) if include_inactive else self.active[b]
+        # include_inactive: robots that played an episode (never-started slots stay blank)
+        seen = (self.direction[b] >= 0) if include_inactive else self.active[b]
         vidx = np.full(m, self.blank_view, dtype=np.int64)
         vidx[seen] = self._view_of_pose[self._pose_key(b[seen])]
-        np.take(self._semantic_table, vidx, axis=0, out=out["semantic"])
-        np.take(self._depth_table, vidx, axis=0, out=out["depth"])
+        # mode="clip": with out= and the default mode="raise", numpy buffers the whole gather (3x slower)
+        np.take(self._semantic_table, vidx, axis=0, out=out["semantic"], mode="clip")
+        np.take(self._depth_table, vidx, axis=0, out=out["depth"], mode="clip")
         instr = out["instruction"]
-        np.take(self._tokens, np.maximum(self.direction[b], 0), axis=0, out=instr)
+        np.take(self._tokens, np.maximum(self.direction[b], 0), axis=0, out=instr, mode="clip")
         has_dir = seen & (self.direction[b] >= 0)
         instr[~has_dir] = 0
         if self.sprites is None or self.robots == 1:
@@ -582,9 +647,7 @@ class Engine:
         ok[ok] = self.sprites.visible[f[ok], lat[ok] + reach]
         if not ok.any():
             return out
-        from envs.views import composite_robots
-
-        composite_robots(out["semantic"], out["depth"], vp[ok], self.pose[po[ok], :2], self.sprites, view_index=row[ok])
+        self._composite(out, vidx, row[ok], f[ok] * self._sp_nl + lat[ok] + reach)
         return out
 
     # ------------------------------------------------------------------------------- records

@@ -232,9 +232,11 @@ class FollowNetParallelEnv(ParallelEnv):
         return self._observations(self.agents), infos
 
     def _observations(self, agents: list[str]) -> dict[str, dict[str, np.ndarray]]:
-        idx = np.asarray([self._index[a] for a in agents], dtype=np.int64)
-        out = self.engine.observe(idx, include_inactive=True)
-        return {a: {key: value[m] for key, value in out.items()} for m, a in enumerate(agents)}
+        # all N robots in one gather (the engine's precomputed pair path), then the rows wanted
+        out = self.engine.observe(include_inactive=True)
+        sem, dep, ins = out["semantic"], out["depth"], out["instruction"]
+        index = self._index
+        return {a: {"semantic": sem[index[a]], "depth": dep[index[a]], "instruction": ins[index[a]]} for a in agents}
 
     def step(self, actions: dict[str, Any]):
         if not isinstance(actions, dict):

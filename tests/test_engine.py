@@ -285,3 +285,41 @@ def test_start_refuses_taken_or_unwalkable_nodes():
         e.start(np.array([1]), np.array([1]), np.array([[2, 0, 2]]))
     with pytest.raises(ValueError, match="still in an episode"):
         e.start(np.array([0]), np.array([1]), np.array([[0, 0, 2]]))
+
+
+def test_fast_compositing_equals_the_reference_composite_robots():
+    """The engine's culled, sparse compositing draws exactly what views.composite_robots draws."""
+    from envs.generate import generate_house
+    from envs.views import composite_robots, robot_sprites
+
+    from envs.directions import Direction, Step
+
+    rng = np.random.default_rng(0)
+    house = generate_house(np.random.default_rng(5), rows=12, cols=10, name="fuzz-house")
+    free = [tuple(n) for n in np.argwhere(house.walkable)]
+    d = Direction("dz", house.name, (Step("go.", frozenset({free[0]})),), start_region=((*free[0], 0),))
+    n = 6
+    e = Engine([house], [d], slots=2, robots=n, step_limit=50, encode=lambda _: np.zeros(64, np.int64))
+    table = view_table(house)
+    sprites = robot_sprites()
+    for trial in range(40):
+        e.stop(np.arange(e.num_robots))
+        for k in range(2):
+            cells = rng.choice(len(free), size=n, replace=False)
+            poses = np.asarray([(*free[i], int(rng.integers(4))) for i in cells])
+            e.start(k * n + np.arange(n), np.zeros(n, np.int64), poses)
+        e.stop(np.nonzero(rng.random(e.num_robots) < 0.2)[0])
+        got = e.observe()
+        live = np.nonzero(e.active)[0]
+        sem = np.zeros_like(got["semantic"])
+        dep = np.zeros_like(got["depth"])
+        p = e.pose[live]
+        sem[live], dep[live] = table.semantic[p[:, 0], p[:, 1], p[:, 2]], table.depth[p[:, 0], p[:, 1], p[:, 2]]
+        pairs = [(v, o) for v in live for o in live if v != o and v // n == o // n]
+        v, o = np.asarray(pairs).T
+        composite_robots(sem, dep, e.pose[v], e.pose[o, :2], sprites, view_index=v)
+        assert (got["semantic"] == sem).all() and (got["depth"] == dep).all(), trial
+        sub = np.asarray([live[0], live[-1]])
+        part = e.observe(sub)
+        assert (part["semantic"] == sem[sub]).all() and (part["depth"] == dep[sub]).all()
+    assert (sem == ROBOT).any()  # robots were in sight

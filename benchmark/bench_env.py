@@ -1,0 +1,128 @@
+"""Speed of the environments, in robot-steps per second, against MiniGrid's BabyAI in the same run.
+
+``python -m benchmark.bench_env [--split NAME] [--repeats N] [--steps N]`` prints, for each setting,
+the median over repeats of robot-steps per second, and its ratio to BabyAI-GoToLocal-v0 stepped with
+random actions (one env, one agent: one step is one robot-step):
+
+- the batched env (``envs.batched_env``) at 1 x 1, 64 x 4 and 1024 x 4 houses x robots (train mode,
+  random actions, default ``copy=True``, and ``copy=False`` at 1024 x 4);
+- the PettingZoo ParallelEnv with 3 robots (random actions, reset when all robots are done).
+
+Targets (issue 4): batched 1024 x 4 at least 150 x BabyAI; PettingZoo with 3 robots at least 3 x.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import statistics
+import time
+from typing import Callable, Sequence
+
+import numpy as np
+
+
+def _median_rate(run: Callable[[], int], repeats: int) -> float:
+    """Median over ``repeats`` of (robot-steps done by ``run()``) / seconds."""
+    rates = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        done = run()
+        rates.append(done / (time.perf_counter() - start))
+    return statistics.median(rates)
+
+
+def babyai_rate(steps: int, repeats: int, seed: int = 0) -> float:
+    """Random-action steps per second of MiniGrid's BabyAI-GoToLocal-v0."""
+    import gymnasium
+    import minigrid  # noqa: F401  (registers the BabyAI envs)
+
+    env = gymnasium.make("BabyAI-GoToLocal-v0")
+    rng = np.random.default_rng(seed)
+    n = env.action_space.n
+
+    def run() -> int:
+        actions = rng.integers(0, n, size=steps)
+        for a in actions:
+            _, _, term, trunc, _ = env.step(int(a))
+            if term or trunc:
+                env.reset()
+        return steps
+
+    # BabyAI's level generator prints its rejected samples; keep the table readable
+    with contextlib.redirect_stdout(io.StringIO()):
+        env.reset(seed=seed)
+        run()  # warm up
+        return _median_rate(run, repeats)
+
+
+def batched_rate(split, houses: int, robots: int, steps: int, repeats: int, copy: bool = True) -> float:
+    """Robot-steps per second of the batched env (train mode, random actions)."""
+    from envs.batched import batched_env
+
+    env = batched_env(split, houses=houses, robots=robots, seed=0, copy=copy)
+    env.reset()
+    rng = np.random.default_rng(0)
+
+    def run() -> int:
+        actions = rng.integers(0, 3, size=(steps, env.num_envs))
+        done = 0
+        for a in actions:
+            done += int(np.count_nonzero(env.engine.active))
+            env.step(a)
+        return done
+
+    run()  # warm up (view tables, sprite tables, buffer pools)
+    return _median_rate(run, repeats)
+
+
+def parallel_rate(split, robots: int, steps: int, repeats: int) -> float:
+    """Robot-steps per second of the PettingZoo ParallelEnv (random actions)."""
+    from envs.parallel import parallel_env
+
+    env = parallel_env(split, robots=robots)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+
+    def run() -> int:
+        done = 0
+        for _ in range(steps):
+            if not env.agents:
+                env.reset()
+            acts = rng.integers(0, 3, size=len(env.agents))
+            env.step(dict(zip(env.agents, acts.tolist())))
+            done += len(acts)
+        return done
+
+    run()
+    return _median_rate(run, repeats)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print the environments' speed figures and their ratios to BabyAI."""
+    parser = argparse.ArgumentParser(prog="python -m benchmark.bench_env", description=__doc__.splitlines()[0])
+    parser.add_argument("--split", default="paper-train-v0", help="split to run (default paper-train-v0)")
+    parser.add_argument("--repeats", type=int, default=5, help="timed repeats per figure (median reported)")
+    parser.add_argument("--steps", type=int, default=40, help="env steps per repeat of the big batched settings")
+    args = parser.parse_args(argv)
+    from envs.splits import load_split
+
+    split = load_split(args.split)
+    print(f"split {split.name}: {len(split.houses)} houses, {len(split.episodes)} episodes; medians of {args.repeats} repeats")
+    base = babyai_rate(2000, args.repeats)
+    rows: list[tuple[str, float]] = [("BabyAI-GoToLocal-v0 (random actions)", base)]
+    settings = [(1, 1, 2000, True), (64, 4, 200, True), (1024, 4, args.steps, True), (1024, 4, args.steps, False)]
+    for houses, robots, steps, copy in settings:
+        label = f"batched {houses} x {robots}" + ("" if copy else " (copy=False)")
+        rows.append((label, batched_rate(split, houses, robots, steps, args.repeats, copy=copy)))
+    rows.append(("PettingZoo parallel_env, 3 robots", parallel_rate(split, 3, 1000, args.repeats)))
+    width = max(len(label) for label, _ in rows)
+    print(f"{'setting':<{width}}  {'robot-steps/s':>14}  {'x BabyAI':>9}")
+    for label, rate in rows:
+        print(f"{label:<{width}}  {rate:>14,.0f}  {rate / base:>9.1f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
