@@ -123,7 +123,9 @@ def fig7c(data: Mapping[str, Mapping[str, list]], splits: Sequence[str], path: P
             rows = M.by_waypoints(data[split][a])
             k = np.array([r["waypoints"] for r in rows], dtype=float) + (i - len(agents) / 2) * 0.04
             full = np.array([r["full"] for r in rows])
-            err = np.array([[r["full"] - r["full_lo"] for r in rows], [r["full_hi"] - r["full"] for r in rows]])
+            # Clipped at 0: a Wilson bound can sit a rounding error inside the point estimate.
+            err = np.clip(np.array([[r["full"] - r["full_lo"] for r in rows], [r["full_hi"] - r["full"] for r in rows]]),
+                          0, None)
             ax.errorbar(k, full, yerr=err, marker="o", ms=3, capsize=2, label=a, color=colors[a])
         ax.set_title(split, fontsize=9)
         ax.set_xlabel("waypoints in the direction", fontsize=8)
