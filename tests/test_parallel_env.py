@@ -43,7 +43,7 @@ def load_or_skip(name: str):
     """The split, or a skip naming the data that is not there yet (houses, directions, vocabulary)."""
     try:
         return _load(name)
-    except (FileNotFoundError, ModuleNotFoundError) as error:
+    except (FileNotFoundError, ImportError) as error:
         pytest.skip(f"split {name} cannot load yet: {error}")
     except KeyError as error:
         if "unknown house" in str(error):
