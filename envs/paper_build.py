@@ -72,9 +72,9 @@ HOUSE1_DOORS = [
     ((7, 6), (7, 7), "door"),  # study - hallway
     ((11, 6), (11, 7), "door"),  # kids bedroom - hallway
     ((14, 6), (14, 7), "door"),  # storage - hallway
-    ((10, 9), (10, 10), "door"),  # hallway - dining room
+    ((11, 9), (11, 10), "door"),  # hallway - dining room (straight across from the kids bedroom door)
     ((15, 9), (15, 10), "door"),  # hallway - bathroom
-    ((16, 8), (17, 8), "door"),  # hallway - living room (south wall, next to the south-west corner)
+    ((16, 7), (17, 7), "door"),  # hallway - living room (south wall, at the hallway's south-west corner)
     ((3, 15), (4, 15), "door"),  # laundry - kitchen
     ((7, 12), (8, 12), "open"),  # kitchen - dining room, open plan
     ((7, 13), (8, 13), "open"),
@@ -102,7 +102,7 @@ HOUSE1_FURNITURE: list[tuple[str, list[float], list[Node] | None]] = [
     ("chair", [12.25, 10.2, 12.75, 10.7], None),
     ("chair", [13.25, 10.2, 13.75, 10.7], None),
     ("cabinet", [17.4, 8.2, 17.95, 9.2], None),
-    ("plant", [10.1, 11.3, 10.6, 11.8], None),
+    ("plant", [17.3, 11.3, 17.8, 11.8], None),
     # study
     ("desk", [0.0, 5.3, 0.7, 6.7], None),
     ("bookshelf", [2.0, 5.0, 3.0, 5.4], None),
@@ -122,8 +122,9 @@ HOUSE1_FURNITURE: list[tuple[str, list[float], list[Node] | None]] = [
     ("toilet", [13.3, 12.1, 13.8, 12.8], None),
     ("sink", [10.1, 12.05, 10.7, 12.6], None),
     ("bathtub", [11.1, 16.2, 12.8, 17.0], None),
-    # hallway: the plant at the west wall, straight ahead of the bathroom door
-    ("plant", [7.05, 15.25, 7.6, 15.75], [(14, 7), (15, 8), (16, 7)]),
+    # hallway: a small plant against the west wall, straight ahead of the bathroom door (its node
+    # [15,7] stays walkable: the pot stands between the node's centre and the wall)
+    ("plant", [7.05, 15.25, 7.45, 15.75], [(14, 7), (15, 7), (15, 8), (16, 7)]),
     # living room: couch in the south-east corner, tv on the east wall
     ("couch", [15.2, 22.1, 17.2, 23.0], [(21, 15), (21, 16), (21, 17), (22, 17)]),
     ("tv", [17.6, 18.4, 18.0, 19.6], [(18, 17), (19, 17)]),
@@ -199,7 +200,7 @@ HOUSE2_FURNITURE: list[tuple[str, list[float], list[Node] | None]] = [
     ("armchair", [11.0, 0.1, 11.9, 1.0], None),
     ("bookshelf", [13.0, 0.0, 14.0, 0.4], None),
     ("plant", [19.2, 0.1, 19.7, 0.6], None),
-    ("couch", [15.8, 9.1, 17.8, 10.0], [(8, 15), (8, 16), (8, 17), (9, 15)]),
+    ("couch", [14.9, 9.1, 16.9, 10.0], [(8, 15), (8, 16), (9, 14), (9, 17)]),
     ("coffee_table", [16.0, 7.2, 17.0, 7.8], None),
     ("armchair", [18.1, 6.0, 19.0, 6.9], None),
     ("lamp", [19.5, 9.5, 19.9, 9.9], None),
@@ -445,17 +446,17 @@ HOUSE_NOTES: dict[int, dict[str, Any]] = {
         "legend": LEGEND,
         "table1": [
             {"text": "Exit the room, turn left and walk through the hall and enter the doorway in front of you",
-             "route": "kids bedroom -> door [11,6]-[11,7] (exit heading E) -> turn left (N) -> [10,7] ... [5,7] along the hallway's west column -> bedroom door [5,7]-[4,7] straight ahead",
+             "route": "kids bedroom -> door [11,6]-[11,7] (exit heading E) -> turn left (N) -> [10,7] ... [5,7] along the hallway's west column (past the study door) -> bedroom door [5,7]-[4,7] straight ahead",
              "doors": [[[11, 6], [11, 7]], [[4, 7], [5, 7]]], "corners": [],
              "why": "The kids bedroom's only door is in the hallway's west wall, so leaving it you face E and left is N; the bedroom door is in the hallway's north wall in the same column (7), so after the 6 m walk north it is in front of you."},
             {"text": "Go out the door, to the opposite corner of the hallway, and go through the door. Then go to the opposite corner of the room.",
-             "route": "kitchen -> door [5,10]-[5,9] into the hallway's north-east corner -> across to the south-west corner [16,7] -> living-room door [16,8]-[17,8] -> across the living room to its south-east corner (couch)",
-             "doors": [[[5, 9], [5, 10]], [[16, 8], [17, 8]]], "corners": [[10, 5], [7, 17]],
-             "why": "The kitchen door opens at the hallway's north-east corner (x=10, y=5); the diagonally opposite corner is the south-west one (x=7, y=17), and the living-room door is in the south wall next to it. That door enters the living room at its north-west corner ([17,7]-[17,8]); the opposite corner is the south-east one, where the couch stands."},
+             "route": "kitchen -> door [5,10]-[5,9] into the hallway's north-east corner -> across to the south-west corner [16,7] -> living-room door [16,7]-[17,7] there -> across the living room to its south-east corner (couch)",
+             "doors": [[[5, 9], [5, 10]], [[16, 7], [17, 7]]], "corners": [[10, 5], [7, 17], [18, 23]],
+             "why": "The kitchen door opens at the hallway's north-east corner (x=10, y=5); the diagonally opposite corner is the south-west one (x=7, y=17), and the living-room door is in the south wall right at it. That door enters the living room at its north-west corner (x=7, y=17); the opposite corner is the south-east one (x=18, y=23), where the couch stands."},
             {"text": "Go out the door and forward until you see the plant. Then turn left and go through the door in front of you. Turn left and you should see the tv.",
-             "route": "bathroom -> door [15,10]-[15,9] (exit heading W) -> forward [15,8], the plant at [15,7] straight ahead -> turn left (S) -> [16,8] -> living-room door [16,8]-[17,8] in front -> [17,8] -> turn left (E): tv on the east wall",
-             "doors": [[[15, 9], [15, 10]], [[16, 8], [17, 8]]], "corners": [],
-             "why": "The bathroom door is in the hallway's east wall; leaving it you face W and the plant stands against the west wall of that row, straight ahead (from inside the bathroom it shows only through the doorway, and not at all from the bathroom's north half). Heading W, left is S and the living-room door is in the south wall right there ([16,8]-[17,8]). Entering heading S, left is E, and the tv hangs on the east wall (x=17.6-18, rows 18-19), in view from [17,8] facing E."},
+             "route": "bathroom -> door [15,10]-[15,9] (exit heading W) -> forward [15,8], [15,7]: the plant against the west wall straight ahead -> turn left (S) -> [16,7] -> living-room door [16,7]-[17,7] in front -> [17,7] -> turn left (E): tv on the east wall",
+             "doors": [[[15, 9], [15, 10]], [[16, 7], [17, 7]]], "corners": [],
+             "why": "The bathroom door is in the hallway's east wall; leaving it you face W and the plant stands against the west wall of that row, straight ahead (from inside the bathroom it shows only through the doorway, and not at all from the bathroom's north half). At the plant ([15,7]) left of W is S, and the living-room door is 1 m in front ([16,7]-[17,7]). Entering heading S, left is E, and the tv hangs on the east wall (x=17.6-18, rows 18-19), in view from the door facing E."},
         ],
     },
     2: {

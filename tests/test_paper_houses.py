@@ -114,10 +114,11 @@ def test_h1_kitchen_door_and_living_room_door_at_opposite_hallway_corners(h1):
     cols = [c for _, c in hall]
     ne, sw = (min(rows), max(cols)), (max(rows), min(cols))
     assert ((5, 9), (5, 10)) in h1.door_edges and ne == (5, 9)
-    assert sw == (16, 7) and ((16, 8), (17, 8)) in h1.door_edges  # next to the south-west corner
+    assert sw == (16, 7) and ((16, 7), (17, 7)) in h1.door_edges  # the door at the south-west corner
     couch = next(i for i, f in enumerate(h1.furniture) if f.kind == "couch")
     lr = h1.room_nodes("living room")
-    far = (max(r for r, _ in lr), max(c for _, c in lr))  # the corner opposite the entry at [17,8]
+    assert (17, 7) == (min(r for r, _ in lr), min(c for _, c in lr))  # entering at the north-west corner
+    far = (max(r for r, _ in lr), max(c for _, c in lr))
     assert far in h1.furniture_at(couch)
 
 
@@ -126,12 +127,13 @@ def test_h1_bathroom_plant_left_door_left_tv(h1):
     # through the doorway, never from the bathroom's north half
     plant = next(i for i, f in enumerate(h1.furniture) if f.kind == "plant" and h1.furniture_room(i) == h1.room_index("hallway"))
     assert plant in visible_furniture(h1, [(15, 9, 3)])[0]
-    assert not h1.walkable[15, 7] and (15, 8) in h1.furniture_at(plant)
+    assert h1.walkable[15, 7] and (15, 7) in h1.furniture_at(plant)  # the pot stands against the wall
     inside = [(r, c, h) for r, c in h1.room_nodes("bathroom") if h1.walkable[r, c] and r < 14 for h in range(4)]
     assert not any(plant in seen for seen in visible_furniture(h1, inside))
     # left of W is S, where the living-room door is in front; inside, left of S is E and the tv is in view
-    assert all_leg_turns(h1, (15, 8, 3), {(17, 8)}) == {"L"}
-    assert sees(h1, (17, 8, 1), "tv")
+    assert all_leg_turns(h1, (15, 7, 3), {(17, 7)}) == {"L"}
+    assert all_leg_turns(h1, (15, 9, 3), {(15, 7)}) == {""}
+    assert sees(h1, (17, 7, 1), "tv")
 
 
 # ------------------------------------------------------------------------ Table I geometry, house 2
