@@ -102,13 +102,21 @@ def parallel_rate(split, robots: int, steps: int, repeats: int) -> float:
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the environments' speed figures and their ratios to BabyAI."""
     parser = argparse.ArgumentParser(prog="python -m benchmark.bench_env", description=__doc__.splitlines()[0])
-    parser.add_argument("--split", default="paper-train-v0", help="split to run (default paper-train-v0)")
+    parser.add_argument("--split", default=None,
+                        help="split to run (default: paper-train-v0, or gen-train-v0 if the paper split cannot load)")
     parser.add_argument("--repeats", type=int, default=5, help="timed repeats per figure (median reported)")
     parser.add_argument("--steps", type=int, default=40, help="env steps per repeat of the big batched settings")
     args = parser.parse_args(argv)
     from envs.splits import load_split
 
-    split = load_split(args.split)
+    if args.split is None:
+        try:
+            split = load_split("paper-train-v0")
+        except (ImportError, FileNotFoundError, KeyError) as error:
+            print(f"paper-train-v0 cannot load ({error}); using gen-train-v0")
+            split = load_split("gen-train-v0")
+    else:
+        split = load_split(args.split)
     print(f"split {split.name}: {len(split.houses)} houses, {len(split.episodes)} episodes; medians of {args.repeats} repeats")
     base = babyai_rate(2000, args.repeats)
     rows: list[tuple[str, float]] = [("BabyAI-GoToLocal-v0 (random actions)", base)]

@@ -177,3 +177,19 @@ def test_solo_robot_is_identical_alone_or_batched_with_255_houses():
         assert (alone.engine.pose[0] == crowd.engine.pose[0]).all()
     else:
         raise AssertionError("the episode should end within its 12-step limit")
+
+
+@pytest.mark.slow
+def test_eval_mode_plays_every_episode_of_a_real_split_exactly_once():
+    from test_parallel_env import load_or_skip
+
+    split = load_or_skip("gen-unseen-v0")
+    env = batched_env(split, houses=16, robots=3, mode="eval")
+    obs, infos = env.reset()
+    rng = np.random.default_rng(0)
+    played = []
+    while not env.done:
+        obs, reward, term, trunc, infos = env.step(rng.integers(0, 3, size=env.num_envs))
+        played += infos["final_info"]["episode"][infos["_final_info"]].tolist()
+        assert env.observation_space.contains(obs)
+    assert sorted(played) == sorted(e.index for e in split.episodes)

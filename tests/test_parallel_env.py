@@ -64,9 +64,9 @@ def split_names() -> list[str]:
     return list_splits()
 
 
-@pytest.mark.parametrize("robots", [1, 3])
-def test_pettingzoo_battery_on_the_first_split(robots):
-    battery(load_or_skip(split_names()[0]), robots, cycles=60)
+@pytest.mark.parametrize("name, robots", [("paper-train-v0", 3), ("gen-train-v0", 1)])
+def test_pettingzoo_battery_on_a_paper_and_a_generated_split(name, robots):
+    battery(load_or_skip(name), robots, cycles=60)
 
 
 @pytest.mark.slow
@@ -81,7 +81,7 @@ def test_registry_make_parallel_and_aec():
 
     import envs
 
-    name = split_names()[0]
+    name = "gen-train-v0"
     load_or_skip(name)
     par = pettingzoo.make("parallel", f"FollowNet/{name}", robots=2)
     assert isinstance(par, parallel.FollowNetParallelEnv) and par.possible_agents == ["robot_0", "robot_1"]

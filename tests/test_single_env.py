@@ -27,8 +27,8 @@ def test_check_env_on_the_fixture_split():
     check_env(make(render_mode="rgb_array"), skip_render_check=False)
 
 
-def test_gymnasium_make_and_check_env_on_the_first_split():
-    name = split_names()[0]
+@pytest.mark.parametrize("name", ["paper-train-v0", "gen-train-v0"])
+def test_gymnasium_make_and_check_env_on_a_paper_and_a_generated_split(name):
     load_or_skip(name)
     env = gymnasium.make(f"FollowNet/{name}")
     check_env(env.unwrapped)
