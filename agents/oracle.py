@@ -410,19 +410,44 @@ class OracleAgent:
         if not _conflict(paths, static):
             return {rid: plans[rid][0] for rid in members}
         self.replans += 1
-        reserved: list[set[Node]] = [set() for _ in range(1)]
+        # Plan by priority; a robot that finds no plan goes first in the next try (a higher robot
+        # may have boxed it in). Keep the first order in which every robot has a plan, else the best.
+        order = list(members)
+        best: tuple[int, dict[str, int]] | None = None
+        for _ in range(len(members)):
+            out, failed = self._plan_in_order(order, plans, static)
+            if best is None or len(failed) < best[0]:
+                best = (len(failed), out)
+            if not failed:
+                break
+            order = [failed[0]] + [rid for rid in order if rid != failed[0]]
+        assert best is not None
+        return best[1]
+
+    def _plan_in_order(self, order: list[str], plans: Mapping[str, list[int]],
+                       static: set[Node]) -> tuple[dict[str, int], list[str]]:
+        reserved: list[set[Node]] = [set()]
         forbidden: list[set[tuple[Node, Node]]] = []
         out: dict[str, int] = {}
-        for rid in members:
+        failed: list[str] = []
+        for index, rid in enumerate(order):
             robot = self._robots[rid]
             horizon = len(plans[rid]) + self.slack
-            res = [frozenset(r | static) for r in reserved] + [frozenset(static)] * (horizon + 1 - len(reserved))
-            plan = space_time_plan(robot.table, robot.pose, robot.k, res, [frozenset(f) for f in forbidden], horizon)
+            res = [set(r) | static for r in reserved] + [set(static) for _ in range(horizon + 1 - len(reserved))]
+            # Robots not planned yet cannot leave their nodes at once: keep those nodes free until
+            # each could have moved off (1 step if facing a free node, 2 after a turn, 3 behind).
+            for later in order[index + 1:]:
+                other = self._robots[later]
+                for t in range(1, min(_vacate_time(other.table.house, other.pose, static), len(res))):
+                    res[t].add(other.pose[:2])
+            frozen = [frozenset(r) for r in res]
+            plan = space_time_plan(robot.table, robot.pose, robot.k, frozen, [frozenset(f) for f in forbidden], horizon)
             if plan is None:
+                failed.append(rid)
                 action = plans[rid][0]
                 nxt = robot.table.step(robot.pose, robot.k, action)[0][:2]
-                if len(res) > 1 and nxt in res[1] and nxt != robot.pose[:2]:
-                    action = LEFT
+                if nxt != robot.pose[:2] and (nxt in frozen[1] or (forbidden and (robot.pose[:2], nxt) in forbidden[0])):
+                    action = LEFT  # do not claim a node another robot takes: that would stop both
                 plan = [action]
                 path = [robot.pose[:2]] * (horizon + 1)  # assume it stays: the others go round it
             else:
@@ -436,4 +461,15 @@ class OracleAgent:
                 reserved[t].add(node)
                 if t + 1 < len(path) and path[t + 1] != node:
                     forbidden[t].add((path[t + 1], node))
-        return out
+        return out, failed
+
+
+def _vacate_time(house: House, pose: Pose, occupied: set[Node]) -> int:
+    """Fewest actions a robot needs to leave its node (1, 2 or 3; 10**6 when it cannot)."""
+    r, c, h = pose
+    for cost, heading in ((1, h), (2, (h + 1) % 4), (2, (h - 1) % 4), (3, (h + 2) % 4)):
+        if not house.blocked[r, c, heading]:
+            dr, dc = DELTAS[heading]
+            if (r + dr, c + dc) not in occupied:
+                return cost
+    return 10**6

@@ -16,7 +16,8 @@ Row fields (after merging with the base):
   (``params`` go to :func:`envs.generate.generate_house`).
 * ``directions``: ``{"source": "paper", "select": {metadata: value}}`` (hand-written directions of
   the paper houses, filtered by their metadata) or ``{"source": "generated", "per_house", "steps":
-  [lo, hi], "exclude_texts_of": [split names]}`` (:func:`envs.route_language.generate_directions`;
+  [lo, hi], "exclude_texts_of": [split names], "options": {...}}``
+  (:func:`envs.route_language.generate_directions`, given ``options`` as keyword arguments;
   candidates whose text appears in an excluded split, or that use a word outside the vocabulary when
   the row is an evaluation row, are dropped and more are drawn).
 * ``episodes``: ``{"mode": "starts", "per_direction": [lo, hi], "hold_out": f}`` (for each direction,
@@ -252,10 +253,11 @@ def _select_paper(select: Mapping[str, Any]) -> list[Direction]:
     return out
 
 
-def _generate(house: House, rng: np.random.Generator, count: int, steps: tuple[int, int]) -> list[Direction]:
+def _generate(house: House, rng: np.random.Generator, count: int, steps: tuple[int, int],
+              options: Mapping[str, Any]) -> list[Direction]:
     from envs.route_language import generate_directions
 
-    return list(generate_directions(house, rng, count, steps=steps))
+    return list(generate_directions(house, rng, count, steps=steps, **options))
 
 
 # ------------------------------------------------------------------------------------ directions
@@ -311,7 +313,7 @@ def _generated_directions(row: Mapping[str, Any], houses: Mapping[str, House], f
         kept: list[Direction] = []
         seen: set[str] = set()
         for _attempt in range(int(spec.get("max_rounds", 8))):
-            for direction in _generate(house, rng, per_house, steps):  # type: ignore[arg-type]
+            for direction in _generate(house, rng, per_house, steps, spec.get("options", {})):  # type: ignore[arg-type]
                 text = direction.text
                 if text in excluded or text in seen or (vocab is not None and vocab.unknown_tokens(text)):
                     continue
@@ -450,6 +452,7 @@ def describe_split(name_or_split: str | Split) -> dict[str, Any]:
         "episodes": len(split.episodes),
         "steps_per_direction": {int(k): int(v) for k, v in sorted(steps.items())},
         "vocabulary_size": len(tokens),
+        "vocabulary_file_size": len(vocab),
         "unknown_words": sorted(t for t in tokens if t not in vocab),
         "step_limit": split.step_limit,
         "robots": split.robots,
