@@ -116,13 +116,14 @@ def test_outcome_does_not_depend_on_robot_order():
     rng = np.random.default_rng(0)
     free = [(r, c) for r in range(3) for c in range(6) if (r, c) != (2, 0)]
     n = 6
+    e = make_engine(robots=n, sprites=None)
     for trial in range(300):
         cells = rng.choice(len(free), size=n, replace=False)
         poses = [(*free[i], int(rng.integers(4))) for i in cells]
         actions = rng.choice([L, F, R], size=n, p=[0.1, 0.8, 0.1])
         results = []
         for perm in (np.arange(n), rng.permutation(n), rng.permutation(n)):
-            e = make_engine(robots=n, sprites=None)
+            e.stop(np.arange(n))
             place(e, [poses[p] for p in perm])
             act(e, actions[perm])
             out = np.empty((n, 4), dtype=np.int64)
