@@ -283,14 +283,9 @@ class Engine:
         self._contested = np.zeros(self.slots * self._max_cells, dtype=bool)
         self._moved = np.zeros(B, dtype=bool)
         self._reward = np.zeros(B, dtype=np.float64)
-        # every (viewer, other) pair of one slot, viewer-major
-        if self.robots > 1:
-            i, j = np.nonzero(~np.eye(self.robots, dtype=bool))
-            base = (np.arange(self.slots) * self.robots)[:, None]
-            self._pair_viewer = (base + i[None, :]).reshape(-1)
-            self._pair_other = (base + j[None, :]).reshape(-1)
-        else:
-            self._pair_viewer = self._pair_other = np.zeros(0, dtype=np.int64)
+        # the robots of each robot's house: others[b] = [k * N, ..., k * N + N - 1]
+        self._all = np.arange(B)
+        self._others = (self._slot_of * self.robots)[:, None] + np.arange(self.robots)[None, :]
 
     def _build_sprite_tables(self) -> None:
         """Sparse sprites (pixel lists) and per-view column depth maxima, for fast compositing.
@@ -594,8 +589,7 @@ class Engine:
         are drawn into views.
         """
         if robots is None:
-            b = np.arange(self.num_robots)
-            viewer, other = self._pair_viewer, self._pair_other
+            b = self._all
             full = True
         else:
             b = np.asarray(robots, dtype=np.int64).reshape(-1)
@@ -620,34 +614,34 @@ class Engine:
         instr[~has_dir] = 0
         if self.sprites is None or self.robots == 1:
             return out
+        # cheap visibility pre-test, as [viewer, other-robot-of-its-house] matrices: only pairs whose
+        # grid offset has a visible sprite reach the (pixel) compositing
+        n = self.robots
         if full:
-            pv, po = viewer, other
-            row = pv
+            others = self._others
+            vpose = self.pose
         else:
-            n = self.robots
-            pv = np.repeat(b, n)
-            po = (np.repeat(self._slot_of[b] * n, n) + np.tile(np.arange(n), m))
-            row = np.repeat(np.arange(m), n)
-            keep = po != pv
-            pv, po, row = pv[keep], po[keep], row[keep]
-        keep = self.active[po] & seen[row]
-        if not keep.any():
-            return out
-        pv, po, row = pv[keep], po[keep], row[keep]
-        # cheap visibility pre-test with the sprite table, so compositing touches only real sightings
-        vp = self.pose[pv]
-        d_r = self.pose[po, 0] - vp[:, 0]
-        d_c = self.pose[po, 1] - vp[:, 1]
-        h = vp[:, 2]
-        f = d_r * _DR[h] + d_c * _DC[h]
+            others = (self._slot_of[b] * n)[:, None] + np.arange(n)[None, :]
+            vpose = self.pose[b]
+        opose = self.pose[others]  # [m, n, 3]
+        h = vpose[:, 2]
+        d_r = opose[:, :, 0] - vpose[:, 0:1]
+        d_c = opose[:, :, 1] - vpose[:, 1:2]
+        f = d_r * _DR[h][:, None] + d_c * _DC[h][:, None]
         r1 = (h + 1) & 3
-        lat = d_r * _DR[r1] + d_c * _DC[r1]
+        lat = d_r * _DR[r1][:, None] + d_c * _DC[r1][:, None]
         reach = self.sprites.reach
-        ok = (f >= 0) & (f <= reach) & (np.abs(lat) <= reach)
-        ok[ok] = self.sprites.visible[f[ok], lat[ok] + reach]
-        if not ok.any():
+        ok = self.active[others] & seen[:, None] & (others != b[:, None])
+        ok &= (f >= 0) & (f <= reach) & (lat <= reach) & (lat >= -reach)
+        row, col = np.nonzero(ok)
+        if row.size == 0:
             return out
-        self._composite(out, vidx, row[ok], f[ok] * self._sp_nl + lat[ok] + reach)
+        f, lat = f[row, col], lat[row, col]
+        vis = self.sprites.visible[f, lat + reach]
+        row, f, lat = row[vis], f[vis], lat[vis]
+        if row.size == 0:
+            return out
+        self._composite(out, vidx, row, f * self._sp_nl + lat + reach)
         return out
 
     # ------------------------------------------------------------------------------- records
