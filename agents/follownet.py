@@ -72,94 +72,126 @@ def _conv_out(size: int, kernel: int, stride: int) -> int:
     return (size - kernel) // stride + 1
 
 
-class _Lookup(torch.autograd.Function):
-    """``table[ids]`` whose backward is one ``index_add_`` (torch's embedding backward is far slower here)."""
+class _ClassLookup(torch.autograd.Function):
+    """``table[ids]`` as an NCHW image: ``table [C, K]``, ``ids [B, H, W]`` -> ``[B, K, H, W]``
+    (channels_last memory). Its backward sums the gradient per class with one ``bincount``, far
+    cheaper on CPU than the embedding or ``index_add_`` backward over every pixel."""
 
     @staticmethod
-    def forward(ctx, table: torch.Tensor, flat_ids: torch.Tensor) -> torch.Tensor:
-        ctx.save_for_backward(flat_ids)
-        ctx.rows = table.shape[0]
-        return table.index_select(0, flat_ids)
+    def forward(ctx, table: torch.Tensor, ids: torch.Tensor) -> torch.Tensor:
+        rows, width = table.shape
+        flat = ids.reshape(-1)
+        ctx.save_for_backward(flat)
+        ctx.rows, ctx.width = rows, width
+        return table.index_select(0, flat).view(*ids.shape, width).permute(0, 3, 1, 2)
 
     @staticmethod
     def backward(ctx, grad: torch.Tensor):
-        (flat_ids,) = ctx.saved_tensors
-        return grad.new_zeros(ctx.rows, grad.shape[1]).index_add_(0, flat_ids, grad), None
+        (flat,) = ctx.saved_tensors
+        rows, width = ctx.rows, ctx.width
+        per_pixel = grad.permute(0, 2, 3, 1).reshape(-1, width)  # [B*H*W, K], pixel order of ``flat``
+        bins = (flat.unsqueeze(1) * width + torch.arange(width, device=flat.device)).reshape(-1)
+        summed = torch.bincount(bins, weights=per_pixel.reshape(-1), minlength=rows * width)
+        return summed.view(rows, width).to(grad.dtype), None
+
+
+def _gru_forward_loop(gi_rz: torch.Tensor, gi_n: torch.Tensor, w_block: torch.Tensor, b_hh: torch.Tensor) -> torch.Tensor:
+    """States [T + 1, U, DH] of the stacked recurrence (gate-major columns: r | z | n, each DH wide)."""
+    t_len, u, dh = gi_n.shape
+    h = torch.zeros(u, dh, dtype=gi_n.dtype)
+    states = [h]
+    for t in range(t_len):
+        gh = torch.addmm(b_hh, h, w_block)
+        rz = torch.sigmoid(gi_rz[t] + gh[:, : 2 * dh])
+        n = torch.tanh(torch.addcmul(gi_n[t], rz[:, :dh], gh[:, 2 * dh :]))
+        h = torch.addcmul(n, rz[:, dh:], h - n)  # (1 - z) n + z h
+        states.append(h)
+    return torch.stack(states)
+
+
+def _gru_backward_loop(grad_out: torch.Tensor, coef: torch.Tensor, z: torch.Tensor, w_block_t: torch.Tensor) -> torch.Tensor:
+    """Total gradient [T, U, DH] of every state, given the direct gradients ``grad_out`` [T, U, DH]."""
+    t_len = grad_out.shape[0]
+    dh = grad_out[t_len - 1]
+    grads = [dh]
+    for i in range(t_len - 1):
+        t = t_len - 1 - i
+        dgh = dh.repeat(1, 3) * coef[t]
+        dh = torch.addmm(dh * z[t], dgh, w_block_t) + grad_out[t - 1]
+        grads.append(dh)
+    grads.reverse()
+    return torch.stack(grads)
+
+
+try:  # TorchScript runs these small per-step loops with less overhead; plain Python works the same
+    _gru_forward_loop = torch.jit.script(_gru_forward_loop)
+    _gru_backward_loop = torch.jit.script(_gru_backward_loop)
+except Exception:  # pragma: no cover - scripting unavailable
+    pass
 
 
 class _StackedGRU(torch.autograd.Function):
-    """``D`` independent one-layer GRUs (PyTorch's gate equations), run together with batched matmuls.
+    """``D`` independent one-layer GRUs (PyTorch's gate equations) advanced together as one recurrence.
 
-    ``x [D, U, T, E]``, ``w_ih [D, 3H, E]``, ``w_hh [D, 3H, H]``, ``b_ih, b_hh [D, 3H]`` -> hidden
-    states ``[D, U, T, H]`` from a zero initial state. The backward pass is written by hand: all the
-    gate derivatives are computed for every step at once, so the loop over time only carries the
-    state gradient (about five small ops a step); autograd through a per-step loop costs several
-    times more on CPU. Every sequence runs all ``T`` steps: callers read each one's states only up
-    to its length.
+    ``x [D, T, U, E]`` (time-major), ``w_ih [D, 3H, E]``, ``b_ih [D, 3H]``, ``w_block [DH, 3DH]`` (the
+    block-diagonal hidden weights, gate-major columns: see :func:`_block_weights`) and ``b_hh [3DH]``
+    -> states ``[T, U, D, H]`` from a zero initial state. One step is one small matmul and a few
+    element-wise ops for all ``D`` directions. Only the states are kept; the backward pass recomputes
+    every gate at once, so its loop over time carries just the state gradient (autograd through a
+    per-step loop costs several times more on CPU). Every sequence runs all ``T`` steps: callers
+    read each one's states only up to its length.
     """
 
     @staticmethod
-    def forward(ctx, x, w_ih, w_hh, b_ih, b_hh):
-        d, u, t_len, e = x.shape
-        hs = w_hh.shape[2]
-        gi = torch.baddbmm(b_ih.unsqueeze(1), x.reshape(d, u * t_len, e), w_ih.transpose(1, 2))
-        gi = gi.view(d, u, t_len, 3 * hs).permute(2, 0, 1, 3)  # [T, D, U, 3H]
-        gi_rz = gi[..., : 2 * hs].contiguous()
-        gi_n = gi[..., 2 * hs :].contiguous()
-        w_hh_t = w_hh.transpose(1, 2)
-        b_hh_u = b_hh.unsqueeze(1)
-        h = x.new_zeros(d, u, hs)
-        rz_list, n_list, ghn_list, h_list = [], [], [], [h]
-        for t in range(t_len):
-            gh = torch.baddbmm(b_hh_u, h, w_hh_t)
-            rz = torch.sigmoid(gi_rz[t] + gh[..., : 2 * hs])
-            ghn = gh[..., 2 * hs :]
-            n = torch.tanh(torch.addcmul(gi_n[t], rz[..., :hs], ghn))
-            h = torch.addcmul(n, rz[..., hs:], h - n)  # (1 - z) n + z h
-            rz_list.append(rz)
-            n_list.append(n)
-            ghn_list.append(ghn)
-            h_list.append(h)
-        states = torch.stack(h_list)  # [T + 1, D, U, H]; states[t] is the state before step t
-        ctx.save_for_backward(x, w_ih, w_hh, states, torch.stack(rz_list), torch.stack(n_list), torch.stack(ghn_list))
-        return states[1:].permute(1, 2, 0, 3)
+    def forward(ctx, x, w_ih, b_ih, w_block, b_hh):
+        d, t_len, u, e = x.shape
+        hs = w_ih.shape[1] // 3
+        gi = torch.bmm(x.reshape(d, t_len * u, e), w_ih.transpose(1, 2)).add_(b_ih.unsqueeze(1))
+        gi = gi.view(d, t_len, u, 3, hs).permute(1, 2, 3, 0, 4)  # [T, U, gate, D, H]
+        gi_rz = gi[:, :, :2].reshape(t_len, u, 2 * d * hs)
+        gi_n = gi[:, :, 2].reshape(t_len, u, d * hs)
+        states = _gru_forward_loop(gi_rz, gi_n, w_block, b_hh)
+        ctx.save_for_backward(x, w_ih, w_block, b_hh, gi_rz, gi_n, states)
+        return states[1:].view(t_len, u, d, hs)
 
     @staticmethod
     def backward(ctx, grad_out):
-        x, w_ih, w_hh, states, rz, n, ghn = ctx.saved_tensors
-        d, u, t_len, e = x.shape
-        hs = w_hh.shape[2]
-        r, z = rz[..., :hs], rz[..., hs:]
-        # With g = dL/dh_t: d a_n = g (1 - z)(1 - n^2); d a_r = d a_n ghn r (1 - r);
+        x, w_ih, w_block, b_hh, gi_rz, gi_n, states = ctx.saved_tensors
+        d, t_len, u, e = x.shape
+        hs = w_ih.shape[1] // 3
+        dh_ = d * hs
+        prev = states[:-1]  # [T, U, DH]
+        gh = torch.addmm(b_hh, prev.reshape(t_len * u, dh_), w_block).view(t_len, u, 3 * dh_)
+        rz = torch.sigmoid(gi_rz + gh[..., : 2 * dh_])
+        r, z = rz[..., :dh_], rz[..., dh_:]
+        gh_n = gh[..., 2 * dh_ :]
+        n = torch.tanh(torch.addcmul(gi_n, r, gh_n))
+        # With g = dL/dh_t: d a_n = g (1 - z)(1 - n^2); d a_r = d a_n gh_n r (1 - r);
         # d a_z = g (h_prev - n) z (1 - z); d gh = [d a_r, d a_z, d a_n r]; dL/dh_prev = g z + d gh W_hh.
         a_n = (1 - z) * (1 - n * n)
-        rz_slope = rz * (1 - rz)
-        coef = torch.stack(
-            [a_n * ghn * rz_slope[..., :hs], (states[:-1] - n) * rz_slope[..., hs:], a_n * r], dim=3
-        )  # [T, D, U, 3, H]: d gh = g * coef
-        grad_out = grad_out.permute(2, 0, 1, 3)  # [T, D, U, H]
-        dh = grad_out[t_len - 1]
-        g_list = [None] * t_len
-        for t in range(t_len - 1, -1, -1):
-            if t < t_len - 1:
-                dh = dh + grad_out[t]
-            g_list[t] = dh
-            if t > 0:
-                dgh = (dh.unsqueeze(2) * coef[t]).view(d, u, 3 * hs)
-                dh = torch.baddbmm(dh * z[t], dgh, w_hh)
-        g = torch.stack(g_list)  # [T, D, U, H]: total gradient of each state
-        d_gh = (g.unsqueeze(3) * coef).view(t_len, d, u, 3 * hs)
-        d_gi = torch.cat([d_gh[..., : 2 * hs], g * a_n], dim=3)
-        flat_gh = d_gh.permute(1, 3, 0, 2).reshape(d, 3 * hs, t_len * u)
-        flat_gi = d_gi.permute(1, 0, 2, 3).reshape(d, t_len * u, 3 * hs)  # rows ordered (t, u)
-        prev = states[:-1].permute(1, 0, 2, 3).reshape(d, t_len * u, hs)
-        x_tu = x.permute(0, 2, 1, 3).reshape(d, t_len * u, e)
-        g_w_hh = torch.bmm(flat_gh, prev)
-        g_b_hh = flat_gh.sum(2)
-        g_w_ih = torch.bmm(flat_gi.transpose(1, 2), x_tu)
-        g_b_ih = flat_gi.sum(1)
-        g_x = torch.bmm(flat_gi, w_ih).view(d, t_len, u, e).permute(0, 2, 1, 3)
-        return g_x, g_w_ih, g_w_hh, g_b_ih, g_b_hh
+        coef = torch.cat([a_n * gh_n * r * (1 - r), (prev - n) * z * (1 - z), a_n * r], dim=2)
+        g = _gru_backward_loop(grad_out.reshape(t_len, u, dh_).contiguous(), coef, z.contiguous(),
+                               w_block.t().contiguous())
+        d_gh = g.repeat(1, 1, 3) * coef  # [T, U, 3DH]
+        flat_gh = d_gh.view(t_len * u, 3 * dh_)
+        g_w_block = prev.reshape(t_len * u, dh_).t().mm(flat_gh)
+        g_b_hh = flat_gh.sum(0)
+        d_gi = torch.cat([d_gh[..., : 2 * dh_], g * a_n], dim=2).view(t_len, u, 3, d, hs)
+        gi_d = d_gi.permute(3, 0, 1, 2, 4).reshape(d, t_len * u, 3 * hs)  # [D, T*U, 3H]
+        g_w_ih = torch.bmm(gi_d.transpose(1, 2), x.reshape(d, t_len * u, e))
+        g_b_ih = gi_d.sum(1)
+        g_x = torch.bmm(gi_d, w_ih).view(d, t_len, u, e)
+        return g_x, g_w_ih, g_b_ih, g_w_block, g_b_hh
+
+
+def _block_weights(w_hh: torch.Tensor, b_hh: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Block-diagonal hidden weights [DH, 3DH] and bias [3DH] of ``D`` GRUs (``w_hh [D, 3H, H]``,
+    ``b_hh [D, 3H]``), columns ordered (gate, direction, unit) so each gate is one contiguous slice."""
+    d, three_h, hs = w_hh.shape
+    block = torch.block_diag(*w_hh.transpose(1, 2).unbind(0))  # [DH, D*3H], columns (direction, gate, unit)
+    block = block.view(d * hs, d, 3, hs).transpose(1, 2).reshape(d * hs, 3 * d * hs)
+    bias = b_hh.view(d, 3, hs).transpose(0, 1).reshape(-1)
+    return block, bias
 
 
 def _gru_weights(gru: nn.GRU, detach: bool) -> list[torch.Tensor]:
@@ -190,23 +222,25 @@ def encode_instructions(
     positions = torch.arange(longest, device=tokens.device).expand(tokens.shape[0], longest)
     last = (lengths - 1).unsqueeze(1)
     reverse = torch.where(positions <= last, last - positions, positions)  # flips each row's real part
-    xs, weights = [], [[], [], [], []]
+    tokens_tu = tokens.t().contiguous()  # a contiguous index keeps the embedding gather fast
+    xs, w_ih, b_ih, w_hh, b_hh = [], [], [], [], []
     for model, g in zip(models, grad):
         emb_weight = model.embedding.weight if g else model.embedding.weight.detach()
-        emb = F.embedding(tokens, emb_weight, padding_idx=0)
-        xs += [emb, emb.gather(1, reverse.unsqueeze(2).expand_as(emb))]
-        for slot, w in zip(weights, _gru_weights(model.gru, detach=not g)):
+        emb = F.embedding(tokens_tu, emb_weight, padding_idx=0)  # [T, U, E]
+        xs += [emb, emb.gather(0, reverse.t().unsqueeze(2).expand_as(emb))]
+        for slot, w in zip((w_ih, w_hh, b_ih, b_hh), _gru_weights(model.gru, detach=not g)):
             slot.append(w)
-    stacked = [torch.cat(ws) for ws in weights]
-    hidden = _StackedGRU.apply(torch.stack(xs), *stacked)  # [2M, U, T, H]
+    w_block, b_block = _block_weights(torch.cat(w_hh), torch.cat(b_hh))
+    hidden = _StackedGRU.apply(torch.stack(xs), torch.cat(w_ih), torch.cat(b_ih), w_block, b_block)
+    hidden = hidden.permute(1, 0, 2, 3)  # [U, T, D, H]
     results = []
-    gather_last = last.unsqueeze(2).expand(-1, 1, hidden.shape[3])
+    gather_last = last.view(-1, 1, 1).expand(-1, 1, hidden.shape[3])
     keep = mask.unsqueeze(2).to(hidden.dtype)
     for m in range(len(models)):
-        fwd, bwd = hidden[2 * m], hidden[2 * m + 1]
+        fwd, bwd = hidden[:, :, 2 * m], hidden[:, :, 2 * m + 1]
         h_f = fwd.gather(1, gather_last).squeeze(1)
         h_b = bwd.gather(1, gather_last).squeeze(1)
-        back = bwd.gather(1, reverse.unsqueeze(2).expand_as(bwd))
+        back = bwd.gather(1, reverse.unsqueeze(2).expand(-1, -1, bwd.shape[2]))
         outputs = torch.cat([fwd, back], dim=2) * keep
         results.append((outputs, torch.cat([h_f, h_b], dim=1), mask))
     return results
@@ -276,11 +310,12 @@ class FollowNet(nn.Module):
             onehot = F.one_hot(ids, self.config.num_classes).permute(0, 3, 1, 2).float()
             x = self.sem_conv1(onehot)
         else:
-            # conv1x1(one_hot(id))[o] = W[o, id] + b[o]: a row lookup of (W^T + b), exactly. The
-            # result is [B, H, W, 3]; permuting gives NCHW in channels_last memory.
-            table = (self.sem_conv1.weight[:, :, 0, 0].t() + self.sem_conv1.bias).contiguous()  # row-major: fast gather
-            x = _Lookup.apply(table, ids.reshape(-1)).view(*ids.shape, 3).permute(0, 3, 1, 2)
-        x = F.relu(x)
+            # conv1x1(one_hot(id))[o] = W[o, id] + b[o]: a row lookup of (W^T + b), exactly; and
+            # relu(table[id]) = relu(table)[id], so the ReLU is applied to the 29 x 3 table.
+            table = F.relu(self.sem_conv1.weight[:, :, 0, 0].t() + self.sem_conv1.bias).contiguous()
+            x = _ClassLookup.apply(table, ids)
+        if naive:
+            x = F.relu(x)
         x = F.relu(self.sem_conv2(x))
         x = F.relu(self.sem_conv3(x))
         return F.relu(self.sem_fc(x.flatten(1)))

@@ -1,0 +1,654 @@
+"""DQN training of FollowNet and the no-attention baseline, in the spirit of CleanRL's ``dqn.py``.
+
+    python -m agents.train --agent follownet --split paper-train-v0 --seed 0
+    python -m agents.train --agent no-attention --split paper-train-v0 --seed 0 --total-steps 500000
+
+One file, top to bottom: arguments, replay buffer, evaluation, checkpointing, the training loop.
+
+- **Env steps are robot-steps**: one transition of one robot. The batched env steps ``houses x
+  robots`` robots at once, so one vector step adds up to ``houses * robots`` env steps; the schedules
+  (epsilon, learning starts, one update per ``train_frequency`` env steps, target copies, evaluation,
+  checkpoints) all count env steps.
+- **Replay** stores what the env returned, compactly: semantic uint8, depth float16, the direction
+  as an index into a table of the distinct token rows seen, action, reward, terminated. The next
+  observation of a transition is the observation of the same robot's next transition (stored once),
+  or, when the episode was truncated, an entry of a small ring of final observations.
+- **Exact resume**: a checkpoint (``<out>/state.pt`` + ``<out>/replay.npz``) holds the networks, the
+  optimiser, the replay buffer, the numpy Generator's state, the counters and the CSV length. The
+  env's internal state is not saved; instead, at every checkpoint boundary -- in a straight run as
+  in a resumed one -- the unfinished transitions are closed with their true next observation and the
+  env is reset with a seed drawn from the trainer's Generator. A run stopped after a checkpoint and
+  resumed therefore continues bit for bit as if it had not stopped (tested). The price: every
+  ``checkpoint_every`` env steps the robots' current episodes are cut (their transitions are kept,
+  bootstrapped like a time-limit truncation) and not counted in the episode statistics.
+- **Logs**: ``<out>/metrics.csv`` (long format: ``env_step, updates, wall_time, key, value``) with
+  namespaced keys (``charts/episodic_return``, ``charts/full_success``, ``losses/td_loss``,
+  ``charts/SPS``, ``eval/full_success``, ...), TensorBoard too when it is installed.
+- **Speed** (see agents/bench_train.py): acting is one forward pass over all robots; an update encodes
+  each distinct direction once, runs the online network's two GRU directions as one recurrence with a
+  hand-written backward, evaluates the one-hot 1x1 convolution as a lookup, and caches the target
+  network's direction encodings between target copies (the target weights are fixed meanwhile).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import dataclasses
+import io
+import os
+import time
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from agents.follownet import FollowNet, encode_instructions, save_checkpoint
+
+AGENTS = {"follownet": True, "no-attention": False}  # name -> attention
+HELD_OUT = {"paper-train-v0": "paper-novel-v0", "gen-train-v0": "gen-novel-v0"}
+STATE_FORMAT = "follownet-train-state-v1"
+
+
+@dataclass
+class Args:
+    """Training options; every field is a command-line flag (``--total-steps`` for ``total_steps``)."""
+
+    agent: str = field(default="follownet", metadata={"help": "network: follownet or no-attention"})
+    split: str = field(default="paper-train-v0", metadata={"help": "training split"})
+    eval_split: str = field(default="", metadata={"help": "held-out split (default: the split's held-out pair)"})
+    seed: int = field(default=0, metadata={"help": "seed of the networks, exploration, replay and env"})
+    total_steps: int = field(default=2_500_000, metadata={"help": "env steps (robot-steps) to train for"})
+    houses: int = field(default=8, metadata={"help": "house slots in the batched training env"})
+    robots: int = field(default=4, metadata={"help": "robots per house slot"})
+    buffer_size: int = field(default=100_000, metadata={"help": "replay capacity (transitions)"})
+    learning_rate: float = field(default=1.70974e-4, metadata={"help": "Adam learning rate (the paper's)"})
+    gamma: float = field(default=0.990022, metadata={"help": "discount (the paper's)"})
+    batch_size: int = field(default=32, metadata={"help": "transitions per update"})
+    learning_starts: int = field(default=10_000, metadata={"help": "env steps before the first update"})
+    train_frequency: int = field(default=4, metadata={"help": "env steps per update"})
+    target_network_frequency: int = field(default=4_000, metadata={"help": "env steps between target copies"})
+    tau: float = field(default=1.0, metadata={"help": "target update rate (1: hard copy)"})
+    start_e: float = field(default=1.0, metadata={"help": "initial exploration epsilon"})
+    end_e: float = field(default=0.05, metadata={"help": "final exploration epsilon"})
+    exploration_fraction: float = field(default=0.2, metadata={"help": "fraction of total_steps to anneal epsilon"})
+    max_grad_norm: float = field(default=10.0, metadata={"help": "gradient clipping (global L2 norm)"})
+    eval_every: int = field(default=10_000, metadata={"help": "env steps between held-out evaluations"})
+    eval_episodes: int = field(default=100, metadata={"help": "held-out episodes per evaluation (fixed, seeded)"})
+    eval_houses: int = field(default=8, metadata={"help": "house slots of the evaluation env"})
+    log_every: int = field(default=10_000, metadata={"help": "env steps between training log rows"})
+    checkpoint_every: int = field(default=100_000, metadata={"help": "env steps between resumable checkpoints"})
+    out: str = field(default="", metadata={"help": "run directory (default runs/<agent>-<split>-s<seed>)"})
+    threads: int = field(default=1, metadata={"help": "torch threads (set to the cores you may use)"})
+    resume: bool = field(default=True, metadata={"help": "continue from <out>/state.pt when it exists"})
+    progress: bool = field(default=True, metadata={"help": "show a tqdm progress bar"})
+    tensorboard: bool = field(default=True, metadata={"help": "also log to TensorBoard when installed"})
+
+    def __post_init__(self) -> None:
+        if self.agent not in AGENTS:
+            raise ValueError(f"--agent must be one of {sorted(AGENTS)}, got {self.agent!r}")
+        if not self.eval_split:
+            self.eval_split = HELD_OUT.get(self.split, self.split)
+        if not self.out:
+            self.out = f"runs/{self.agent}-{self.split}-s{self.seed}"
+        for name in ("total_steps", "buffer_size", "batch_size", "train_frequency", "checkpoint_every", "eval_every"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(self, name)}")
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    """Build an argparse parser from :class:`Args` (help text from each field's metadata)."""
+    parser = argparse.ArgumentParser(prog="python -m agents.train", description=__doc__.split("\n\n")[0])
+    for f in fields(Args):
+        flag = "--" + f.name.replace("_", "-")
+        if f.type in ("bool", bool):
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default, help=f.metadata["help"])
+        else:
+            kind = {"int": int, "float": float, "str": str}[f.type if isinstance(f.type, str) else f.type.__name__]
+            parser.add_argument(flag, type=kind, default=f.default, help=f.metadata["help"])
+    return Args(**vars(parser.parse_args(argv)))
+
+
+def linear_schedule(start_e: float, end_e: float, duration: float, t: int) -> float:
+    """Epsilon falling linearly from ``start_e`` to ``end_e`` over ``duration`` env steps."""
+    slope = (end_e - start_e) / max(duration, 1.0)
+    return max(slope * t + start_e, end_e)
+
+
+# ------------------------------------------------------------------------------------------ replay
+class ReplayBuffer:
+    """Ring buffer of transitions, each observation stored once.
+
+    Record ``j`` holds one robot's observation, the action taken, the reward and ``terminated``. Its
+    next observation is record ``next[j]`` (the robot's following record), or final entry
+    ``final[j]`` when the episode was truncated or cut, or irrelevant when it terminated. A record is
+    sampled only once its next observation is known (``valid``).
+    """
+
+    ARRAYS = ("semantic", "depth", "instr", "action", "reward", "terminated", "next", "final", "valid",
+              "f_semantic", "f_depth", "f_owner", "pending")
+
+    def __init__(self, capacity: int, slots: int, image_shape: tuple[int, int], final_capacity: int) -> None:
+        if capacity < 2 * slots:
+            raise ValueError(f"replay capacity {capacity} must be at least twice the env's {slots} slots")
+        h, w = image_shape
+        self.capacity, self.final_capacity = int(capacity), int(final_capacity)
+        self.semantic = np.zeros((capacity, h, w), np.uint8)
+        self.depth = np.zeros((capacity, h, w), np.float16)
+        self.instr = np.zeros(capacity, np.int32)
+        self.action = np.zeros(capacity, np.int64)
+        self.reward = np.zeros(capacity, np.float32)
+        self.terminated = np.zeros(capacity, bool)
+        self.next = np.full(capacity, -1, np.int64)
+        self.final = np.full(capacity, -1, np.int64)
+        self.valid = np.zeros(capacity, bool)
+        self.f_semantic = np.zeros((final_capacity, h, w), np.uint8)
+        self.f_depth = np.zeros((final_capacity, h, w), np.float16)
+        self.f_owner = np.full(final_capacity, -1, np.int64)
+        self.pending = np.full(slots, -1, np.int64)  # per env slot: its record awaiting a successor
+        self.pos = self.size = self.f_pos = 0
+        # Distinct token rows; ``instr`` indexes them.
+        self.tokens: list[np.ndarray] = []
+        self._token_index: dict[bytes, int] = {}
+
+    def token_ids(self, instruction: np.ndarray) -> np.ndarray:
+        """Index of each token row [n, L] in the table of distinct rows (new rows are added)."""
+        out = np.empty(len(instruction), np.int32)
+        for i, row in enumerate(instruction):
+            key = row.tobytes()
+            idx = self._token_index.get(key)
+            if idx is None:
+                idx = self._token_index[key] = len(self.tokens)
+                self.tokens.append(row.copy())
+            out[i] = idx
+        return out
+
+    def add_observations(self, slots: np.ndarray, obs: dict[str, np.ndarray], actions: np.ndarray) -> np.ndarray:
+        """Store the observations (and chosen actions) of env ``slots``; returns their record ids."""
+        n = len(slots)
+        rec = (self.pos + np.arange(n)) % self.capacity
+        self.valid[rec] = False
+        # Link each slot's previous record (same episode) to this one: it is its next observation.
+        prev = self.pending[slots]
+        linked = prev >= 0
+        self.next[prev[linked]] = rec[linked]
+        self.valid[prev[linked]] = True
+        self.semantic[rec] = obs["semantic"][slots]
+        self.depth[rec] = obs["depth"][slots]
+        self.instr[rec] = self.token_ids(obs["instruction"][slots])
+        self.action[rec] = actions[slots]
+        self.next[rec] = -1
+        self.final[rec] = -1
+        self.pending[slots] = rec
+        self.pos = int((self.pos + n) % self.capacity)
+        self.size = min(self.size + n, self.capacity)
+        return rec
+
+    def _store_final(self, rec: np.ndarray, semantic: np.ndarray, depth: np.ndarray) -> None:
+        n = len(rec)
+        if n == 0:
+            return
+        f = (self.f_pos + np.arange(n)) % self.final_capacity
+        owner = self.f_owner[f]
+        stale = owner >= 0
+        stale[stale] = self.final[owner[stale]] == f[stale]
+        self.valid[owner[stale]] = False  # their next observation is being overwritten
+        self.final[owner[stale]] = -1
+        self.f_semantic[f] = semantic
+        self.f_depth[f] = depth
+        self.f_owner[f] = rec
+        self.final[rec] = f
+        self.valid[rec] = True
+        self.f_pos = int((self.f_pos + n) % self.final_capacity)
+
+    def add_outcomes(self, slots: np.ndarray, rec: np.ndarray, reward: np.ndarray, terminated: np.ndarray,
+                     truncated: np.ndarray, final_obs: dict[str, np.ndarray]) -> None:
+        """Rewards and ends of the step taken from records ``rec`` (of env ``slots``)."""
+        self.reward[rec] = reward[slots]
+        term = terminated[slots]
+        trunc = truncated[slots] & ~term
+        self.terminated[rec] = term
+        done = rec[term]
+        self.next[done] = done  # never used: no bootstrap after a terminal state
+        self.valid[done] = True
+        cut = slots[trunc]
+        self._store_final(rec[trunc], final_obs["semantic"][cut], final_obs["depth"][cut])
+        self.pending[slots[term | trunc]] = -1
+
+    def close_pending(self, obs: dict[str, np.ndarray]) -> None:
+        """Cut every unfinished episode: ``obs`` (the env's current observations) are the next observations."""
+        slots = np.nonzero(self.pending >= 0)[0]
+        self._store_final(self.pending[slots], obs["semantic"][slots], obs["depth"][slots])
+        self.pending[:] = -1
+
+    def sample(self, rng: np.random.Generator, batch: int) -> np.ndarray:
+        """``batch`` record ids drawn uniformly among the valid ones (with replacement)."""
+        if not self.valid[: self.size].any():
+            raise ValueError("replay buffer holds no complete transition yet")
+        out = np.empty(0, np.int64)
+        while out.size < batch:
+            idx = rng.integers(0, self.size, size=batch)
+            out = np.concatenate([out, idx[self.valid[idx]]])
+        return out[:batch]
+
+    def gather(self, idx: np.ndarray) -> dict[str, Any]:
+        """Tensors of the sampled transitions; directions as distinct rows plus an inverse index."""
+        finals = self.final[idx]
+        has_final = finals >= 0
+        nxt = np.where(has_final, 0, self.next[idx])
+        next_sem = self.semantic[nxt]
+        next_depth = self.depth[nxt]
+        if has_final.any():
+            next_sem[has_final] = self.f_semantic[finals[has_final]]
+            next_depth[has_final] = self.f_depth[finals[has_final]]
+        ids, inverse = np.unique(self.instr[idx], return_inverse=True)
+        return {
+            "semantic": torch.from_numpy(self.semantic[idx]),
+            "depth": torch.from_numpy(self.depth[idx].astype(np.float32)),
+            "next_semantic": torch.from_numpy(next_sem),
+            "next_depth": torch.from_numpy(next_depth.astype(np.float32)),
+            "tokens": torch.from_numpy(np.stack([self.tokens[i] for i in ids])),
+            "token_ids": torch.from_numpy(ids.astype(np.int64)),
+            "inverse": torch.from_numpy(inverse.reshape(-1).astype(np.int64)),
+            "action": torch.from_numpy(self.action[idx]),
+            "reward": torch.from_numpy(self.reward[idx]),
+            "terminated": torch.from_numpy(self.terminated[idx].astype(np.float32)),
+        }
+
+    def state(self) -> dict[str, np.ndarray]:
+        """Arrays that restore the buffer exactly (for ``np.savez``)."""
+        out = {name: getattr(self, name) for name in self.ARRAYS}
+        out["counters"] = np.asarray([self.pos, self.size, self.f_pos], np.int64)
+        width = self.tokens[0].shape[0] if self.tokens else 0
+        out["tokens"] = np.stack(self.tokens) if self.tokens else np.zeros((0, width), np.int64)
+        return out
+
+    def load_state(self, data: Any) -> None:
+        """Inverse of :meth:`state`."""
+        for name in self.ARRAYS:
+            value = data[name]
+            if value.shape != getattr(self, name).shape:
+                raise ValueError(f"replay array {name!r} has shape {value.shape}, expected {getattr(self, name).shape}")
+            getattr(self, name)[...] = value
+        self.pos, self.size, self.f_pos = (int(v) for v in data["counters"])
+        self.tokens = [row.copy() for row in data["tokens"]]
+        self._token_index = {row.tobytes(): i for i, row in enumerate(self.tokens)}
+
+
+# ---------------------------------------------------------------------------------------- the update
+class TargetLanguageCache:
+    """The target network's encoding of each distinct direction, valid until the next target copy."""
+
+    def __init__(self) -> None:
+        self.outputs: torch.Tensor | None = None
+        self.final: torch.Tensor | None = None
+        self.known = torch.zeros(0, dtype=torch.bool)
+
+    def clear(self) -> None:
+        self.known[:] = False
+
+    def get(self, target: FollowNet, tokens: torch.Tensor, token_ids: torch.Tensor):
+        """(outputs [U, T, 2H], final [U, 2H], mask [U, T]) of ``tokens`` (rows ``token_ids``)."""
+        mask = tokens != 0
+        lengths = mask.sum(1).clamp(min=1)
+        longest = int(lengths.max())
+        mask = mask[:, :longest].clone()
+        mask[:, 0] |= lengths == 1
+        need = int(token_ids.max()) + 1
+        if self.outputs is None or need > self.known.numel():
+            size = max(need, 2 * self.known.numel(), 64)
+            width = 2 * target.config.gru_units
+            outputs = torch.zeros(size, tokens.shape[1], width)
+            final = torch.zeros(size, width)
+            known = torch.zeros(size, dtype=torch.bool)
+            if self.outputs is not None:
+                n = self.known.numel()
+                outputs[:n], final[:n], known[:n] = self.outputs, self.final, self.known
+            self.outputs, self.final, self.known = outputs, final, known
+        missing = ~self.known[token_ids]
+        if missing.any():
+            rows = token_ids[missing]
+            with torch.no_grad():
+                out, fin, _ = encode_instructions([target], tokens[missing], grad=[False])[0]
+            self.outputs[rows] = 0.0
+            self.outputs[rows, : out.shape[1]] = out
+            self.final[rows] = fin
+            self.known[rows] = True
+        return self.outputs[token_ids, :longest], self.final[token_ids], mask
+
+
+def td_update(online: FollowNet, target: FollowNet, optimizer: torch.optim.Optimizer, batch: dict[str, Any],
+              gamma: float, max_grad_norm: float, cache: TargetLanguageCache | None = None) -> tuple[float, float]:
+    """One DQN step (Huber loss on the TD error, target ``r + gamma (1 - done) max_a Q_target``).
+
+    Returns (loss, mean Q of the taken actions). With ``cache`` the target network's direction
+    encodings come from it (the same numbers: the target weights do not change between copies).
+    """
+    tokens, inverse = batch["tokens"], batch["inverse"]
+    length = tokens.shape[1]
+    with torch.no_grad():
+        if cache is not None:
+            lang_target = cache.get(target, tokens, batch["token_ids"])
+        else:
+            lang_target = encode_instructions([target], tokens, grad=[False])[0]
+        v_s = target.encode_semantic(batch["next_semantic"])
+        v_d = target.encode_depth(batch["next_depth"])
+        q_next, _ = target.head(v_s, v_d, lang_target, inverse, length)
+        td_target = batch["reward"] + gamma * q_next.max(1).values * (1.0 - batch["terminated"])
+    lang = encode_instructions([online], tokens)[0]
+    q_all, _ = online.head(online.encode_semantic(batch["semantic"]), online.encode_depth(batch["depth"]),
+                           lang, inverse, length)
+    q = q_all.gather(1, batch["action"].unsqueeze(1)).squeeze(1)
+    loss = F.smooth_l1_loss(q, td_target)
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    if max_grad_norm > 0:
+        torch.nn.utils.clip_grad_norm_(online.parameters(), max_grad_norm)
+    optimizer.step()
+    return float(loss), float(q.detach().mean())
+
+
+def naive_td_update(online: FollowNet, target: FollowNet, optimizer: torch.optim.Optimizer, batch: dict[str, Any],
+                    gamma: float, max_grad_norm: float) -> tuple[float, float]:
+    """The textbook update (one-hot image, ``nn.GRU`` per row, separate passes); for timing and tests."""
+    instruction = batch["tokens"][batch["inverse"]]
+    with torch.no_grad():
+        q_next = target(batch["next_semantic"], batch["next_depth"], instruction, naive=True)
+        td_target = batch["reward"] + gamma * q_next.max(1).values * (1.0 - batch["terminated"])
+    q_all = online(batch["semantic"], batch["depth"], instruction, naive=True)
+    q = q_all.gather(1, batch["action"].unsqueeze(1)).squeeze(1)
+    loss = F.smooth_l1_loss(q, td_target)
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    if max_grad_norm > 0:
+        torch.nn.utils.clip_grad_norm_(online.parameters(), max_grad_norm)
+    optimizer.step()
+    return float(loss), float(q.detach().mean())
+
+
+def act(model: FollowNet, obs: dict[str, np.ndarray]) -> np.ndarray:
+    """Greedy actions [B] for a batch of observations (one forward pass)."""
+    with torch.inference_mode():
+        q = model(torch.from_numpy(obs["semantic"]), torch.from_numpy(obs["depth"]),
+                  torch.from_numpy(obs["instruction"]))
+    return q.argmax(1).numpy()
+
+
+# --------------------------------------------------------------------------------------- evaluation
+def eval_subset(split: Any, episodes: int, seed: int = 0) -> Any:
+    """The fixed evaluation set: ``episodes`` of ``split``'s episodes chosen by a seeded Generator
+    (kept in split order), or the whole split when it has no more."""
+    if episodes <= 0 or episodes >= len(split.episodes):
+        return split
+    rng = np.random.default_rng(seed)
+    keep = np.sort(rng.choice(len(split.episodes), size=episodes, replace=False))
+    return dataclasses.replace(split, episodes=tuple(split.episodes[i] for i in keep))
+
+
+def evaluate(model: FollowNet, env: Any) -> dict[str, float]:
+    """Greedy episodes of an eval-mode batched env, each played once; summary statistics."""
+    obs, infos = env.reset()
+    outcomes, returns, steps, fractions = [], [], [], []
+    while not env.done:
+        actions = act(model, obs)
+        obs, _, _, _, infos = env.step(actions)
+        ended = np.nonzero(infos["_final_info"])[0]
+        fi = infos["final_info"]
+        for b in ended:
+            outcomes.append(fi["outcome"][b])
+            returns.append(float(fi["return"][b]))
+            steps.append(int(fi["steps"][b]))
+            reached = fi["reached"][b]
+            fractions.append(sum(r is not None for r in reached) / max(len(reached), 1))
+    n = max(len(outcomes), 1)
+    return {
+        "eval/full_success": sum(o == "full" for o in outcomes) / n,
+        "eval/partial_success": sum(o == "partial" for o in outcomes) / n,
+        "eval/waypoint_fraction": float(np.mean(fractions)) if fractions else 0.0,
+        "eval/episodic_return": float(np.mean(returns)) if returns else 0.0,
+        "eval/episode_length": float(np.mean(steps)) if steps else 0.0,
+        "eval/episodes": float(len(outcomes)),
+    }
+
+
+# ---------------------------------------------------------------------------------------- logging
+class Logger:
+    """CSV (long format) plus optional TensorBoard; the CSV can be cut back to a checkpoint's length."""
+
+    COLUMNS = ("env_step", "updates", "wall_time", "key", "value")
+
+    def __init__(self, out: Path, truncate_to: int | None, tensorboard: bool) -> None:
+        self.path = out / "metrics.csv"
+        if truncate_to is not None and self.path.exists():
+            with open(self.path, "r+b") as fh:
+                fh.truncate(truncate_to)
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        self.file = open(self.path, "a", newline="")
+        self.writer = csv.writer(self.file)
+        if new:
+            self.writer.writerow(self.COLUMNS)
+            self.file.flush()
+        self.tb = None
+        if tensorboard:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+
+                self.tb = SummaryWriter(str(out / "tb"))
+            except Exception:  # TensorBoard is optional
+                self.tb = None
+
+    def log(self, env_step: int, updates: int, values: dict[str, float]) -> None:
+        now = time.time()
+        for key, value in values.items():
+            self.writer.writerow((env_step, updates, f"{now:.3f}", key, f"{value:.6g}"))
+            if self.tb is not None:
+                self.tb.add_scalar(key, value, env_step)
+        self.file.flush()
+
+    def tell(self) -> int:
+        self.file.flush()
+        return self.file.tell()
+
+    def close(self) -> None:
+        self.file.close()
+        if self.tb is not None:
+            self.tb.close()
+
+
+# ------------------------------------------------------------------------------------- checkpoints
+def _rng_state(rng: np.random.Generator) -> dict[str, Any]:
+    state = rng.bit_generator.state
+    return {"bit_generator": state["bit_generator"], "state": {k: int(v) for k, v in state["state"].items()},
+            "has_uint32": int(state["has_uint32"]), "uinteger": int(state["uinteger"])}
+
+
+def save_state(path: Path, payload: dict[str, Any], replay: ReplayBuffer) -> None:
+    """Write ``state.pt`` (weights_only-loadable) and ``replay.npz`` atomically (temp file, rename)."""
+    tmp = path / "state.pt.tmp"
+    torch.save(payload, tmp)
+    buf = path / "replay.npz.tmp"
+    with open(buf, "wb") as fh:
+        np.savez(fh, **replay.state())
+    os.replace(buf, path / "replay.npz")
+    os.replace(tmp, path / "state.pt")
+
+
+def model_metadata(args: Args, env_step: int, updates: int, extra: dict[str, float] | None = None) -> dict[str, Any]:
+    """Training metadata stored in the small model checkpoints."""
+    meta = {"agent": args.agent, "split": args.split, "eval_split": args.eval_split, "seed": args.seed,
+            "env_steps": env_step, "updates": updates, "total_steps": args.total_steps,
+            "args": {f.name: getattr(args, f.name) for f in fields(Args)}}
+    meta.update(extra or {})
+    return meta
+
+
+# ------------------------------------------------------------------------------------------- train
+def train(args: Args, split: Any = None, eval_split: Any = None, stop_at: int | None = None) -> dict[str, Any]:
+    """Train one agent; returns a summary. ``split`` / ``eval_split`` may be Split objects (tests);
+    ``stop_at`` stops right after the first checkpoint at or past that many env steps, as a killed
+    run would (tests of resuming)."""
+    import envs  # noqa: F401  (registers the splits)
+    from envs.batched import batched_env
+    from envs.single import resolve_split
+
+    torch.set_num_threads(max(1, args.threads))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    train_split = resolve_split(split if split is not None else args.split)
+    held_out = resolve_split(eval_split if eval_split is not None else args.eval_split)
+    env = batched_env(train_split, houses=args.houses, robots=args.robots, seed=args.seed, mode="train", copy=False)
+    eval_env = batched_env(eval_subset(held_out, args.eval_episodes, seed=args.seed), houses=args.eval_houses,
+                           robots=held_out.robots, seed=0, mode="eval", copy=False)
+    vocabulary = list(env.engine.vocabulary.tokens)
+    B = env.num_envs
+    image_shape = tuple(env.single_observation_space["semantic"].shape)
+
+    from envs.catalog import NUM_CLASSES
+
+    with torch.random.fork_rng():  # the networks' initial weights come from the seed, globally untouched
+        torch.manual_seed(args.seed)
+        online = FollowNet(len(vocabulary), NUM_CLASSES, attention=AGENTS[args.agent], image_shape=image_shape,
+                           max_depth=float(env.camera.max_depth))
+    target = copy.deepcopy(online)
+    for p in target.parameters():
+        p.requires_grad_(False)
+    optimizer = torch.optim.Adam(online.parameters(), lr=args.learning_rate)
+    final_capacity = max(args.buffer_size // 10, 4 * B)
+    replay = ReplayBuffer(args.buffer_size, B, image_shape, final_capacity)
+    cache = TargetLanguageCache()
+    rng = np.random.default_rng(args.seed)
+
+    env_step = updates = 0
+    stats = {"episodes": 0, "return": 0.0, "length": 0, "full": 0, "partial": 0, "loss": 0.0, "q": 0.0, "n_loss": 0}
+    csv_len = None
+    state_path = out / "state.pt"
+    if args.resume and state_path.exists():
+        state = torch.load(state_path, map_location="cpu", weights_only=True)
+        if state.get("format") != STATE_FORMAT:
+            raise ValueError(f"{state_path} is not a training state (format {state.get('format')!r})")
+        online.load_state_dict(state["online"])
+        target.load_state_dict(state["target"])
+        optimizer.load_state_dict(state["optimizer"])
+        rng.bit_generator.state = state["rng"]
+        torch.set_rng_state(state["torch_rng"])
+        env_step, updates = int(state["env_step"]), int(state["updates"])
+        stats = dict(state["stats"])
+        csv_len = int(state["csv_bytes"])
+        with np.load(out / "replay.npz") as data:
+            replay.load_state(data)
+    logger = Logger(out, csv_len, args.tensorboard)
+
+    def boundary():
+        """Checkpoint boundary (and the start): re-seed the env, clear the cache (open transitions are
+        closed before the checkpoint is written)."""
+        cache.clear()
+        return env.reset(seed=int(rng.integers(2**63)))
+
+    def checkpoint() -> None:
+        payload = {
+            "format": STATE_FORMAT, "online": online.state_dict(), "target": target.state_dict(),
+            "optimizer": optimizer.state_dict(), "rng": _rng_state(rng), "torch_rng": torch.get_rng_state(),
+            "env_step": env_step, "updates": updates, "stats": stats, "csv_bytes": logger.tell(),
+            "args": {f.name: getattr(args, f.name) for f in fields(Args)},
+        }
+        save_state(out, payload, replay)
+        save_checkpoint(out / "model.pt", online, vocabulary, model_metadata(args, env_step, updates))
+
+    obs, infos = boundary()
+    t0 = time.time()
+    window = (t0, env_step, updates)  # SPS and updates/s are measured over each log window
+    bar = None
+    if args.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.total_steps, initial=env_step, unit="step", dynamic_ncols=True, mininterval=2.0)
+    last_eval: dict[str, float] = {}
+    duration = args.exploration_fraction * args.total_steps
+    while env_step < args.total_steps:
+        epsilon = linear_schedule(args.start_e, args.end_e, duration, env_step)
+        slots = np.nonzero(infos["active"])[0]
+        actions = act(online, obs)
+        explore = rng.random(B) < epsilon
+        actions = np.where(explore, rng.integers(0, 3, size=B), actions)
+        rec = replay.add_observations(slots, obs, actions)
+        obs, reward, terminated, truncated, infos = env.step(actions)
+        replay.add_outcomes(slots, rec, reward, terminated, truncated, infos["final_obs"])
+        fi = infos["final_info"]
+        for b in np.nonzero(infos["_final_info"])[0]:
+            stats["episodes"] += 1
+            stats["return"] += float(fi["return"][b])
+            stats["length"] += int(fi["steps"][b])
+            stats["full"] += fi["outcome"][b] == "full"
+            stats["partial"] += fi["outcome"][b] == "partial"
+        before = env_step
+        env_step += len(slots)
+        if env_step > args.learning_starts:
+            due = (env_step - args.learning_starts) // args.train_frequency
+            while updates < due:
+                batch = replay.gather(replay.sample(rng, args.batch_size))
+                loss, q = td_update(online, target, optimizer, batch, args.gamma, args.max_grad_norm, cache)
+                updates += 1
+                stats["loss"] += loss
+                stats["q"] += q
+                stats["n_loss"] += 1
+            if env_step // args.target_network_frequency > before // args.target_network_frequency:
+                with torch.no_grad():
+                    for tp, op in zip(target.parameters(), online.parameters()):
+                        tp.copy_(args.tau * op + (1.0 - args.tau) * tp)
+                cache.clear()
+        if bar is not None:
+            bar.update(env_step - before)
+        crossed = lambda every: env_step // every > before // every or env_step >= args.total_steps  # noqa: E731
+        if crossed(args.log_every):
+            now = time.time()
+            elapsed = max(now - window[0], 1e-9)
+            row = {"charts/epsilon": epsilon, "charts/SPS": (env_step - window[1]) / elapsed,
+                   "charts/updates_per_second": (updates - window[2]) / elapsed}
+            window = (now, env_step, updates)
+            if stats["episodes"]:
+                n = stats["episodes"]
+                row.update({"charts/episodic_return": stats["return"] / n, "charts/episodic_length": stats["length"] / n,
+                            "charts/full_success": stats["full"] / n, "charts/partial_success": stats["partial"] / n,
+                            "charts/episodes": float(n)})
+            if stats["n_loss"]:
+                row.update({"losses/td_loss": stats["loss"] / stats["n_loss"], "losses/q_values": stats["q"] / stats["n_loss"]})
+            logger.log(env_step, updates, row)
+            stats = {k: 0 if isinstance(v, int) else 0.0 for k, v in stats.items()}
+            if bar is not None:
+                bar.set_postfix(eps=f"{epsilon:.2f}", full=f"{row.get('charts/full_success', 0):.2f}",
+                                eval=f"{last_eval.get('eval/full_success', float('nan')):.2f}")
+        if crossed(args.eval_every):
+            last_eval = evaluate(online, eval_env)
+            logger.log(env_step, updates, last_eval)
+        if crossed(args.checkpoint_every):
+            replay.close_pending(obs)  # cut the open episodes first: the checkpoint holds them closed
+            checkpoint()
+            if stop_at is not None and env_step >= stop_at:
+                break
+            if env_step < args.total_steps:
+                obs, infos = boundary()
+    if bar is not None:
+        bar.close()
+    final_eval = last_eval or evaluate(online, eval_env)
+    save_checkpoint(out / "model.pt", online, vocabulary, model_metadata(args, env_step, updates, final_eval))
+    logger.close()
+    return {"env_steps": env_step, "updates": updates, "wall_time": time.time() - t0, **final_eval,
+            "online": online, "out": str(out)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """CLI entry point: ``python -m agents.train --help``."""
+    args = parse_args(argv)
+    result = train(args)
+    print(f"trained {args.agent} on {args.split} for {result['env_steps']} env steps ({result['updates']} updates) "
+          f"in {result['wall_time'] / 60:.1f} min; held-out full success {result.get('eval/full_success', 0):.3f}; "
+          f"model at {Path(args.out) / 'model.pt'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

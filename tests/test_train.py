@@ -1,0 +1,219 @@
+"""The DQN trainer: arguments, replay buffer, the fast update, exact resume, and learning (slow)."""
+
+from __future__ import annotations
+
+import copy
+import csv
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from agents.follownet import FollowNet, load_checkpoint
+from agents.train import (
+    Args,
+    ReplayBuffer,
+    TargetLanguageCache,
+    evaluate,
+    linear_schedule,
+    naive_td_update,
+    parse_args,
+    td_update,
+    train,
+)
+from tests.conftest import fixture_split
+
+
+def test_args_parse_and_defaults():
+    args = parse_args(["--agent", "no-attention", "--total-steps", "1000", "--no-progress"])
+    assert args.agent == "no-attention" and args.total_steps == 1000 and args.progress is False
+    assert args.learning_rate == pytest.approx(1.70974e-4) and args.gamma == pytest.approx(0.990022)
+    assert args.eval_split == "paper-novel-v0" and args.out == "runs/no-attention-paper-train-v0-s0"
+    assert Args().total_steps == 2_500_000
+    with pytest.raises(ValueError, match="--agent"):
+        Args(agent="fancy")
+    with pytest.raises(SystemExit):
+        parse_args(["--help"])
+
+
+def test_linear_schedule():
+    assert linear_schedule(1.0, 0.05, 100, 0) == 1.0
+    assert linear_schedule(1.0, 0.05, 100, 50) == pytest.approx(0.525)
+    assert linear_schedule(1.0, 0.05, 100, 1000) == 0.05
+
+
+def _obs(values, tokens=3, width=8):
+    """Observations whose every pixel of slot b holds ``values[b]`` (so stored frames are recognisable)."""
+    v = np.asarray(values)
+    instr = np.zeros((len(v), width), np.int64)
+    instr[:, :tokens] = 1 + (v[:, None] % 2)
+    return {"semantic": np.broadcast_to(v[:, None, None] % 250, (len(v), 2, 2)).astype(np.uint8),
+            "depth": np.broadcast_to(v[:, None, None] / 10, (len(v), 2, 2)).astype(np.float32),
+            "instruction": instr}
+
+
+def test_replay_links_next_observations_and_stores_finals():
+    rb = ReplayBuffer(capacity=16, slots=2, image_shape=(2, 2), final_capacity=4)
+    slots = np.array([0, 1])
+    no = np.zeros(2, bool)
+    rec0 = rb.add_observations(slots, _obs([10, 20]), np.array([0, 1]))
+    # slot 0 continues, slot 1 is truncated (final obs 21)
+    rb.add_outcomes(slots, rec0, np.array([0.5, 0.0]), no, np.array([False, True]), _obs([0, 21]))
+    assert list(rb.valid[rec0]) == [False, True]  # slot 0 still waits for its next observation
+    rec1 = rb.add_observations(slots, _obs([11, 30]), np.array([2, 0]))
+    assert rb.valid[rec0[0]]
+    # slot 0 terminates, slot 1 continues; then the boundary cuts slot 1 with obs 31
+    rb.add_outcomes(slots, rec1, np.array([1.0, 0.0]), np.array([True, False]), no, _obs([0, 0]))
+    rb.close_pending(_obs([40, 31]))
+    batch = rb.gather(np.array([rec0[0], rec0[1], rec1[0], rec1[1]]))
+    assert batch["semantic"][:, 0, 0].tolist() == [10, 20, 11, 30]
+    assert batch["next_semantic"][:, 0, 0].tolist()[:2] == [11, 21]
+    assert batch["next_semantic"][3, 0, 0] == 31
+    assert batch["terminated"].tolist() == [0.0, 0.0, 1.0, 0.0]
+    assert batch["reward"].tolist() == [0.5, 0.0, 1.0, 0.0]
+    assert batch["action"].tolist() == [0, 1, 2, 0]
+    torch.testing.assert_close(batch["next_depth"][1, 0, 0], torch.tensor(2.1), atol=1e-3, rtol=0)
+    # directions: two distinct token rows, indexed back exactly
+    rows = batch["tokens"][batch["inverse"]]
+    assert rows[:, 0].tolist() == [1, 1, 2, 1]
+    assert rb.pending.tolist() == [-1, -1]
+    assert set(rb.sample(np.random.default_rng(0), 50).tolist()) <= set(np.nonzero(rb.valid)[0].tolist())
+
+
+def test_replay_overwritten_final_invalidates_its_owner_and_state_round_trips():
+    rb = ReplayBuffer(capacity=8, slots=1, image_shape=(2, 2), final_capacity=2)
+    slot = np.array([0])
+    recs = []
+    for i in range(3):  # three truncated one-step episodes: the third final overwrites the first
+        rec = rb.add_observations(slot, _obs([i]), np.array([1]))
+        rb.add_outcomes(slot, rec, np.zeros(1), np.zeros(1, bool), np.ones(1, bool), _obs([100 + i]))
+        recs.append(int(rec[0]))
+    assert rb.valid[recs].tolist() == [False, True, True]
+    other = ReplayBuffer(capacity=8, slots=1, image_shape=(2, 2), final_capacity=2)
+    other.load_state(rb.state())
+    idx = np.array(recs[1:])
+    a, b = rb.gather(idx), other.gather(idx)
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
+    assert b["next_semantic"][:, 0, 0].tolist() == [101, 102]
+
+
+def _random_batch(vocab=30, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    tokens = torch.zeros(3, 16, dtype=torch.long)
+    for r, n in enumerate((4, 9, 16)):
+        tokens[r, :n] = torch.randint(1, vocab, (n,), generator=g)
+    return {
+        "semantic": torch.randint(0, 29, (8, 32, 32), generator=g, dtype=torch.uint8),
+        "depth": torch.rand(8, 32, 32, generator=g) * 5,
+        "next_semantic": torch.randint(0, 29, (8, 32, 32), generator=g, dtype=torch.uint8),
+        "next_depth": torch.rand(8, 32, 32, generator=g) * 5,
+        "tokens": tokens, "token_ids": torch.tensor([4, 0, 7]) + 8 * seed,  # distinct rows, distinct ids
+        "inverse": torch.tensor([0, 1, 2, 0, 1, 2, 2, 2]),
+        "action": torch.randint(0, 3, (8,), generator=g),
+        "reward": torch.rand(8, generator=g),
+        "terminated": (torch.rand(8, generator=g) < 0.3).float(),
+    }
+
+
+@pytest.mark.parametrize("attention", [True, False])
+def test_fast_update_equals_naive_update(attention):
+    torch.manual_seed(0)
+    online = FollowNet(30, 29, attention=attention)
+    target = copy.deepcopy(online)
+    with torch.no_grad():
+        for p in target.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    twin = copy.deepcopy(online)
+    opt_a = torch.optim.Adam(online.parameters(), lr=1e-3)
+    opt_b = torch.optim.Adam(twin.parameters(), lr=1e-3)
+    cache = TargetLanguageCache()
+    for step in range(3):
+        batch = _random_batch(seed=step)
+        loss_a, q_a = td_update(online, target, opt_a, batch, 0.99, 10.0, cache)
+        loss_b, q_b = naive_td_update(twin, target, opt_b, batch, 0.99, 10.0)
+        assert loss_a == pytest.approx(loss_b, rel=1e-5, abs=1e-7)
+        assert q_a == pytest.approx(q_b, rel=1e-5, abs=1e-7)
+    for (name, a), b in zip(online.state_dict().items(), twin.state_dict().values()):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-6, msg=name)
+    assert any(not torch.equal(a, b) for a, b in zip(online.parameters(), target.parameters()))
+
+
+def _tiny_args(tmp_path, **over):
+    base = dict(agent="follownet", split="fixture-v0", eval_split="fixture-v0", seed=3, total_steps=1200,
+                houses=2, robots=3, buffer_size=600, learning_starts=200, train_frequency=4,
+                target_network_frequency=150, eval_every=400, eval_episodes=6, eval_houses=2, log_every=200,
+                checkpoint_every=600, out=str(tmp_path / "run"), progress=False, tensorboard=False,
+                batch_size=16)
+    base.update(over)
+    return Args(**base)
+
+
+def _csv_rows(path):
+    with open(path) as fh:
+        return [(r["env_step"], r["updates"], r["key"], r["value"]) for r in csv.DictReader(fh)]
+
+
+def test_resume_continues_exactly(tmp_path):
+    split = fixture_split()
+    straight = train(_tiny_args(tmp_path / "a"), split=split, eval_split=split)
+    train(_tiny_args(tmp_path / "b"), split=split, eval_split=split, stop_at=600)  # "killed" after a checkpoint
+    resumed = train(_tiny_args(tmp_path / "b"), split=split, eval_split=split)
+    assert straight["env_steps"] == resumed["env_steps"] >= 1200
+    assert straight["updates"] == resumed["updates"] > 200
+    for (name, a), b in zip(straight["online"].state_dict().items(), resumed["online"].state_dict().values()):
+        assert torch.equal(a, b), name
+    rows_a = _csv_rows(tmp_path / "a" / "run" / "metrics.csv")
+    rows_b = _csv_rows(tmp_path / "b" / "run" / "metrics.csv")
+    speed = ("charts/SPS", "charts/updates_per_second")
+    assert [r for r in rows_a if r[2] not in speed] == [r for r in rows_b if r[2] not in speed]
+    keys = {r[2] for r in rows_a}
+    assert {"charts/episodic_return", "losses/td_loss", "charts/SPS", "eval/full_success"} <= keys
+    model, data = load_checkpoint(tmp_path / "a" / "run" / "model.pt")
+    assert data["metadata"]["env_steps"] == straight["env_steps"] and data["metadata"]["agent"] == "follownet"
+    raw = torch.load(tmp_path / "a" / "run" / "state.pt", weights_only=True)
+    assert raw["env_step"] == straight["env_steps"]
+
+
+def _one_step_split():
+    """gen-steps1-v0 when its data is there; else the fixture's one-step direction, from many starts."""
+    try:
+        from envs.splits import load_split
+
+        return load_split("gen-steps1-v0")
+    except Exception:
+        split = fixture_split(step_limit=20)
+        house = next(iter(split.houses.values()))
+        d1 = split.directions["d1"]
+        starts = [(r, c, h) for r in range(3) for c in range(3) for h in range(4) if (r, c) not in ((0, 0), (2, 0))]
+        from envs.directions import Episode
+
+        episodes = tuple(Episode(i, house.name, "d1", s) for i, s in enumerate(starts))
+        return dataclasses.replace(split, name="fixture-steps1", directions={"d1": d1}, episodes=episodes)
+
+
+@pytest.mark.slow
+def test_training_on_one_step_directions_beats_random(tmp_path):
+    from envs.batched import batched_env
+
+    split = _one_step_split()
+    args = _tiny_args(tmp_path, split=split.name, eval_split=split.name, total_steps=6000, houses=4, robots=3,
+                      buffer_size=20_000, learning_starts=1000, target_network_frequency=500, eval_every=6000,
+                      eval_episodes=60, eval_houses=4, checkpoint_every=10**9, exploration_fraction=0.5,
+                      batch_size=32, threads=1)
+    result = train(args, split=split, eval_split=split)
+
+    class Random(torch.nn.Module):  # the same evaluation, uniformly random actions
+        def __init__(self):
+            super().__init__()
+            self.rng = np.random.default_rng(0)
+
+        def forward(self, semantic, *rest, **kw):
+            return torch.from_numpy(self.rng.random((semantic.shape[0], 3)))
+
+    from agents.train import eval_subset
+
+    env = batched_env(eval_subset(split, 60, seed=args.seed), houses=4, robots=split.robots, seed=0, mode="eval")
+    random_success = evaluate(Random(), env)["eval/full_success"]
+    assert result["eval/full_success"] >= random_success + 0.25, (result["eval/full_success"], random_success)
