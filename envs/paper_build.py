@@ -359,19 +359,28 @@ def pose_distances_to(house: House, goal: Iterable[Node]) -> dict[Pose, int]:
     return dist
 
 
-def route(house: House, start: Pose, waypoints: Sequence[Iterable[Node]]) -> list[list[str]]:
+def _distances(house: House, region: Iterable[Node], cache: dict | None) -> dict[Pose, int]:
+    key = frozenset(region)
+    if cache is None:
+        return pose_distances_to(house, key)
+    if key not in cache:
+        cache[key] = pose_distances_to(house, key)
+    return cache[key]
+
+
+def route(house: House, start: Pose, waypoints: Sequence[Iterable[Node]], cache: dict | None = None) -> list[list[str]]:
     """Actions of a shortest route from ``start`` through the waypoints in order, one list per leg.
 
     Each leg is a shortest path from where the previous leg ended to its region (legs are planned
     one after the other, as the oracle does). Among equally short paths the one that moves forward
     as early as possible is taken (people walk before they turn), then left before right. Raises
-    ``ValueError`` when a region cannot be reached.
+    ``ValueError`` when a region cannot be reached. ``cache`` (a dict) keeps distance tables between calls.
     """
     legs: list[list[str]] = []
     pose = start
     for i, region in enumerate(waypoints):
         region = set(region)
-        dist = pose_distances_to(house, region)
+        dist = _distances(house, region, cache)
         if pose not in dist:
             raise ValueError(f"waypoint {i} unreachable from {pose}")
         leg: list[str] = []
@@ -384,10 +393,10 @@ def route(house: House, start: Pose, waypoints: Sequence[Iterable[Node]]) -> lis
     return legs
 
 
-def all_leg_turns(house: House, start: Pose, region: Iterable[Node], cap: int = 64) -> set[str]:
+def all_leg_turns(house: House, start: Pose, region: Iterable[Node], cap: int = 64, cache: dict | None = None) -> set[str]:
     """Every turn string (the leg's L/R actions in order) over all shortest paths to ``region``."""
     region = set(region)
-    dist = pose_distances_to(house, region)
+    dist = _distances(house, region, cache)
     if start not in dist:
         return set()
     memo: dict[Pose, set[str]] = {}
@@ -432,6 +441,84 @@ def sees(house: House, pose: Pose, kind: str, min_pixels: int = 1) -> bool:
     seen = visible_furniture(house, [pose], min_pixels=min_pixels)[0]
     return any(house.furniture[i].kind == kind for i in seen)
 
+
+
+# ------------------------------------------------------------------------ checking directions
+def _turn_letters(text: str) -> set[str]:
+    from envs.language import tokenize
+
+    tokens = tokenize(text)
+    return {"L" for t in tokens if t == "left"} | {"R" for t in tokens if t == "right"}
+
+
+def check_direction(house: House, raw: dict[str, Any], direction) -> list[str]:
+    """Problems with a direction's claims (its steps' ``turns`` and ``sees``), from every start pose.
+
+    ``raw`` is the direction's entry in the file, ``direction`` the loaded :class:`Direction`. Legs
+    are followed as :func:`route` plans them (the oracle's shortest paths). A step's ``turns`` must
+    equal the L/R sequence of *every* shortest path of its leg; on the first leg of a direction whose
+    start headings are unrestricted, turns are counted from where the route first leaves the start
+    room (the heading is then fixed by the door). ``turns`` letters must be exactly the left/right
+    words of the step's text, and a step whose text says left or right must carry ``turns``.
+    ``sees`` must hold at the leg's start, end, or the pose just after its first turn.
+    """
+    problems: list[str] = []
+    steps = raw["steps"]
+    any_heading = raw["start"].get("headings", "any") == "any"
+    start_rooms = {house.room_of(p[:2]) for p in direction.start_region}
+    memo: dict[tuple[Pose, int], set[str]] = {}
+    cache: dict = {}
+    looks: list[tuple[Pose, str, str]] = []
+    for j, step in enumerate(steps):
+        letters = _turn_letters(step["text"])
+        if "turns" in step and set(step["turns"]) != letters:
+            problems.append(f"steps[{j}] turns {step['turns']!r} but its text has {sorted(letters)}: {step['text']!r}")
+        if letters and "turns" not in step:
+            problems.append(f"steps[{j}] says left/right but has no turns: {step['text']!r}")
+    for start in direction.start_region:
+        pose = start
+        for j, (step, region) in enumerate(zip(steps, direction.waypoints)):
+            if (pose[0], pose[1]) in region and j == 0:
+                break  # starts inside the first waypoint are never used
+            leg = route(house, pose, [region], cache)[0]
+            check_from = pose
+            prefix: list[str] = []
+            if j == 0 and any_heading:
+                # count from the first pose outside the start room(s)
+                probe = pose
+                for k, a in enumerate(leg):
+                    if house.room_of(probe[:2]) not in start_rooms:
+                        break
+                    probe = end_pose(probe, [a])
+                    prefix = leg[: k + 1]
+                check_from = probe
+            if "turns" in step:
+                key = (check_from, j)
+                if key not in memo:
+                    memo[key] = all_leg_turns(house, check_from, region, cache=cache) if (check_from[0], check_from[1]) not in region else {""}
+                if memo[key] != {step["turns"]}:
+                    problems.append(f"steps[{j}] from start {start}: leg from {check_from} turns {sorted(memo[key])}, annotated {step['turns']!r}")
+            if "sees" in step:
+                kind, when = step["sees"]["kind"], step["sees"].get("when", "end")
+                rest = leg[len(prefix):]
+                if when == "start":
+                    at_pose = check_from
+                elif when == "end":
+                    at_pose = end_pose(pose, leg)
+                else:
+                    first = next((k for k, a in enumerate(rest) if a != "F"), None)
+                    at_pose = end_pose(check_from, rest[: first + 1]) if first is not None else end_pose(pose, leg)
+                looks.append((at_pose, kind, f"steps[{j}] from start {start}: no {kind} in view at {at_pose} ({when})"))
+            pose = end_pose(pose, leg)
+    if looks:
+        from envs.views import visible_furniture
+
+        unique = sorted({p for p, _, _ in looks})
+        seen = dict(zip(unique, visible_furniture(house, unique)))
+        for at_pose, kind, problem in looks:
+            if not any(house.furniture[i].kind == kind for i in seen[at_pose]):
+                problems.append(problem)
+    return sorted(set(problems))
 
 
 # ---------------------------------------------------------------------------------- annotations
