@@ -27,7 +27,7 @@ Pose = tuple[int, int, int]
 # --------------------------------------------------------------------------------------- house 1
 # 23 x 18 nodes. A long hallway (cols 7-9, rows 5-16) with the bedroom at its north end, the kitchen
 # off its north-east corner, the kids bedroom, study and storage on its west side, the bathroom on its
-# east side near the south end, and the living room beyond the door in its south wall.
+# east side near the south end, and the living room beyond the door in its south wall (a small gym off it).
 HOUSE1_MAP = [
     "BBBBBBBBBBBUUUUUUU",  # 0
     "BBBBBBBBBBBUUUUUUU",  # 1
@@ -46,12 +46,12 @@ HOUSE1_MAP = [
     "OOOOOOOHHHAAAAPPPP",  # 14
     "OOOOOOOHHHAAAAPPPP",  # 15
     "OOOOOOOHHHAAAAPPPP",  # 16
-    ".......LLLLLLLLLLL",  # 17
-    ".......LLLLLLLLLLL",  # 18
-    ".......LLLLLLLLLLL",  # 19
-    ".......LLLLLLLLLLL",  # 20
-    ".......LLLLLLLLLLL",  # 21
-    ".......LLLLLLLLLLL",  # 22
+    ".......LLLLLLLGGGG",  # 17
+    ".......LLLLLLLGGGG",  # 18
+    ".......LLLLLLLGGGG",  # 19
+    ".......LLLLLLLGGGG",  # 20
+    ".......LLLLLLLGGGG",  # 21
+    ".......LLLLLLLGGGG",  # 22
 ]
 HOUSE1_ROOMS = [
     ("B", "bedroom", "bedroom"),
@@ -65,6 +65,7 @@ HOUSE1_ROOMS = [
     ("P", "pantry", "storage"),
     ("O", "storage", "storage"),
     ("L", "living room", "living_room"),
+    ("G", "gym", "gym"),
 ]
 HOUSE1_DOORS = [
     ((4, 7), (5, 7), "door"),  # bedroom - hallway (north end of the hallway, col 7)
@@ -79,6 +80,7 @@ HOUSE1_DOORS = [
     ((7, 12), (8, 12), "open"),  # kitchen - dining room, open plan
     ((7, 13), (8, 13), "open"),
     ((11, 15), (12, 15), "door"),  # dining room - pantry
+    ((17, 13), (17, 14), "door"),  # living room - gym
 ]
 HOUSE1_WALLS: list[tuple[Node, Node]] = []
 # (kind, footprint [x0, y0, x1, y1] in metres, explicit "at" nodes or None)
@@ -126,13 +128,16 @@ HOUSE1_FURNITURE: list[tuple[str, list[float], list[Node] | None]] = [
     # [15,7] stays walkable: the pot stands between the node's centre and the wall)
     ("plant", [7.05, 15.25, 7.45, 15.75], [(14, 7), (15, 7), (15, 8), (16, 7)]),
     # living room: couch in the south-east corner, tv on the east wall
-    ("couch", [15.2, 22.1, 17.2, 23.0], [(21, 15), (21, 16), (21, 17), (22, 17)]),
-    ("tv", [17.6, 18.4, 18.0, 19.6], [(18, 17), (19, 17)]),
-    ("coffee_table", [14.0, 20.2, 15.0, 20.8], None),
-    ("armchair", [11.0, 21.1, 11.9, 22.0], None),
+    ("couch", [11.2, 22.1, 13.2, 23.0], [(21, 11), (21, 12), (21, 13), (22, 13)]),
+    ("tv", [13.6, 19.0, 14.0, 20.2], [(19, 13), (20, 13)]),
+    ("coffee_table", [11.0, 20.2, 12.0, 20.8], None),
+    ("armchair", [8.1, 21.1, 9.0, 22.0], None),
     ("bookshelf", [7.0, 19.0, 7.4, 20.0], None),
     ("plant", [7.1, 22.2, 7.6, 22.7], None),
-    ("lamp", [17.55, 21.4, 17.95, 21.8], None),
+    ("lamp", [13.55, 21.4, 13.95, 21.8], None),
+    # gym (off the living room)
+    ("treadmill", [17.1, 19.0, 17.9, 20.8], None),
+    ("exercise_bike", [14.2, 22.3, 15.4, 22.9], None),
 ]
 
 # --------------------------------------------------------------------------------------- house 2
@@ -538,12 +543,12 @@ HOUSE_NOTES: dict[int, dict[str, Any]] = {
              "why": "The kids bedroom's only door is in the hallway's west wall, so leaving it you face E and left is N; the bedroom door is in the hallway's north wall in the same column (7), so after the 6 m walk north it is in front of you."},
             {"text": "Go out the door, to the opposite corner of the hallway, and go through the door. Then go to the opposite corner of the room.",
              "route": "kitchen -> door [5,10]-[5,9] into the hallway's north-east corner -> across to the south-west corner [16,7] -> living-room door [16,7]-[17,7] there -> across the living room to its south-east corner (couch)",
-             "doors": [[[5, 9], [5, 10]], [[16, 7], [17, 7]]], "corners": [[10, 5], [7, 17], [18, 23]],
-             "why": "The kitchen door opens at the hallway's north-east corner (x=10, y=5); the diagonally opposite corner is the south-west one (x=7, y=17), and the living-room door is in the south wall right at it. That door enters the living room at its north-west corner (x=7, y=17); the opposite corner is the south-east one (x=18, y=23), where the couch stands."},
+             "doors": [[[5, 9], [5, 10]], [[16, 7], [17, 7]]], "corners": [[10, 5], [7, 17], [14, 23]],
+             "why": "The kitchen door opens at the hallway's north-east corner (x=10, y=5); the diagonally opposite corner is the south-west one (x=7, y=17), and the living-room door is in the south wall right at it. That door enters the living room at its north-west corner (x=7, y=17); the opposite corner is the south-east one (x=14, y=23), where the couch stands."},
             {"text": "Go out the door and forward until you see the plant. Then turn left and go through the door in front of you. Turn left and you should see the tv.",
              "route": "bathroom -> door [15,10]-[15,9] (exit heading W) -> forward [15,8], [15,7]: the plant against the west wall straight ahead -> turn left (S) -> [16,7] -> living-room door [16,7]-[17,7] in front -> [17,7] -> turn left (E): tv on the east wall",
              "doors": [[[15, 9], [15, 10]], [[16, 7], [17, 7]]], "corners": [],
-             "why": "The bathroom door is in the hallway's east wall; leaving it you face W and the plant stands against the west wall of that row, straight ahead (from inside the bathroom it shows only through the doorway, and not at all from the bathroom's north half). At the plant ([15,7]) left of W is S, and the living-room door is 1 m in front ([16,7]-[17,7]). Entering heading S, left is E, and the tv hangs on the east wall (x=17.6-18, rows 18-19), in view from the door facing E."},
+             "why": "The bathroom door is in the hallway's east wall; leaving it you face W and the plant stands against the west wall of that row, straight ahead (from inside the bathroom it shows only through the doorway, and not at all from the bathroom's north half). At the plant ([15,7]) left of W is S, and the living-room door is 1 m in front ([16,7]-[17,7]). Entering heading S, left is E, and the tv hangs on the east wall (x=13.6-14, rows 19-20), in view from the door facing E."},
         ],
     },
     2: {
