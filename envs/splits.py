@@ -353,7 +353,9 @@ def _train_starts(rng: np.random.Generator, nodes: Mapping[Node, tuple[int, ...]
     order = list(nodes)
     n = len(order)
     reserve = min(n - 1, max(1, math.ceil(hold_out * n))) if hold_out > 0 and n > 1 else 0
-    k = min(int(rng.integers(lo, hi + 1)), n - reserve)
+    # Keep the reserve for held-out starts, but give up some of it (never the last node) to reach lo.
+    cap = max(n - reserve, min(lo, n - (1 if reserve else 0)))
+    k = min(int(rng.integers(lo, hi + 1)), cap)
     picks = rng.permutation(n)[:k]
     return [_pose(rng, order[i], nodes[order[i]]) for i in sorted(picks)]
 
@@ -601,48 +603,38 @@ def _first_unreachable(house: House, d: Direction, pose: Pose) -> str:
     return "?"
 
 
-# ------------------------------------------------------------------------------------------ command
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m envs.splits build-generated [NAME...] | check-generated | oracle``."""
-    import argparse
+# --------------------------------------------------------------------------------- maintenance
+def generated_splits() -> list[str]:
+    """Registered splits whose directions come from the generator (shipped as files when built)."""
+    return [n for n in list_splits() if split_row(n)["directions"].get("source") == "generated"]
+
+
+def build_generated_files(names: Sequence[str] | None = None) -> dict[str, int]:
+    """Write ``envs/data/generated/<split>.json.gz`` from the table rows; returns bytes per file."""
+    generated_dir().mkdir(parents=True, exist_ok=True)
+    sizes = {}
+    for name in names or generated_splits():
+        data = regenerate(name)
+        generated_file(name).write_bytes(data)
+        sizes[name] = len(data)
+    return sizes
+
+
+def stale_generated_files() -> list[str]:
+    """Shipped generated files that differ from a fresh build (the generator or the table changed)."""
+    return [n for n in generated_splits() if generated_file(n).exists() and generated_file(n).read_bytes() != regenerate(n)]
+
+
+def oracle_report(name: str) -> dict[str, Any]:
+    """Oracle shortest lengths over a split's episodes (alone in the house) and the load time."""
     import time
 
-    parser = argparse.ArgumentParser(prog="python -m envs.splits")
-    sub = parser.add_subparsers(dest="command", required=True)
-    build = sub.add_parser("build-generated", help="write envs/data/generated/<split>.json.gz for generated splits")
-    build.add_argument("names", nargs="*")
-    sub.add_parser("check-generated", help="check the shipped generated files equal a fresh build")
-    oracle = sub.add_parser("oracle", help="oracle's longest episode and feasibility per split")
-    oracle.add_argument("names", nargs="*")
-    args = parser.parse_args(argv)
-    generated = [n for n in list_splits() if split_row(n)["directions"].get("source") == "generated"]
-    if args.command == "build-generated":
-        generated_dir().mkdir(parents=True, exist_ok=True)
-        for name in args.names or generated:
-            start = time.perf_counter()
-            data = regenerate(name)
-            generated_file(name).write_bytes(data)
-            print(f"{generated_file(name)}: {len(data)} bytes in {time.perf_counter() - start:.1f} s")
-        return 0
-    if args.command == "check-generated":
-        stale = [n for n in generated if generated_file(n).exists() and generated_file(n).read_bytes() != regenerate(n)]
-        print("stale: " + ", ".join(stale) if stale else "all shipped generated splits are up to date")
-        return 1 if stale else 0
     from agents.oracle import value_table
 
-    for name in args.names or list_splits():
-        start = time.perf_counter()
-        split = load_split(name)
-        loaded = time.perf_counter() - start
-        lengths = [value_table(split.house_of(e), split.direction_of(e).waypoints).distance(e.start) for e in split.episodes]
-        bad = sum(1 for x in lengths if x < 0)
-        print(f"{name}: load {loaded:.2f} s, {len(lengths)} episodes, oracle longest {max(lengths)}, "
-              f"mean {np.mean(lengths):.1f}, infeasible {bad}, step_limit {split.step_limit} "
-              f"(suggested {max(50, 3 * max(lengths))})")
-    return 0
-
-
-if __name__ == "__main__":
-    import sys
-
-    sys.exit(main())
+    start = time.perf_counter()
+    split = load_split(name)
+    loaded = time.perf_counter() - start
+    lengths = [value_table(split.house_of(e), split.direction_of(e).waypoints).distance(e.start) for e in split.episodes]
+    return {"name": name, "load_seconds": loaded, "episodes": len(lengths), "longest": max(lengths),
+            "mean": float(np.mean(lengths)), "infeasible": sum(1 for x in lengths if x < 0),
+            "step_limit": split.step_limit, "suggested_step_limit": max(50, 3 * max(lengths))}

@@ -237,3 +237,57 @@ def test_head_on_in_a_one_wide_corridor():
     assert outcomes == ["full", "full"]
     alone = [shortest_length(house, start, regions) for start, regions in tasks]
     assert steps[0] == alone[0] and alone[1] < steps[1] <= alone[1] + 12
+
+
+def play_split(split, robots: int):
+    """Play every round of a split with the real engine (blank views) and oracles; outcomes and extra steps."""
+    import types
+
+    from agents.oracle import privileged_info
+    from envs.engine import Engine
+
+    houses = list(split.houses.values())
+    blank = [types.SimpleNamespace(semantic=np.zeros((*h.grid_shape, 4, 1, 1), np.uint8),
+                                   depth=np.zeros((*h.grid_shape, 4, 1, 1), np.float32)) for h in houses]
+    engine = Engine(houses, list(split.directions.values()), slots=1, robots=robots, step_limit=split.step_limit,
+                    encode=lambda d: np.zeros(64, np.int64), view_tables=blank, sprites=None)
+    agent = OracleAgent()
+    outcomes, extra = [], []
+    for round_ in split.rounds(robots):
+        engine.set_house(0, engine.house_index[round_[0].house])
+        slots = np.arange(len(round_))
+        engine.start(slots, np.array([engine.direction_index[e.direction] for e in round_]), np.array([e.start for e in round_]))
+        agent.reset({f"h0/robot_{i}": privileged_info(split, e) for i, e in enumerate(round_)})
+        while engine.active.any():
+            live = np.flatnonzero(engine.active)
+            chosen = agent.act({f"h0/robot_{i}": {} for i in live})
+            actions = np.zeros(robots, np.int64)
+            for i in live:
+                actions[i] = chosen[f"h0/robot_{i}"]
+            engine.step(actions)
+            agent.observe_privileged({f"h0/robot_{i}": tuple(engine.pose[i]) for i in np.flatnonzero(engine.active)})
+        for i, e in enumerate(round_):
+            stats = engine.stats(i)
+            outcomes.append((e.index, stats.outcome))
+            extra.append(stats.steps - shortest_length(split.house_of(e), e.start, split.direction_of(e).waypoints))
+    return outcomes, extra
+
+
+@pytest.mark.parametrize("name", ["paper-novel-v0", "paper-table1-v0"])
+def test_oracles_sharing_a_house_complete_paper_rounds(name):
+    from envs.splits import load_split
+
+    split = load_split(name)
+    outcomes, extra = play_split(split, split.robots)
+    assert [o for o in outcomes if o[1] != "full"] == []
+    assert len(outcomes) == len(split.episodes) and min(extra) >= 0
+
+
+@pytest.mark.slow
+def test_oracles_sharing_a_house_complete_every_split():
+    from envs.splits import list_splits, load_split
+
+    for name in list_splits():
+        split = load_split(name)
+        outcomes, extra = play_split(split, split.robots)
+        assert [o for o in outcomes if o[1] != "full"] == [], name

@@ -102,8 +102,8 @@ def test_build_split_is_seeded_and_starts_outside_the_first_waypoint():
     c = build_split("mine", [house], [d], episodes=9, seed=6, vocabulary=VOCAB, robots=2)
     assert a.episodes == b.episodes and a.episodes != c.episodes
     assert len(a.episodes) == 9 and all(e.start in KITCHEN_POSES and e.start[:2] != (2, 1) for e in a.episodes)
-    # 5 usable nodes: the first five episodes use distinct nodes.
-    assert len({e.start[:2] for e in a.episodes[:5]}) == 5
+    # 9 episodes over 5 usable nodes: every node is used before any repeats.
+    assert {e.start[:2] for e in a.episodes} == {(0, 0), (0, 1), (1, 0), (1, 1), (2, 0)}
     assert a.step_limit == 50 and a.robots == 2
     assert all(len({e.start[:2] for e in r}) == len(r) <= 2 for r in a.rounds())
     info = describe_split(a)
@@ -155,7 +155,10 @@ def test_paper_split_sizes():
     per_direction = {d: 0 for d in train.directions}
     for e in train.episodes:
         per_direction[e.direction] += 1
-    assert min(per_direction.values()) >= 5 and max(per_direction.values()) <= 10
+    few = {d: n for d, n in per_direction.items() if n < 5}
+    # A direction needs at least 6 usable start nodes: 5 training starts and one held out.
+    assert not few, f"directions with fewer than 5 training starts (start region too small): {few}"
+    assert max(per_direction.values()) <= 10
     novel = load_split("paper-novel-v0")
     assert len(novel.directions) == 15 and len(novel.episodes) == 100
     assert all(len(d.steps) == 2 for d in novel.directions.values())
