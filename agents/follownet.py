@@ -22,6 +22,8 @@ Two exact shortcuts keep it fast without changing what it computes:
 
 from __future__ import annotations
 
+import os
+import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -95,6 +97,108 @@ class _ClassLookup(torch.autograd.Function):
         return summed.view(rows, width).to(grad.dtype), None
 
 
+_EXTENSION_SOURCE = r"""
+// Per-step loops of FollowNet's stacked GRU (agents/follownet.py), compiled on first use.
+// Forward: one matmul and five vectorised ATen element-wise calls per step, gates kept for the
+// backward. Backward: one fused pass over the gates and one matmul per step.
+#include <vector>
+
+std::vector<torch::Tensor> gru_forward(torch::Tensor gi_rz, torch::Tensor gi_n, torch::Tensor w_block,
+                                       torch::Tensor b_hh) {
+  const int64_t T = gi_n.size(0), U = gi_n.size(1), DH = gi_n.size(2);
+  auto opts = gi_n.options();
+  auto states = torch::zeros({T + 1, U, DH}, opts);
+  auto gh = torch::empty({T, U, 3 * DH}, opts);
+  auto rz = torch::empty({T, U, 2 * DH}, opts);
+  auto n = torch::empty({T, U, DH}, opts);
+  auto tmp_rz = torch::empty({U, 2 * DH}, opts);
+  auto tmp = torch::empty({U, DH}, opts);
+  for (int64_t t = 0; t < T; ++t) {
+    auto ght = gh[t];
+    at::addmm_out(ght, b_hh, states[t], w_block);
+    at::add_out(tmp_rz, gi_rz[t], ght.narrow(1, 0, 2 * DH));
+    auto rzt = rz[t];
+    at::sigmoid_out(rzt, tmp_rz);
+    at::addcmul_out(tmp, gi_n[t], rzt.narrow(1, 0, DH), ght.narrow(1, 2 * DH, DH));
+    auto nt = n[t];
+    at::tanh_out(nt, tmp);
+    at::sub_out(tmp, states[t], nt);
+    auto next = states[t + 1];
+    at::addcmul_out(next, nt, rzt.narrow(1, DH, DH), tmp);  // (1 - z) n + z h
+  }
+  return {states, gh, rz, n};
+}
+
+// Returns d_gh [T, U, 3DH] (gradient of the hidden projections, gate-major) and g_n [T, U, DH]
+// (gradient of the input projection's n part, which differs from d_gh's: it is not multiplied by r).
+std::vector<torch::Tensor> gru_backward(torch::Tensor grad_out, torch::Tensor states, torch::Tensor gh,
+                                        torch::Tensor rz, torch::Tensor n, torch::Tensor w_block_t) {
+  const int64_t T = grad_out.size(0), U = grad_out.size(1), DH = grad_out.size(2);
+  auto opts = grad_out.options();
+  auto d_gh = torch::empty({T, U, 3 * DH}, opts);
+  auto g_n = torch::empty({T, U, DH}, opts);
+  auto dh = grad_out[T - 1].clone();
+  auto carry = torch::empty({U, DH}, opts);
+  const float* GO = grad_out.data_ptr<float>();
+  const float* S = states.data_ptr<float>();
+  const float* GH = gh.data_ptr<float>();
+  const float* RZ = rz.data_ptr<float>();
+  const float* N = n.data_ptr<float>();
+  float* DGH = d_gh.data_ptr<float>();
+  float* GN = g_n.data_ptr<float>();
+  float* DH_ = dh.data_ptr<float>();
+  float* CA = carry.data_ptr<float>();
+  for (int64_t t = T - 1; t >= 0; --t) {
+    const float* hp = S + t * U * DH;
+    const float* ght = GH + t * U * 3 * DH;
+    const float* rzt = RZ + t * U * 2 * DH;
+    const float* nt = N + t * U * DH;
+    float* dght = DGH + t * U * 3 * DH;
+    float* gnt = GN + t * U * DH;
+    const float* go = t > 0 ? GO + (t - 1) * U * DH : nullptr;
+    for (int64_t u = 0; u < U; ++u) {
+      for (int64_t j = 0; j < DH; ++j) {
+        const float g = DH_[u * DH + j];
+        const float r = rzt[u * 2 * DH + j], z = rzt[u * 2 * DH + DH + j], nn = nt[u * DH + j];
+        const float ghn = ght[u * 3 * DH + 2 * DH + j];
+        const float a_n = g * (1.0f - z) * (1.0f - nn * nn);
+        dght[u * 3 * DH + j] = a_n * ghn * r * (1.0f - r);
+        dght[u * 3 * DH + DH + j] = g * (hp[u * DH + j] - nn) * z * (1.0f - z);
+        dght[u * 3 * DH + 2 * DH + j] = a_n * r;
+        gnt[u * DH + j] = a_n;
+        if (go) CA[u * DH + j] = g * z + go[u * DH + j];
+      }
+    }
+    if (t > 0) at::addmm_out(dh, carry, d_gh[t], w_block_t);  // dL/dh_{t-1}
+  }
+  return {d_gh, g_n};
+}
+"""
+_extension_module: Any = None
+
+
+def _extension() -> Any:
+    """The compiled per-step GRU loops (built on first use with ``torch.utils.cpp_extension`` and
+    cached), or None when no compiler is available or ``FOLLOWNET_NO_EXTENSION=1``; the pure-torch
+    loops below compute the same numbers (to float rounding)."""
+    global _extension_module
+    if _extension_module is None:
+        _extension_module = False
+        if os.environ.get("FOLLOWNET_NO_EXTENSION", "") not in ("1", "true", "yes"):
+            try:
+                from torch.utils.cpp_extension import load_inline
+
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    _extension_module = load_inline(
+                        name="follownet_gru_v1", cpp_sources=_EXTENSION_SOURCE,
+                        functions=["gru_forward", "gru_backward"], extra_cflags=["-O3"], verbose=False,
+                    )
+            except Exception:  # no compiler / ninja: fall back to the torch loops
+                _extension_module = False
+    return _extension_module or None
+
+
 def _gru_forward_loop(gi_rz: torch.Tensor, gi_n: torch.Tensor, w_block: torch.Tensor, b_hh: torch.Tensor) -> torch.Tensor:
     """States [T + 1, U, DH] of the stacked recurrence (gate-major columns: r | z | n, each DH wide)."""
     t_len, u, dh = gi_n.shape
@@ -116,7 +220,7 @@ def _gru_backward_loop(grad_out: torch.Tensor, coef: torch.Tensor, z: torch.Tens
     grads = [dh]
     for i in range(t_len - 1):
         t = t_len - 1 - i
-        dgh = dh.repeat(1, 3) * coef[t]
+        dgh = (dh.unsqueeze(1) * coef[t].view(dh.shape[0], 3, dh.shape[1])).view(dh.shape[0], 3 * dh.shape[1])
         dh = torch.addmm(dh * z[t], dgh, w_block_t) + grad_out[t - 1]
         grads.append(dh)
     grads.reverse()
@@ -150,12 +254,26 @@ class _StackedGRU(torch.autograd.Function):
         gi = gi.view(d, t_len, u, 3, hs).permute(1, 2, 3, 0, 4)  # [T, U, gate, D, H]
         gi_rz = gi[:, :, :2].reshape(t_len, u, 2 * d * hs)
         gi_n = gi[:, :, 2].reshape(t_len, u, d * hs)
-        states = _gru_forward_loop(gi_rz, gi_n, w_block, b_hh)
-        ctx.save_for_backward(x, w_ih, w_block, b_hh, gi_rz, gi_n, states)
+        ext = _extension() if x.dtype == torch.float32 else None
+        ctx.ext = ext is not None
+        if ext is not None:
+            states, gh, rz, n = ext.gru_forward(gi_rz, gi_n, w_block.contiguous(), b_hh.contiguous())
+            ctx.save_for_backward(x, w_ih, w_block, states, gh, rz, n)
+        else:
+            states = _gru_forward_loop(gi_rz, gi_n, w_block, b_hh)
+            ctx.save_for_backward(x, w_ih, w_block, b_hh, gi_rz, gi_n, states)
         return states[1:].view(t_len, u, d, hs)
 
     @staticmethod
     def backward(ctx, grad_out):
+        if ctx.ext:
+            x, w_ih, w_block, states, gh, rz, n = ctx.saved_tensors
+            d, t_len, u, e = x.shape
+            hs = w_ih.shape[1] // 3
+            dh_ = d * hs
+            d_gh, g_n = _extension().gru_backward(grad_out.reshape(t_len, u, dh_).contiguous(), states, gh, rz, n,
+                                                  w_block.t().contiguous())
+            return _StackedGRU._weight_grads(x, w_ih, states[:-1], d_gh, g_n)
         x, w_ih, w_block, b_hh, gi_rz, gi_n, states = ctx.saved_tensors
         d, t_len, u, e = x.shape
         hs = w_ih.shape[1] // 3
@@ -172,11 +290,20 @@ class _StackedGRU(torch.autograd.Function):
         coef = torch.cat([a_n * gh_n * r * (1 - r), (prev - n) * z * (1 - z), a_n * r], dim=2)
         g = _gru_backward_loop(grad_out.reshape(t_len, u, dh_).contiguous(), coef, z.contiguous(),
                                w_block.t().contiguous())
-        d_gh = g.repeat(1, 1, 3) * coef  # [T, U, 3DH]
+        d_gh = (g.unsqueeze(2) * coef.view(t_len, u, 3, dh_)).view(t_len, u, 3 * dh_)
+        return _StackedGRU._weight_grads(x, w_ih, prev, d_gh, g * a_n)
+
+    @staticmethod
+    def _weight_grads(x, w_ih, prev, d_gh, g_n):
+        """Gradients of (x, w_ih, b_ih, w_block, b_hh) from the hidden-projection gradients ``d_gh``
+        [T, U, 3DH] and the input projection's n-gate gradient ``g_n`` [T, U, DH]."""
+        d, t_len, u, e = x.shape
+        hs = w_ih.shape[1] // 3
+        dh_ = d * hs
         flat_gh = d_gh.view(t_len * u, 3 * dh_)
         g_w_block = prev.reshape(t_len * u, dh_).t().mm(flat_gh)
         g_b_hh = flat_gh.sum(0)
-        d_gi = torch.cat([d_gh[..., : 2 * dh_], g * a_n], dim=2).view(t_len, u, 3, d, hs)
+        d_gi = torch.cat([d_gh[..., : 2 * dh_], g_n], dim=2).view(t_len, u, 3, d, hs)
         gi_d = d_gi.permute(3, 0, 1, 2, 4).reshape(d, t_len * u, 3 * hs)  # [D, T*U, 3H]
         g_w_ih = torch.bmm(gi_d.transpose(1, 2), x.reshape(d, t_len * u, e))
         g_b_ih = gi_d.sum(1)

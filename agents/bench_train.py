@@ -1,0 +1,155 @@
+"""Training speed benchmark: env steps per second, updates per second, naive vs optimised update.
+
+    python -m agents.bench_train [--split gen-train-v0] [--threads 1] [--updates 200]
+
+Prints, measured in this process on this machine:
+
+- env steps (robot-steps) per second of the batched env alone (random actions) and with batched
+  greedy acting (one forward pass for all robots);
+- the time of one DQN update on a batch of 32 from a real replay buffer, naive (one-hot image,
+  ``nn.GRU`` per row, separate online/target passes) and optimised (the trainer's update), and
+  whether both give the same numbers;
+- updates per second and env steps per second of the real training loop (a short run), and the
+  projected wall time of a 2,500,000-step run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import tempfile
+import time
+
+import numpy as np
+import torch
+
+
+def _time(fn, repeats: int) -> float:
+    """Median seconds of ``fn()`` over ``repeats`` calls (after two warm-up calls)."""
+    fn()
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark and print its numbers."""
+    parser = argparse.ArgumentParser(prog="python -m agents.bench_train", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--split", default="", help="training split (default: paper-train-v0, else gen-train-v0)")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument("--houses", type=int, default=8, help="house slots")
+    parser.add_argument("--robots", type=int, default=4, help="robots per house slot")
+    parser.add_argument("--updates", type=int, default=100, help="timed updates of each kind")
+    parser.add_argument("--loop-steps", type=int, default=20_000, help="env steps of the short training run")
+    parser.add_argument("--agent", default="follownet", choices=["follownet", "no-attention"])
+    ns = parser.parse_args(argv)
+
+    import envs  # noqa: F401
+    from agents.follownet import FollowNet
+    from agents.train import AGENTS, Args, ReplayBuffer, TargetLanguageCache, act, naive_td_update, td_update, train
+    from envs.batched import batched_env
+    from envs.catalog import NUM_CLASSES
+    from envs.splits import load_split
+
+    torch.set_num_threads(ns.threads)
+    split_name = ns.split
+    if not split_name:
+        try:
+            load_split("paper-train-v0")
+            split_name = "paper-train-v0"
+        except Exception:
+            split_name = "gen-train-v0"
+    env = batched_env(split_name, houses=ns.houses, robots=ns.robots, seed=0, mode="train", copy=False)
+    B = env.num_envs
+    rng = np.random.default_rng(0)
+    print(f"split {split_name}, {ns.houses} houses x {ns.robots} robots = {B} robots, torch threads {ns.threads}")
+
+    # -- env alone, and env + batched acting
+    obs, infos = env.reset(seed=0)
+    n_steps = 300
+    t0 = time.perf_counter()
+    done = 0
+    for _ in range(n_steps):
+        obs, _, _, _, infos = env.step(rng.integers(0, 3, B))
+        done += int(infos["active"].sum())
+    env_sps = done / (time.perf_counter() - t0)
+    vocab = list(env.engine.vocabulary.tokens)
+    torch.manual_seed(0)
+    model = FollowNet(len(vocab), NUM_CLASSES, attention=AGENTS[ns.agent], max_depth=float(env.camera.max_depth))
+    t0 = time.perf_counter()
+    done = 0
+    for _ in range(n_steps):
+        obs, _, _, _, infos = env.step(act(model, obs))
+        done += int(infos["active"].sum())
+    act_sps = done / (time.perf_counter() - t0)
+    print(f"env alone: {env_sps:,.0f} env steps/s; env + batched greedy acting: {act_sps:,.0f} env steps/s")
+
+    # -- a replay buffer of real transitions (random play)
+    rb = ReplayBuffer(20_000, B, tuple(obs["semantic"].shape[1:]), 4_000)
+    obs, infos = env.reset(seed=1)
+    while rb.size < 10_000:
+        slots = np.nonzero(infos["active"])[0]
+        actions = rng.integers(0, 3, B)
+        rec = rb.add_observations(slots, obs, actions)
+        obs, reward, term, trunc, infos = env.step(actions)
+        rb.add_outcomes(slots, rec, reward, term, trunc, infos["final_obs"])
+    batches = [rb.gather(rb.sample(rng, 32)) for _ in range(ns.updates)]
+    distinct = np.mean([b["tokens"].shape[0] for b in batches])
+    longest = np.mean([int((b["tokens"] != 0).sum(1).max()) for b in batches])
+    print(f"replay batches of 32: {distinct:.1f} distinct directions, longest {longest:.1f} tokens on average")
+
+    online = model
+    target = copy.deepcopy(online)
+    twin = copy.deepcopy(online)
+    opt_fast = torch.optim.Adam(online.parameters(), lr=1.70974e-4)
+    opt_naive = torch.optim.Adam(twin.parameters(), lr=1.70974e-4)
+    cache = TargetLanguageCache()
+    # Same numbers: one update of each from identical weights on the same batch.
+    check = copy.deepcopy(online), copy.deepcopy(online)
+    opts = [torch.optim.Adam(m.parameters(), lr=1.70974e-4) for m in check]
+    la, _ = td_update(check[0], target, opts[0], batches[0], 0.990022, 10.0, TargetLanguageCache())
+    lb, _ = naive_td_update(check[1], target, opts[1], batches[0], 0.990022, 10.0)
+    diff = max(float((a - b).abs().max()) for a, b in zip(check[0].parameters(), check[1].parameters()))
+
+    it = iter(range(10**9))
+
+    def fast():
+        i = next(it)
+        if i % 1000 == 0:
+            cache.clear()  # as at a target copy (every 1000 updates with the default schedule)
+        td_update(online, target, opt_fast, batches[i % len(batches)], 0.990022, 10.0, cache)
+
+    def naive():
+        naive_td_update(twin, target, opt_naive, batches[next(it) % len(batches)], 0.990022, 10.0)
+
+    t_naive = _time(naive, ns.updates)
+    t_fast = _time(fast, ns.updates)
+    print(f"one update, batch 32: naive {t_naive * 1e3:.1f} ms, optimised {t_fast * 1e3:.1f} ms "
+          f"({t_naive / t_fast:.1f}x); same loss {la:.6f} vs {lb:.6f}, max weight difference after one step {diff:.1e}")
+
+    # -- the real loop, briefly
+    with tempfile.TemporaryDirectory() as tmp:
+        args = Args(agent=ns.agent, split=split_name, eval_split=split_name, seed=0, total_steps=ns.loop_steps,
+                    houses=ns.houses, robots=ns.robots, learning_starts=2_000, eval_every=10**9,
+                    checkpoint_every=10**9, log_every=10**9, out=tmp, progress=False, tensorboard=False,
+                    threads=ns.threads, buffer_size=50_000)
+        t0 = time.perf_counter()
+        result = train(args)
+        wall = time.perf_counter() - t0
+    ups = result["updates"] / wall
+    sps = result["env_steps"] / wall
+    per_update = 1.0 / ups
+    projected = 2_500_000 / args.train_frequency * per_update
+    print(f"training loop ({result['env_steps']} env steps, {result['updates']} updates, {wall:.0f} s incl. setup): "
+          f"{sps:,.0f} env steps/s, {ups:.1f} updates/s")
+    print(f"projected 2.5M-step run: {projected / 3600:.2f} h at this loop speed "
+          f"(updates alone at the optimised time: {625_000 * t_fast / 3600:.2f} h; naive: {625_000 * t_naive / 3600:.2f} h)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
