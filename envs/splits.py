@@ -546,7 +546,12 @@ def build_split(name: str, houses: Sequence[House | str | Path], directions: str
     if isinstance(directions, (str, Path)):
         from envs import direction_files
 
-        directions = list(direction_files.load_directions(Path(directions), houses=house_map))
+        try:
+            records = direction_files.load_direction_records(Path(directions), houses=house_map)
+        except direction_files.DirectionFormatError as error:
+            raise SplitDataError(f"build_split {name!r}: {error}") from None
+        # Entries a file keeps only for the record (split_role "discarded") are not played.
+        directions = [d for d, meta in records if meta.get("split_role") != "discarded"]
     direction_map: dict[str, Direction] = {}
     vocab = (vocabulary or load_vocabulary()) if check_vocabulary else None
     for d in directions:

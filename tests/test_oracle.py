@@ -273,7 +273,7 @@ def play_split(split, robots: int):
     return outcomes, extra
 
 
-@pytest.mark.parametrize("name", ["paper-novel-v0", "paper-table1-v0"])
+@pytest.mark.parametrize("name", ["paper-newstart-v0", "paper-novel-v0", "paper-table1-v0"])
 def test_oracles_sharing_a_house_complete_paper_rounds(name):
     from envs.splits import load_split
 

@@ -260,3 +260,31 @@ def test_shipped_generated_file_equals_regeneration(name):
     if not generated_file(name).exists():
         pytest.skip(f"{name} is generated at load time (no shipped file)")
     assert generated_file(name).read_bytes() == regenerate(name), "run: python -m envs.splits build-generated"
+
+
+def write_directions(path, entries):
+    path.write_text(json.dumps({"schema_version": 1, "house": "two", "directions": entries}))
+    return path
+
+
+def entry(id="mine-1", start_room="kitchen", texts=("exit the room,", "turn left."), **extra):
+    return {"id": id, "start": {"room": start_room}, **extra,
+            "steps": [{"text": texts[0], "region": {"door": ["kitchen", "hall"], "side": "hall"}},
+                      {"text": texts[1], "region": {"nodes": [[0, 3]]}}]}
+
+
+def test_build_split_reads_a_direction_file_and_skips_discarded_entries(tmp_path):
+    path = write_directions(tmp_path / "d.json", [entry(), entry("old", split_role="discarded", why="a test")])
+    split = build_split("mine", [House.from_dict(TWO_ROOMS)], path, episodes=4, vocabulary=VOCAB)
+    assert list(split.directions) == ["mine-1"] and len(split.episodes) == 4
+    assert split.directions["mine-1"].steps[0].region == frozenset({(2, 2)})
+
+
+@pytest.mark.parametrize("bad, message", [
+    (entry(start_room="garage"), r"directions\[0\] \(id mine-1\): start: room 'garage' not in house two"),
+    (entry(texts=("exit the room,", "turn right.")), r"direction 'mine-1': words outside the vocabulary: \['right'\]"),
+])
+def test_build_split_refuses_a_bad_file_by_entry(tmp_path, bad, message):
+    path = write_directions(tmp_path / "d.json", [bad])
+    with pytest.raises(SplitDataError, match=message):
+        build_split("mine", [House.from_dict(TWO_ROOMS)], path, vocabulary=VOCAB)
