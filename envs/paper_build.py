@@ -2,9 +2,12 @@
 
 The shipped JSON files (``envs/data/houses/paper-house{1,2}.json``) are the source of truth; this
 module wrote them once from the specs below and keeps the tools used while designing them: an ASCII
-map (:func:`ascii_map`), shortest routes in pose space (:func:`route`, :func:`leg_turns`) and a
-visibility check (:func:`sees`). ``python -m envs.paper_build map paper-house1`` prints a map;
-``python -m envs.paper_build houses`` rewrites the house files from the specs (only when designing).
+map (:func:`ascii_map`), shortest routes in pose space (:func:`route`, :func:`all_leg_turns`), a
+visibility check (:func:`sees`) and :func:`check_direction`, which checks a direction's ``turns`` and
+``sees`` claims from every start pose (used by ``tests/test_direction_files.py``).
+``python -m envs.paper_build map paper-house1`` prints a map; ``python -m envs.paper_build houses
+--force`` rewrites the house files from the specs below, discarding any hand edits of the JSON (only
+while designing; edit the JSON files directly otherwise).
 
 Map legend (:func:`ascii_map`): a cell is drawn as its room key (upper case) or, when furniture covers
 its centre, the furniture's first letter in lower case; ``|``/``-`` are walls, a blank in a wall is an
@@ -616,13 +619,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="cmd", required=True)
     m = sub.add_parser("map", help="print the ASCII map of a house")
     m.add_argument("house")
-    sub.add_parser("houses", help="rewrite the paper house files from the specs in this module")
+    w = sub.add_parser("houses", help="rewrite the paper house files from the specs in this module")
+    w.add_argument("--force", action="store_true", help="really overwrite the shipped JSON (hand edits are lost)")
     args = parser.parse_args(argv)
     if args.cmd == "map":
         house = load_house(args.house)
         print(repr(house))
         print(ascii_map(house))
     elif args.cmd == "houses":
+        if not args.force:
+            parser.error("the JSON files are the source of truth; pass --force to overwrite them from the specs")
         for path in write_houses():
             print(f"wrote {path}")
     return 0

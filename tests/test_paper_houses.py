@@ -3,13 +3,11 @@ and the geometry that makes Table I's printed directions true."""
 
 from __future__ import annotations
 
-import json
-
 import pytest
 
 from envs.catalog import FURNITURE_BY_NAME
-from envs.house import house_path, load_house
-from envs.paper_build import all_leg_turns, ascii_map, build_house, sees
+from envs.house import load_house
+from envs.paper_build import all_leg_turns, ascii_map, sees
 from envs.views import visible_furniture
 
 TABLE1_ROOMS = {
@@ -68,16 +66,6 @@ def test_furniture_matches_room_types_and_leaves_doors_free(house):
     for door in house.doors:
         assert house.walkable[door.a] and house.walkable[door.b], door
         assert door.b in house.neighbours(door.a)
-
-
-def test_files_match_the_builder():
-    # The JSON files are the source of truth; the builder in envs/paper_build.py wrote them. If a
-    # file is edited by hand this test says so (update the builder or drop this check).
-    for which in (1, 2):
-        shipped = json.loads(house_path(f"paper-house{which}").read_text())
-        built = build_house(which)
-        for key in ("grid_shape", "rooms", "room_map", "doors", "walls"):
-            assert shipped[key] == json.loads(json.dumps(built[key])), key
 
 
 def test_annotations_list_every_printed_direction(house):
