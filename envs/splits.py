@@ -26,6 +26,8 @@ Row fields (after merging with the base):
   does not use for that direction) or ``{"mode": "sampled", "count": n}`` (n episodes spread evenly
   over the directions, start poses drawn from the start regions).
 * ``step_limit``, ``robots``, ``seed``, ``description``.
+* ``expect``: the split's counts, ``{"houses", "directions", "episodes"}``, stated for readers and
+  checked when the split is built (not inherited from the base).
 
 Start nodes are never inside the direction's first waypoint region (the first step would be done
 before the robot moves).
@@ -113,6 +115,7 @@ def resolve_table(raw: Mapping[str, Any], source: str = "splits.json") -> dict[s
                 raise SplitDataError(f"{source}: split {name!r}: unknown base {base!r}")
             merged = _merge(resolved(base, chain + (name,)), row)
         merged["abstract"] = bool(row.get("abstract", False))  # not inherited
+        merged["expect"] = dict(row.get("expect", {}))  # not inherited: the counts of this row only
         merged["name"] = name
         merged["base"] = base
         return merged
@@ -422,6 +425,17 @@ def load_split(name: str) -> Split:
     return _build_registered(name, row)
 
 
+def _check_expected(split: Split, row: Mapping[str, Any]) -> Split:
+    """The row's stated counts (``expect``: houses, directions, episodes) must match what was built."""
+    got = {"houses": len(split.houses), "directions": len(split.directions), "episodes": len(split.episodes)}
+    for key, value in row.get("expect", {}).items():
+        if key not in got:
+            raise SplitDataError(f"split {split.name!r}: expect.{key} is not one of {sorted(got)}")
+        if got[key] != value:
+            raise SplitDataError(f"split {split.name!r}: the table states {value} {key}, the split has {got[key]}")
+    return split
+
+
 def _build_registered(name: str, row: Mapping[str, Any], fresh: bool = False) -> Split:
     all_houses = _houses_of_row(row)
     directions = _directions_of(name, fresh)
@@ -430,10 +444,10 @@ def _build_registered(name: str, row: Mapping[str, Any], fresh: bool = False) ->
     episodes = _episodes_of(name, row, houses, directions)
     meta = {"role": row["role"], "base": row.get("base"), "family": row.get("family", ""),
             "episodes_spec": row["episodes"]}
-    return Split(name=name, houses=MappingProxyType(houses), directions=MappingProxyType(directions),
-                 episodes=episodes, step_limit=int(row["step_limit"]), robots=int(row["robots"]),
-                 seed=int(row["seed"]), description=row.get("description", ""),
-                 metadata=MappingProxyType(meta))
+    return _check_expected(Split(name=name, houses=MappingProxyType(houses), directions=MappingProxyType(directions),
+                                 episodes=episodes, step_limit=int(row["step_limit"]), robots=int(row["robots"]),
+                                 seed=int(row["seed"]), description=row.get("description", ""),
+                                 metadata=MappingProxyType(meta)), row)
 
 
 def describe_split(name_or_split: str | Split) -> dict[str, Any]:
@@ -506,10 +520,10 @@ def _load_generated_file(name: str) -> Split | None:
     episodes = tuple(Episode(i, h, d, (int(p[0]), int(p[1]), int(p[2]))) for i, (h, d, p) in enumerate(data["episodes"]))
     meta = {"role": row["role"], "base": row.get("base"), "family": row.get("family", ""),
             "episodes_spec": row["episodes"], "shipped_file": path.name}
-    return Split(name=name, houses=MappingProxyType(houses), directions=MappingProxyType(directions),
+    return _check_expected(Split(name=name, houses=MappingProxyType(houses), directions=MappingProxyType(directions),
                  episodes=episodes, step_limit=int(row["step_limit"]), robots=int(row["robots"]),
                  seed=int(row["seed"]), description=row.get("description", ""),
-                 metadata=MappingProxyType(meta))
+                 metadata=MappingProxyType(meta)), row)
 
 
 def regenerate(name: str) -> bytes:

@@ -288,3 +288,14 @@ def test_build_split_refuses_a_bad_file_by_entry(tmp_path, bad, message):
     path = write_directions(tmp_path / "d.json", [bad])
     with pytest.raises(SplitDataError, match=message):
         build_split("mine", [House.from_dict(TWO_ROOMS)], path, vocabulary=VOCAB)
+
+
+def test_rows_state_their_counts_and_a_wrong_count_is_refused():
+    from envs.splits import _check_expected
+
+    for name in list_splits():
+        assert set(split_row(name)["expect"]) == {"houses", "directions", "episodes"}, name
+    split = build_split("mine", [House.from_dict(TWO_ROOMS)], [direction()], episodes=4, vocabulary=VOCAB)
+    assert _check_expected(split, {"expect": {"houses": 1, "episodes": 4}}) is split
+    with pytest.raises(SplitDataError, match="split 'mine': the table states 3 episodes, the split has 4"):
+        _check_expected(split, {"expect": {"episodes": 3}})
