@@ -299,3 +299,18 @@ def test_rows_state_their_counts_and_a_wrong_count_is_refused():
     assert _check_expected(split, {"expect": {"houses": 1, "episodes": 4}}) is split
     with pytest.raises(SplitDataError, match="split 'mine': the table states 3 episodes, the split has 4"):
         _check_expected(split, {"expect": {"episodes": 3}})
+
+
+@pytest.mark.slow
+def test_regeneration_does_not_depend_on_the_hash_seed():
+    from envs.splits import generated_file
+
+    code = ("import sys, hashlib; from envs.splits import regenerate;"
+            "print(' '.join(hashlib.sha256(regenerate(n)).hexdigest() for n in sys.argv[1:]))")
+    names = ["gen-novel-v0", "gen-steps5-v0"]
+    env = {**os.environ, "PYTHONHASHSEED": "977"}
+    done = subprocess.run([sys.executable, "-c", code, *names], capture_output=True, text=True, env=env, check=True,
+                          cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    import hashlib
+
+    assert done.stdout.split() == [hashlib.sha256(generated_file(n).read_bytes()).hexdigest() for n in names]
