@@ -77,7 +77,8 @@ class ValueTable:
         flat = self.values.reshape(-1)
         s = self.state(pose, k)
         if flat[s] >= INF:
-            raise Unreachable(f"goal of the waypoints is unreachable from pose {tuple(pose)} (k={k}) in house {self.house.name!r}")
+            raise Unreachable(f"goal of the waypoints is unreachable from pose {tuple(pose)} (k={k}) "
+                              f"in house {self.house.name!r}")
         for action in (FORWARD, LEFT, RIGHT):
             if flat[self.successor[action, s]] == flat[s] - 1:
                 return action
@@ -89,7 +90,8 @@ class ValueTable:
         s = self.state(pose, k)
         flat = self.values.reshape(-1)
         if flat[s] >= INF:
-            raise Unreachable(f"goal of the waypoints is unreachable from pose {tuple(pose)} (k={k}) in house {self.house.name!r}")
+            raise Unreachable(f"goal of the waypoints is unreachable from pose {tuple(pose)} (k={k}) "
+                              f"in house {self.house.name!r}")
         while flat[s] > 0:
             k_now, pose_now = self.decode(s)
             action = self.best_action(pose_now, k_now)
@@ -112,7 +114,8 @@ def _regions(house: House, waypoints: Iterable[Iterable[Sequence[int]]]) -> tupl
             raise ValueError(f"waypoint {i} has an empty region")
         outside = [n for n in region if not house.in_bounds(n)]
         if outside:
-            raise ValueError(f"waypoint {i} has nodes outside house {house.name!r} ({house.grid_shape}): {sorted(outside)[:5]}")
+            raise ValueError(f"waypoint {i} has nodes outside house {house.name!r} ({house.grid_shape}): "
+                             f"{sorted(outside)[:5]}")
     return regions
 
 
@@ -158,7 +161,8 @@ def _build(house: House, regions: tuple[frozenset[Node], ...], occupied: frozens
         blocked[:-1, :, 2] |= ~free[1:, :]
         blocked[:, 1:, 3] |= ~free[:, :-1]
 
-    k_idx, r_idx, c_idx, h_idx = np.meshgrid(np.arange(n + 1), np.arange(rows), np.arange(cols), np.arange(4), indexing="ij")
+    k_idx, r_idx, c_idx, h_idx = np.meshgrid(np.arange(n + 1), np.arange(rows), np.arange(cols), np.arange(4),
+                                             indexing="ij")
     dr = np.array([d[0] for d in DELTAS])[h_idx]
     dc = np.array([d[1] for d in DELTAS])[h_idx]
     can = ~blocked[r_idx, c_idx, h_idx]
@@ -191,7 +195,8 @@ def _build(house: House, regions: tuple[frozenset[Node], ...], occupied: frozens
     return ValueTable(house, regions, values, advance, successor, occupied)
 
 
-def shortest_actions(house: House, start_pose: Sequence[int], waypoints: Iterable[Iterable[Sequence[int]]]) -> list[int]:
+def shortest_actions(house: House, start_pose: Sequence[int],
+                     waypoints: Iterable[Iterable[Sequence[int]]]) -> list[int]:
     """An optimal action list from ``start_pose`` that reaches every waypoint region in order.
 
     Raises :class:`Unreachable` (a ``ValueError``) naming the pose when the goal cannot be reached.
@@ -446,7 +451,8 @@ class OracleAgent:
                 failed.append(rid)
                 action = plans[rid][0]
                 nxt = robot.table.step(robot.pose, robot.k, action)[0][:2]
-                if nxt != robot.pose[:2] and (nxt in frozen[1] or (forbidden and (robot.pose[:2], nxt) in forbidden[0])):
+                swap = bool(forbidden) and (robot.pose[:2], nxt) in forbidden[0]
+                if nxt != robot.pose[:2] and (nxt in frozen[1] or swap):
                     action = LEFT  # do not claim a node another robot takes: that would stop both
                 plan = [action]
                 path = [robot.pose[:2]] * (horizon + 1)  # assume it stays: the others go round it

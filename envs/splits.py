@@ -130,7 +130,8 @@ def resolve_table(raw: Mapping[str, Any], source: str = "splits.json") -> dict[s
         if row["role"] not in ROLES:
             raise SplitDataError(f"{source}: split {name!r}: role must be one of {ROLES}, got {row['role']!r}")
         if row["episodes"].get("mode") not in EPISODE_MODES:
-            raise SplitDataError(f"{source}: split {name!r}: episodes.mode must be one of {EPISODE_MODES}, got {row['episodes'].get('mode')!r}")
+            raise SplitDataError(f"{source}: split {name!r}: episodes.mode must be one of {EPISODE_MODES}, "
+                                 f"got {row['episodes'].get('mode')!r}")
         for key in ("step_limit", "robots", "seed"):
             if not isinstance(row[key], int) or row[key] < (0 if key == "seed" else 1):
                 raise SplitDataError(f"{source}: split {name!r}: {key} must be a positive integer, got {row[key]!r}")
@@ -237,7 +238,8 @@ def _houses_of_row(row: Mapping[str, Any]) -> dict[str, House]:
         return {name: _shipped_house(name) for name in spec["shipped"]}
     if "generate" in spec:
         return {h.name: h for h in _generated_houses(json.dumps(spec["generate"], sort_keys=True))}
-    raise SplitDataError(f"split {row['name']!r}: houses must be {{'shipped': [...]}} or {{'generate': {{...}}}}, got {spec!r}")
+    raise SplitDataError(f"split {row['name']!r}: houses must be {{'shipped': [...]}} or {{'generate': {{...}}}}, "
+                         f"got {spec!r}")
 
 
 @lru_cache(maxsize=None)
@@ -293,7 +295,8 @@ def _directions_of(name: str, fresh: bool = False) -> dict[str, Direction]:
         for direction in out.values():
             unknown = vocab.unknown_tokens(direction.text)
             if unknown:
-                raise SplitDataError(f"split {name!r}: direction {direction.id!r} uses words outside the training vocabulary: {unknown}")
+                raise SplitDataError(f"split {name!r}: direction {direction.id!r} uses words outside the training "
+                                     f"vocabulary: {unknown}")
     return out
 
 
@@ -517,7 +520,8 @@ def _load_generated_file(name: str) -> Split | None:
     data = json.loads(gzip.decompress(path.read_bytes()))
     houses = {h["name"]: House.from_dict(h, source=f"{path.name}:{h['name']}") for h in data["houses"]}
     directions = {d["id"]: direction_from_dict(d) for d in data["directions"]}
-    episodes = tuple(Episode(i, h, d, (int(p[0]), int(p[1]), int(p[2]))) for i, (h, d, p) in enumerate(data["episodes"]))
+    episodes = tuple(Episode(i, h, d, (int(p[0]), int(p[1]), int(p[2])))
+                     for i, (h, d, p) in enumerate(data["episodes"]))
     meta = {"role": row["role"], "base": row.get("base"), "family": row.get("family", ""),
             "episodes_spec": row["episodes"], "shipped_file": path.name}
     return _check_expected(Split(name=name, houses=MappingProxyType(houses), directions=MappingProxyType(directions),
@@ -545,8 +549,9 @@ def build_split(name: str, houses: Sequence[House | str | Path], directions: str
     longest episode``)``. Everything is checked and a bad entry is refused with a
     :class:`SplitDataError` naming it: a direction in an unknown house, a waypoint or start node that
     is outside the house or not walkable, a goal the oracle cannot reach from a start pose, a word
-    outside the vocabulary (the shipped one, or ``vocabulary``; unless ``check_vocabulary=False``), a direction longer than the encoder's
-    limit.
+    outside the vocabulary (the shipped one, or ``vocabulary``; unless ``check_vocabulary=False``), a
+    direction longer than the encoder's limit. Entries of a file marked ``"split_role": "discarded"``
+    are skipped.
     """
     from agents.oracle import value_table
     from envs.language import MAX_TOKENS, load_vocabulary, tokenize
@@ -578,7 +583,8 @@ def build_split(name: str, houses: Sequence[House | str | Path], directions: str
         for i, step in enumerate(d.steps):
             bad = sorted(n for n in step.region if not (house.in_bounds(n) and house.walkable[n]))
             if bad:
-                raise SplitDataError(f"{where}: step {i} ({step.text!r}) waypoint nodes {bad[:5]} are outside house {d.house!r} or not walkable")
+                raise SplitDataError(f"{where}: step {i} ({step.text!r}) waypoint nodes {bad[:5]} are outside "
+                                     f"house {d.house!r} or not walkable")
         bad_starts = sorted(p for p in d.start_region if not (house.in_bounds(p[:2]) and house.walkable[p[:2]]))
         if bad_starts:
             raise SplitDataError(f"{where}: start poses {bad_starts[:5]} are outside house {d.house!r} or not walkable")
@@ -606,7 +612,8 @@ def build_split(name: str, houses: Sequence[House | str | Path], directions: str
     used_houses = {h: house_map[h] for h in house_map if any(d.house == h for d in direction_map.values())}
     eps = _episodes_of(name, row, used_houses, direction_map)
     if step_limit is None:
-        longest = max(value_table(used_houses[e.house], direction_map[e.direction].waypoints).distance(e.start) for e in eps)
+        longest = max(value_table(used_houses[e.house], direction_map[e.direction].waypoints).distance(e.start)
+                      for e in eps)
         step_limit = max(50, 3 * longest)
     return Split(name=name, houses=MappingProxyType(used_houses), directions=MappingProxyType(direction_map),
                  episodes=eps, step_limit=int(step_limit), robots=int(robots), seed=int(seed),
@@ -641,7 +648,8 @@ def build_generated_files(names: Sequence[str] | None = None) -> dict[str, int]:
 
 def stale_generated_files() -> list[str]:
     """Shipped generated files that differ from a fresh build (the generator or the table changed)."""
-    return [n for n in generated_splits() if generated_file(n).exists() and generated_file(n).read_bytes() != regenerate(n)]
+    return [n for n in generated_splits()
+            if generated_file(n).exists() and generated_file(n).read_bytes() != regenerate(n)]
 
 
 def oracle_report(name: str) -> dict[str, Any]:
@@ -653,7 +661,8 @@ def oracle_report(name: str) -> dict[str, Any]:
     start = time.perf_counter()
     split = load_split(name)
     loaded = time.perf_counter() - start
-    lengths = [value_table(split.house_of(e), split.direction_of(e).waypoints).distance(e.start) for e in split.episodes]
+    lengths = [value_table(split.house_of(e), split.direction_of(e).waypoints).distance(e.start)
+               for e in split.episodes]
     return {"name": name, "load_seconds": loaded, "episodes": len(lengths), "longest": max(lengths),
             "mean": float(np.mean(lengths)), "infeasible": sum(1 for x in lengths if x < 0),
             "step_limit": split.step_limit, "suggested_step_limit": max(50, 3 * max(lengths))}
