@@ -63,8 +63,8 @@ class Args:
     eval_split: str = field(default="", metadata={"help": "held-out split (default: the split's held-out pair)"})
     seed: int = field(default=0, metadata={"help": "seed of the networks, exploration, replay and env"})
     total_steps: int = field(default=2_500_000, metadata={"help": "env steps (robot-steps) to train for"})
-    houses: int = field(default=8, metadata={"help": "house slots in the batched training env"})
-    robots: int = field(default=4, metadata={"help": "robots per house slot"})
+    houses: int = field(default=0, metadata={"help": "house slots in the training env (0: enough for ~32 robots)"})
+    robots: int = field(default=0, metadata={"help": "robots per house slot (0: the split's default)"})
     buffer_size: int = field(default=100_000, metadata={"help": "replay capacity (transitions)"})
     learning_rate: float = field(default=1.70974e-4, metadata={"help": "Adam learning rate (the paper's)"})
     gamma: float = field(default=0.990022, metadata={"help": "discount (the paper's)"})
@@ -500,7 +500,9 @@ def train(args: Args, split: Any = None, eval_split: Any = None, stop_at: int | 
     out.mkdir(parents=True, exist_ok=True)
     train_split = resolve_split(split if split is not None else args.split)
     held_out = resolve_split(eval_split if eval_split is not None else args.eval_split)
-    env = batched_env(train_split, houses=args.houses, robots=args.robots, seed=args.seed, mode="train", copy=False)
+    robots = args.robots or train_split.robots
+    houses = args.houses or max(1, round(32 / robots))
+    env = batched_env(train_split, houses=houses, robots=robots, seed=args.seed, mode="train", copy=False)
     eval_env = batched_env(eval_subset(held_out, args.eval_episodes, seed=args.seed), houses=args.eval_houses,
                            robots=held_out.robots, seed=0, mode="eval", copy=False)
     vocabulary = list(env.engine.vocabulary.tokens)
