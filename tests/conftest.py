@@ -62,3 +62,47 @@ def house() -> House:
 @pytest.fixture
 def split() -> Split:
     return fixture_split()
+
+
+# ------------------------------------------------------------------------------- per-split runs
+# Tests parametrized over a registered split name (argument ``name``) are that split's
+# conformance tests: they get the ``per_split`` mark, and ``--split NAME`` (repeatable) keeps only
+# those of the named splits. ``tox -e <split>`` runs ``pytest -m per_split --split <split>``.
+
+
+def pytest_addoption(parser):
+    parser.addoption("--split", action="append", default=[], metavar="NAME",
+                     help="run the per-split conformance tests of this split only (repeatable)")
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "per_split: a conformance test of one registered split")
+
+
+def _registered_split(item) -> str | None:
+    callspec = getattr(item, "callspec", None)
+    value = callspec.params.get("name") if callspec is not None else None
+    if not isinstance(value, str):
+        return None
+    from envs.splits import list_splits
+
+    return value if value in list_splits() else None
+
+
+def pytest_collection_modifyitems(config, items):
+    wanted = config.getoption("--split")
+    if wanted:
+        from envs.splits import list_splits
+
+        unknown = sorted(set(wanted) - set(list_splits()))
+        if unknown:
+            raise pytest.UsageError(f"--split: unknown split(s) {unknown}; known: {', '.join(list_splits())}")
+    keep, drop = [], []
+    for item in items:
+        split = _registered_split(item)
+        if split is not None:
+            item.add_marker(pytest.mark.per_split)
+        (drop if wanted and split not in wanted else keep).append(item)
+    if drop:
+        config.hook.pytest_deselected(items=drop)
+        items[:] = keep

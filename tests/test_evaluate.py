@@ -213,16 +213,18 @@ def test_oracle_full_success_on_paper_splits(tmp_path, name):
     assert report.summary["full_success"] == 1.0, [r["episode"] for r in report.records if r["outcome"] != "full"]
 
 
-@pytest.mark.slow
-def test_oracle_full_success_on_every_split(tmp_path):
+def _split_names() -> list[str]:
     from envs.splits import list_splits
 
-    failed = {}
-    for name in list_splits():
-        report = evaluate("oracle", name, out=tmp_path / name, progress=False)
-        if report.summary["full_success"] != 1.0:
-            failed[name] = [r["episode"] for r in report.records if r["outcome"] != "full"][:10]
-    assert not failed
+    return list_splits()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", [n for n in _split_names() if n not in PAPER_SPLITS])
+def test_oracle_full_success_on_every_other_split(tmp_path, name):
+    report = evaluate("oracle", name, out=tmp_path, progress=False)
+    assert report.summary["episodes"] == len(report.records) > 0
+    assert report.summary["full_success"] == 1.0, [r["episode"] for r in report.records if r["outcome"] != "full"][:10]
 
 
 def test_package_level_evaluate_is_callable(tmp_path):

@@ -172,19 +172,23 @@ def test_oracle_completes_every_paper_episode_within_the_step_limit(name):
     assert 3 * max(lengths) <= split.step_limit
 
 
-@pytest.mark.slow
-def test_oracle_completes_every_episode_of_every_split():
-    from envs.splits import list_splits, load_split
+def _split_names() -> list[str]:
+    from envs.splits import list_splits
 
-    for name in list_splits():
-        split, lengths = oracle_lengths(name)
-        assert min(lengths) > 0, (name, [e for e, n in zip(split.episodes, lengths) if n <= 0][:3])
-        assert 3 * max(lengths) <= split.step_limit, name
-        # And the actions really do it, replayed with the engine's rules.
-        for e in split.episodes[:: max(1, len(split.episodes) // 40)]:
-            d = split.direction_of(e)
-            actions = shortest_actions(split.house_of(e), e.start, d.waypoints)
-            assert simulate(split.house_of(e), e.start, actions, d.waypoints)[1] == len(d.steps)
+    return list_splits()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", _split_names())
+def test_oracle_completes_every_episode_of_every_split(name):
+    split, lengths = oracle_lengths(name)
+    assert min(lengths) > 0, (name, [e for e, n in zip(split.episodes, lengths) if n <= 0][:3])
+    assert 3 * max(lengths) <= split.step_limit, name
+    # And the actions really do it, replayed with the engine's rules.
+    for e in split.episodes[:: max(1, len(split.episodes) // 40)]:
+        d = split.direction_of(e)
+        actions = shortest_actions(split.house_of(e), e.start, d.waypoints)
+        assert simulate(split.house_of(e), e.start, actions, d.waypoints)[1] == len(d.steps)
 
 
 def play_round(house: House, tasks, step_limit: int = 80):
@@ -284,10 +288,11 @@ def test_oracles_sharing_a_house_complete_paper_rounds(name):
 
 
 @pytest.mark.slow
-def test_oracles_sharing_a_house_complete_every_split():
-    from envs.splits import list_splits, load_split
+@pytest.mark.parametrize("name", _split_names())
+def test_oracles_sharing_a_house_complete_every_split(name):
+    from envs.splits import load_split
 
-    for name in list_splits():
-        split = load_split(name)
-        outcomes, extra = play_split(split, split.robots)
-        assert [o for o in outcomes if o[1] != "full"] == [], name
+    split = load_split(name)
+    outcomes, extra = play_split(split, split.robots)
+    assert [o for o in outcomes if o[1] != "full"] == [], name
+    assert len(outcomes) == len(split.episodes) and min(extra) >= 0

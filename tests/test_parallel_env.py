@@ -40,15 +40,8 @@ def test_pettingzoo_battery_on_the_fixture_split(robots):
 
 
 def load_or_skip(name: str):
-    """The split, or a skip naming the data that is not there yet (houses, directions, vocabulary)."""
-    try:
-        return _load(name)
-    except (FileNotFoundError, ImportError) as error:
-        pytest.skip(f"split {name} cannot load yet: {error}")
-    except KeyError as error:
-        if "unknown house" in str(error):
-            pytest.skip(f"split {name} cannot load yet: {error}")
-        raise
+    """The registered split (its data ships with the package, so a failure to load is a failure)."""
+    return _load(name)
 
 
 @functools.lru_cache(maxsize=None)
