@@ -247,14 +247,14 @@ class _StackedGRU(torch.autograd.Function):
     """
 
     @staticmethod
-    def forward(ctx, x, w_ih, b_ih, w_block, b_hh):
+    def forward(ctx, x, w_ih, b_ih, w_block, b_hh, compiled: bool = False):
         d, t_len, u, e = x.shape
         hs = w_ih.shape[1] // 3
         gi = torch.bmm(x.reshape(d, t_len * u, e), w_ih.transpose(1, 2)).add_(b_ih.unsqueeze(1))
         gi = gi.view(d, t_len, u, 3, hs).permute(1, 2, 3, 0, 4)  # [T, U, gate, D, H]
         gi_rz = gi[:, :, :2].reshape(t_len, u, 2 * d * hs)
         gi_n = gi[:, :, 2].reshape(t_len, u, d * hs)
-        ext = _extension() if x.dtype == torch.float32 else None
+        ext = _extension() if compiled and x.dtype == torch.float32 else None
         ctx.ext = ext is not None
         if ext is not None:
             states, gh, rz, n = ext.gru_forward(gi_rz, gi_n, w_block.contiguous(), b_hh.contiguous())
@@ -273,7 +273,7 @@ class _StackedGRU(torch.autograd.Function):
             dh_ = d * hs
             d_gh, g_n = _extension().gru_backward(grad_out.reshape(t_len, u, dh_).contiguous(), states, gh, rz, n,
                                                   w_block.t().contiguous())
-            return _StackedGRU._weight_grads(x, w_ih, states[:-1], d_gh, g_n)
+            return (*_StackedGRU._weight_grads(x, w_ih, states[:-1], d_gh, g_n), None)
         x, w_ih, w_block, b_hh, gi_rz, gi_n, states = ctx.saved_tensors
         d, t_len, u, e = x.shape
         hs = w_ih.shape[1] // 3
@@ -291,7 +291,7 @@ class _StackedGRU(torch.autograd.Function):
         g = _gru_backward_loop(grad_out.reshape(t_len, u, dh_).contiguous(), coef, z.contiguous(),
                                w_block.t().contiguous())
         d_gh = (g.unsqueeze(2) * coef.view(t_len, u, 3, dh_)).view(t_len, u, 3 * dh_)
-        return _StackedGRU._weight_grads(x, w_ih, prev, d_gh, g * a_n)
+        return (*_StackedGRU._weight_grads(x, w_ih, prev, d_gh, g * a_n), None)
 
     @staticmethod
     def _weight_grads(x, w_ih, prev, d_gh, g_n):
@@ -349,16 +349,21 @@ def encode_instructions(
     positions = torch.arange(longest, device=tokens.device).expand(tokens.shape[0], longest)
     last = (lengths - 1).unsqueeze(1)
     reverse = torch.where(positions <= last, last - positions, positions)  # flips each row's real part
-    tokens_tu = tokens.t().contiguous()  # a contiguous index keeps the embedding gather fast
+    # Time-major token ids of both directions (the backward one reads each row's words reversed),
+    # contiguous so that the embedding gather is fast: [2, T, U].
+    both = torch.stack([tokens, tokens.gather(1, reverse)]).transpose(1, 2).contiguous()
     xs, w_ih, b_ih, w_hh, b_hh = [], [], [], [], []
     for model, g in zip(models, grad):
         emb_weight = model.embedding.weight if g else model.embedding.weight.detach()
-        emb = F.embedding(tokens_tu, emb_weight, padding_idx=0)  # [T, U, E]
-        xs += [emb, emb.gather(0, reverse.t().unsqueeze(2).expand_as(emb))]
+        xs.append(F.embedding(both, emb_weight, padding_idx=0))  # [2, T, U, E]
         for slot, w in zip((w_ih, w_hh, b_ih, b_hh), _gru_weights(model.gru, detach=not g)):
             slot.append(w)
     w_block, b_block = _block_weights(torch.cat(w_hh), torch.cat(b_hh))
-    hidden = _StackedGRU.apply(torch.stack(xs), torch.cat(w_ih), torch.cat(b_ih), w_block, b_block)
+    x = xs[0] if len(xs) == 1 else torch.cat(xs)
+    # The compiled loops serve training (where the backward pass dominates); inference keeps the
+    # torch loops, so evaluating a shipped agent never waits for a compiler.
+    compiled = torch.is_grad_enabled() and any(grad)
+    hidden = _StackedGRU.apply(x, torch.cat(w_ih), torch.cat(b_ih), w_block, b_block, compiled)
     hidden = hidden.permute(1, 0, 2, 3)  # [U, T, D, H]
     results = []
     gather_last = last.view(-1, 1, 1).expand(-1, 1, hidden.shape[3])

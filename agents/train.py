@@ -321,6 +321,14 @@ class TargetLanguageCache:
         return self.outputs[token_ids, :longest], self.final[token_ids], mask
 
 
+def make_optimizer(model: torch.nn.Module, lr: float) -> torch.optim.Optimizer:
+    """Adam; the fused CPU kernel (same algorithm, one pass over all parameters) when available."""
+    try:
+        return torch.optim.Adam(model.parameters(), lr=lr, fused=True)
+    except (RuntimeError, TypeError, ValueError):
+        return torch.optim.Adam(model.parameters(), lr=lr)
+
+
 def td_update(online: FollowNet, target: FollowNet, optimizer: torch.optim.Optimizer, batch: dict[str, Any],
               gamma: float, max_grad_norm: float, cache: TargetLanguageCache | None = None) -> tuple[float, float]:
     """One DQN step (Huber loss on the TD error, target ``r + gamma (1 - done) max_a Q_target``).
@@ -347,7 +355,7 @@ def td_update(online: FollowNet, target: FollowNet, optimizer: torch.optim.Optim
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
     if max_grad_norm > 0:
-        torch.nn.utils.clip_grad_norm_(online.parameters(), max_grad_norm)
+        torch.nn.utils.clip_grad_norm_(online.parameters(), max_grad_norm, foreach=True)
     optimizer.step()
     return float(loss), float(q.detach().mean())
 
@@ -365,7 +373,7 @@ def naive_td_update(online: FollowNet, target: FollowNet, optimizer: torch.optim
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
     if max_grad_norm > 0:
-        torch.nn.utils.clip_grad_norm_(online.parameters(), max_grad_norm)
+        torch.nn.utils.clip_grad_norm_(online.parameters(), max_grad_norm, foreach=True)
     optimizer.step()
     return float(loss), float(q.detach().mean())
 
@@ -503,7 +511,7 @@ def train(args: Args, split: Any = None, eval_split: Any = None, stop_at: int | 
     robots = args.robots or train_split.robots
     houses = args.houses or max(1, round(32 / robots))
     env = batched_env(train_split, houses=houses, robots=robots, seed=args.seed, mode="train", copy=False)
-    eval_env = batched_env(eval_subset(held_out, args.eval_episodes, seed=args.seed), houses=args.eval_houses,
+    eval_env = batched_env(eval_subset(held_out, args.eval_episodes, seed=0), houses=args.eval_houses,
                            robots=held_out.robots, seed=0, mode="eval", copy=False)
     vocabulary = list(env.engine.vocabulary.tokens)
     B = env.num_envs
@@ -518,7 +526,7 @@ def train(args: Args, split: Any = None, eval_split: Any = None, stop_at: int | 
     target = copy.deepcopy(online)
     for p in target.parameters():
         p.requires_grad_(False)
-    optimizer = torch.optim.Adam(online.parameters(), lr=args.learning_rate)
+    optimizer = make_optimizer(online, args.learning_rate)
     final_capacity = max(args.buffer_size // 10, 4 * B)
     replay = ReplayBuffer(args.buffer_size, B, image_shape, final_capacity)
     cache = TargetLanguageCache()

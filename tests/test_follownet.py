@@ -203,3 +203,26 @@ def test_deepcopy_target_is_independent():
     with torch.no_grad():
         online.sem_fc.weight.add_(1.0)
     assert not torch.equal(online.sem_fc.weight, target.sem_fc.weight)
+
+
+def test_compiled_and_torch_gru_loops_agree():
+    from agents.follownet import _StackedGRU, _block_weights, _extension
+
+    if _extension() is None:
+        pytest.skip("no C++ toolchain: only the torch loops are used")
+    g = torch.Generator().manual_seed(3)
+    d, t_len, u, e, h = 2, 11, 5, 7, 6
+    inputs = [torch.randn(d, t_len, u, e, generator=g), 0.3 * torch.randn(d, 3 * h, e, generator=g),
+              0.1 * torch.randn(d, 3 * h, generator=g), 0.3 * torch.randn(d, 3 * h, h, generator=g),
+              0.1 * torch.randn(d, 3 * h, generator=g)]
+    weight = torch.randn(t_len, u, d, h, generator=g)
+    results = []
+    for compiled in (False, True):
+        leaves = [t.clone().requires_grad_(True) for t in inputs]
+        w_block, b_block = _block_weights(leaves[3], leaves[4])
+        out = _StackedGRU.apply(leaves[0], leaves[1], leaves[2], w_block, b_block, compiled)
+        (out * weight).sum().backward()
+        results.append((out.detach(), [t.grad for t in leaves]))
+    torch.testing.assert_close(results[0][0], results[1][0], rtol=0, atol=1e-6)
+    for a, b in zip(results[0][1], results[1][1]):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
