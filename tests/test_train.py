@@ -22,7 +22,7 @@ from agents.train import (
     td_update,
     train,
 )
-from tests.conftest import fixture_split
+from conftest import fixture_split
 
 
 def test_args_parse_and_defaults():
