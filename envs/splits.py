@@ -27,7 +27,9 @@ Row fields (after merging with the base):
   over the directions, start poses drawn from the start regions).
 * ``step_limit``, ``robots``, ``seed``, ``description``.
 * ``expect``: the split's counts, ``{"houses", "directions", "episodes"}``, stated for readers and
-  checked when the split is built (not inherited from the base).
+  checked when the split is built (not inherited from the base), and ``digest``: the first 16 hex
+  digits of :func:`split_digest`, so that no edit to a house, direction file, generator or this
+  table can silently change a published split (bump the version instead).
 
 Start nodes are never inside the direction's first waypoint region (the first step would be done
 before the robot moves).
@@ -38,6 +40,7 @@ from __future__ import annotations
 import copy
 import difflib
 import gzip
+import hashlib
 import json
 import math
 from collections import Counter
@@ -428,10 +431,27 @@ def load_split(name: str) -> Split:
     return _build_registered(name, row)
 
 
+def split_digest(split: Split) -> str:
+    """sha256 (hex) of everything that defines a split's episodes: houses, directions, episodes, limits."""
+    body = {
+        "houses": {name: split.houses[name].to_dict() for name in sorted(split.houses)},
+        "directions": [direction_to_dict(split.directions[k]) for k in sorted(split.directions)],
+        "episodes": [[e.index, e.house, e.direction, list(e.start)] for e in split.episodes],
+        "step_limit": split.step_limit,
+        "robots": split.robots,
+    }
+    return hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
 def _check_expected(split: Split, row: Mapping[str, Any]) -> Split:
-    """The row's stated counts (``expect``: houses, directions, episodes) must match what was built."""
+    """The row's stated counts (``expect``: houses, directions, episodes) and digest must match what was built."""
     got = {"houses": len(split.houses), "directions": len(split.directions), "episodes": len(split.episodes)}
-    for key, value in row.get("expect", {}).items():
+    expect = dict(row.get("expect", {}))
+    digest = expect.pop("digest", None)
+    if digest is not None and split_digest(split)[: len(digest)] != digest:
+        raise SplitDataError(f"split {split.name!r}: its data changed (digest {split_digest(split)[:16]}, the table "
+                             f"states {digest}); a published split must not change: add a new version instead")
+    for key, value in expect.items():
         if key not in got:
             raise SplitDataError(f"split {split.name!r}: expect.{key} is not one of {sorted(got)}")
         if got[key] != value:

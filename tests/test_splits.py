@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -314,3 +315,14 @@ def test_regeneration_does_not_depend_on_the_hash_seed():
     import hashlib
 
     assert done.stdout.split() == [hashlib.sha256(generated_file(n).read_bytes()).hexdigest() for n in names]
+
+
+def test_a_changed_split_is_refused_by_its_digest():
+    from envs.splits import SplitDataError, _check_expected, load_split, split_row, split_digest
+
+    split = load_split("paper-novel-v0")
+    row = split_row("paper-novel-v0")
+    assert split_digest(split).startswith(row["expect"]["digest"])
+    moved = dataclasses.replace(split, step_limit=split.step_limit + 1)
+    with pytest.raises(SplitDataError, match="paper-novel-v0.*data changed"):
+        _check_expected(moved, row)
