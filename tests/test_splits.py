@@ -295,7 +295,7 @@ def test_rows_state_their_counts_and_a_wrong_count_is_refused():
     from envs.splits import _check_expected
 
     for name in list_splits():
-        assert set(split_row(name)["expect"]) == {"houses", "directions", "episodes"}, name
+        assert set(split_row(name)["expect"]) == {"houses", "directions", "episodes", "digest"}, name
     split = build_split("mine", [House.from_dict(TWO_ROOMS)], [direction()], episodes=4, vocabulary=VOCAB)
     assert _check_expected(split, {"expect": {"houses": 1, "episodes": 4}}) is split
     with pytest.raises(SplitDataError, match="split 'mine': the table states 3 episodes, the split has 4"):
