@@ -232,10 +232,13 @@ def build_tables(groups: Groups) -> dict[str, str]:
         cells = [_fmt(scores[s][agent]["full_success"][0], True) if agent in scores[s] else "—" for s in splits]
         point, lo, hi, n = aggregate[agent]
         md.append(f"| {agent} | " + " | ".join(cells) + f" | {_cell((point, lo, hi), True)} ({n} splits) |")
+    published: dict[str, dict[str, float]] = {}  # agent -> split -> full success, one row per agent
     for split in splits:
         for row in paper.get(split, []):
-                row_cells = [_fmt(row["full"], True) if s == split else "—" for s in splits]
-                md.append(f"| paper: {row['agent']} | " + " | ".join(row_cells) + " | — |")
+            published.setdefault(row["agent"], {})[split] = row["full"]
+    for agent, by_split in published.items():
+        row_cells = [_fmt(by_split[s], True) if s in by_split else "—" for s in splits]
+        md.append(f"| paper: {agent} | " + " | ".join(row_cells) + " | — |")
     files: dict[str, str] = {}
     csv = [
         "split,agent,source,seeds,episodes,"
