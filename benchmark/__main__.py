@@ -8,6 +8,7 @@ Commands:
   figures               draw results/figures/*.png from results/logs/
   replay RUN EPISODE    write an animated GIF of one episode of a run folder or episode log
   baselines             evaluate oracle, random, forward, turn-at-wall on every split into results/logs/
+  reference             evaluate the shipped per-seed FollowNet / no-attention checkpoints on every split
   bench world|env|eval|train   speed benchmarks
 """
 
@@ -24,6 +25,7 @@ COMMANDS: dict[str, str] = {
     "figures": "benchmark.figures",
     "replay": "benchmark.replay",
     "baselines": "benchmark.baselines",
+    "reference": "benchmark.reference",
 }
 BENCHES: dict[str, str] = {
     "world": "benchmark.bench_world",

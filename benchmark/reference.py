@@ -1,0 +1,75 @@
+"""``python -m benchmark reference``: score the shipped reference checkpoints on every split.
+
+Each trained seed ``s`` of a reference agent ships as ``agents/checkpoints/<agent>-<family>-s<s>.pt``
+(``follownet-paper-s0.pt``, ``no-attention-paper-s2.pt``, ...). Every such checkpoint is evaluated on
+every split with evaluation seed ``s`` (so the records' ``seed`` is the training seed) and its
+records are stored compressed as ``results/logs/<agent>/<split>/s<s>/episodes.jsonl.gz``. The
+leaderboard then shows, per split, the mean over training seeds with the interval across them.
+Scratch output goes to ``results/runs/<agent>-s<s>/<split>/``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import time
+from pathlib import Path
+from typing import Sequence
+
+CHECKPOINT = re.compile(r"^(?P<agent>follownet|no-attention)-(?P<family>paper|gen)-s(?P<seed>\d+)\.pt$")
+
+
+def reference_checkpoints(directory: str | Path | None = None, family: str = "paper") -> list[tuple[str, int, Path]]:
+    """``(agent, seed, path)`` of every per-seed reference checkpoint of ``family``, sorted."""
+    from agents.follownet import CHECKPOINT_DIR
+
+    folder = Path(directory) if directory is not None else CHECKPOINT_DIR
+    found = []
+    for path in sorted(folder.glob("*.pt")):
+        match = CHECKPOINT.match(path.name)
+        if match and match["family"] == family:
+            found.append((match["agent"], int(match["seed"]), path))
+    return sorted(found)
+
+
+def run_reference(results: str | Path = "results", splits: Sequence[str] | None = None, family: str = "paper",
+                  progress: bool = False, directory: str | Path | None = None) -> list[tuple[str, int, str, dict, float]]:
+    """Evaluate every per-seed checkpoint on ``splits`` (default: all); ``(agent, seed, split, summary, s)``."""
+    from agents.follownet import FollowNetAgent
+    from benchmark.evaluate import evaluate
+    from benchmark.records import write_records
+    from envs.splits import list_splits
+
+    results = Path(results)
+    checkpoints = reference_checkpoints(directory, family=family)
+    if not checkpoints:
+        raise FileNotFoundError(f"no per-seed reference checkpoints (<agent>-{family}-s<seed>.pt) in agents/checkpoints")
+    out = []
+    for agent, seed, path in checkpoints:
+        policy = FollowNetAgent(path, attention=(agent == "follownet"))
+        for split in list_splits() if splits is None else splits:
+            start = time.perf_counter()
+            report = evaluate(policy, split, seed=seed, out=results / "runs" / f"{agent}-s{seed}" / split,
+                              progress=progress)
+            write_records(results / "logs" / agent / split / f"s{seed}" / "episodes.jsonl.gz", report.records)
+            out.append((agent, seed, split, report.summary, time.perf_counter() - start))
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The command line (``--splits``, ``--family``, ``--results``)."""
+    parser = argparse.ArgumentParser(prog="python -m benchmark reference", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--splits", nargs="*", default=None, help="default: every split")
+    parser.add_argument("--family", default="paper", choices=("paper", "gen"), help="training family of the checkpoints")
+    parser.add_argument("--results", default="results")
+    parser.add_argument("--progress", action="store_true")
+    args = parser.parse_args(argv)
+    for agent, seed, split, summary, seconds in run_reference(args.results, args.splits, args.family, args.progress):
+        print(f"{split:20s} {agent:13s} s{seed}  episodes {summary['episodes']:5d}  full {100 * summary['full_success']:5.1f}%"
+              f"  partial {100 * summary['partial_success']:5.1f}%  none {100 * summary['no_success']:5.1f}%"
+              f"  SPL {summary['spl']:.3f}  nDTW {summary['ndtw']:.3f}  ({seconds:.1f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,26 @@
+"""``python -m benchmark reference``: per-seed checkpoints are found, scored and logged under their seed."""
+
+from __future__ import annotations
+
+import torch
+
+from agents.follownet import FollowNet, save_checkpoint
+from benchmark.records import read_records
+from benchmark.reference import reference_checkpoints, run_reference
+from envs.catalog import NUM_CLASSES
+from envs.language import load_vocabulary
+
+
+def test_per_seed_checkpoints_are_scored_under_their_seed(tmp_path):
+    vocabulary = list(load_vocabulary().tokens)
+    torch.manual_seed(0)
+    for name, attention in (("follownet-paper-s3.pt", True), ("no-attention-paper-s1.pt", False), ("other.pt", True)):
+        save_checkpoint(tmp_path / "ck" / name, FollowNet(len(vocabulary), NUM_CLASSES, attention=attention), vocabulary)
+    found = reference_checkpoints(tmp_path / "ck")
+    assert [(agent, seed) for agent, seed, _ in found] == [("follownet", 3), ("no-attention", 1)]
+
+    rows = run_reference(tmp_path / "results", splits=["paper-table1-v0"], directory=tmp_path / "ck")
+    assert [(agent, seed, split) for agent, seed, split, _, _ in rows] == [
+        ("follownet", 3, "paper-table1-v0"), ("no-attention", 1, "paper-table1-v0")]
+    records = read_records(tmp_path / "results/logs/follownet/paper-table1-v0/s3/episodes.jsonl.gz")
+    assert len(records) == 30 and {r["seed"] for r in records} == {3} and {r["agent"] for r in records} == {"follownet"}
