@@ -1,0 +1,135 @@
+"""Figures of the trained reference agents: learning curves (paper Fig. 4a) and attention (Fig. 5).
+
+- ``fig4a_learning_curves.png`` is drawn from the training logs in ``results/training/``
+  (``<agent>-<split>-s<seed>.csv``, long format ``env_step, updates, wall_time, key, value`` written
+  by :mod:`agents.train`): the held-out evaluation's mean return and full success against env
+  steps, the mean over seeds with the range across them.
+- ``fig5_attention.png`` plays one episode of a split with a checkpoint (the only figure that runs an
+  environment, because attention weights are not in the episode logs) and draws the attention over
+  the direction's tokens at every step.
+"""
+
+from __future__ import annotations
+
+import csv
+import re
+from collections import defaultdict
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from benchmark.figures import _pyplot, _save
+
+TRAINING_LOG = re.compile(r"^(?P<agent>follownet|no-attention)-(?P<split>.+)-s(?P<seed>\d+)\.csv$")
+CURVES = (("eval/episodic_return", "held-out mean return"), ("eval/full_success", "held-out full success"))
+COLORS = {"follownet": "tab:blue", "no-attention": "tab:red"}  # the paper's colours
+
+
+def read_training_logs(folder: str | Path, split: str = "paper-train-v0") -> dict[str, dict[int, dict[str, list]]]:
+    """``{agent: {seed: {key: [(env_step, value), ...]}}}`` for the training logs of ``split``."""
+    out: dict[str, dict[int, dict[str, list]]] = defaultdict(dict)
+    for path in sorted(Path(folder).glob("*.csv")):
+        match = TRAINING_LOG.match(path.name)
+        if not match or match["split"] != split:
+            continue
+        series: dict[str, list] = defaultdict(list)
+        with path.open(newline="") as handle:
+            for row in csv.DictReader(handle):
+                series[row["key"]].append((int(row["env_step"]), float(row["value"])))
+        out[match["agent"]][int(match["seed"])] = dict(series)
+    return dict(out)
+
+
+def fig4a(logs: dict[str, dict[int, dict[str, list]]], path: Path, title: str = "paper-train-v0") -> Path:
+    """Held-out return and full success against env steps, per agent: mean over seeds, range shaded."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(CURVES), figsize=(5.0 * len(CURVES), 3.2), squeeze=False)
+    for ax, (key, label) in zip(axes[0], CURVES):
+        for agent in sorted(logs):
+            runs = [dict(s.get(key, [])) for s in logs[agent].values()]
+            steps = sorted(set.intersection(*(set(r) for r in runs))) if runs else []
+            if not steps:
+                continue
+            values = np.array([[r[t] for t in steps] for r in runs])
+            ax.plot(steps, values.mean(0), color=COLORS.get(agent), label=f"{agent} ({len(runs)} seeds)")
+            ax.fill_between(steps, values.min(0), values.max(0), color=COLORS.get(agent), alpha=0.2, linewidth=0)
+        ax.set_xlabel("env steps (robot-steps)")
+        ax.set_ylabel(label)
+        ax.set_title(f"trained on {title}", fontsize=9)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def attention_episode(checkpoint: str | Path | None, split: str, episode: int) -> tuple[list[str], np.ndarray, str]:
+    """Play one episode alone with a FollowNet checkpoint; (tokens, attention [steps, tokens], outcome)."""
+    from agents.follownet import FollowNetAgent
+    from envs.language import load_vocabulary, tokenize
+    from envs.single import FollowNetEnv
+
+    agent = FollowNetAgent(checkpoint, attention=True)
+    env = FollowNetEnv(split)
+    obs, info = env.reset(options={"episode": episode})
+    tokens = tokenize(info["direction"])
+    agent.reset({"robot": info})
+    rows, outcome = [], "none"
+    done = False
+    while not done:
+        action = agent.act({"robot": obs})["robot"]
+        rows.append(agent.last_attention["robot"][: len(tokens)])
+        obs, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+        if done:
+            outcome = info["episode_stats"]["outcome"]
+    assert len(load_vocabulary()) > 0  # the env encoded the tokens with the shipped vocabulary
+    return tokens, np.array(rows), outcome
+
+
+def fig5(checkpoint: str | Path | None, split: str, episode: int | None, path: Path, search: int = 30) -> Path:
+    """Heat map of the attention over the direction's tokens (rows) at every step (columns).
+
+    ``episode=None`` shows the first fully successful episode among the split's first ``search``
+    (the paper shows a successful one), or episode 0 when there is none.
+    """
+    if episode is None:
+        for candidate in range(search):
+            tokens, attention, outcome = attention_episode(checkpoint, split, candidate)
+            if outcome == "full":
+                episode = candidate
+                break
+        else:
+            episode = 0
+    tokens, attention, outcome = attention_episode(checkpoint, split, episode)
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(min(12.0, max(4.0, 0.25 * len(attention) + 2)), max(3.0, 0.18 * len(tokens) + 1)))
+    ax.imshow(attention.T, aspect="auto", cmap="magma", interpolation="nearest")
+    ax.set_yticks(range(len(tokens)))
+    ax.set_yticklabels(tokens, fontsize=6)
+    ax.set_xlabel("time step")
+    ax.set_title(f"FollowNet attention, {split} episode {episode} ({outcome})", fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m benchmark learning [--results DIR] [--split S] [--episode I]``: Fig. 4a and Fig. 5."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m benchmark learning", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--results", default="results")
+    parser.add_argument("--split", default="paper-novel-v0", help="split of the attention episode")
+    parser.add_argument("--episode", type=int, default=None,
+                        help="episode index of the attention figure (default: the first fully successful one)")
+    parser.add_argument("--checkpoint", default=None, help="FollowNet checkpoint (default: the shipped one)")
+    args = parser.parse_args(argv)
+    results = Path(args.results)
+    logs = read_training_logs(results / "training")
+    if logs:
+        print(fig4a(logs, results / "figures" / "fig4a_learning_curves.png"))
+    print(fig5(args.checkpoint, args.split, args.episode, results / "figures" / "fig5_attention.png"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

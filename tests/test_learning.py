@@ -1,0 +1,27 @@
+"""Fig. 4a from training logs and Fig. 5 from one played episode."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from benchmark.learning import attention_episode, fig4a, fig5, read_training_logs
+
+
+def test_learning_curves_from_training_logs(tmp_path):
+    rows = ["env_step,updates,wall_time,key,value"]
+    for step, value in ((10000, 0.0), (20000, 0.5)):
+        rows += [f"{step},1,0.0,eval/episodic_return,{value}", f"{step},1,0.0,eval/full_success,{value}"]
+    for name in ("follownet-paper-train-v0-s0.csv", "follownet-paper-train-v0-s1.csv", "no-attention-gen-train-v0-s0.csv"):
+        (tmp_path / name).write_text("\n".join(rows) + "\n")
+    logs = read_training_logs(tmp_path)
+    assert sorted(logs) == ["follownet"] and sorted(logs["follownet"]) == [0, 1]
+    assert logs["follownet"][1]["eval/full_success"] == [(10000, 0.0), (20000, 0.5)]
+    assert fig4a(logs, tmp_path / "fig4a.png").stat().st_size > 1000
+
+
+def test_attention_of_one_episode_sums_to_one_over_the_direction(tmp_path):
+    tokens, attention, outcome = attention_episode(None, "paper-table1-v0", 0)
+    assert attention.shape[1] == len(tokens) and len(attention) >= 1
+    assert np.allclose(attention.sum(1), 1.0, atol=1e-5)
+    assert outcome in ("full", "partial", "none")
+    assert fig5(None, "paper-table1-v0", 0, tmp_path / "fig5.png").stat().st_size > 1000
