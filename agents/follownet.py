@@ -617,15 +617,23 @@ class FollowNetAgent:
 
     All robots of one ``act`` call go through one forward pass. ``checkpoint`` is a path; without it
     the shipped checkpoint for ``attention`` is loaded. Observations must carry token ids from the
-    vocabulary the checkpoint was trained with (the env's default vocabulary).
+    vocabulary the checkpoint was trained with; ``shipped_vocabulary=True`` (the registered agents)
+    checks that it is the shipped one, which the registered splits' envs encode with.
     """
 
-    def __init__(self, checkpoint: str | Path | None = None, attention: bool = True, model: FollowNet | None = None):
+    def __init__(self, checkpoint: str | Path | None = None, attention: bool = True, model: FollowNet | None = None,
+                 shipped_vocabulary: bool = False):
         if model is None:
             if checkpoint is None:
                 checkpoint = CHECKPOINT_DIR / ("follownet.pt" if attention else "no-attention.pt")
             model, data = load_checkpoint(checkpoint)
             self.vocabulary: list[str] | None = data["vocabulary"]
+            from envs.language import load_vocabulary
+
+            if shipped_vocabulary and tuple(self.vocabulary) != tuple(load_vocabulary().tokens):
+                # The env encodes directions with the shipped vocabulary; other token ids would be noise.
+                raise ValueError(f"checkpoint {checkpoint}: its vocabulary ({len(self.vocabulary)} tokens) is not "
+                                 f"the shipped one (envs/data/vocab.txt, {len(load_vocabulary())} tokens)")
             self.metadata: dict[str, Any] = data.get("metadata", {})
         else:
             self.vocabulary, self.metadata = None, {}
@@ -653,12 +661,12 @@ class FollowNetAgent:
 
 def load_follownet(checkpoint: str | Path | None = None) -> FollowNetAgent:
     """The shipped FollowNet agent (agents/checkpoints/follownet.pt unless ``checkpoint`` is given)."""
-    return FollowNetAgent(checkpoint, attention=True)
+    return FollowNetAgent(checkpoint, attention=True, shipped_vocabulary=True)
 
 
 def load_no_attention(checkpoint: str | Path | None = None) -> FollowNetAgent:
     """The shipped no-attention baseline (agents/checkpoints/no-attention.pt unless ``checkpoint``)."""
-    return FollowNetAgent(checkpoint, attention=False)
+    return FollowNetAgent(checkpoint, attention=False, shipped_vocabulary=True)
 
 
 # Registry entry points: ``agents.follownet:follownet`` and ``agents.follownet:no_attention``.

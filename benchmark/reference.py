@@ -46,7 +46,7 @@ def run_reference(results: str | Path = "results", splits: Sequence[str] | None 
         raise FileNotFoundError(f"no per-seed reference checkpoints (<agent>-{family}-s<seed>.pt) in agents/checkpoints")
     out = []
     for agent, seed, path in checkpoints:
-        policy = FollowNetAgent(path, attention=(agent == "follownet"))
+        policy = FollowNetAgent(path, attention=(agent == "follownet"), shipped_vocabulary=True)
         for split in list_splits() if splits is None else splits:
             start = time.perf_counter()
             report = evaluate(policy, split, seed=seed, out=results / "runs" / f"{agent}-s{seed}" / split,

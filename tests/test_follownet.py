@@ -226,3 +226,15 @@ def test_compiled_and_torch_gru_loops_agree():
     torch.testing.assert_close(results[0][0], results[1][0], rtol=0, atol=1e-6)
     for a, b in zip(results[0][1], results[1][1]):
         torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
+
+
+def test_a_checkpoint_with_another_vocabulary_is_refused(tmp_path):
+    from agents.follownet import FollowNet, FollowNetAgent, save_checkpoint
+    from envs.catalog import NUM_CLASSES
+    from envs.language import load_vocabulary
+
+    tokens = list(load_vocabulary().tokens)[:-1] + ["zebra"]
+    save_checkpoint(tmp_path / "odd.pt", FollowNet(len(tokens), NUM_CLASSES), tokens)
+    with pytest.raises(ValueError, match="odd.pt: its vocabulary .* is not the shipped one"):
+        FollowNetAgent(tmp_path / "odd.pt", shipped_vocabulary=True)
+    assert FollowNetAgent(tmp_path / "odd.pt").vocabulary == tokens  # a user's own vocabulary, unchecked
