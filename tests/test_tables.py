@@ -91,3 +91,14 @@ def test_figures_are_drawn(results):
         "fig7b_turning.png", "fig7c_success_vs_waypoints.png",
     ]
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size < 200_000 for p in written)
+
+
+def test_committed_tables_are_what_the_committed_logs_give():
+    """results/leaderboard.* and results/tables/ are exactly `python -m benchmark tables` of results/logs/."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "results"
+    built = T.build_tables(T.group_records(T.find_logs(root)))
+    assert built, "no logs under results/logs"
+    for name, text in built.items():
+        assert (root / name).read_text() == text, f"results/{name} is stale: run python -m benchmark tables"
