@@ -350,14 +350,20 @@ def td_update(online: FollowNet, target: FollowNet, optimizer: torch.optim.Optim
     lang = encode_instructions([online], tokens)[0]
     q_all, _ = online.head(online.encode_semantic(batch["semantic"]), online.encode_depth(batch["depth"]),
                            lang, inverse, length)
-    q = q_all.gather(1, batch["action"].unsqueeze(1)).squeeze(1)
+    return _gradient_step(online, optimizer, q_all, batch["action"], td_target, max_grad_norm)
+
+
+def _gradient_step(online: FollowNet, optimizer: torch.optim.Optimizer, q_all: torch.Tensor, action: torch.Tensor,
+                   td_target: torch.Tensor, max_grad_norm: float) -> tuple[float, float]:
+    """Huber loss of the taken actions' Q against the TD target, one clipped Adam step; (loss, mean Q)."""
+    q = q_all.gather(1, action.unsqueeze(1)).squeeze(1)
     loss = F.smooth_l1_loss(q, td_target)
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
     if max_grad_norm > 0:
         torch.nn.utils.clip_grad_norm_(online.parameters(), max_grad_norm, foreach=True)
     optimizer.step()
-    return float(loss), float(q.detach().mean())
+    return float(loss.detach()), float(q.detach().mean())
 
 
 def naive_td_update(online: FollowNet, target: FollowNet, optimizer: torch.optim.Optimizer, batch: dict[str, Any],
@@ -368,14 +374,7 @@ def naive_td_update(online: FollowNet, target: FollowNet, optimizer: torch.optim
         q_next = target(batch["next_semantic"], batch["next_depth"], instruction, naive=True)
         td_target = batch["reward"] + gamma * q_next.max(1).values * (1.0 - batch["terminated"])
     q_all = online(batch["semantic"], batch["depth"], instruction, naive=True)
-    q = q_all.gather(1, batch["action"].unsqueeze(1)).squeeze(1)
-    loss = F.smooth_l1_loss(q, td_target)
-    optimizer.zero_grad(set_to_none=True)
-    loss.backward()
-    if max_grad_norm > 0:
-        torch.nn.utils.clip_grad_norm_(online.parameters(), max_grad_norm, foreach=True)
-    optimizer.step()
-    return float(loss), float(q.detach().mean())
+    return _gradient_step(online, optimizer, q_all, batch["action"], td_target, max_grad_norm)
 
 
 def act(model: FollowNet, obs: dict[str, np.ndarray]) -> np.ndarray:

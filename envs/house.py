@@ -445,30 +445,19 @@ def _merge_edges(east: np.ndarray, south: np.ndarray, inside: np.ndarray) -> np.
     return _runs(south_full, east_full)
 
 
+def _true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """``(start, stop)`` of every maximal run of True in a 1-D bool array."""
+    padded = np.concatenate(([False], mask, [False])).astype(np.int8)
+    edges = np.flatnonzero(np.diff(padded))
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+
+
 def _runs(horizontal: np.ndarray, vertical: np.ndarray) -> np.ndarray:
-    segments: list[tuple[float, float, float, float]] = []
-    for y in range(horizontal.shape[0]):
-        c = 0
-        row = horizontal[y]
-        while c < row.size:
-            if row[c]:
-                start = c
-                while c < row.size and row[c]:
-                    c += 1
-                segments.append((float(start), float(y), float(c), float(y)))
-            else:
-                c += 1
-    for x in range(vertical.shape[1]):
-        r = 0
-        col = vertical[:, x]
-        while r < col.size:
-            if col[r]:
-                start = r
-                while r < col.size and col[r]:
-                    r += 1
-                segments.append((float(x), float(start), float(x), float(r)))
-            else:
-                r += 1
+    """Segments of the True runs along each horizontal line y and each vertical line x."""
+    segments = [(float(a), float(y), float(b), float(y)) for y in range(horizontal.shape[0])
+                for a, b in _true_runs(horizontal[y])]
+    segments += [(float(x), float(a), float(x), float(b)) for x in range(vertical.shape[1])
+                 for a, b in _true_runs(vertical[:, x])]
     return np.asarray(segments, dtype=np.float64).reshape(-1, 4)
 
 
