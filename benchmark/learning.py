@@ -65,7 +65,7 @@ def fig4a(logs: dict[str, dict[int, dict[str, list]]], path: Path, title: str = 
 def attention_episode(checkpoint: str | Path | None, split: str, episode: int) -> tuple[list[str], np.ndarray, str]:
     """Play one episode alone with a FollowNet checkpoint; (tokens, attention [steps, tokens], outcome)."""
     from agents.follownet import FollowNetAgent
-    from envs.language import load_vocabulary, tokenize
+    from envs.language import tokenize
     from envs.single import FollowNetEnv
 
     agent = FollowNetAgent(checkpoint, attention=True)
@@ -82,7 +82,6 @@ def attention_episode(checkpoint: str | Path | None, split: str, episode: int) -
         done = terminated or truncated
         if done:
             outcome = info["episode_stats"]["outcome"]
-    assert len(load_vocabulary()) > 0  # the env encoded the tokens with the shipped vocabulary
     return tokens, np.array(rows), outcome
 
 
@@ -92,15 +91,15 @@ def fig5(checkpoint: str | Path | None, split: str, episode: int | None, path: P
     ``episode=None`` shows the first fully successful episode among the split's first ``search``
     (the paper shows a successful one), or episode 0 when there is none.
     """
-    if episode is None:
-        for candidate in range(search):
-            tokens, attention, outcome = attention_episode(checkpoint, split, candidate)
-            if outcome == "full":
-                episode = candidate
-                break
-        else:
-            episode = 0
-    tokens, attention, outcome = attention_episode(checkpoint, split, episode)
+    played = None
+    for candidate in ([episode] if episode is not None else range(search)):
+        played = attention_episode(checkpoint, split, candidate)
+        if episode is not None or played[2] == "full":
+            episode = candidate
+            break
+    else:  # no successful episode among the first ``search``: show episode 0
+        episode, played = 0, attention_episode(checkpoint, split, 0)
+    tokens, attention, outcome = played
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(min(12.0, max(4.0, 0.25 * len(attention) + 2)), max(3.0, 0.18 * len(tokens) + 1)))
     ax.imshow(attention.T, aspect="auto", cmap="magma", interpolation="nearest")
