@@ -567,6 +567,54 @@ def dqn_q_values(
     return q, q_next
 
 
+class LanguageCache:
+    """A fixed network's encoding of each distinct direction (row id -> GRU outputs, final states).
+
+    Valid while the network's weights do not change: the trainer keeps one for the target network
+    (cleared at each target copy), the agent one per round (cleared at ``reset``).
+    """
+
+    def __init__(self) -> None:
+        self.outputs: torch.Tensor | None = None
+        self.final: torch.Tensor | None = None
+        self.known = torch.zeros(0, dtype=torch.bool)
+
+    def clear(self) -> None:
+        self.known[:] = False
+
+    def get(self, model: FollowNet, tokens: torch.Tensor, token_ids: torch.Tensor):
+        """(outputs [U, T, 2H], final [U, 2H], mask [U, T]) of ``tokens`` (rows ``token_ids``)."""
+        mask = tokens != 0
+        lengths = mask.sum(1).clamp(min=1)
+        longest = int(lengths.max())
+        mask = mask[:, :longest].clone()
+        mask[:, 0] |= lengths == 1
+        need = int(token_ids.max()) + 1
+        if self.outputs is not None and self.outputs.shape[1] != tokens.shape[1]:
+            self.outputs = None  # another padded width: start afresh
+            self.known = torch.zeros(0, dtype=torch.bool)
+        if self.outputs is None or need > self.known.numel():
+            size = max(need, 2 * self.known.numel(), 64)
+            width = 2 * model.config.gru_units
+            outputs = torch.zeros(size, tokens.shape[1], width)
+            final = torch.zeros(size, width)
+            known = torch.zeros(size, dtype=torch.bool)
+            if self.outputs is not None:
+                n = self.known.numel()
+                outputs[:n], final[:n], known[:n] = self.outputs, self.final, self.known
+            self.outputs, self.final, self.known = outputs, final, known
+        missing = ~self.known[token_ids]
+        if missing.any():
+            rows = token_ids[missing]
+            with torch.no_grad():
+                out, fin, _ = encode_instructions([model], tokens[missing], grad=[False])[0]
+            self.outputs[rows] = 0.0
+            self.outputs[rows, : out.shape[1]] = out
+            self.final[rows] = fin
+            self.known[rows] = True
+        return self.outputs[token_ids, :longest], self.final[token_ids], mask
+
+
 def count_parameters(model: nn.Module) -> int:
     """Number of trainable scalars in ``model``."""
     return sum(p.numel() for p in model.parameters() if p.requires_grad)
@@ -640,9 +688,15 @@ class FollowNetAgent:
         self.model = model.eval()
         self.name = "follownet" if self.model.config.attention else "no-attention"
         self.last_attention: dict[str, np.ndarray] = {}
+        self._language = LanguageCache()  # each direction is encoded once per round
+        self._row_ids: dict[bytes, int] = {}
 
     def reset(self, infos: dict[str, dict]) -> None:
-        """Nothing to reset: the policy is memoryless (each step sees the whole direction)."""
+        """Forget the cached direction encodings (the policy itself is memoryless: each step sees the
+        whole direction). Clearing per round keeps the cache small and right even if the wrapped
+        model's weights change between rounds."""
+        self._language = LanguageCache()
+        self._row_ids = {}
 
     def act(self, observations: dict[str, dict[str, np.ndarray]]) -> dict[str, int]:
         """Greedy actions for every robot in ``observations``; attention weights go to ``last_attention``."""
@@ -651,9 +705,13 @@ class FollowNetAgent:
         ids = list(observations)
         semantic = torch.from_numpy(np.stack([observations[r]["semantic"] for r in ids]))
         depth = torch.from_numpy(np.stack([observations[r]["depth"] for r in ids]).astype(np.float32, copy=False))
-        instruction = torch.from_numpy(np.stack([observations[r]["instruction"] for r in ids]).astype(np.int64))
+        rows = np.stack([observations[r]["instruction"] for r in ids]).astype(np.int64)
+        row_ids = np.array([self._row_ids.setdefault(row.tobytes(), len(self._row_ids)) for row in rows])
+        unique_ids, first, inverse = np.unique(row_ids, return_index=True, return_inverse=True)
         with torch.inference_mode():
-            q, alpha = self.model(semantic, depth, instruction, return_attention=True)
+            language = self._language.get(self.model, torch.from_numpy(rows[first]), torch.from_numpy(unique_ids))
+            q, alpha = self.model.head(self.model.encode_semantic(semantic), self.model.encode_depth(depth), language,
+                                       torch.from_numpy(inverse.reshape(-1)), rows.shape[1])
         actions = q.argmax(1).tolist()
         self.last_attention = {} if alpha is None else {r: alpha[i].numpy().copy() for i, r in enumerate(ids)}
         return {r: int(a) for r, a in zip(ids, actions)}

@@ -47,7 +47,9 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
-from agents.follownet import FollowNet, encode_instructions, save_checkpoint
+from agents.follownet import FollowNet, LanguageCache, encode_instructions, save_checkpoint
+
+TargetLanguageCache = LanguageCache  # the target network's encodings, valid until the next target copy
 
 AGENTS = {"follownet": True, "no-attention": False}  # name -> attention
 HELD_OUT = {"paper-train-v0": "paper-novel-v0", "gen-train-v0": "gen-novel-v0"}
@@ -69,6 +71,8 @@ class Args:
     learning_rate: float = field(default=1.70974e-4, metadata={"help": "Adam learning rate (the paper's)"})
     gamma: float = field(default=0.990022, metadata={"help": "discount (the paper's)"})
     batch_size: int = field(default=32, metadata={"help": "transitions per update"})
+    n_step: int = field(default=3, metadata={"help": "steps of the multi-step return (1: one-step DQN as in the paper)"})
+    double_q: bool = field(default=True, metadata={"help": "Double DQN targets (the online net picks the next action)"})
     learning_starts: int = field(default=10_000, metadata={"help": "env steps before the first update"})
     train_frequency: int = field(default=4, metadata={"help": "env steps per update"})
     target_network_frequency: int = field(default=4_000, metadata={"help": "env steps between target copies"})
@@ -95,7 +99,8 @@ class Args:
             self.eval_split = HELD_OUT.get(self.split, self.split)
         if not self.out:
             self.out = f"runs/{self.agent}-{self.split}-s{self.seed}"
-        for name in ("total_steps", "buffer_size", "batch_size", "train_frequency", "checkpoint_every", "eval_every"):
+        for name in ("total_steps", "buffer_size", "batch_size", "n_step", "train_frequency", "checkpoint_every",
+                     "eval_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(self, name)}")
 
@@ -235,11 +240,54 @@ class ReplayBuffer:
             out = np.concatenate([out, idx[self.valid[idx]]])
         return out[:batch]
 
-    def gather(self, idx: np.ndarray) -> dict[str, Any]:
-        """Tensors of the sampled transitions; directions as distinct rows plus an inverse index."""
-        finals = self.final[idx]
+    def returns(self, idx: np.ndarray, gamma: float, n_step: int) -> tuple[np.ndarray, ...]:
+        """n-step returns of records ``idx``: (return, discount, bootstrap record, bootstrap final).
+
+        The return sums ``gamma^k r_(t+k)`` along the robot's own records for up to ``n_step`` steps,
+        stopping early at the episode's end (terminated: ``discount`` 0; truncated or cut: bootstrap
+        from its final observation) or at a record whose own successor is not known yet. The target
+        is ``return + discount * max_a Q(s')`` with ``discount = gamma^m`` for the ``m`` steps taken;
+        ``s'`` is record ``boot`` (or final entry ``boot_final`` where that is >= 0).
+        """
+        idx = np.asarray(idx, np.int64)
+        ret = np.zeros(len(idx), np.float64)
+        disc = np.ones(len(idx), np.float64)
+        cur = idx.copy()
+        boot = np.zeros(len(idx), np.int64)
+        boot_final = np.full(len(idx), -1, np.int64)
+        live = np.ones(len(idx), bool)
+        for k in range(n_step):
+            i = np.nonzero(live)[0]
+            c = cur[i]
+            ret[i] += disc[i] * self.reward[c]
+            disc[i] *= gamma
+            term = self.terminated[c]
+            fin = self.final[c]
+            ended = term | (fin >= 0)
+            disc[i[term]] = 0.0
+            cut = ~term & (fin >= 0)
+            boot_final[i[cut]] = fin[cut]
+            go_on = ~ended
+            nxt = self.next[c]
+            boot[i[go_on]] = nxt[go_on]
+            cont = np.zeros(len(i), bool)
+            if k + 1 < n_step:
+                cont[go_on] = self.valid[nxt[go_on]]
+            live[i[~cont]] = False
+            cur[i[cont]] = nxt[cont]
+            if not live.any():
+                break
+        return ret.astype(np.float32), disc.astype(np.float32), boot, boot_final
+
+    def gather(self, idx: np.ndarray, gamma: float = 0.99, n_step: int = 1) -> dict[str, Any]:
+        """Tensors of the sampled transitions; directions as distinct rows plus an inverse index.
+
+        ``reward`` is the ``n_step`` return and ``discount`` the factor of the bootstrap value (see
+        :meth:`returns`); with ``n_step=1`` they are ``r`` and ``gamma (1 - terminated)``.
+        """
+        ret, disc, boot, finals = self.returns(idx, gamma, n_step)
         has_final = finals >= 0
-        nxt = np.where(has_final, 0, self.next[idx])
+        nxt = np.where(has_final, 0, boot)
         next_sem = self.semantic[nxt]
         next_depth = self.depth[nxt]
         if has_final.any():
@@ -255,7 +303,8 @@ class ReplayBuffer:
             "token_ids": torch.from_numpy(ids.astype(np.int64)),
             "inverse": torch.from_numpy(inverse.reshape(-1).astype(np.int64)),
             "action": torch.from_numpy(self.action[idx]),
-            "reward": torch.from_numpy(self.reward[idx]),
+            "reward": torch.from_numpy(ret),
+            "discount": torch.from_numpy(disc),
             "terminated": torch.from_numpy(self.terminated[idx].astype(np.float32)),
         }
 
@@ -280,47 +329,6 @@ class ReplayBuffer:
 
 
 # ---------------------------------------------------------------------------------------- the update
-class TargetLanguageCache:
-    """The target network's encoding of each distinct direction, valid until the next target copy."""
-
-    def __init__(self) -> None:
-        self.outputs: torch.Tensor | None = None
-        self.final: torch.Tensor | None = None
-        self.known = torch.zeros(0, dtype=torch.bool)
-
-    def clear(self) -> None:
-        self.known[:] = False
-
-    def get(self, target: FollowNet, tokens: torch.Tensor, token_ids: torch.Tensor):
-        """(outputs [U, T, 2H], final [U, 2H], mask [U, T]) of ``tokens`` (rows ``token_ids``)."""
-        mask = tokens != 0
-        lengths = mask.sum(1).clamp(min=1)
-        longest = int(lengths.max())
-        mask = mask[:, :longest].clone()
-        mask[:, 0] |= lengths == 1
-        need = int(token_ids.max()) + 1
-        if self.outputs is None or need > self.known.numel():
-            size = max(need, 2 * self.known.numel(), 64)
-            width = 2 * target.config.gru_units
-            outputs = torch.zeros(size, tokens.shape[1], width)
-            final = torch.zeros(size, width)
-            known = torch.zeros(size, dtype=torch.bool)
-            if self.outputs is not None:
-                n = self.known.numel()
-                outputs[:n], final[:n], known[:n] = self.outputs, self.final, self.known
-            self.outputs, self.final, self.known = outputs, final, known
-        missing = ~self.known[token_ids]
-        if missing.any():
-            rows = token_ids[missing]
-            with torch.no_grad():
-                out, fin, _ = encode_instructions([target], tokens[missing], grad=[False])[0]
-            self.outputs[rows] = 0.0
-            self.outputs[rows, : out.shape[1]] = out
-            self.final[rows] = fin
-            self.known[rows] = True
-        return self.outputs[token_ids, :longest], self.final[token_ids], mask
-
-
 def make_optimizer(model: torch.nn.Module, lr: float) -> torch.optim.Optimizer:
     """Adam; the fused CPU kernel (same algorithm, one pass over all parameters) when available."""
     try:
@@ -330,14 +338,19 @@ def make_optimizer(model: torch.nn.Module, lr: float) -> torch.optim.Optimizer:
 
 
 def td_update(online: FollowNet, target: FollowNet, optimizer: torch.optim.Optimizer, batch: dict[str, Any],
-              gamma: float, max_grad_norm: float, cache: TargetLanguageCache | None = None) -> tuple[float, float]:
-    """One DQN step (Huber loss on the TD error, target ``r + gamma (1 - done) max_a Q_target``).
+              gamma: float, max_grad_norm: float, cache: LanguageCache | None = None,
+              double_q: bool = False) -> tuple[float, float]:
+    """One DQN step: Huber loss on the TD error against ``r + discount * Q_target(s', a*)``.
 
-    Returns (loss, mean Q of the taken actions). With ``cache`` the target network's direction
-    encodings come from it (the same numbers: the target weights do not change between copies).
+    ``a*`` is ``argmax_a Q_target(s', a)`` (DQN), or ``argmax_a Q_online(s', a)`` with ``double_q``
+    (Double DQN, van Hasselt et al. 2016). ``discount`` is the batch's (``gamma^m (1 - terminated)``
+    for an ``m``-step return), else ``gamma (1 - terminated)``. Returns (loss, mean Q of the taken
+    actions). With ``cache`` the target network's direction encodings come from it (the same
+    numbers: the target weights do not change between copies).
     """
     tokens, inverse = batch["tokens"], batch["inverse"]
     length = tokens.shape[1]
+    lang = encode_instructions([online], tokens)[0]
     with torch.no_grad():
         if cache is not None:
             lang_target = cache.get(target, tokens, batch["token_ids"])
@@ -346,11 +359,27 @@ def td_update(online: FollowNet, target: FollowNet, optimizer: torch.optim.Optim
         v_s = target.encode_semantic(batch["next_semantic"])
         v_d = target.encode_depth(batch["next_depth"])
         q_next, _ = target.head(v_s, v_d, lang_target, inverse, length)
-        td_target = batch["reward"] + gamma * q_next.max(1).values * (1.0 - batch["terminated"])
-    lang = encode_instructions([online], tokens)[0]
+        chooser = None
+        if double_q:
+            detached = tuple(t.detach() for t in lang)
+            chooser, _ = online.head(online.encode_semantic(batch["next_semantic"]),
+                                     online.encode_depth(batch["next_depth"]), detached, inverse, length)
+        td_target = _td_target(batch, q_next, gamma, chooser)
     q_all, _ = online.head(online.encode_semantic(batch["semantic"]), online.encode_depth(batch["depth"]),
                            lang, inverse, length)
     return _gradient_step(online, optimizer, q_all, batch["action"], td_target, max_grad_norm)
+
+
+def _td_target(batch: dict[str, Any], q_next: torch.Tensor, gamma: float, chooser: torch.Tensor | None) -> torch.Tensor:
+    """``reward + discount * q_next[a*]`` with ``a*`` the argmax of ``chooser`` (default: of ``q_next``)."""
+    if chooser is None:
+        value = q_next.max(1).values
+    else:
+        value = q_next.gather(1, chooser.argmax(1, keepdim=True)).squeeze(1)
+    discount = batch.get("discount")
+    if discount is None:
+        discount = gamma * (1.0 - batch["terminated"])
+    return batch["reward"] + discount * value
 
 
 def _gradient_step(online: FollowNet, optimizer: torch.optim.Optimizer, q_all: torch.Tensor, action: torch.Tensor,
@@ -367,12 +396,13 @@ def _gradient_step(online: FollowNet, optimizer: torch.optim.Optimizer, q_all: t
 
 
 def naive_td_update(online: FollowNet, target: FollowNet, optimizer: torch.optim.Optimizer, batch: dict[str, Any],
-                    gamma: float, max_grad_norm: float) -> tuple[float, float]:
+                    gamma: float, max_grad_norm: float, double_q: bool = False) -> tuple[float, float]:
     """The textbook update (one-hot image, ``nn.GRU`` per row, separate passes); for timing and tests."""
     instruction = batch["tokens"][batch["inverse"]]
     with torch.no_grad():
         q_next = target(batch["next_semantic"], batch["next_depth"], instruction, naive=True)
-        td_target = batch["reward"] + gamma * q_next.max(1).values * (1.0 - batch["terminated"])
+        chooser = online(batch["next_semantic"], batch["next_depth"], instruction, naive=True) if double_q else None
+        td_target = _td_target(batch, q_next, gamma, chooser)
     q_all = online(batch["semantic"], batch["depth"], instruction, naive=True)
     return _gradient_step(online, optimizer, q_all, batch["action"], td_target, max_grad_norm)
 
@@ -528,7 +558,7 @@ def train(args: Args, split: Any = None, eval_split: Any = None, stop_at: int | 
     optimizer = make_optimizer(online, args.learning_rate)
     final_capacity = max(args.buffer_size // 10, 4 * B)
     replay = ReplayBuffer(args.buffer_size, B, image_shape, final_capacity)
-    cache = TargetLanguageCache()
+    cache = LanguageCache()
     rng = np.random.default_rng(args.seed)
 
     env_step = updates = 0
@@ -598,8 +628,9 @@ def train(args: Args, split: Any = None, eval_split: Any = None, stop_at: int | 
         if env_step > args.learning_starts:
             due = (env_step - args.learning_starts) // args.train_frequency
             while updates < due:
-                batch = replay.gather(replay.sample(rng, args.batch_size))
-                loss, q = td_update(online, target, optimizer, batch, args.gamma, args.max_grad_norm, cache)
+                batch = replay.gather(replay.sample(rng, args.batch_size), args.gamma, args.n_step)
+                loss, q = td_update(online, target, optimizer, batch, args.gamma, args.max_grad_norm, cache,
+                                    args.double_q)
                 updates += 1
                 stats["loss"] += loss
                 stats["q"] += q

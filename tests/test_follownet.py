@@ -194,6 +194,13 @@ def test_agent_acts_greedily_for_every_robot(tmp_path):
     assert all(type(a) is int for a in actions.values())
     assert set(agent.last_attention) == set(ids)
     np.testing.assert_allclose(agent.last_attention[ids[0]].sum(), 1.0, rtol=1e-5)
+    # Later steps reuse the round's cached direction encodings: same actions, same attention.
+    _, alpha = model(semantic, depth, instruction, return_attention=True)
+    some = ids[::-2]
+    again = agent.act({r: obs[r] for r in some})
+    assert again == {r: actions[r] for r in some}
+    for r in some:
+        np.testing.assert_allclose(agent.last_attention[r], alpha[ids.index(r)].detach().numpy(), rtol=1e-5, atol=1e-6)
     assert agent.act({}) == {}
 
 

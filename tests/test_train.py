@@ -99,6 +99,39 @@ def test_replay_overwritten_final_invalidates_its_owner_and_state_round_trips():
     assert b["next_semantic"][:, 0, 0].tolist() == [101, 102]
 
 
+def test_n_step_returns_follow_the_robot_and_stop_at_episode_ends():
+    rb = ReplayBuffer(capacity=32, slots=2, image_shape=(2, 2), final_capacity=4)
+    slots = np.array([0, 1])
+    no = np.zeros(2, bool)
+    # slot 0: rewards 0, .05, 0, 1 then terminated; slot 1: rewards .05, 0 then truncated (final obs 99)
+    plan = [((0.0, 0.05), (False, False), (False, False)), ((0.05, 0.0), (False, False), (False, True)),
+            ((0.0, 0.0), (False, False), (False, False)), ((1.0, 0.0), (True, False), (False, False))]
+    recs = []
+    for t, (reward, term, trunc) in enumerate(plan):
+        rec = rb.add_observations(slots, _obs([10 + t, 20 + t]), np.zeros(2, np.int64))
+        rb.add_outcomes(slots, rec, np.array(reward), np.array(term), np.array(trunc), _obs([0, 99]))
+        recs.append(rec)
+    s0 = [int(r[0]) for r in recs]
+    s1 = [int(r[1]) for r in recs]
+    g = 0.5
+    ret, disc, boot, final = rb.returns(np.array([s0[0], s0[2], s0[3], s1[0]]), g, 3)
+    np.testing.assert_allclose(ret, [0 + g * 0.05 + g * g * 0, 0 + g * 1.0, 1.0, 0.05 + g * 0.0])
+    np.testing.assert_allclose(disc, [g**3, 0.0, 0.0, g**2])
+    assert boot[0] == s0[3] and final[0] == -1 and final[3] >= 0
+    batch = rb.gather(np.array([s0[0], s1[0]]), g, 3)
+    assert batch["next_semantic"][:, 0, 0].tolist() == [13, 99]
+    # one step: plain rewards and gamma (1 - terminated)
+    batch = rb.gather(np.array([s0[0], s0[3]]), g, 1)
+    assert batch["reward"].tolist() == [0.0, 1.0] and batch["discount"].tolist() == [g, 0.0]
+    assert batch["next_semantic"][0, 0, 0] == 11
+    # slot 1's second episode is still open: its first record stops at the record still pending
+    open_ = rb.add_observations(slots, _obs([50, 60]), np.zeros(2, np.int64))
+    rb.add_outcomes(slots, open_, np.array([0.0, 0.05]), no, no, _obs([0, 0]))
+    ret, disc, boot, final = rb.returns(np.array([s1[2]]), g, 5)
+    np.testing.assert_allclose(ret, [0.0 + g * 0.0])
+    assert disc[0] == g**2 and boot[0] == int(open_[1]) and final[0] == -1
+
+
 def _random_batch(vocab=30, seed=0):
     g = torch.Generator().manual_seed(seed)
     tokens = torch.zeros(3, 16, dtype=torch.long)
@@ -117,8 +150,8 @@ def _random_batch(vocab=30, seed=0):
     }
 
 
-@pytest.mark.parametrize("attention", [True, False])
-def test_fast_update_equals_naive_update(attention):
+@pytest.mark.parametrize("attention,double_q", [(True, False), (False, False), (True, True)])
+def test_fast_update_equals_naive_update(attention, double_q):
     torch.manual_seed(0)
     online = FollowNet(30, 29, attention=attention)
     target = copy.deepcopy(online)
@@ -131,8 +164,8 @@ def test_fast_update_equals_naive_update(attention):
     cache = TargetLanguageCache()
     for step in range(3):
         batch = _random_batch(seed=step)
-        loss_a, q_a = td_update(online, target, opt_a, batch, 0.99, 10.0, cache)
-        loss_b, q_b = naive_td_update(twin, target, opt_b, batch, 0.99, 10.0)
+        loss_a, q_a = td_update(online, target, opt_a, batch, 0.99, 10.0, cache, double_q)
+        loss_b, q_b = naive_td_update(twin, target, opt_b, batch, 0.99, 10.0, double_q)
         assert loss_a == pytest.approx(loss_b, rel=1e-5, abs=1e-7)
         assert q_a == pytest.approx(q_b, rel=1e-5, abs=1e-7)
     for (name, a), b in zip(online.state_dict().items(), twin.state_dict().values()):
