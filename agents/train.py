@@ -518,7 +518,7 @@ def model_metadata(args: Args, env_step: int, updates: int, extra: dict[str, flo
     """Training metadata stored in the small model checkpoints."""
     meta = {"agent": args.agent, "split": args.split, "eval_split": args.eval_split, "seed": args.seed,
             "env_steps": env_step, "updates": updates, "total_steps": args.total_steps,
-            "args": {f.name: getattr(args, f.name) for f in fields(Args)}}
+            "args": {f.name: getattr(args, f.name) for f in fields(Args) if f.name != "out"}}  # no local paths
     meta.update(extra or {})
     return meta
 
