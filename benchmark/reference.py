@@ -3,9 +3,11 @@
 Each trained seed ``s`` of a reference agent ships as ``agents/checkpoints/<agent>-<family>-s<s>.pt``
 (``follownet-paper-s0.pt``, ``no-attention-paper-s2.pt``, ...). Every such checkpoint is evaluated on
 every split with evaluation seed ``s`` (so the records' ``seed`` is the training seed) and its
-records are stored compressed as ``results/logs/<agent>/<split>/s<s>/episodes.jsonl.gz``. The
+records are stored compressed as ``results/logs/<name>/<split>/s<s>/episodes.jsonl.gz``. The
 leaderboard then shows, per split, the mean over training seeds with the interval across them.
-Scratch output goes to ``results/runs/<agent>-s<s>/<split>/``.
+``<name>`` is the agent (``follownet``, ``no-attention``) for the checkpoints trained on
+``paper-train-v0`` and ``<agent>-gen`` for those trained on ``gen-train-v0``, so both families sit on
+the leaderboard side by side. Scratch output goes to ``results/runs/<name>-s<s>/<split>/``.
 """
 
 from __future__ import annotations
@@ -32,6 +34,11 @@ def reference_checkpoints(directory: str | Path | None = None, family: str = "pa
     return sorted(found)
 
 
+def reference_name(agent: str, family: str) -> str:
+    """Leaderboard name of a reference checkpoint: ``follownet`` (paper family) or ``follownet-gen``."""
+    return agent if family == "paper" else f"{agent}-{family}"
+
+
 def run_reference(results: str | Path = "results", splits: Sequence[str] | None = None, family: str = "paper",
                   progress: bool = False, directory: str | Path | None = None) -> list[tuple[str, int, str, dict, float]]:
     """Evaluate every per-seed checkpoint on ``splits`` (default: all); ``(agent, seed, split, summary, s)``."""
@@ -47,12 +54,13 @@ def run_reference(results: str | Path = "results", splits: Sequence[str] | None 
     out = []
     for agent, seed, path in checkpoints:
         policy = FollowNetAgent(path, attention=(agent == "follownet"), shipped_vocabulary=True)
+        name = policy.name = reference_name(agent, family)
         for split in list_splits() if splits is None else splits:
             start = time.perf_counter()
-            report = evaluate(policy, split, seed=seed, out=results / "runs" / f"{agent}-s{seed}" / split,
+            report = evaluate(policy, split, seed=seed, out=results / "runs" / f"{name}-s{seed}" / split,
                               progress=progress)
-            write_records(results / "logs" / agent / split / f"s{seed}" / "episodes.jsonl.gz", report.records)
-            out.append((agent, seed, split, report.summary, time.perf_counter() - start))
+            write_records(results / "logs" / name / split / f"s{seed}" / "episodes.jsonl.gz", report.records)
+            out.append((name, seed, split, report.summary, time.perf_counter() - start))
     return out
 
 
@@ -65,7 +73,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--progress", action="store_true")
     args = parser.parse_args(argv)
     for agent, seed, split, summary, seconds in run_reference(args.results, args.splits, args.family, args.progress):
-        print(f"{split:20s} {agent:13s} s{seed}  episodes {summary['episodes']:5d}  full {100 * summary['full_success']:5.1f}%"
+        print(f"{split:20s} {agent:16s} s{seed}  episodes {summary['episodes']:5d}  full {100 * summary['full_success']:5.1f}%"
               f"  partial {100 * summary['partial_success']:5.1f}%  none {100 * summary['no_success']:5.1f}%"
               f"  SPL {summary['spl']:.3f}  nDTW {summary['ndtw']:.3f}  ({seconds:.1f} s)")
     return 0

@@ -47,7 +47,8 @@ __all__ = [
     "write_tables",
 ]
 
-AGENT_ORDER: tuple[str, ...] = ("oracle", "random", "forward", "turn-at-wall", "follownet", "no-attention")
+AGENT_ORDER: tuple[str, ...] = ("oracle", "random", "forward", "turn-at-wall", "follownet", "no-attention",
+                                "follownet-gen", "no-attention-gen")
 #: (column key in summaries, column title, is a rate shown in percent)
 METRICS: tuple[tuple[str, str, bool], ...] = (
     ("full_success", "full", True),

@@ -24,3 +24,17 @@ def test_per_seed_checkpoints_are_scored_under_their_seed(tmp_path):
         ("follownet", 3, "paper-table1-v0"), ("no-attention", 1, "paper-table1-v0")]
     records = read_records(tmp_path / "results/logs/follownet/paper-table1-v0/s3/episodes.jsonl.gz")
     assert len(records) == 30 and {r["seed"] for r in records} == {3} and {r["agent"] for r in records} == {"follownet"}
+
+
+def test_gen_family_checkpoints_get_their_own_leaderboard_name(tmp_path):
+    vocabulary = list(load_vocabulary().tokens)
+    torch.manual_seed(0)
+    for name in ("follownet-paper-s0.pt", "follownet-gen-s0.pt"):
+        save_checkpoint(tmp_path / "ck" / name, FollowNet(len(vocabulary), NUM_CLASSES, attention=True), vocabulary)
+    assert [a for a, _, _ in reference_checkpoints(tmp_path / "ck", family="gen")] == ["follownet"]
+    run_reference(tmp_path / "results", splits=["paper-table1-v0"], family="paper", directory=tmp_path / "ck")
+    rows = run_reference(tmp_path / "results", splits=["paper-table1-v0"], family="gen", directory=tmp_path / "ck")
+    assert [(agent, seed) for agent, seed, _, _, _ in rows] == [("follownet-gen", 0)]
+    gen = read_records(tmp_path / "results/logs/follownet-gen/paper-table1-v0/s0/episodes.jsonl.gz")
+    paper = read_records(tmp_path / "results/logs/follownet/paper-table1-v0/s0/episodes.jsonl.gz")
+    assert {r["agent"] for r in gen} == {"follownet-gen"} and {r["agent"] for r in paper} == {"follownet"}
