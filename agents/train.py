@@ -67,6 +67,7 @@ class Args:
     total_steps: int = field(default=2_500_000, metadata={"help": "env steps (robot-steps) to train for"})
     houses: int = field(default=0, metadata={"help": "house slots in the training env (0: enough for ~32 robots)"})
     robots: int = field(default=0, metadata={"help": "robots per house slot (0: the split's default)"})
+    step_limit: int = field(default=0, metadata={"help": "training episodes' step limit (0: twice the split's longest route)"})
     buffer_size: int = field(default=100_000, metadata={"help": "replay capacity (transitions)"})
     learning_rate: float = field(default=1.70974e-4, metadata={"help": "Adam learning rate (the paper's)"})
     gamma: float = field(default=0.990022, metadata={"help": "discount (the paper's)"})
@@ -116,6 +117,24 @@ def parse_args(argv: list[str] | None = None) -> Args:
             kind = {"int": int, "float": float, "str": str}[f.type if isinstance(f.type, str) else f.type.__name__]
             parser.add_argument(flag, type=kind, default=f.default, help=f.metadata["help"])
     return Args(**vars(parser.parse_args(argv)))
+
+
+def training_step_limit(split: Any, requested: int = 0) -> int:
+    """Step limit of the training episodes: ``requested`` if positive, else twice the longest shortest
+    route of the split's episodes (the oracle's), never above the split's own limit.
+
+    A failed episode is mostly a robot turning in place; cutting it at twice the longest route
+    (paper-train-v0: 66 steps instead of 120) spends the env steps on more starts instead. Truncated
+    transitions are bootstrapped, so the values learnt do not depend on the limit; evaluation always
+    uses the split's limit.
+    """
+    if requested > 0:
+        return int(requested)
+    from agents.oracle import value_table
+
+    longest = max(value_table(split.house_of(e), split.direction_of(e).waypoints).distance(e.start)
+                  for e in split.episodes)
+    return int(min(split.step_limit, max(2 * longest, 1)))
 
 
 def linear_schedule(start_e: float, end_e: float, duration: float, t: int) -> float:
@@ -536,6 +555,7 @@ def train(args: Args, split: Any = None, eval_split: Any = None, stop_at: int | 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     train_split = resolve_split(split if split is not None else args.split)
+    train_split = dataclasses.replace(train_split, step_limit=training_step_limit(train_split, args.step_limit))
     held_out = resolve_split(eval_split if eval_split is not None else args.eval_split)
     robots = args.robots or train_split.robots
     houses = args.houses or max(1, round(32 / robots))

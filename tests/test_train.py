@@ -37,6 +37,18 @@ def test_args_parse_and_defaults():
         parse_args(["--help"])
 
 
+def test_training_step_limit_is_twice_the_longest_route_within_the_split_limit():
+    from agents.oracle import value_table
+    from agents.train import training_step_limit
+
+    split = fixture_split()
+    longest = max(value_table(split.house_of(e), split.direction_of(e).waypoints).distance(e.start)
+                  for e in split.episodes)
+    assert training_step_limit(split) == min(split.step_limit, 2 * longest)
+    assert training_step_limit(split, 7) == 7
+    assert training_step_limit(dataclasses.replace(split, step_limit=longest)) == longest
+
+
 def test_linear_schedule():
     assert linear_schedule(1.0, 0.05, 100, 0) == 1.0
     assert linear_schedule(1.0, 0.05, 100, 50) == pytest.approx(0.525)
