@@ -53,6 +53,10 @@ class ModelConfig:
     attention_hidden: int = 16  # FF_A's hidden units (Fig. 2: 16)
     q_hidden: tuple[int, int] = (16, 8)  # FF_Q's hidden layers (Fig. 2: 16 and 8)
     max_depth: float = 10.0  # depth is divided by this (the camera's clipping distance)
+    # The paper does not name its nonlinearity. With layers this narrow (3 and 8 channels, 8 hidden
+    # units) ReLU units die during DQN training: the ReLU runs kept ~6 of v_S's 32 units alive and
+    # some lost all 8 of FF_Q's last hidden layer, leaving one constant action. ELU cannot die.
+    activation: str = "elu"
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (lists for tuples) that ``torch.load(weights_only=True)`` accepts."""
@@ -67,6 +71,7 @@ class ModelConfig:
         data = dict(data)
         data["image_shape"] = tuple(data["image_shape"])
         data["q_hidden"] = tuple(data["q_hidden"])
+        data.setdefault("activation", "relu")  # checkpoints written before the field existed
         return cls(**data)
 
 
@@ -378,6 +383,20 @@ def encode_instructions(
     return results
 
 
+ACTIVATIONS = {"relu": F.relu, "elu": F.elu}
+
+
+class _Activation(nn.Module):
+    """An activation function as a module (for ``nn.Sequential``), holding no parameters."""
+
+    def __init__(self, fn: Any) -> None:
+        super().__init__()
+        self.fn = fn
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.fn(x)
+
+
 class FollowNet(nn.Module):
     """The FollowNet Q-network (``attention=True``) or the no-attention baseline (``attention=False``).
 
@@ -399,6 +418,9 @@ class FollowNet(nn.Module):
             vocab_size=vocab_size, num_classes=num_classes, attention=attention, image_shape=tuple(image_shape), **sizes
         )
         cfg = self.config
+        if cfg.activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {cfg.activation!r}")
+        self.act = ACTIVATIONS[cfg.activation]
         if vocab_size < 2:
             raise ValueError(f"vocab_size must be at least 2 (padding plus one word), got {vocab_size}")
         height, width = cfg.image_shape
@@ -422,7 +444,7 @@ class FollowNet(nn.Module):
         self.gru = nn.GRU(cfg.embed_dim, cfg.gru_units, num_layers=1, batch_first=True, bidirectional=True)
         d_l = cfg.gru_units
         if attention:
-            # FF_A([v_C, o_i]) = w2 . relu(W_c v_C + W_o o_i + b) + b2: the v_C part is computed once
+            # FF_A([v_C, o_i]) = w2 . act(W_c v_C + W_o o_i + b) + b2: the v_C part is computed once
             # per row and the o_i part once per distinct direction (a split of the same linear map).
             self.att_context = nn.Linear(cfg.d_s + cfg.d_d + 2 * d_l, cfg.attention_hidden)
             self.att_token = nn.Linear(2 * d_l, cfg.attention_hidden, bias=False)
@@ -430,7 +452,8 @@ class FollowNet(nn.Module):
         self.lang_fc = nn.Linear(2 * d_l, d_l)  # FF_L: from v_A (attention) or [h_F, h_B] (baseline)
         q1, q2 = cfg.q_hidden
         self.q_net = nn.Sequential(
-            nn.Linear(cfg.d_s + cfg.d_d + d_l, q1), nn.ReLU(), nn.Linear(q1, q2), nn.ReLU(), nn.Linear(q2, 3)
+            nn.Linear(cfg.d_s + cfg.d_d + d_l, q1), _Activation(self.act), nn.Linear(q1, q2), _Activation(self.act),
+            nn.Linear(q2, 3)
         )
         self.last_attention: torch.Tensor | None = None
 
@@ -443,21 +466,21 @@ class FollowNet(nn.Module):
             x = self.sem_conv1(onehot)
         else:
             # conv1x1(one_hot(id))[o] = W[o, id] + b[o]: a row lookup of (W^T + b), exactly; and
-            # relu(table[id]) = relu(table)[id], so the ReLU is applied to the 29 x 3 table.
-            table = F.relu(self.sem_conv1.weight[:, :, 0, 0].t() + self.sem_conv1.bias).contiguous()
+            # act(table[id]) = act(table)[id], so the activation is applied to the 29 x 3 table.
+            table = self.act(self.sem_conv1.weight[:, :, 0, 0].t() + self.sem_conv1.bias).contiguous()
             x = _ClassLookup.apply(table, ids)
         if naive:
-            x = F.relu(x)
-        x = F.relu(self.sem_conv2(x))
-        x = F.relu(self.sem_conv3(x))
-        return F.relu(self.sem_fc(x.flatten(1)))
+            x = self.act(x)
+        x = self.act(self.sem_conv2(x))
+        x = self.act(self.sem_conv3(x))
+        return self.act(self.sem_fc(x.flatten(1)))
 
     def encode_depth(self, depth: torch.Tensor) -> torch.Tensor:
         """``v_D`` [B, d_D] from metric depth [B, H, W]."""
         x = (depth.float() / self.config.max_depth).unsqueeze(1)
-        x = F.relu(self.depth_conv1(x))
-        x = F.relu(self.depth_conv2(x))
-        return F.relu(self.depth_fc(x.flatten(1)))
+        x = self.act(self.depth_conv1(x))
+        x = self.act(self.depth_conv2(x))
+        return self.act(self.depth_fc(x.flatten(1)))
 
     def encode_instruction(self, tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """GRU outputs ``o`` [U, T, 2 d_L], final states ``[h_F, h_B]`` [U, 2 d_L] and the real-token mask
@@ -493,19 +516,19 @@ class FollowNet(nn.Module):
         if inverse is not None:
             final, mask = final[inverse], mask[inverse]
         if not self.config.attention:
-            v_l = F.relu(self.lang_fc(final))
+            v_l = self.act(self.lang_fc(final))
             return self.q_net(torch.cat([v_s, v_d, v_l], dim=1)), None
         d_l = self.config.gru_units
         v_c = torch.cat([v_s, v_d, final[:, d_l:], final[:, :d_l]], dim=1)  # [v_S, v_D, h_B, h_F]
         token_part = self.att_token(outputs)  # once per distinct row
         if inverse is not None:
             outputs, token_part = outputs[inverse], token_part[inverse]
-        hidden = F.relu(self.att_context(v_c).unsqueeze(1) + token_part)
+        hidden = self.act(self.att_context(v_c).unsqueeze(1) + token_part)
         scores = self.att_score(hidden).squeeze(2).masked_fill(~mask, float("-inf"))
         alpha = torch.softmax(scores, dim=1)
         k = mask.sum(1, keepdim=True).to(alpha.dtype)
         v_a = torch.bmm(alpha.unsqueeze(1), outputs).squeeze(1) / k  # (1/k) sum_i alpha_i o_i
-        v_l = F.relu(self.lang_fc(v_a))
+        v_l = self.act(self.lang_fc(v_a))
         q = self.q_net(torch.cat([v_s, v_d, v_l], dim=1))
         return q, F.pad(alpha, (0, length - alpha.shape[1]))
 
