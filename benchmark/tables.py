@@ -11,8 +11,9 @@ writes
 - ``results/tables/<split>.md``: the detailed table of one split and its breakdown by number of
   waypoints.
 
-Rows are ordered oracle, random, forward, turn-at-wall, follownet, no-attention, then any other
-agent by name, then the paper's published figures on the paper splits; splits are sorted by name.
+Rows are ordered oracle, random, forward, turn-at-wall, follownet, no-attention (trained on
+paper-train-v0), follownet-gen, no-attention-gen (trained on gen-train-v0), then any other agent by
+name, then the paper's published figures on the paper splits; splits are sorted by name.
 Floats have fixed formats and the bootstrap has a fixed seed, so the same logs always give the
 same bytes.
 
