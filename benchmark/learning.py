@@ -54,6 +54,7 @@ def fig4a(logs: dict[str, dict[int, dict[str, list]]], path: Path, title: str = 
             values = np.array([[r[t] for t in steps] for r in runs])
             ax.plot(steps, values.mean(0), color=COLORS.get(agent), label=f"{agent} ({len(runs)} seeds)")
             ax.fill_between(steps, values.min(0), values.max(0), color=COLORS.get(agent), alpha=0.2, linewidth=0)
+        ax.xaxis.set_major_formatter(lambda x, _pos: f"{x / 1000:g}k")
         ax.set_xlabel("env steps (robot-steps)")
         ax.set_ylabel(label)
         ax.set_title(f"trained on {title}", fontsize=9)
