@@ -49,8 +49,8 @@ def main(argv: list[str] | None = None) -> int:
     ns = parser.parse_args(argv)
 
     import envs  # noqa: F401
-    from agents.follownet import FollowNet
-    from agents.train import AGENTS, Args, ReplayBuffer, TargetLanguageCache, act, naive_td_update, td_update, train
+    from agents.follownet import FollowNet, LanguageCache
+    from agents.train import AGENTS, Args, ReplayBuffer, act, naive_td_update, td_update, train
     from envs.batched import batched_env
     from envs.catalog import NUM_CLASSES
     from envs.splits import load_split
@@ -107,11 +107,11 @@ def main(argv: list[str] | None = None) -> int:
     twin = copy.deepcopy(online)
     opt_fast = torch.optim.Adam(online.parameters(), lr=1.70974e-4)
     opt_naive = torch.optim.Adam(twin.parameters(), lr=1.70974e-4)
-    cache = TargetLanguageCache()
+    cache = LanguageCache()
     # Same numbers: one update of each from identical weights on the same batch.
     check = copy.deepcopy(online), copy.deepcopy(online)
     opts = [torch.optim.Adam(m.parameters(), lr=1.70974e-4) for m in check]
-    la, _ = td_update(check[0], target, opts[0], batches[0], 0.990022, 10.0, TargetLanguageCache())
+    la, _ = td_update(check[0], target, opts[0], batches[0], 0.990022, 10.0, LanguageCache())
     lb, _ = naive_td_update(check[1], target, opts[1], batches[0], 0.990022, 10.0)
     diff = max(float((a - b).abs().max()) for a, b in zip(check[0].parameters(), check[1].parameters()))
 

@@ -216,6 +216,12 @@ def shortest_length(house: House, start_pose: Sequence[int], waypoints: Iterable
     return length
 
 
+def route_lengths(split: Any) -> list[int]:
+    """The oracle's shortest length (actions) of each of ``split``'s episodes, alone in its house;
+    -1 where the goal cannot be reached."""
+    return [value_table(split.house_of(e), split.direction_of(e).waypoints).distance(e.start) for e in split.episodes]
+
+
 def privileged_info(split: Any, episode: Any) -> dict[str, Any]:
     """The extra info keys an evaluator passes to a privileged agent for one episode of a split."""
     return {

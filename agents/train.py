@@ -49,8 +49,6 @@ from torch.nn import functional as F
 
 from agents.follownet import FollowNet, LanguageCache, encode_instructions, save_checkpoint
 
-TargetLanguageCache = LanguageCache  # the target network's encodings, valid until the next target copy
-
 AGENTS = {"follownet": True, "no-attention": False}  # name -> attention
 HELD_OUT = {"paper-train-v0": "paper-novel-v0", "gen-train-v0": "gen-novel-v0"}
 STATE_FORMAT = "follownet-train-state-v1"
@@ -130,11 +128,9 @@ def training_step_limit(split: Any, requested: int = 0) -> int:
     """
     if requested > 0:
         return int(requested)
-    from agents.oracle import value_table
+    from agents.oracle import route_lengths
 
-    longest = max(value_table(split.house_of(e), split.direction_of(e).waypoints).distance(e.start)
-                  for e in split.episodes)
-    return int(min(split.step_limit, max(2 * longest, 1)))
+    return int(min(split.step_limit, max(2 * max(route_lengths(split)), 1)))
 
 
 def linear_schedule(start_e: float, end_e: float, duration: float, t: int) -> float:

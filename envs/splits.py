@@ -676,13 +676,12 @@ def oracle_report(name: str) -> dict[str, Any]:
     """Oracle shortest lengths over a split's episodes (alone in the house) and the load time."""
     import time
 
-    from agents.oracle import value_table
+    from agents.oracle import route_lengths
 
     start = time.perf_counter()
     split = load_split(name)
     loaded = time.perf_counter() - start
-    lengths = [value_table(split.house_of(e), split.direction_of(e).waypoints).distance(e.start)
-               for e in split.episodes]
+    lengths = route_lengths(split)
     return {"name": name, "load_seconds": loaded, "episodes": len(lengths), "longest": max(lengths),
             "mean": float(np.mean(lengths)), "infeasible": sum(1 for x in lengths if x < 0),
             "step_limit": split.step_limit, "suggested_step_limit": max(50, 3 * max(lengths))}

@@ -10,11 +10,10 @@ import numpy as np
 import pytest
 import torch
 
-from agents.follownet import FollowNet, load_checkpoint
+from agents.follownet import FollowNet, LanguageCache, load_checkpoint
 from agents.train import (
     Args,
     ReplayBuffer,
-    TargetLanguageCache,
     evaluate,
     linear_schedule,
     naive_td_update,
@@ -173,7 +172,7 @@ def test_fast_update_equals_naive_update(attention, double_q):
     twin = copy.deepcopy(online)
     opt_a = torch.optim.Adam(online.parameters(), lr=1e-3)
     opt_b = torch.optim.Adam(twin.parameters(), lr=1e-3)
-    cache = TargetLanguageCache()
+    cache = LanguageCache()
     for step in range(3):
         batch = _random_batch(seed=step)
         loss_a, q_a = td_update(online, target, opt_a, batch, 0.99, 10.0, cache, double_q)
