@@ -43,6 +43,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """The command line (``--agents``, ``--splits``, ``--results``, ``--seed``)."""
     import argparse
 
+    from benchmark.evaluate import summary_row
+
     parser = argparse.ArgumentParser(prog="python -m benchmark baselines", description=__doc__.splitlines()[0])
     parser.add_argument("--agents", nargs="*", default=list(BASELINES))
     parser.add_argument("--splits", nargs="*", default=None, help="default: every split")
@@ -51,9 +53,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     for agent, split, s, seconds in run_baselines(args.results, args.agents, args.splits, args.seed, not args.no_progress):
-        print(f"{split:<20} {agent:<13} episodes {s['episodes']:>5}  full {100 * s['full_success']:5.1f}%  "
-              f"partial {100 * s['partial_success']:5.1f}%  none {100 * s['no_success']:5.1f}%  "
-              f"SPL {s['spl']:.3f}  nDTW {s['ndtw']:.3f}  ({seconds:.1f} s)", flush=True)
+        print(summary_row(split, agent, s, seconds), flush=True)
     return 0
 
 

@@ -46,7 +46,7 @@ import numpy as np
 from benchmark import metrics as M
 from benchmark.records import RecordError, append_record, make_record, read_records, write_atomic, write_records
 
-__all__ = ["AgentError", "DEFAULT_RUNS", "MAX_HOUSES", "Report", "evaluate", "main", "package_version"]
+__all__ = ["AgentError", "DEFAULT_RUNS", "MAX_HOUSES", "Report", "evaluate", "main", "package_version", "summary_row"]
 
 DEFAULT_RUNS = Path("results") / "runs"
 MAX_HOUSES = 64
@@ -195,6 +195,13 @@ def build_summary(records: Sequence[Mapping[str, Any]], meta: Mapping[str, Any])
     summary["waypoint_fraction_histogram"] = {f"{k:.3f}": v for k, v in M.waypoint_fraction_histogram(records).items()}
     summary["by_waypoints"] = M.by_waypoints(records)
     return _json_clean(summary)
+
+
+def summary_row(split: str, label: str, summary: Mapping[str, Any], seconds: float) -> str:
+    """One line of headline figures of an evaluation (``benchmark baselines`` / ``reference`` print these)."""
+    return (f"{split:<20} {label:<16} episodes {summary['episodes']:>5}  full {100 * summary['full_success']:5.1f}%  "
+            f"partial {100 * summary['partial_success']:5.1f}%  none {100 * summary['no_success']:5.1f}%  "
+            f"SPL {summary['spl']:.3f}  nDTW {summary['ndtw']:.3f}  ({seconds:.1f} s)")
 
 
 def _load_split(split: Any) -> Any:

@@ -66,6 +66,8 @@ def run_reference(results: str | Path = "results", splits: Sequence[str] | None 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """The command line (``--splits``, ``--family``, ``--results``)."""
+    from benchmark.evaluate import summary_row
+
     parser = argparse.ArgumentParser(prog="python -m benchmark reference", description=__doc__.split("\n\n")[0])
     parser.add_argument("--splits", nargs="*", default=None, help="default: every split")
     parser.add_argument("--family", default="paper", choices=("paper", "gen"), help="training family of the checkpoints")
@@ -73,9 +75,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--progress", action="store_true")
     args = parser.parse_args(argv)
     for agent, seed, split, summary, seconds in run_reference(args.results, args.splits, args.family, args.progress):
-        print(f"{split:20s} {agent:16s} s{seed}  episodes {summary['episodes']:5d}  full {100 * summary['full_success']:5.1f}%"
-              f"  partial {100 * summary['partial_success']:5.1f}%  none {100 * summary['no_success']:5.1f}%"
-              f"  SPL {summary['spl']:.3f}  nDTW {summary['ndtw']:.3f}  ({seconds:.1f} s)")
+        print(summary_row(split, f"{agent} s{seed}", summary, seconds))
     return 0
 
 
