@@ -16,7 +16,7 @@ import argparse
 import re
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Iterator, Sequence
 
 CHECKPOINT = re.compile(r"^(?P<agent>follownet|no-attention)-(?P<family>paper|gen)-s(?P<seed>\d+)\.pt$")
 
@@ -40,18 +40,21 @@ def reference_name(agent: str, family: str) -> str:
 
 
 def run_reference(results: str | Path = "results", splits: Sequence[str] | None = None, family: str = "paper",
-                  progress: bool = False, directory: str | Path | None = None) -> list[tuple[str, int, str, dict, float]]:
-    """Evaluate every per-seed checkpoint on ``splits`` (default: all); ``(agent, seed, split, summary, s)``."""
+                  progress: bool = False, directory: str | Path | None = None, agents: Sequence[str] | None = None,
+                  seeds: Sequence[int] | None = None) -> Iterator[tuple[str, int, str, dict, float]]:
+    """Evaluate every per-seed checkpoint (of ``agents`` and ``seeds``, default all) on ``splits``
+    (default: all), yielding ``(name, seed, split, summary, seconds)`` as each log is written."""
     from agents.follownet import FollowNetAgent
     from benchmark.evaluate import evaluate
     from benchmark.records import write_records
     from envs.splits import list_splits
 
     results = Path(results)
-    checkpoints = reference_checkpoints(directory, family=family)
+    checkpoints = [(agent, seed, path) for agent, seed, path in reference_checkpoints(directory, family=family)
+                   if (agents is None or agent in agents) and (seeds is None or seed in seeds)]
     if not checkpoints:
-        raise FileNotFoundError(f"no per-seed reference checkpoints (<agent>-{family}-s<seed>.pt) in agents/checkpoints")
-    out = []
+        raise FileNotFoundError(f"no per-seed reference checkpoints (<agent>-{family}-s<seed>.pt) of agents "
+                                f"{list(agents) if agents else 'any'} and seeds {list(seeds) if seeds else 'any'}")
     for agent, seed, path in checkpoints:
         policy = FollowNetAgent(path, attention=(agent == "follownet"), shipped_vocabulary=True)
         name = policy.name = reference_name(agent, family)
@@ -60,8 +63,7 @@ def run_reference(results: str | Path = "results", splits: Sequence[str] | None 
             report = evaluate(policy, split, seed=seed, out=results / "runs" / f"{name}-s{seed}" / split,
                               progress=progress)
             write_records(results / "logs" / name / split / f"s{seed}" / "episodes.jsonl.gz", report.records)
-            out.append((name, seed, split, report.summary, time.perf_counter() - start))
-    return out
+            yield name, seed, split, report.summary, time.perf_counter() - start
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -71,11 +73,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmark reference", description=__doc__.split("\n\n")[0])
     parser.add_argument("--splits", nargs="*", default=None, help="default: every split")
     parser.add_argument("--family", default="paper", choices=("paper", "gen"), help="training family of the checkpoints")
+    parser.add_argument("--agents", nargs="*", default=None, choices=("follownet", "no-attention"),
+                        help="default: both")
+    parser.add_argument("--seeds", nargs="*", type=int, default=None, help="training seeds (default: every one shipped)")
     parser.add_argument("--results", default="results")
     parser.add_argument("--progress", action="store_true")
     args = parser.parse_args(argv)
-    for agent, seed, split, summary, seconds in run_reference(args.results, args.splits, args.family, args.progress):
-        print(summary_row(split, f"{agent} s{seed}", summary, seconds))
+    rows = run_reference(args.results, args.splits, args.family, args.progress, agents=args.agents, seeds=args.seeds)
+    for agent, seed, split, summary, seconds in rows:
+        print(summary_row(split, f"{agent} s{seed}", summary, seconds), flush=True)
     return 0
 
 

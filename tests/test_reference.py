@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from agents.follownet import FollowNet, save_checkpoint
@@ -19,7 +20,7 @@ def test_per_seed_checkpoints_are_scored_under_their_seed(tmp_path):
     found = reference_checkpoints(tmp_path / "ck")
     assert [(agent, seed) for agent, seed, _ in found] == [("follownet", 3), ("no-attention", 1)]
 
-    rows = run_reference(tmp_path / "results", splits=["paper-table1-v0"], directory=tmp_path / "ck")
+    rows = list(run_reference(tmp_path / "results", splits=["paper-table1-v0"], directory=tmp_path / "ck"))
     assert [(agent, seed, split) for agent, seed, split, _, _ in rows] == [
         ("follownet", 3, "paper-table1-v0"), ("no-attention", 1, "paper-table1-v0")]
     records = read_records(tmp_path / "results/logs/follownet/paper-table1-v0/s3/episodes.jsonl.gz")
@@ -32,9 +33,22 @@ def test_gen_family_checkpoints_get_their_own_leaderboard_name(tmp_path):
     for name in ("follownet-paper-s0.pt", "follownet-gen-s0.pt"):
         save_checkpoint(tmp_path / "ck" / name, FollowNet(len(vocabulary), NUM_CLASSES, attention=True), vocabulary)
     assert [a for a, _, _ in reference_checkpoints(tmp_path / "ck", family="gen")] == ["follownet"]
-    run_reference(tmp_path / "results", splits=["paper-table1-v0"], family="paper", directory=tmp_path / "ck")
-    rows = run_reference(tmp_path / "results", splits=["paper-table1-v0"], family="gen", directory=tmp_path / "ck")
+    list(run_reference(tmp_path / "results", splits=["paper-table1-v0"], family="paper", directory=tmp_path / "ck"))
+    rows = list(run_reference(tmp_path / "results", splits=["paper-table1-v0"], family="gen", directory=tmp_path / "ck"))
     assert [(agent, seed) for agent, seed, _, _, _ in rows] == [("follownet-gen", 0)]
     gen = read_records(tmp_path / "results/logs/follownet-gen/paper-table1-v0/s0/episodes.jsonl.gz")
     paper = read_records(tmp_path / "results/logs/follownet/paper-table1-v0/s0/episodes.jsonl.gz")
     assert {r["agent"] for r in gen} == {"follownet-gen"} and {r["agent"] for r in paper} == {"follownet"}
+
+
+def test_agent_and_seed_filters_pick_checkpoints_and_name_a_miss(tmp_path):
+    vocabulary = list(load_vocabulary().tokens)
+    torch.manual_seed(0)
+    for name in ("follownet-paper-s0.pt", "follownet-paper-s1.pt", "no-attention-paper-s1.pt"):
+        save_checkpoint(tmp_path / "ck" / name, FollowNet(len(vocabulary), NUM_CLASSES, attention=True), vocabulary)
+    rows = run_reference(tmp_path / "results", splits=["paper-table1-v0"], directory=tmp_path / "ck",
+                         agents=["follownet"], seeds=[1])
+    assert [(agent, seed) for agent, seed, _, _, _ in rows] == [("follownet", 1)]
+    assert not (tmp_path / "results/logs/follownet/paper-table1-v0/s0").exists()
+    with pytest.raises(FileNotFoundError, match="seeds \\[7\\]"):
+        next(run_reference(tmp_path / "results", directory=tmp_path / "ck", seeds=[7]))
