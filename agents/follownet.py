@@ -22,7 +22,6 @@ Two exact shortcuts keep it fast without changing what it computes:
 
 from __future__ import annotations
 
-import os
 import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -184,23 +183,22 @@ _extension_module: Any = None
 
 def _extension() -> Any:
     """The compiled per-step GRU loops (built on first use with ``torch.utils.cpp_extension`` and
-    cached), or None when no compiler is available or ``FOLLOWNET_NO_EXTENSION=1``; the pure-torch
-    loops below compute the same numbers (to float rounding)."""
+    cached for the process), or None when no compiler or ninja is available; the pure-torch loops
+    below compute the same numbers (to float rounding)."""
     global _extension_module
     if _extension_module is None:
         _extension_module = False
-        if os.environ.get("FOLLOWNET_NO_EXTENSION", "") not in ("1", "true", "yes"):
-            try:
-                from torch.utils.cpp_extension import load_inline
+        try:
+            from torch.utils.cpp_extension import load_inline
 
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    _extension_module = load_inline(
-                        name="follownet_gru_v1", cpp_sources=_EXTENSION_SOURCE,
-                        functions=["gru_forward", "gru_backward"], extra_cflags=["-O3"], verbose=False,
-                    )
-            except Exception:  # no compiler / ninja: fall back to the torch loops
-                _extension_module = False
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                _extension_module = load_inline(
+                    name="follownet_gru_v1", cpp_sources=_EXTENSION_SOURCE,
+                    functions=["gru_forward", "gru_backward"], extra_cflags=["-O3"], verbose=False,
+                )
+        except Exception:  # no compiler / ninja: fall back to the torch loops
+            _extension_module = False
     return _extension_module or None
 
 
@@ -337,12 +335,13 @@ def _gru_weights(gru: nn.GRU, detach: bool) -> list[torch.Tensor]:
 
 
 def encode_instructions(
-    models: list[FollowNet], tokens: torch.Tensor, grad: list[bool] | None = None
+    models: list[FollowNet], tokens: torch.Tensor, grad: list[bool] | None = None, compiled: bool = True
 ) -> list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
     """:meth:`FollowNet.encode_instruction` of the same token rows for several models at once.
 
     All models' forward and backward GRUs run as one stacked recurrence (the backward direction reads
     each row's real tokens reversed). ``grad[m]`` False detaches model ``m``'s weights (a DQN target).
+    ``compiled=False`` keeps the torch loops even where the compiled ones would serve (training).
     """
     grad = grad if grad is not None else [True] * len(models)
     mask = tokens != 0
@@ -367,7 +366,7 @@ def encode_instructions(
     x = xs[0] if len(xs) == 1 else torch.cat(xs)
     # The compiled loops serve training (where the backward pass dominates); inference keeps the
     # torch loops, so evaluating a shipped agent never waits for a compiler.
-    compiled = torch.is_grad_enabled() and any(grad)
+    compiled = compiled and torch.is_grad_enabled() and any(grad)
     hidden = _StackedGRU.apply(x, torch.cat(w_ih), torch.cat(b_ih), w_block, b_block, compiled)
     hidden = hidden.permute(1, 0, 2, 3)  # [U, T, D, H]
     results = []

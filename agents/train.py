@@ -86,6 +86,7 @@ class Args:
     log_every: int = field(default=10_000, metadata={"help": "env steps between training log rows"})
     checkpoint_every: int = field(default=100_000, metadata={"help": "env steps between resumable checkpoints"})
     out: str = field(default="", metadata={"help": "run directory (default runs/<agent>-<split>-s<seed>)"})
+    compiled_loops: bool = field(default=True, metadata={"help": "GRU loops compiled with torch's cpp_extension when a compiler exists"})
     threads: int = field(default=1, metadata={"help": "torch threads (set to the cores you may use)"})
     resume: bool = field(default=True, metadata={"help": "continue from <out>/state.pt when it exists"})
     progress: bool = field(default=True, metadata={"help": "show a tqdm progress bar"})
@@ -354,18 +355,19 @@ def make_optimizer(model: torch.nn.Module, lr: float) -> torch.optim.Optimizer:
 
 def td_update(online: FollowNet, target: FollowNet, optimizer: torch.optim.Optimizer, batch: dict[str, Any],
               gamma: float, max_grad_norm: float, cache: LanguageCache | None = None,
-              double_q: bool = False) -> tuple[float, float]:
+              double_q: bool = False, compiled: bool = True) -> tuple[float, float]:
     """One DQN step: Huber loss on the TD error against ``r + discount * Q_target(s', a*)``.
 
     ``a*`` is ``argmax_a Q_target(s', a)`` (DQN), or ``argmax_a Q_online(s', a)`` with ``double_q``
     (Double DQN, van Hasselt et al. 2016). ``discount`` is the batch's (``gamma^m (1 - terminated)``
     for an ``m``-step return), else ``gamma (1 - terminated)``. Returns (loss, mean Q of the taken
     actions). With ``cache`` the target network's direction encodings come from it (the same
-    numbers: the target weights do not change between copies).
+    numbers: the target weights do not change between copies). ``compiled=False`` runs the online
+    GRU's loops in torch rather than the compiled extension.
     """
     tokens, inverse = batch["tokens"], batch["inverse"]
     length = tokens.shape[1]
-    lang = encode_instructions([online], tokens)[0]
+    lang = encode_instructions([online], tokens, compiled=compiled)[0]
     with torch.no_grad():
         if cache is not None:
             lang_target = cache.get(target, tokens, batch["token_ids"])
@@ -646,7 +648,7 @@ def train(args: Args, split: Any = None, eval_split: Any = None, stop_at: int | 
             while updates < due:
                 batch = replay.gather(replay.sample(rng, args.batch_size), args.gamma, args.n_step)
                 loss, q = td_update(online, target, optimizer, batch, args.gamma, args.max_grad_norm, cache,
-                                    args.double_q)
+                                    args.double_q, args.compiled_loops)
                 updates += 1
                 stats["loss"] += loss
                 stats["q"] += q

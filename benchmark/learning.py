@@ -86,12 +86,16 @@ def attention_episode(checkpoint: str | Path | None, split: str, episode: int) -
     return tokens, np.array(rows), outcome
 
 
-def fig5(checkpoint: str | Path | None, split: str, episode: int | None, path: Path, search: int = 30) -> Path:
+def fig5(checkpoint: str | Path | None, split: str, episode: int | None, path: Path, search: int | None = None) -> Path:
     """Heat map of the attention over the direction's tokens (rows) at every step (columns).
 
     ``episode=None`` shows the first fully successful episode among the split's first ``search``
-    (the paper shows a successful one), or episode 0 when there is none.
+    (default: all of them; the paper shows a successful one), or episode 0 when there is none.
     """
+    from envs.single import resolve_split
+
+    if search is None:
+        search = len(resolve_split(split).episodes)
     played = None
     for candidate in ([episode] if episode is not None else range(search)):
         played = attention_episode(checkpoint, split, candidate)
