@@ -6,8 +6,9 @@ every split with evaluation seed ``s`` (so the records' ``seed`` is the training
 records are stored compressed as ``results/logs/<name>/<split>/s<s>/episodes.jsonl.gz``. The
 leaderboard then shows, per split, the mean over training seeds with the interval across them.
 ``<name>`` is the agent (``follownet``, ``no-attention``) for the checkpoints trained on
-``paper-train-v0`` and ``<agent>-gen`` for those trained on ``gen-train-v0``, so both families sit on
-the leaderboard side by side. Scratch output goes to ``results/runs/<name>-s<s>/<split>/``.
+``paper-train-v0``, ``<agent>-long`` for paper-train-v0 runs continued past that budget
+(``follownet-paper-long-s0.pt``) and ``<agent>-gen`` for those trained on ``gen-train-v0``, so the
+families sit on the leaderboard side by side. Scratch output goes to ``results/runs/<name>-s<s>/<split>/``.
 """
 
 from __future__ import annotations
@@ -18,7 +19,11 @@ import time
 from pathlib import Path
 from typing import Iterator, Sequence
 
-CHECKPOINT = re.compile(r"^(?P<agent>follownet|no-attention)-(?P<family>paper|gen)-s(?P<seed>\d+)\.pt$")
+#: training family of a checkpoint -> suffix of its leaderboard name. ``paper``: trained on
+#: paper-train-v0 for the shipped budget; ``paper-long``: runs on paper-train-v0 continued past it
+#: (kept apart so that a row never averages seeds of different budgets); ``gen``: gen-train-v0.
+FAMILIES = {"paper": "", "paper-long": "-long", "gen": "-gen"}
+CHECKPOINT = re.compile(r"^(?P<agent>follownet|no-attention)-(?P<family>paper-long|paper|gen)-s(?P<seed>\d+)\.pt$")
 
 
 def reference_checkpoints(directory: str | Path | None = None, family: str = "paper") -> list[tuple[str, int, Path]]:
@@ -35,8 +40,9 @@ def reference_checkpoints(directory: str | Path | None = None, family: str = "pa
 
 
 def reference_name(agent: str, family: str) -> str:
-    """Leaderboard name of a reference checkpoint: ``follownet`` (paper family) or ``follownet-gen``."""
-    return agent if family == "paper" else f"{agent}-{family}"
+    """Leaderboard name of a reference checkpoint: ``follownet`` (paper family), ``follownet-long``,
+    ``follownet-gen``."""
+    return agent + FAMILIES[family]
 
 
 def run_reference(results: str | Path = "results", splits: Sequence[str] | None = None, family: str = "paper",
@@ -72,7 +78,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(prog="python -m benchmark reference", description=__doc__.split("\n\n")[0])
     parser.add_argument("--splits", nargs="*", default=None, help="default: every split")
-    parser.add_argument("--family", default="paper", choices=("paper", "gen"), help="training family of the checkpoints")
+    parser.add_argument("--family", default="paper", choices=tuple(FAMILIES), help="training family of the checkpoints")
     parser.add_argument("--agents", nargs="*", default=None, choices=("follownet", "no-attention"),
                         help="default: both")
     parser.add_argument("--seeds", nargs="*", type=int, default=None, help="training seeds (default: every one shipped)")
