@@ -97,7 +97,9 @@ def main(argv: list[str] | None = None) -> int:
         rec = rb.add_observations(slots, obs, actions)
         obs, reward, term, trunc, infos = env.step(actions)
         rb.add_outcomes(slots, rec, reward, term, trunc, infos["final_obs"])
-    batches = [rb.gather(rb.sample(rng, 32)) for _ in range(ns.updates)]
+    defaults = Args()  # the trainer's update: n-step returns and Double DQN unless turned off
+    batches = [rb.gather(rb.sample(rng, 32), defaults.gamma, defaults.n_step) for _ in range(ns.updates)]
+    dq = defaults.double_q
     distinct = np.mean([b["tokens"].shape[0] for b in batches])
     longest = np.mean([int((b["tokens"] != 0).sum(1).max()) for b in batches])
     print(f"replay batches of 32: {distinct:.1f} distinct directions, longest {longest:.1f} tokens on average")
@@ -111,8 +113,8 @@ def main(argv: list[str] | None = None) -> int:
     # Same numbers: one update of each from identical weights on the same batch.
     check = copy.deepcopy(online), copy.deepcopy(online)
     opts = [torch.optim.Adam(m.parameters(), lr=1.70974e-4) for m in check]
-    la, _ = td_update(check[0], target, opts[0], batches[0], 0.990022, 10.0, LanguageCache())
-    lb, _ = naive_td_update(check[1], target, opts[1], batches[0], 0.990022, 10.0)
+    la, _ = td_update(check[0], target, opts[0], batches[0], 0.990022, 10.0, LanguageCache(), dq)
+    lb, _ = naive_td_update(check[1], target, opts[1], batches[0], 0.990022, 10.0, dq)
     diff = max(float((a - b).abs().max()) for a, b in zip(check[0].parameters(), check[1].parameters()))
 
     it = iter(range(10**9))
@@ -121,14 +123,14 @@ def main(argv: list[str] | None = None) -> int:
         i = next(it)
         if i % 1000 == 0:
             cache.clear()  # as at a target copy (every 1000 updates with the default schedule)
-        td_update(online, target, opt_fast, batches[i % len(batches)], 0.990022, 10.0, cache)
+        td_update(online, target, opt_fast, batches[i % len(batches)], 0.990022, 10.0, cache, dq)
 
     def naive():
-        naive_td_update(twin, target, opt_naive, batches[next(it) % len(batches)], 0.990022, 10.0)
+        naive_td_update(twin, target, opt_naive, batches[next(it) % len(batches)], 0.990022, 10.0, dq)
 
     t_naive = _time(naive, ns.updates)
     t_fast = _time(fast, ns.updates)
-    print(f"one update, batch 32: naive {t_naive * 1e3:.1f} ms, optimised {t_fast * 1e3:.1f} ms "
+    print(f"one update ({defaults.n_step}-step returns, Double DQN {'on' if dq else 'off'}), batch 32: naive {t_naive * 1e3:.1f} ms, optimised {t_fast * 1e3:.1f} ms "
           f"({t_naive / t_fast:.1f}x); same loss {la:.6f} vs {lb:.6f}, max weight difference after one step {diff:.1e}")
 
     # -- the real loop, briefly
