@@ -3,7 +3,8 @@
 - ``fig4a_learning_curves.png`` is drawn from the training logs in ``results/training/``
   (``<agent>-<split>-s<seed>.csv``, long format ``env_step, updates, wall_time, key, value`` written
   by :mod:`agents.train`): the held-out evaluation's mean return and full success against env
-  steps, the mean over seeds with the range across them.
+  steps, the mean over seeds with the range across them. Runs continued past the shipped budget
+  are logged as ``<agent>-long-<split>-s<seed>.csv`` and drawn dashed, in the agent's colour.
 - ``fig5_attention.png`` plays one episode of a split with a checkpoint (the only figure that runs an
   environment, because attention weights are not in the episode logs) and draws the attention over
   the direction's tokens at every step.
@@ -21,7 +22,7 @@ import numpy as np
 
 from benchmark.figures import _pyplot, _save
 
-TRAINING_LOG = re.compile(r"^(?P<agent>follownet|no-attention)-(?P<split>.+)-s(?P<seed>\d+)\.csv$")
+TRAINING_LOG = re.compile(r"^(?P<agent>(?:follownet|no-attention)(?:-long)?)-(?P<split>.+)-s(?P<seed>\d+)\.csv$")
 CURVES = (("eval/episodic_return", "held-out mean return"), ("eval/full_success", "held-out full success"))
 COLORS = {"follownet": "tab:blue", "no-attention": "tab:red"}  # the paper's colours
 
@@ -52,8 +53,12 @@ def fig4a(logs: dict[str, dict[int, dict[str, list]]], path: Path, title: str = 
             if not steps:
                 continue
             values = np.array([[r[t] for t in steps] for r in runs])
-            ax.plot(steps, values.mean(0), color=COLORS.get(agent), label=f"{agent} ({len(runs)} seeds)")
-            ax.fill_between(steps, values.min(0), values.max(0), color=COLORS.get(agent), alpha=0.2, linewidth=0)
+            color = COLORS.get(agent.removesuffix("-long"))
+            style = "--" if agent.endswith("-long") else "-"
+            seeds = f"{len(runs)} seed{'s' if len(runs) > 1 else ''}"
+            ax.plot(steps, values.mean(0), style, color=color, label=f"{agent} ({seeds})")
+            if len(runs) > 1:
+                ax.fill_between(steps, values.min(0), values.max(0), color=color, alpha=0.2, linewidth=0)
         ax.xaxis.set_major_formatter(lambda x, _pos: f"{x / 1000:g}k")
         ax.set_xlabel("env steps (robot-steps)")
         ax.set_ylabel(label)
