@@ -55,7 +55,7 @@ from typing import Any, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["ACTIONS", "Agent", "FORWARD", "LEFT", "Observation", "RIGHT"]
+__all__ = ["ACTIONS", "Agent", "FORWARD", "LEFT", "Observation", "RIGHT", "episode_rng"]
 
 LEFT, FORWARD, RIGHT = 0, 1, 2
 #: Action id -> meaning.
@@ -75,3 +75,13 @@ class Agent(Protocol):
     def act(self, observations: Mapping[str, Observation]) -> Mapping[str, int]:
         """One action in {0, 1, 2} for every robot id in ``observations``."""
         ...
+
+
+def episode_rng(seed: int, info: Mapping[str, Any], robot_id: str) -> np.random.Generator:
+    """A generator for one episode, seeded by ``(seed, info["episode"])``: the same draws for an
+    episode however the robots are batched. Without an episode index (outside the evaluator) it is
+    seeded by the robot id instead."""
+    episode = info.get("episode")
+    if episode is None:
+        return np.random.default_rng([int(seed), *robot_id.encode()])
+    return np.random.default_rng([int(seed), int(episode)])

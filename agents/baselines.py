@@ -11,17 +11,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from agents.base import FORWARD, LEFT, RIGHT, Observation
+from agents.base import FORWARD, LEFT, RIGHT, Observation, episode_rng
 
 __all__ = ["ForwardAgent", "RandomAgent", "TurnAtWallAgent"]
-
-
-def _episode_rng(seed: int, info: Mapping[str, Any], robot_id: str) -> np.random.Generator:
-    episode = info.get("episode")
-    if episode is None:
-        # Outside the evaluator there may be no episode index: fall back to the robot id's bytes.
-        return np.random.default_rng([int(seed), *robot_id.encode()])
-    return np.random.default_rng([int(seed), int(episode)])
 
 
 class RandomAgent:
@@ -35,14 +27,14 @@ class RandomAgent:
 
     def reset(self, infos: Mapping[str, Mapping[str, Any]]) -> None:
         for robot_id, info in infos.items():
-            self._rngs[robot_id] = _episode_rng(self.seed, info, robot_id)
+            self._rngs[robot_id] = episode_rng(self.seed, info, robot_id)
 
     def act(self, observations: Mapping[str, Observation]) -> dict[str, int]:
         out = {}
         for robot_id in observations:
             rng = self._rngs.get(robot_id)
             if rng is None:
-                rng = self._rngs[robot_id] = _episode_rng(self.seed, {}, robot_id)
+                rng = self._rngs[robot_id] = episode_rng(self.seed, {}, robot_id)
             out[robot_id] = int(rng.integers(0, 3))
         return out
 
@@ -80,7 +72,7 @@ class TurnAtWallAgent:
 
     def reset(self, infos: Mapping[str, Mapping[str, Any]]) -> None:
         for robot_id, info in infos.items():
-            self._rngs[robot_id] = _episode_rng(self.seed, info, robot_id)
+            self._rngs[robot_id] = episode_rng(self.seed, info, robot_id)
             self._last.pop(robot_id, None)
 
     def act(self, observations: Mapping[str, Observation]) -> dict[str, int]:
@@ -95,7 +87,7 @@ class TurnAtWallAgent:
             if blocked_ahead or bumped:
                 rng = self._rngs.get(robot_id)
                 if rng is None:
-                    rng = self._rngs[robot_id] = _episode_rng(self.seed, {}, robot_id)
+                    rng = self._rngs[robot_id] = episode_rng(self.seed, {}, robot_id)
                 action = LEFT if rng.integers(0, 2) == 0 else RIGHT
             else:
                 action = FORWARD

@@ -33,7 +33,11 @@ from torch import nn
 from torch.nn import functional as F
 from torch.nn.utils.rnn import pack_padded_sequence, pad_packed_sequence
 
+from agents.base import episode_rng
+
 CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
+#: Exploration of the reference agents when evaluated (the DQN evaluation protocol).
+EVAL_EPSILON = 0.05
 CHECKPOINT_FORMAT = "follownet-checkpoint-v1"
 
 
@@ -683,7 +687,14 @@ def load_checkpoint(path: str | Path) -> tuple[FollowNet, dict[str, Any]]:
 
 # -- agent --------------------------------------------------------------------------------------
 class FollowNetAgent:
-    """Greedy FollowNet (or baseline) policy implementing the agent contract (``reset`` / ``act``).
+    """FollowNet (or baseline) policy implementing the agent contract (``reset`` / ``act``).
+
+    Epsilon-greedy on the network's Q-values with ``epsilon`` = 0.05 by default, the DQN evaluation
+    protocol (Mnih et al. 2015): a memoryless greedy policy repeats itself wherever two places look
+    alike (turning in place or pushing into a wall until the step limit), and the occasional random
+    action breaks such loops. ``epsilon=0`` is the greedy policy. The random draws come from a
+    generator per episode seeded by ``(seed, episode)``, so logs are byte-identical for one seed
+    however the robots are batched.
 
     All robots of one ``act`` call go through one forward pass. ``checkpoint`` is a path; without it
     the shipped checkpoint for ``attention`` is loaded. Observations must carry token ids from the
@@ -692,7 +703,11 @@ class FollowNetAgent:
     """
 
     def __init__(self, checkpoint: str | Path | None = None, attention: bool = True, model: FollowNet | None = None,
-                 shipped_vocabulary: bool = False):
+                 shipped_vocabulary: bool = False, epsilon: float = EVAL_EPSILON, seed: int = 0):
+        if not 0.0 <= float(epsilon) <= 1.0:
+            raise ValueError(f"epsilon must be in [0, 1], got {epsilon!r}")
+        self.epsilon, self.seed = float(epsilon), int(seed)
+        self._rngs: dict[str, np.random.Generator] = {}
         if model is None:
             if checkpoint is None:
                 checkpoint = CHECKPOINT_DIR / ("follownet.pt" if attention else "no-attention.pt")
@@ -719,9 +734,12 @@ class FollowNetAgent:
         model's weights change between rounds."""
         self._language = LanguageCache()
         self._row_ids = {}
+        for robot_id, info in infos.items():
+            self._rngs[robot_id] = episode_rng(self.seed, info, robot_id)
 
     def act(self, observations: dict[str, dict[str, np.ndarray]]) -> dict[str, int]:
-        """Greedy actions for every robot in ``observations``; attention weights go to ``last_attention``."""
+        """Epsilon-greedy actions for every robot in ``observations``; attention weights go to
+        ``last_attention``."""
         if not observations:
             return {}
         ids = list(observations)
@@ -735,18 +753,26 @@ class FollowNetAgent:
             q, alpha = self.model.head(self.model.encode_semantic(semantic), self.model.encode_depth(depth), language,
                                        torch.from_numpy(inverse.reshape(-1)), rows.shape[1])
         actions = q.argmax(1).tolist()
+        if self.epsilon > 0.0:
+            for i, robot_id in enumerate(ids):
+                rng = self._rngs.get(robot_id)
+                if rng is None:  # act without reset (outside the evaluator)
+                    rng = self._rngs[robot_id] = episode_rng(self.seed, {}, robot_id)
+                if rng.random() < self.epsilon:
+                    actions[i] = int(rng.integers(0, 3))
         self.last_attention = {} if alpha is None else {r: alpha[i].numpy().copy() for i, r in enumerate(ids)}
         return {r: int(a) for r, a in zip(ids, actions)}
 
 
-def load_follownet(checkpoint: str | Path | None = None) -> FollowNetAgent:
+def load_follownet(checkpoint: str | Path | None = None, seed: int = 0, epsilon: float = EVAL_EPSILON) -> FollowNetAgent:
     """The shipped FollowNet agent (agents/checkpoints/follownet.pt unless ``checkpoint`` is given)."""
-    return FollowNetAgent(checkpoint, attention=True, shipped_vocabulary=True)
+    return FollowNetAgent(checkpoint, attention=True, shipped_vocabulary=True, epsilon=epsilon, seed=seed)
 
 
-def load_no_attention(checkpoint: str | Path | None = None) -> FollowNetAgent:
+def load_no_attention(checkpoint: str | Path | None = None, seed: int = 0,
+                      epsilon: float = EVAL_EPSILON) -> FollowNetAgent:
     """The shipped no-attention baseline (agents/checkpoints/no-attention.pt unless ``checkpoint``)."""
-    return FollowNetAgent(checkpoint, attention=False, shipped_vocabulary=True)
+    return FollowNetAgent(checkpoint, attention=False, shipped_vocabulary=True, epsilon=epsilon, seed=seed)
 
 
 # Registry entry points: ``agents.follownet:follownet`` and ``agents.follownet:no_attention``.

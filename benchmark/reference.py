@@ -62,7 +62,7 @@ def run_reference(results: str | Path = "results", splits: Sequence[str] | None 
         raise FileNotFoundError(f"no per-seed reference checkpoints (<agent>-{family}-s<seed>.pt) of agents "
                                 f"{list(agents) if agents else 'any'} and seeds {list(seeds) if seeds else 'any'}")
     for agent, seed, path in checkpoints:
-        policy = FollowNetAgent(path, attention=(agent == "follownet"), shipped_vocabulary=True)
+        policy = FollowNetAgent(path, attention=(agent == "follownet"), shipped_vocabulary=True, seed=seed)
         name = policy.name = reference_name(agent, family)
         for split in list_splits() if splits is None else splits:
             start = time.perf_counter()

@@ -180,7 +180,7 @@ def test_agent_acts_greedily_for_every_robot(tmp_path):
     model = _model()
     vocabulary = ["<pad>", "<unk>"] + [f"w{i}" for i in range(VOCAB - 2)]
     save_checkpoint(tmp_path / "m.pt", model, vocabulary)
-    agent = FollowNetAgent(tmp_path / "m.pt")
+    agent = FollowNetAgent(tmp_path / "m.pt", epsilon=0.0)
     semantic, depth, instruction, _, _ = _batch()
     ids = [f"h{i // 4}/robot_{i % 4}" for i in range(B)]
     obs = {
@@ -202,6 +202,39 @@ def test_agent_acts_greedily_for_every_robot(tmp_path):
     for r in some:
         np.testing.assert_allclose(agent.last_attention[r], alpha[ids.index(r)].detach().numpy(), rtol=1e-5, atol=1e-6)
     assert agent.act({}) == {}
+
+
+def test_agent_explores_with_epsilon_from_per_episode_generators(tmp_path):
+    model = _model()
+    vocabulary = ["<pad>", "<unk>"] + [f"w{i}" for i in range(VOCAB - 2)]
+    save_checkpoint(tmp_path / "m.pt", model, vocabulary)
+    semantic, depth, instruction, _, _ = _batch()
+    greedy = model(semantic, depth, instruction).argmax(1).tolist()
+    obs = [{"semantic": semantic[i].numpy(), "depth": depth[i].numpy(), "instruction": instruction[i].numpy()}
+           for i in range(B)]
+
+    def play(agent, order, steps=40):
+        """Actions per episode over ``steps`` steps, robots presented in ``order`` (robot i plays episode i)."""
+        agent.reset({f"r{i}": {"episode": i} for i in order})
+        out = {i: [] for i in order}
+        for _ in range(steps):
+            acts = agent.act({f"r{i}": obs[i] for i in order})
+            for i in order:
+                out[i].append(acts[f"r{i}"])
+        return out
+
+    default = play(FollowNetAgent(tmp_path / "m.pt"), range(B))
+    assert FollowNetAgent(tmp_path / "m.pt").epsilon == 0.05
+    moves = np.array([default[i] for i in range(B)])
+    off_greedy = (moves != np.array(greedy)[:, None]).mean()
+    assert 0.005 < off_greedy < 0.1  # about epsilon * 2/3 of the actions differ from the greedy ones
+    # The draws depend on (seed, episode) only: another batching order gives the same actions.
+    assert play(FollowNetAgent(tmp_path / "m.pt"), list(range(B))[::-1]) == default
+    assert play(FollowNetAgent(tmp_path / "m.pt", seed=1), range(B)) != default
+    uniform = np.array(list(play(FollowNetAgent(tmp_path / "m.pt", epsilon=1.0), range(B)).values()))
+    assert set(np.unique(uniform)) == {0, 1, 2}
+    with pytest.raises(ValueError, match="epsilon"):
+        FollowNetAgent(tmp_path / "m.pt", epsilon=1.5)
 
 
 def test_deepcopy_target_is_independent():
