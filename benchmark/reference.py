@@ -5,6 +5,8 @@ Each trained seed ``s`` of a reference agent ships as ``agents/checkpoints/<agen
 every split with evaluation seed ``s`` (so the records' ``seed`` is the training seed) and its
 records are stored compressed as ``results/logs/<name>/<split>/s<s>/episodes.jsonl.gz``. The
 leaderboard then shows, per split, the mean over training seeds with the interval across them.
+The agents act epsilon-greedy (epsilon 0.05, the DQN evaluation protocol); ``--epsilon 0`` scores
+the greedy policy, the paper's protocol, and logs it as ``<name>-greedy``.
 ``<name>`` is the agent (``follownet``, ``no-attention``) for the checkpoints trained on
 ``paper-train-v0``, ``<agent>-long`` for paper-train-v0 runs continued past that budget
 (``follownet-paper-long-s0.pt``) and ``<agent>-gen`` for those trained on ``gen-train-v0``, so the
@@ -39,18 +41,24 @@ def reference_checkpoints(directory: str | Path | None = None, family: str = "pa
     return sorted(found)
 
 
-def reference_name(agent: str, family: str) -> str:
+def reference_name(agent: str, family: str, greedy: bool = False) -> str:
     """Leaderboard name of a reference checkpoint: ``follownet`` (paper family), ``follownet-long``,
-    ``follownet-gen``."""
-    return agent + FAMILIES[family]
+    ``follownet-gen``; with ``greedy`` (evaluated with epsilon 0, the paper's protocol) ``-greedy``
+    is appended."""
+    return agent + FAMILIES[family] + ("-greedy" if greedy else "")
 
 
 def run_reference(results: str | Path = "results", splits: Sequence[str] | None = None, family: str = "paper",
                   progress: bool = False, directory: str | Path | None = None, agents: Sequence[str] | None = None,
-                  seeds: Sequence[int] | None = None) -> Iterator[tuple[str, int, str, dict, float]]:
+                  seeds: Sequence[int] | None = None, epsilon: float | None = None
+                  ) -> Iterator[tuple[str, int, str, dict, float]]:
     """Evaluate every per-seed checkpoint (of ``agents`` and ``seeds``, default all) on ``splits``
-    (default: all), yielding ``(name, seed, split, summary, seconds)`` as each log is written."""
-    from agents.follownet import FollowNetAgent
+    (default: all), yielding ``(name, seed, split, summary, seconds)`` as each log is written.
+
+    The agents act epsilon-greedy with ``epsilon`` (default :data:`agents.follownet.EVAL_EPSILON`);
+    ``epsilon=0`` is the paper's greedy protocol and logs under ``<name>-greedy``.
+    """
+    from agents.follownet import EVAL_EPSILON, FollowNetAgent
     from benchmark.evaluate import evaluate
     from benchmark.records import write_records
     from envs.splits import list_splits
@@ -62,8 +70,9 @@ def run_reference(results: str | Path = "results", splits: Sequence[str] | None 
         raise FileNotFoundError(f"no per-seed reference checkpoints (<agent>-{family}-s<seed>.pt) of agents "
                                 f"{list(agents) if agents else 'any'} and seeds {list(seeds) if seeds else 'any'}")
     for agent, seed, path in checkpoints:
-        policy = FollowNetAgent(path, attention=(agent == "follownet"), shipped_vocabulary=True, seed=seed)
-        name = policy.name = reference_name(agent, family)
+        eps = EVAL_EPSILON if epsilon is None else float(epsilon)
+        policy = FollowNetAgent(path, attention=(agent == "follownet"), shipped_vocabulary=True, seed=seed, epsilon=eps)
+        name = policy.name = reference_name(agent, family, greedy=eps == 0.0)
         for split in list_splits() if splits is None else splits:
             start = time.perf_counter()
             report = evaluate(policy, split, seed=seed, out=results / "runs" / f"{name}-s{seed}" / split,
@@ -82,10 +91,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--agents", nargs="*", default=None, choices=("follownet", "no-attention"),
                         help="default: both")
     parser.add_argument("--seeds", nargs="*", type=int, default=None, help="training seeds (default: every one shipped)")
+    parser.add_argument("--epsilon", type=float, default=None,
+                        help="exploration when acting (default 0.05; 0: greedy, the paper's protocol, logged as <name>-greedy)")
     parser.add_argument("--results", default="results")
     parser.add_argument("--progress", action="store_true")
     args = parser.parse_args(argv)
-    rows = run_reference(args.results, args.splits, args.family, args.progress, agents=args.agents, seeds=args.seeds)
+    rows = run_reference(args.results, args.splits, args.family, args.progress, agents=args.agents, seeds=args.seeds,
+                         epsilon=args.epsilon)
     for agent, seed, split, summary, seconds in rows:
         print(summary_row(split, f"{agent} s{seed}", summary, seconds), flush=True)
     return 0

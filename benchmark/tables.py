@@ -49,7 +49,8 @@ __all__ = [
 ]
 
 AGENT_ORDER: tuple[str, ...] = ("oracle", "random", "forward", "turn-at-wall", "follownet", "no-attention",
-                                "follownet-long", "no-attention-long", "follownet-gen", "no-attention-gen")
+                                "follownet-greedy", "no-attention-greedy", "follownet-long", "no-attention-long",
+                                "follownet-long-greedy", "no-attention-long-greedy", "follownet-gen", "no-attention-gen")
 #: (column key in summaries, column title, is a rate shown in percent)
 METRICS: tuple[tuple[str, str, bool], ...] = (
     ("full_success", "full", True),

@@ -56,5 +56,10 @@ def test_agent_and_seed_filters_pick_checkpoints_and_name_a_miss(tmp_path):
                          agents=["follownet"], seeds=[1])
     assert [(agent, seed) for agent, seed, _, _, _ in rows] == [("follownet", 1)]
     assert not (tmp_path / "results/logs/follownet/paper-table1-v0/s0").exists()
+    greedy = list(run_reference(tmp_path / "results", splits=["paper-table1-v0"], directory=tmp_path / "ck",
+                                agents=["follownet"], seeds=[1], epsilon=0.0))
+    assert [(agent, seed) for agent, seed, _, _, _ in greedy] == [("follownet-greedy", 1)]
+    records = read_records(tmp_path / "results/logs/follownet-greedy/paper-table1-v0/s1/episodes.jsonl.gz")
+    assert {r["agent"] for r in records} == {"follownet-greedy"}
     with pytest.raises(FileNotFoundError, match="seeds \\[7\\]"):
         next(run_reference(tmp_path / "results", directory=tmp_path / "ck", seeds=[7]))
