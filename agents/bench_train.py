@@ -98,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         obs, reward, term, trunc, infos = env.step(actions)
         rb.add_outcomes(slots, rec, reward, term, trunc, infos["final_obs"])
     defaults = Args()  # the trainer's update: n-step returns and Double DQN unless turned off
-    batches = [rb.gather(rb.sample(rng, 32), defaults.gamma, defaults.n_step) for _ in range(ns.updates)]
+    batches = [rb.gather(rb.sample(rng, defaults.batch_size), defaults.gamma, defaults.n_step) for _ in range(ns.updates)]
     dq = defaults.double_q
     distinct = np.mean([b["tokens"].shape[0] for b in batches])
     longest = np.mean([int((b["tokens"] != 0).sum(1).max()) for b in batches])
@@ -107,14 +107,14 @@ def main(argv: list[str] | None = None) -> int:
     online = model
     target = copy.deepcopy(online)
     twin = copy.deepcopy(online)
-    opt_fast = torch.optim.Adam(online.parameters(), lr=1.70974e-4)
-    opt_naive = torch.optim.Adam(twin.parameters(), lr=1.70974e-4)
+    opt_fast = torch.optim.Adam(online.parameters(), lr=defaults.learning_rate)
+    opt_naive = torch.optim.Adam(twin.parameters(), lr=defaults.learning_rate)
     cache = LanguageCache()
     # Same numbers: one update of each from identical weights on the same batch.
     check = copy.deepcopy(online), copy.deepcopy(online)
-    opts = [torch.optim.Adam(m.parameters(), lr=1.70974e-4) for m in check]
-    la, _ = td_update(check[0], target, opts[0], batches[0], 0.990022, 10.0, LanguageCache(), dq)
-    lb, _ = naive_td_update(check[1], target, opts[1], batches[0], 0.990022, 10.0, dq)
+    opts = [torch.optim.Adam(m.parameters(), lr=defaults.learning_rate) for m in check]
+    la, _ = td_update(check[0], target, opts[0], batches[0], defaults.gamma, defaults.max_grad_norm, LanguageCache(), dq)
+    lb, _ = naive_td_update(check[1], target, opts[1], batches[0], defaults.gamma, defaults.max_grad_norm, dq)
     diff = max(float((a - b).abs().max()) for a, b in zip(check[0].parameters(), check[1].parameters()))
 
     it = iter(range(10**9))
@@ -123,10 +123,10 @@ def main(argv: list[str] | None = None) -> int:
         i = next(it)
         if i % 1000 == 0:
             cache.clear()  # as at a target copy (every 1000 updates with the default schedule)
-        td_update(online, target, opt_fast, batches[i % len(batches)], 0.990022, 10.0, cache, dq)
+        td_update(online, target, opt_fast, batches[i % len(batches)], defaults.gamma, defaults.max_grad_norm, cache, dq)
 
     def naive():
-        naive_td_update(twin, target, opt_naive, batches[next(it) % len(batches)], 0.990022, 10.0, dq)
+        naive_td_update(twin, target, opt_naive, batches[next(it) % len(batches)], defaults.gamma, defaults.max_grad_norm, dq)
 
     t_naive = _time(naive, ns.updates)
     t_fast = _time(fast, ns.updates)

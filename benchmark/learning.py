@@ -16,7 +16,7 @@ import csv
 import re
 from collections import defaultdict
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -68,14 +68,16 @@ def fig4a(logs: dict[str, dict[int, dict[str, list]]], path: Path, title: str = 
     return _save(fig, path)
 
 
-def attention_episode(checkpoint: str | Path | None, split: str, episode: int) -> tuple[list[str], np.ndarray, str]:
-    """Play one episode alone with a FollowNet checkpoint; (tokens, attention [steps, tokens], outcome)."""
+def attention_episode(checkpoint: str | Path | None, split: str, episode: int, agent: Any = None,
+                      env: Any = None) -> tuple[list[str], np.ndarray, str]:
+    """Play one episode alone with a FollowNet checkpoint (epsilon-greedy as on the leaderboard, seed
+    0); (tokens, attention [steps, tokens], outcome). ``agent`` / ``env`` reuse ones already built."""
     from agents.follownet import FollowNetAgent
     from envs.language import tokenize
     from envs.single import FollowNetEnv
 
-    agent = FollowNetAgent(checkpoint, attention=True)
-    env = FollowNetEnv(split)
+    agent = FollowNetAgent(checkpoint, attention=True) if agent is None else agent
+    env = FollowNetEnv(split) if env is None else env
     obs, info = env.reset(options={"episode": episode})
     tokens = tokenize(info["direction"])
     agent.reset({"robot": info})
@@ -97,18 +99,20 @@ def fig5(checkpoint: str | Path | None, split: str, episode: int | None, path: P
     ``episode=None`` shows the first fully successful episode among the split's first ``search``
     (default: all of them; the paper shows a successful one), or episode 0 when there is none.
     """
-    from envs.single import resolve_split
+    from agents.follownet import FollowNetAgent
+    from envs.single import FollowNetEnv
 
-    if search is None:
-        search = len(resolve_split(split).episodes)
-    played = None
-    for candidate in ([episode] if episode is not None else range(search)):
-        played = attention_episode(checkpoint, split, candidate)
+    agent = FollowNetAgent(checkpoint, attention=True)
+    env = FollowNetEnv(split)
+    candidates = [episode] if episode is not None else range(len(env.split.episodes) if search is None else search)
+    first = None
+    for candidate in candidates:
+        played = attention_episode(checkpoint, split, candidate, agent=agent, env=env)
+        first = first or (candidate, played)
         if episode is not None or played[2] == "full":
-            episode = candidate
             break
-    else:  # no successful episode among the first ``search``: show episode 0
-        episode, played = 0, attention_episode(checkpoint, split, 0)
+    else:  # no successful episode among the candidates: show the first one
+        candidate, played = first
     tokens, attention, outcome = played
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(min(12.0, max(4.0, 0.25 * len(attention) + 2)), max(3.0, 0.18 * len(tokens) + 1)))
@@ -116,7 +120,7 @@ def fig5(checkpoint: str | Path | None, split: str, episode: int | None, path: P
     ax.set_yticks(range(len(tokens)))
     ax.set_yticklabels(tokens, fontsize=6)
     ax.set_xlabel("time step")
-    ax.set_title(f"FollowNet attention, {split} episode {episode} ({outcome})", fontsize=8)
+    ax.set_title(f"FollowNet attention (epsilon {agent.epsilon:g}), {split} episode {candidate} ({outcome})", fontsize=8)
     fig.tight_layout()
     return _save(fig, path)
 

@@ -64,13 +64,19 @@ def run_reference(results: str | Path = "results", splits: Sequence[str] | None 
     from envs.splits import list_splits
 
     results = Path(results)
+    eps = EVAL_EPSILON if epsilon is None else float(epsilon)
+    if eps not in (0.0, EVAL_EPSILON):
+        # The logs' names say the protocol (<name> or <name>-greedy); a third epsilon would mix with one.
+        raise ValueError(f"epsilon must be {EVAL_EPSILON} (the leaderboard's protocol) or 0 (greedy), got {epsilon!r}")
     checkpoints = [(agent, seed, path) for agent, seed, path in reference_checkpoints(directory, family=family)
                    if (agents is None or agent in agents) and (seeds is None or seed in seeds)]
     if not checkpoints:
-        raise FileNotFoundError(f"no per-seed reference checkpoints (<agent>-{family}-s<seed>.pt) of agents "
-                                f"{list(agents) if agents else 'any'} and seeds {list(seeds) if seeds else 'any'}")
+        from agents.follownet import CHECKPOINT_DIR
+
+        raise FileNotFoundError(
+            f"no per-seed reference checkpoints (<agent>-{family}-s<seed>.pt) in {directory or CHECKPOINT_DIR} of agents "
+            f"{'any' if agents is None else list(agents)} and seeds {'any' if seeds is None else list(seeds)}")
     for agent, seed, path in checkpoints:
-        eps = EVAL_EPSILON if epsilon is None else float(epsilon)
         policy = FollowNetAgent(path, attention=(agent == "follownet"), shipped_vocabulary=True, seed=seed, epsilon=eps)
         name = policy.name = reference_name(agent, family, greedy=eps == 0.0)
         for split in list_splits() if splits is None else splits:
@@ -92,7 +98,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="default: both")
     parser.add_argument("--seeds", nargs="*", type=int, default=None, help="training seeds (default: every one shipped)")
     parser.add_argument("--epsilon", type=float, default=None,
-                        help="exploration when acting (default 0.05; 0: greedy, the paper's protocol, logged as <name>-greedy)")
+                        help="exploration when acting: 0.05 (default) or 0 (greedy, the paper's protocol, logged as <name>-greedy)")
     parser.add_argument("--results", default="results")
     parser.add_argument("--progress", action="store_true")
     args = parser.parse_args(argv)

@@ -36,6 +36,7 @@ import numpy as np
 
 from benchmark import metrics as M
 from benchmark.records import RecordError, read_records, write_atomic
+from benchmark.reference import FAMILIES
 
 __all__ = [
     "AGENT_ORDER",
@@ -48,9 +49,9 @@ __all__ = [
     "write_tables",
 ]
 
-AGENT_ORDER: tuple[str, ...] = ("oracle", "random", "forward", "turn-at-wall", "follownet", "no-attention",
-                                "follownet-greedy", "no-attention-greedy", "follownet-long", "no-attention-long",
-                                "follownet-long-greedy", "no-attention-long-greedy", "follownet-gen", "no-attention-gen")
+AGENT_ORDER: tuple[str, ...] = ("oracle", "random", "forward", "turn-at-wall") + tuple(
+    f"{agent}{family}{protocol}" for family in FAMILIES.values() for protocol in ("", "-greedy")
+    for agent in ("follownet", "no-attention"))
 #: (column key in summaries, column title, is a rate shown in percent)
 METRICS: tuple[tuple[str, str, bool], ...] = (
     ("full_success", "full", True),

@@ -61,5 +61,7 @@ def test_agent_and_seed_filters_pick_checkpoints_and_name_a_miss(tmp_path):
     assert [(agent, seed) for agent, seed, _, _, _ in greedy] == [("follownet-greedy", 1)]
     records = read_records(tmp_path / "results/logs/follownet-greedy/paper-table1-v0/s1/episodes.jsonl.gz")
     assert {r["agent"] for r in records} == {"follownet-greedy"}
+    with pytest.raises(ValueError, match="epsilon must be"):
+        next(run_reference(tmp_path / "results", directory=tmp_path / "ck", epsilon=0.1))
     with pytest.raises(FileNotFoundError, match="seeds \\[7\\]"):
         next(run_reference(tmp_path / "results", directory=tmp_path / "ck", seeds=[7]))

@@ -161,8 +161,9 @@ def _random_batch(vocab=30, seed=0):
     }
 
 
-@pytest.mark.parametrize("attention,double_q", [(True, False), (False, False), (True, True)])
-def test_fast_update_equals_naive_update(attention, double_q):
+@pytest.mark.parametrize("attention,double_q,compiled", [(True, False, True), (False, False, True), (True, True, True),
+                                                          (True, True, False)])
+def test_fast_update_equals_naive_update(attention, double_q, compiled):
     torch.manual_seed(0)
     online = FollowNet(30, 29, attention=attention)
     target = copy.deepcopy(online)
@@ -175,7 +176,7 @@ def test_fast_update_equals_naive_update(attention, double_q):
     cache = LanguageCache()
     for step in range(3):
         batch = _random_batch(seed=step)
-        loss_a, q_a = td_update(online, target, opt_a, batch, 0.99, 10.0, cache, double_q)
+        loss_a, q_a = td_update(online, target, opt_a, batch, 0.99, 10.0, cache, double_q, compiled)
         loss_b, q_b = naive_td_update(twin, target, opt_b, batch, 0.99, 10.0, double_q)
         assert loss_a == pytest.approx(loss_b, rel=1e-5, abs=1e-7)
         assert q_a == pytest.approx(q_b, rel=1e-5, abs=1e-7)
