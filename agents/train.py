@@ -521,12 +521,16 @@ def _rng_state(rng: np.random.Generator) -> dict[str, Any]:
 
 
 def save_state(path: Path, payload: dict[str, Any], replay: ReplayBuffer) -> None:
-    """Write ``state.pt`` (weights_only-loadable) and ``replay.npz`` atomically (temp file, rename)."""
+    """Write ``state.pt`` (weights_only-loadable) and ``replay.npz`` atomically (temp file, rename).
+
+    The replay file records the env step of its state, so a run killed between the two renames
+    (new replay, old state) is refused on resume instead of continuing from a mismatched pair.
+    """
     tmp = path / "state.pt.tmp"
     torch.save(payload, tmp)
     buf = path / "replay.npz.tmp"
     with open(buf, "wb") as fh:
-        np.savez(fh, **replay.state())
+        np.savez(fh, **replay.state(), env_step=np.int64(payload["env_step"]))
     os.replace(buf, path / "replay.npz")
     os.replace(tmp, path / "state.pt")
 
@@ -596,6 +600,10 @@ def train(args: Args, split: Any = None, eval_split: Any = None, stop_at: int | 
         stats = dict(state["stats"])
         csv_len = int(state["csv_bytes"])
         with np.load(out / "replay.npz") as data:
+            if "env_step" in data.files and int(data["env_step"]) != env_step:  # older runs lack the field
+                raise ValueError(f"{out / 'replay.npz'} holds the replay of env step {int(data['env_step'])} but "
+                                 f"{state_path} is at env step {env_step}: the run was stopped while checkpointing; "
+                                 "restore a matching pair or start afresh")
             replay.load_state(data)
     logger = Logger(out, csv_len, args.tensorboard)
 

@@ -221,6 +221,20 @@ def test_resume_continues_exactly(tmp_path):
     assert raw["env_step"] == straight["env_steps"]
 
 
+def test_resume_refuses_a_replay_from_another_checkpoint(tmp_path):
+    split = fixture_split()
+    train(_tiny_args(tmp_path / "a"), split=split, eval_split=split, stop_at=600)
+    run = tmp_path / "a" / "run"
+    with np.load(run / "replay.npz") as data:
+        arrays = {name: data[name] for name in data.files}
+    assert int(arrays["env_step"]) == torch.load(run / "state.pt", weights_only=True)["env_step"]
+    arrays["env_step"] = np.int64(int(arrays["env_step"]) + 30)  # as if killed between the two renames
+    with open(run / "replay.npz", "wb") as fh:
+        np.savez(fh, **arrays)
+    with pytest.raises(ValueError, match="replay of env step .* stopped while checkpointing"):
+        train(_tiny_args(tmp_path / "a"), split=split, eval_split=split)
+
+
 def _one_step_split():
     """One-step directions in the small fixture house: "go to the corner." from 22 start poses.
 
