@@ -25,7 +25,8 @@ from typing import Iterator, Sequence
 #: paper-train-v0 for the shipped budget; ``paper-long``: runs on paper-train-v0 continued past it
 #: (kept apart so that a row never averages seeds of different budgets); ``gen``: gen-train-v0.
 FAMILIES = {"paper": "", "paper-long": "-long", "gen": "-gen"}
-CHECKPOINT = re.compile(r"^(?P<agent>follownet|no-attention)-(?P<family>paper-long|paper|gen)-s(?P<seed>\d+)\.pt$")
+CHECKPOINT = re.compile(r"^(?P<agent>follownet|no-attention)-(?P<family>%s)-s(?P<seed>\d+)\.pt$"
+                        % "|".join(sorted(FAMILIES, key=len, reverse=True)))  # longest first: paper-long before paper
 
 
 def reference_checkpoints(directory: str | Path | None = None, family: str = "paper") -> list[tuple[str, int, Path]]:

@@ -36,7 +36,7 @@ import numpy as np
 
 from benchmark import metrics as M
 from benchmark.records import RecordError, read_records, write_atomic
-from benchmark.reference import FAMILIES
+from benchmark.reference import FAMILIES, reference_name
 
 __all__ = [
     "AGENT_ORDER",
@@ -50,7 +50,7 @@ __all__ = [
 ]
 
 AGENT_ORDER: tuple[str, ...] = ("oracle", "random", "forward", "turn-at-wall") + tuple(
-    f"{agent}{family}{protocol}" for family in FAMILIES.values() for protocol in ("", "-greedy")
+    reference_name(agent, family, greedy) for family in FAMILIES for greedy in (False, True)
     for agent in ("follownet", "no-attention"))
 #: (column key in summaries, column title, is a rate shown in percent)
 METRICS: tuple[tuple[str, str, bool], ...] = (
