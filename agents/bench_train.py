@@ -8,7 +8,9 @@ Prints, measured in this process on this machine:
   greedy acting (one forward pass for all robots);
 - the time of one DQN update on a batch of 32 from a real replay buffer, naive (one-hot image,
   ``nn.GRU`` per row, separate online/target passes) and optimised (the trainer's update), and
-  whether both give the same numbers;
+  whether both give the same numbers; with ``--threads 2`` or more also the optimised update run as
+  two branches on two threads (what the trainer does then), timed in blocks interleaved with the
+  serial one so that the machine's drift falls on both alike;
 - updates per second and env steps per second of the real training loop (a short run), and the
   projected wall time of a 2,500,000-step run.
 """
@@ -19,6 +21,7 @@ import argparse
 import copy
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import torch
@@ -40,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run the benchmark and print its numbers."""
     parser = argparse.ArgumentParser(prog="python -m agents.bench_train", description=__doc__.split("\n\n")[0])
     parser.add_argument("--split", default="", help="training split (default: paper-train-v0, else gen-train-v0)")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument("--threads", type=int, default=1, help="cores (2 or more: the two-branch update)")
     parser.add_argument("--houses", type=int, default=8, help="house slots")
     parser.add_argument("--robots", type=int, default=4, help="robots per house slot")
     parser.add_argument("--updates", type=int, default=100, help="timed updates of each kind")
@@ -55,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     from envs.catalog import NUM_CLASSES
     from envs.splits import load_split
 
-    torch.set_num_threads(ns.threads)
+    torch.set_num_threads(max(1, ns.threads // 2))  # as the trainer: per branch
     split_name = ns.split
     if not split_name:
         try:
@@ -66,7 +69,8 @@ def main(argv: list[str] | None = None) -> int:
     env = batched_env(split_name, houses=ns.houses, robots=ns.robots, seed=0, mode="train", copy=False)
     B = env.num_envs
     rng = np.random.default_rng(0)
-    print(f"split {split_name}, {ns.houses} houses x {ns.robots} robots = {B} robots, torch threads {ns.threads}")
+    print(f"split {split_name}, {ns.houses} houses x {ns.robots} robots = {B} robots, {ns.threads} cores "
+          f"(torch threads {torch.get_num_threads()})")
 
     # -- env alone, and env + batched acting
     obs, infos = env.reset(seed=0)
@@ -132,6 +136,23 @@ def main(argv: list[str] | None = None) -> int:
     t_fast = _time(fast, ns.updates)
     print(f"one update ({defaults.n_step}-step returns, Double DQN {'on' if dq else 'off'}), batch 32: naive {t_naive * 1e3:.1f} ms, optimised {t_fast * 1e3:.1f} ms "
           f"({t_naive / t_fast:.1f}x); same loss {la:.6f} vs {lb:.6f}, max weight difference after one step {diff:.1e}")
+    t_update = t_fast
+    if ns.threads >= 2:
+        with ThreadPoolExecutor(1) as side:
+            serial_times, branched_times = [], []
+            for block in range(2 + 2 * max(1, ns.updates // 25)):  # alternating blocks of 25; the first two warm up
+                times = []
+                for _ in range(25):
+                    i = next(it)
+                    t0 = time.perf_counter()
+                    td_update(online, target, opt_fast, batches[i % len(batches)], defaults.gamma,
+                              defaults.max_grad_norm, cache, dq, side=side if block % 2 else None)
+                    times.append(time.perf_counter() - t0)
+                if block >= 2:
+                    (branched_times if block % 2 else serial_times).extend(times)
+        t_serial, t_update = float(np.median(serial_times)), float(np.median(branched_times))
+        print(f"optimised update on {ns.threads} cores, interleaved: serial {t_serial * 1e3:.1f} ms, two branches "
+              f"{t_update * 1e3:.1f} ms ({t_serial / t_update:.2f}x)")
 
     # -- the real loop, briefly
     with tempfile.TemporaryDirectory() as tmp:
@@ -149,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"training loop ({result['env_steps']} env steps, {result['updates']} updates, {wall:.0f} s incl. setup): "
           f"{sps:,.0f} env steps/s, {ups:.1f} updates/s")
     print(f"projected 2.5M-step run: {projected / 3600:.2f} h at this loop speed "
-          f"(updates alone at the optimised time: {625_000 * t_fast / 3600:.2f} h; naive: {625_000 * t_naive / 3600:.2f} h)")
+          f"(updates alone at the optimised time: {625_000 * t_update / 3600:.2f} h; naive: {625_000 * t_naive / 3600:.2f} h)")
     return 0
 
 

@@ -181,6 +181,13 @@ std::vector<torch::Tensor> gru_backward(torch::Tensor grad_out, torch::Tensor st
   }
   return {d_gh, g_n};
 }
+
+// Bound by hand so that both loops release the GIL: the trainer runs the language branch of an
+// update on a second thread while the image encoders run on the first (agents/train.py).
+PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
+  m.def("gru_forward", &gru_forward, "GRU forward loop", py::call_guard<py::gil_scoped_release>());
+  m.def("gru_backward", &gru_backward, "GRU backward loop", py::call_guard<py::gil_scoped_release>());
+}
 """
 _extension_module: Any = None
 
@@ -198,8 +205,7 @@ def _extension() -> Any:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 _extension_module = load_inline(
-                    name="follownet_gru_v1", cpp_sources=_EXTENSION_SOURCE,
-                    functions=["gru_forward", "gru_backward"], extra_cflags=["-O3"], verbose=False,
+                    name="follownet_gru_v2", cpp_sources=_EXTENSION_SOURCE, extra_cflags=["-O3"], verbose=False,
                 )
         except Exception:  # no compiler / ninja: fall back to the torch loops
             _extension_module = False

@@ -28,6 +28,8 @@ One file, top to bottom: arguments, replay buffer, evaluation, checkpointing, th
   each distinct direction once, runs the online network's two GRU directions as one recurrence with a
   hand-written backward, evaluates the one-hot 1x1 convolution as a lookup, and caches the target
   network's direction encodings between target copies (the target weights are fixed meanwhile).
+  With ``--threads 2`` an update runs as two branches on two threads (language tower and target
+  pass on one, image towers on the other; the same numbers, bit for bit).
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ import dataclasses
 import io
 import os
 import time
+from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -87,7 +90,7 @@ class Args:
     checkpoint_every: int = field(default=100_000, metadata={"help": "env steps between resumable checkpoints"})
     out: str = field(default="", metadata={"help": "run directory (default runs/<agent>-<split>-s<seed>)"})
     compiled_loops: bool = field(default=True, metadata={"help": "GRU loops compiled with torch's cpp_extension when a compiler exists"})
-    threads: int = field(default=1, metadata={"help": "torch threads (set to the cores you may use)"})
+    threads: int = field(default=1, metadata={"help": "cores to use; 2 or more run each update as two branches on two threads"})
     resume: bool = field(default=True, metadata={"help": "continue from <out>/state.pt when it exists"})
     progress: bool = field(default=True, metadata={"help": "show a tqdm progress bar"})
     tensorboard: bool = field(default=True, metadata={"help": "also log to TensorBoard when installed"})
@@ -355,7 +358,7 @@ def make_optimizer(model: torch.nn.Module, lr: float) -> torch.optim.Optimizer:
 
 def td_update(online: FollowNet, target: FollowNet, optimizer: torch.optim.Optimizer, batch: dict[str, Any],
               gamma: float, max_grad_norm: float, cache: LanguageCache | None = None,
-              double_q: bool = False, compiled: bool = True) -> tuple[float, float]:
+              double_q: bool = False, compiled: bool = True, side: Executor | None = None) -> tuple[float, float]:
     """One DQN step: Huber loss on the TD error against ``r + discount * Q_target(s', a*)``.
 
     ``a*`` is ``argmax_a Q_target(s', a)`` (DQN), or ``argmax_a Q_online(s', a)`` with ``double_q``
@@ -364,15 +367,21 @@ def td_update(online: FollowNet, target: FollowNet, optimizer: torch.optim.Optim
     actions). With ``cache`` the target network's direction encodings come from it (the same
     numbers: the target weights do not change between copies). ``compiled=False`` runs the online
     GRU's loops in torch rather than the compiled extension.
+
+    ``side`` (an executor with one worker thread) runs the update as two branches on two cores, with
+    the same numbers: the online GRU and the online net's no-grad pass over ``s'`` on the side thread
+    while the image encoders of ``s`` (online) and ``s'`` (target) run here; after the Q heads'
+    backward, the language and depth towers' backward there and the semantic tower's here. The
+    branches touch disjoint parameters, and every op sees the same inputs as in the serial update.
     """
+    if side is not None:
+        return _two_branch_update(online, target, optimizer, batch, gamma, max_grad_norm, cache, double_q, compiled,
+                                  side)
     tokens, inverse = batch["tokens"], batch["inverse"]
     length = tokens.shape[1]
     lang = encode_instructions([online], tokens, compiled=compiled)[0]
     with torch.no_grad():
-        if cache is not None:
-            lang_target = cache.get(target, tokens, batch["token_ids"])
-        else:
-            lang_target = encode_instructions([target], tokens, grad=[False])[0]
+        lang_target = _target_language(target, batch, cache)
         v_s = target.encode_semantic(batch["next_semantic"])
         v_d = target.encode_depth(batch["next_depth"])
         q_next, _ = target.head(v_s, v_d, lang_target, inverse, length)
@@ -385,6 +394,61 @@ def td_update(online: FollowNet, target: FollowNet, optimizer: torch.optim.Optim
     q_all, _ = online.head(online.encode_semantic(batch["semantic"]), online.encode_depth(batch["depth"]),
                            lang, inverse, length)
     return _gradient_step(online, optimizer, q_all, batch["action"], td_target, max_grad_norm)
+
+
+def _target_language(target: FollowNet, batch: dict[str, Any], cache: LanguageCache | None):
+    """The target network's encoding of the batch's distinct directions (from ``cache`` when given)."""
+    if cache is not None:
+        return cache.get(target, batch["tokens"], batch["token_ids"])
+    return encode_instructions([target], batch["tokens"], grad=[False])[0]
+
+
+def _two_branch_update(online: FollowNet, target: FollowNet, optimizer: torch.optim.Optimizer, batch: dict[str, Any],
+                       gamma: float, max_grad_norm: float, cache: LanguageCache | None, double_q: bool,
+                       compiled: bool, side: Executor) -> tuple[float, float]:
+    """:func:`td_update` split over this thread and ``side`` (see there)."""
+    tokens, inverse = batch["tokens"], batch["inverse"]
+    length = tokens.shape[1]
+
+    def side_forward():
+        with torch.enable_grad():  # grad mode is per thread
+            lang = encode_instructions([online], tokens, compiled=compiled)[0]
+        with torch.no_grad():
+            q_next, _ = target.head(target.encode_semantic(batch["next_semantic"]),
+                                    target.encode_depth(batch["next_depth"]),
+                                    _target_language(target, batch, cache), inverse, length)
+        return lang, q_next
+
+    pending = side.submit(side_forward)
+    try:
+        v_s = online.encode_semantic(batch["semantic"])
+        v_d = online.encode_depth(batch["depth"])
+        if double_q:
+            with torch.no_grad():
+                online_next = online.encode_semantic(batch["next_semantic"]), online.encode_depth(batch["next_depth"])
+    finally:
+        lang, q_next = pending.result()
+    with torch.no_grad():
+        chooser = None
+        if double_q:
+            chooser, _ = online.head(*online_next, tuple(t.detach() for t in lang), inverse, length)
+        td_target = _td_target(batch, q_next, gamma, chooser)
+    # The heads' graph starts from detached copies of the towers' outputs, so that its backward stops
+    # there and the language tower's backward can run on the side thread while the image towers' runs here.
+    outputs, final, mask = lang
+    leaves = [t.detach().requires_grad_() for t in (v_s, v_d, outputs, final)]
+    q_all, _ = online.head(leaves[0], leaves[1], (leaves[2], leaves[3], mask), inverse, length)
+    q = q_all.gather(1, batch["action"].unsqueeze(1)).squeeze(1)
+    loss = F.smooth_l1_loss(q, td_target)
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    reached = [(tower, leaf.grad) for tower, leaf in zip((outputs, final), leaves[2:]) if leaf.grad is not None]
+    pending = side.submit(torch.autograd.backward, *map(list, zip(*reached)))
+    try:
+        torch.autograd.backward([v_s, v_d], [leaves[0].grad, leaves[1].grad])
+    finally:
+        pending.result()
+    return _clip_and_step(online, optimizer, loss, q, max_grad_norm)
 
 
 def _td_target(batch: dict[str, Any], q_next: torch.Tensor, gamma: float, chooser: torch.Tensor | None) -> torch.Tensor:
@@ -406,6 +470,12 @@ def _gradient_step(online: FollowNet, optimizer: torch.optim.Optimizer, q_all: t
     loss = F.smooth_l1_loss(q, td_target)
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
+    return _clip_and_step(online, optimizer, loss, q, max_grad_norm)
+
+
+def _clip_and_step(online: FollowNet, optimizer: torch.optim.Optimizer, loss: torch.Tensor, q: torch.Tensor,
+                   max_grad_norm: float) -> tuple[float, float]:
+    """Clip the gradients' global norm, one Adam step; (loss, mean Q)."""
     if max_grad_norm > 0:
         torch.nn.utils.clip_grad_norm_(online.parameters(), max_grad_norm, foreach=True)
     optimizer.step()
@@ -549,11 +619,21 @@ def train(args: Args, split: Any = None, eval_split: Any = None, stop_at: int | 
     """Train one agent; returns a summary. ``split`` / ``eval_split`` may be Split objects (tests);
     ``stop_at`` stops right after the first checkpoint at or past that many env steps, as a killed
     run would (tests of resuming)."""
+    torch.set_num_threads(max(1, args.threads // 2))  # per branch when the update runs as two
+    side = ThreadPoolExecutor(1, thread_name_prefix="update-branch") if args.threads >= 2 else None
+    try:
+        return _train(args, split, eval_split, stop_at, side)
+    finally:
+        if side is not None:
+            side.shutdown()
+
+
+def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: Executor | None) -> dict[str, Any]:
+    """:func:`train` with the update's side thread (or None)."""
     import envs  # noqa: F401  (registers the splits)
     from envs.batched import batched_env
     from envs.single import resolve_split
 
-    torch.set_num_threads(max(1, args.threads))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     train_split = resolve_split(split if split is not None else args.split)
@@ -656,7 +736,7 @@ def train(args: Args, split: Any = None, eval_split: Any = None, stop_at: int | 
             while updates < due:
                 batch = replay.gather(replay.sample(rng, args.batch_size), args.gamma, args.n_step)
                 loss, q = td_update(online, target, optimizer, batch, args.gamma, args.max_grad_norm, cache,
-                                    args.double_q, args.compiled_loops)
+                                    args.double_q, args.compiled_loops, side)
                 updates += 1
                 stats["loss"] += loss
                 stats["q"] += q

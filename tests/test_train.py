@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import csv
 import dataclasses
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -185,6 +186,38 @@ def test_fast_update_equals_naive_update(attention, double_q, compiled):
     assert any(not torch.equal(a, b) for a, b in zip(online.parameters(), target.parameters()))
 
 
+@pytest.mark.parametrize("attention,double_q", [(True, True), (True, False), (False, True)])
+def test_two_branch_update_gives_the_serial_numbers_bit_for_bit(attention, double_q):
+    torch.manual_seed(1)
+    online = FollowNet(30, 29, attention=attention)
+    target = copy.deepcopy(online)
+    with torch.no_grad():
+        for p in target.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    twin = copy.deepcopy(online)
+    opt_a = torch.optim.Adam(online.parameters(), lr=1e-3)
+    opt_b = torch.optim.Adam(twin.parameters(), lr=1e-3)
+    cache_a, cache_b = LanguageCache(), LanguageCache()
+    with ThreadPoolExecutor(1) as side:
+        for step in range(4):
+            batch = _random_batch(seed=step)
+            serial = td_update(online, target, opt_a, batch, 0.99, 10.0, cache_a, double_q)
+            branched = td_update(twin, target, opt_b, batch, 0.99, 10.0, cache_b, double_q, side=side)
+            assert serial == branched
+    for (name, a), b in zip(online.state_dict().items(), twin.state_dict().values()):
+        assert torch.equal(a, b), name
+    assert not torch.equal(online.gru.weight_hh_l0, target.gru.weight_hh_l0)
+
+
+def test_two_branch_update_reports_an_error_of_the_side_branch():
+    online = FollowNet(30, 29)
+    batch = _random_batch(seed=0)
+    batch["tokens"] = batch["tokens"].float()  # the side branch's embedding lookup refuses float ids
+    with ThreadPoolExecutor(1) as side, pytest.raises(RuntimeError):
+        td_update(online, copy.deepcopy(online), torch.optim.Adam(online.parameters()), batch, 0.99, 10.0,
+                  side=side)
+
+
 def _tiny_args(tmp_path, **over):
     base = dict(agent="follownet", split="fixture-v0", eval_split="fixture-v0", seed=3, total_steps=1200,
                 houses=2, robots=3, buffer_size=600, learning_starts=200, train_frequency=4,
@@ -204,7 +237,8 @@ def test_resume_continues_exactly(tmp_path):
     split = fixture_split()
     straight = train(_tiny_args(tmp_path / "a"), split=split, eval_split=split)
     train(_tiny_args(tmp_path / "b"), split=split, eval_split=split, stop_at=600)  # "killed" after a checkpoint
-    resumed = train(_tiny_args(tmp_path / "b"), split=split, eval_split=split)
+    # ... and resumed on two cores: the two-branch update gives the same numbers.
+    resumed = train(_tiny_args(tmp_path / "b", threads=2), split=split, eval_split=split)
     assert straight["env_steps"] == resumed["env_steps"] >= 1200
     assert straight["updates"] == resumed["updates"] > 200
     for (name, a), b in zip(straight["online"].state_dict().items(), resumed["online"].state_dict().values()):
