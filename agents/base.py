@@ -55,13 +55,16 @@ from typing import Any, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["ACTIONS", "Agent", "FORWARD", "LEFT", "Observation", "RIGHT", "episode_rng"]
+__all__ = ["ACTIONS", "Agent", "FORWARD", "LEFT", "Observation", "REFERENCE_AGENTS", "RIGHT", "episode_rng"]
 
 LEFT, FORWARD, RIGHT = 0, 1, 2
 #: Action id -> meaning.
 ACTIONS: dict[int, str] = {LEFT: "turn left", FORWARD: "forward", RIGHT: "turn right"}
 
 Observation = Mapping[str, np.ndarray]
+#: The trained reference agents: name -> whether the network attends over the words. Their
+#: checkpoints, training logs and leaderboard rows are all named after these (see agents/follownet.py).
+REFERENCE_AGENTS: dict[str, bool] = {"follownet": True, "no-attention": False}
 
 
 @runtime_checkable

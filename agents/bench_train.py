@@ -26,6 +26,8 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import torch
 
+from agents.base import REFERENCE_AGENTS
+
 
 def _time(fn, repeats: int) -> float:
     """Median seconds of ``fn()`` over ``repeats`` calls (after two warm-up calls)."""
@@ -48,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--robots", type=int, default=4, help="robots per house slot")
     parser.add_argument("--updates", type=int, default=100, help="timed updates of each kind")
     parser.add_argument("--loop-steps", type=int, default=20_000, help="env steps of the short training run")
-    parser.add_argument("--agent", default="follownet", choices=["follownet", "no-attention"])
+    parser.add_argument("--agent", default="follownet", choices=list(REFERENCE_AGENTS))
     ns = parser.parse_args(argv)
 
     import envs  # noqa: F401

@@ -33,7 +33,7 @@ from torch import nn
 from torch.nn import functional as F
 from torch.nn.utils.rnn import pack_padded_sequence, pad_packed_sequence
 
-from agents.base import episode_rng
+from agents.base import REFERENCE_AGENTS, episode_rng
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
 #: Exploration of the reference agents when evaluated (the DQN evaluation protocol).
@@ -692,6 +692,11 @@ def load_checkpoint(path: str | Path) -> tuple[FollowNet, dict[str, Any]]:
 
 
 # -- agent --------------------------------------------------------------------------------------
+def _reference_name(attention: bool) -> str:
+    """``follownet`` or ``no-attention``."""
+    return next(name for name, attends in REFERENCE_AGENTS.items() if attends == bool(attention))
+
+
 class FollowNetAgent:
     """FollowNet (or baseline) policy implementing the agent contract (``reset`` / ``act``).
 
@@ -716,7 +721,7 @@ class FollowNetAgent:
         self._rngs: dict[str, np.random.Generator] = {}
         if model is None:
             if checkpoint is None:
-                checkpoint = CHECKPOINT_DIR / ("follownet.pt" if attention else "no-attention.pt")
+                checkpoint = CHECKPOINT_DIR / f"{_reference_name(attention)}.pt"
             model, data = load_checkpoint(checkpoint)
             self.vocabulary: list[str] | None = data["vocabulary"]
             from envs.language import load_vocabulary
@@ -729,7 +734,7 @@ class FollowNetAgent:
         else:
             self.vocabulary, self.metadata = None, {}
         self.model = model.eval()
-        self.name = "follownet" if self.model.config.attention else "no-attention"
+        self.name = _reference_name(self.model.config.attention)
         self.last_attention: dict[str, np.ndarray] = {}
         self._language = LanguageCache()  # each direction is encoded once per round
         self._row_ids: dict[bytes, int] = {}

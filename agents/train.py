@@ -50,9 +50,10 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
+from agents.base import REFERENCE_AGENTS
 from agents.follownet import FollowNet, LanguageCache, encode_instructions, save_checkpoint
 
-AGENTS = {"follownet": True, "no-attention": False}  # name -> attention
+AGENTS = REFERENCE_AGENTS  # name -> attention
 HELD_OUT = {"paper-train-v0": "paper-novel-v0", "gen-train-v0": "gen-novel-v0"}
 STATE_FORMAT = "follownet-train-state-v1"
 

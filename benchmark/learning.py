@@ -20,9 +20,14 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from agents.base import REFERENCE_AGENTS
 from benchmark.figures import _pyplot, _save
+from benchmark.reference import FAMILIES
 
-TRAINING_LOG = re.compile(r"^(?P<agent>(?:follownet|no-attention)(?:-long)?)-(?P<split>.+)-s(?P<seed>\d+)\.csv$")
+#: ``<agent>[-long]-<split>-s<seed>.csv``: a reference agent's training log (``-long``: a run continued
+#: past the shipped budget, benchmark.reference's ``paper-long`` family).
+TRAINING_LOG = re.compile(r"^(?P<agent>(?:%s)(?:%s)?)-(?P<split>.+)-s(?P<seed>\d+)\.csv$"
+                          % ("|".join(map(re.escape, REFERENCE_AGENTS)), re.escape(FAMILIES["paper-long"])))
 CURVES = (("eval/episodic_return", "held-out mean return"), ("eval/full_success", "held-out full success"))
 COLORS = {"follownet": "tab:blue", "no-attention": "tab:red"}  # the paper's colours
 

@@ -21,12 +21,15 @@ import time
 from pathlib import Path
 from typing import Iterator, Sequence
 
+from agents.base import REFERENCE_AGENTS
+
 #: training family of a checkpoint -> suffix of its leaderboard name. ``paper``: trained on
 #: paper-train-v0 for the shipped budget; ``paper-long``: runs on paper-train-v0 continued past it
 #: (kept apart so that a row never averages seeds of different budgets); ``gen``: gen-train-v0.
 FAMILIES = {"paper": "", "paper-long": "-long", "gen": "-gen"}
-CHECKPOINT = re.compile(r"^(?P<agent>follownet|no-attention)-(?P<family>%s)-s(?P<seed>\d+)\.pt$"
-                        % "|".join(sorted(FAMILIES, key=len, reverse=True)))  # longest first: paper-long before paper
+CHECKPOINT = re.compile(r"^(?P<agent>%s)-(?P<family>%s)-s(?P<seed>\d+)\.pt$"
+                        % ("|".join(map(re.escape, REFERENCE_AGENTS)),
+                           "|".join(sorted(FAMILIES, key=len, reverse=True))))  # longest first: paper-long before paper
 
 
 def reference_checkpoints(directory: str | Path | None = None, family: str = "paper") -> list[tuple[str, int, Path]]:
@@ -95,7 +98,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmark reference", description=__doc__.split("\n\n")[0])
     parser.add_argument("--splits", nargs="*", default=None, help="default: every split")
     parser.add_argument("--family", default="paper", choices=tuple(FAMILIES), help="training family of the checkpoints")
-    parser.add_argument("--agents", nargs="*", default=None, choices=("follownet", "no-attention"),
+    parser.add_argument("--agents", nargs="*", default=None, choices=tuple(REFERENCE_AGENTS),
                         help="default: both")
     parser.add_argument("--seeds", nargs="*", type=int, default=None, help="training seeds (default: every one shipped)")
     parser.add_argument("--epsilon", type=float, default=None,

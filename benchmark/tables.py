@@ -34,6 +34,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from agents.base import REFERENCE_AGENTS
 from benchmark import metrics as M
 from benchmark.records import RecordError, read_records, write_atomic
 from benchmark.reference import FAMILIES, reference_name
@@ -51,7 +52,7 @@ __all__ = [
 
 AGENT_ORDER: tuple[str, ...] = ("oracle", "random", "forward", "turn-at-wall") + tuple(
     reference_name(agent, family, greedy) for family in FAMILIES for greedy in (False, True)
-    for agent in ("follownet", "no-attention"))
+    for agent in REFERENCE_AGENTS)
 #: (column key in summaries, column title, is a rate shown in percent)
 METRICS: tuple[tuple[str, str, bool], ...] = (
     ("full_success", "full", True),
