@@ -313,3 +313,13 @@ def test_training_on_one_step_directions_beats_random(tmp_path):
     # Random play succeeds on about a fifth of these episodes; the trained greedy policy on about twice as many.
     trained = result["eval/full_success"]
     assert trained >= random_success + 0.15 and trained >= 1.8 * random_success, (trained, random_success)
+
+
+def test_bench_train_prints_its_figures_for_two_cores(capsys):
+    from agents import bench_train
+
+    assert bench_train.main(["--threads", "2", "--houses", "2", "--robots", "2", "--updates", "25",
+                             "--loop-steps", "2400"]) == 0
+    out = capsys.readouterr().out
+    assert "env steps/s" in out and "updates/s" in out
+    assert "two branches" in out and "projected 2.5M-step run" in out
