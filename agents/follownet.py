@@ -107,46 +107,52 @@ class _ClassLookup(torch.autograd.Function):
 
 _EXTENSION_SOURCE = r"""
 // Per-step loops of FollowNet's stacked GRU (agents/follownet.py), compiled on first use.
-// Forward: one matmul and five vectorised ATen element-wise calls per step, gates kept for the
-// backward. Backward: one fused pass over the gates and one matmul per step.
+// Layout: direction-major, [T, D, U, .] with D independent GRUs (each its own hidden weights), so a
+// step's hidden projection is one batched matmul over the D small blocks (half the work of one
+// block-diagonal matmul, and on CPU much faster at these sizes). Gate columns r | z | n, H each.
+// Forward: one baddbmm and five vectorised ATen element-wise calls per step, gates kept for the
+// backward. Backward: one fused pass over the gates and one baddbmm per step.
 #include <vector>
 
-std::vector<torch::Tensor> gru_forward(torch::Tensor gi_rz, torch::Tensor gi_n, torch::Tensor w_block,
-                                       torch::Tensor b_hh) {
-  const int64_t T = gi_n.size(0), U = gi_n.size(1), DH = gi_n.size(2);
-  auto opts = gi_n.options();
-  auto states = torch::zeros({T + 1, U, DH}, opts);
-  auto gh = torch::empty({T, U, 3 * DH}, opts);
-  auto rz = torch::empty({T, U, 2 * DH}, opts);
-  auto n = torch::empty({T, U, DH}, opts);
-  auto tmp_rz = torch::empty({U, 2 * DH}, opts);
-  auto tmp = torch::empty({U, DH}, opts);
+std::vector<torch::Tensor> gru_forward(torch::Tensor gi, torch::Tensor w_hh_t, torch::Tensor b_hh) {
+  // gi [T, D, U, 3H] input projections (with b_ih); w_hh_t [D, H, 3H]; b_hh [D, 1, 3H].
+  const int64_t T = gi.size(0), D = gi.size(1), U = gi.size(2), H = gi.size(3) / 3;
+  auto opts = gi.options();
+  auto states = torch::zeros({T + 1, D, U, H}, opts);
+  auto gh = torch::empty({T, D, U, 3 * H}, opts);
+  auto rz = torch::empty({T, D, U, 2 * H}, opts);
+  auto n = torch::empty({T, D, U, H}, opts);
+  auto tmp_rz = torch::empty({D, U, 2 * H}, opts);
+  auto tmp = torch::empty({D, U, H}, opts);
   for (int64_t t = 0; t < T; ++t) {
     auto ght = gh[t];
-    at::addmm_out(ght, b_hh, states[t], w_block);
-    at::add_out(tmp_rz, gi_rz[t], ght.narrow(1, 0, 2 * DH));
+    auto git = gi[t];
+    at::baddbmm_out(ght, b_hh, states[t], w_hh_t);
+    at::add_out(tmp_rz, git.narrow(2, 0, 2 * H), ght.narrow(2, 0, 2 * H));
     auto rzt = rz[t];
     at::sigmoid_out(rzt, tmp_rz);
-    at::addcmul_out(tmp, gi_n[t], rzt.narrow(1, 0, DH), ght.narrow(1, 2 * DH, DH));
+    at::addcmul_out(tmp, git.narrow(2, 2 * H, H), rzt.narrow(2, 0, H), ght.narrow(2, 2 * H, H));
     auto nt = n[t];
     at::tanh_out(nt, tmp);
     at::sub_out(tmp, states[t], nt);
     auto next = states[t + 1];
-    at::addcmul_out(next, nt, rzt.narrow(1, DH, DH), tmp);  // (1 - z) n + z h
+    at::addcmul_out(next, nt, rzt.narrow(2, H, H), tmp);  // (1 - z) n + z h
   }
   return {states, gh, rz, n};
 }
 
-// Returns d_gh [T, U, 3DH] (gradient of the hidden projections, gate-major) and g_n [T, U, DH]
-// (gradient of the input projection's n part, which differs from d_gh's: it is not multiplied by r).
+// Returns d_gh [T, D, U, 3H] (gradient of the hidden projections) and g_n [T, D, U, H] (gradient of
+// the input projection's n part, which differs from d_gh's: it is not multiplied by r).
 std::vector<torch::Tensor> gru_backward(torch::Tensor grad_out, torch::Tensor states, torch::Tensor gh,
-                                        torch::Tensor rz, torch::Tensor n, torch::Tensor w_block_t) {
-  const int64_t T = grad_out.size(0), U = grad_out.size(1), DH = grad_out.size(2);
+                                        torch::Tensor rz, torch::Tensor n, torch::Tensor w_hh) {
+  // grad_out [T, D, U, H] (contiguous); w_hh [D, 3H, H].
+  const int64_t T = grad_out.size(0), D = grad_out.size(1), U = grad_out.size(2), H = grad_out.size(3);
+  const int64_t R = D * U;  // rows of one step
   auto opts = grad_out.options();
-  auto d_gh = torch::empty({T, U, 3 * DH}, opts);
-  auto g_n = torch::empty({T, U, DH}, opts);
+  auto d_gh = torch::empty({T, D, U, 3 * H}, opts);
+  auto g_n = torch::empty({T, D, U, H}, opts);
   auto dh = grad_out[T - 1].clone();
-  auto carry = torch::empty({U, DH}, opts);
+  auto carry = torch::empty({D, U, H}, opts);
   const float* GO = grad_out.data_ptr<float>();
   const float* S = states.data_ptr<float>();
   const float* GH = gh.data_ptr<float>();
@@ -157,27 +163,27 @@ std::vector<torch::Tensor> gru_backward(torch::Tensor grad_out, torch::Tensor st
   float* DH_ = dh.data_ptr<float>();
   float* CA = carry.data_ptr<float>();
   for (int64_t t = T - 1; t >= 0; --t) {
-    const float* hp = S + t * U * DH;
-    const float* ght = GH + t * U * 3 * DH;
-    const float* rzt = RZ + t * U * 2 * DH;
-    const float* nt = N + t * U * DH;
-    float* dght = DGH + t * U * 3 * DH;
-    float* gnt = GN + t * U * DH;
-    const float* go = t > 0 ? GO + (t - 1) * U * DH : nullptr;
-    for (int64_t u = 0; u < U; ++u) {
-      for (int64_t j = 0; j < DH; ++j) {
-        const float g = DH_[u * DH + j];
-        const float r = rzt[u * 2 * DH + j], z = rzt[u * 2 * DH + DH + j], nn = nt[u * DH + j];
-        const float ghn = ght[u * 3 * DH + 2 * DH + j];
+    const float* hp = S + t * R * H;
+    const float* ght = GH + t * R * 3 * H;
+    const float* rzt = RZ + t * R * 2 * H;
+    const float* nt = N + t * R * H;
+    float* dght = DGH + t * R * 3 * H;
+    float* gnt = GN + t * R * H;
+    const float* go = t > 0 ? GO + (t - 1) * R * H : nullptr;
+    for (int64_t row = 0; row < R; ++row) {
+      for (int64_t j = 0; j < H; ++j) {
+        const float g = DH_[row * H + j];
+        const float r = rzt[row * 2 * H + j], z = rzt[row * 2 * H + H + j], nn = nt[row * H + j];
+        const float ghn = ght[row * 3 * H + 2 * H + j];
         const float a_n = g * (1.0f - z) * (1.0f - nn * nn);
-        dght[u * 3 * DH + j] = a_n * ghn * r * (1.0f - r);
-        dght[u * 3 * DH + DH + j] = g * (hp[u * DH + j] - nn) * z * (1.0f - z);
-        dght[u * 3 * DH + 2 * DH + j] = a_n * r;
-        gnt[u * DH + j] = a_n;
-        if (go) CA[u * DH + j] = g * z + go[u * DH + j];
+        dght[row * 3 * H + j] = a_n * ghn * r * (1.0f - r);
+        dght[row * 3 * H + H + j] = g * (hp[row * H + j] - nn) * z * (1.0f - z);
+        dght[row * 3 * H + 2 * H + j] = a_n * r;
+        gnt[row * H + j] = a_n;
+        if (go) CA[row * H + j] = g * z + go[row * H + j];
       }
     }
-    if (t > 0) at::addmm_out(dh, carry, d_gh[t], w_block_t);  // dL/dh_{t-1}
+    if (t > 0) at::baddbmm_out(dh, carry, d_gh[t], w_hh);  // dL/dh_{t-1}
   }
   return {d_gh, g_n};
 }
@@ -205,36 +211,37 @@ def _extension() -> Any:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 _extension_module = load_inline(
-                    name="follownet_gru_v2", cpp_sources=_EXTENSION_SOURCE, extra_cflags=["-O3"], verbose=False,
+                    name="follownet_gru_v3", cpp_sources=_EXTENSION_SOURCE, extra_cflags=["-O3"], verbose=False,
                 )
         except Exception:  # no compiler / ninja: fall back to the torch loops
             _extension_module = False
     return _extension_module or None
 
 
-def _gru_forward_loop(gi_rz: torch.Tensor, gi_n: torch.Tensor, w_block: torch.Tensor, b_hh: torch.Tensor) -> torch.Tensor:
-    """States [T + 1, U, DH] of the stacked recurrence (gate-major columns: r | z | n, each DH wide)."""
-    t_len, u, dh = gi_n.shape
-    h = torch.zeros(u, dh, dtype=gi_n.dtype)
+def _gru_forward_loop(gi: torch.Tensor, w_hh_t: torch.Tensor, b_hh: torch.Tensor) -> torch.Tensor:
+    """States [T + 1, D, U, H] of the stacked recurrence from the input projections ``gi [T, D, U, 3H]``."""
+    t_len, d, u, three_h = gi.shape
+    hs = three_h // 3
+    h = torch.zeros(d, u, hs, dtype=gi.dtype)
     states = [h]
     for t in range(t_len):
-        gh = torch.addmm(b_hh, h, w_block)
-        rz = torch.sigmoid(gi_rz[t] + gh[:, : 2 * dh])
-        n = torch.tanh(torch.addcmul(gi_n[t], rz[:, :dh], gh[:, 2 * dh :]))
-        h = torch.addcmul(n, rz[:, dh:], h - n)  # (1 - z) n + z h
+        gh = torch.baddbmm(b_hh, h, w_hh_t)
+        rz = torch.sigmoid(gi[t, :, :, : 2 * hs] + gh[:, :, : 2 * hs])
+        n = torch.tanh(torch.addcmul(gi[t, :, :, 2 * hs :], rz[:, :, :hs], gh[:, :, 2 * hs :]))
+        h = torch.addcmul(n, rz[:, :, hs:], h - n)  # (1 - z) n + z h
         states.append(h)
     return torch.stack(states)
 
 
-def _gru_backward_loop(grad_out: torch.Tensor, coef: torch.Tensor, z: torch.Tensor, w_block_t: torch.Tensor) -> torch.Tensor:
-    """Total gradient [T, U, DH] of every state, given the direct gradients ``grad_out`` [T, U, DH]."""
-    t_len = grad_out.shape[0]
+def _gru_backward_loop(grad_out: torch.Tensor, coef: torch.Tensor, z: torch.Tensor, w_hh: torch.Tensor) -> torch.Tensor:
+    """Total gradient [T, D, U, H] of every state, given the direct gradients ``grad_out`` [T, D, U, H]."""
+    t_len, d, u, hs = grad_out.shape
     dh = grad_out[t_len - 1]
     grads = [dh]
     for i in range(t_len - 1):
         t = t_len - 1 - i
-        dgh = (dh.unsqueeze(1) * coef[t].view(dh.shape[0], 3, dh.shape[1])).view(dh.shape[0], 3 * dh.shape[1])
-        dh = torch.addmm(dh * z[t], dgh, w_block_t) + grad_out[t - 1]
+        dgh = (dh.unsqueeze(2) * coef[t].view(d, u, 3, hs)).view(d, u, 3 * hs)
+        dh = torch.baddbmm(dh * z[t], dgh, w_hh) + grad_out[t - 1]
         grads.append(dh)
     grads.reverse()
     return torch.stack(grads)
@@ -250,88 +257,69 @@ except Exception:  # pragma: no cover - scripting unavailable
 class _StackedGRU(torch.autograd.Function):
     """``D`` independent one-layer GRUs (PyTorch's gate equations) advanced together as one recurrence.
 
-    ``x [D, T, U, E]`` (time-major), ``w_ih [D, 3H, E]``, ``b_ih [D, 3H]``, ``w_block [DH, 3DH]`` (the
-    block-diagonal hidden weights, gate-major columns: see :func:`_block_weights`) and ``b_hh [3DH]``
-    -> states ``[T, U, D, H]`` from a zero initial state. One step is one small matmul and a few
-    element-wise ops for all ``D`` directions. Only the states are kept; the backward pass recomputes
-    every gate at once, so its loop over time carries just the state gradient (autograd through a
-    per-step loop costs several times more on CPU). Every sequence runs all ``T`` steps: callers
-    read each one's states only up to its length.
+    ``x [D, T, U, E]`` (time-major), ``w_ih [D, 3H, E]``, ``b_ih [D, 3H]``, ``w_hh [D, 3H, H]`` and
+    ``b_hh [D, 3H]`` -> states ``[T, U, D, H]`` from a zero initial state. One step is one batched
+    matmul over the ``D`` hidden weights and a few element-wise ops for all ``D`` directions. The
+    backward pass's loop over time carries just the state gradient (autograd through a per-step loop
+    costs several times more on CPU). Every sequence runs all ``T`` steps: callers read each one's
+    states only up to its length.
     """
 
     @staticmethod
-    def forward(ctx, x, w_ih, b_ih, w_block, b_hh, compiled: bool = False):
+    def forward(ctx, x, w_ih, b_ih, w_hh, b_hh, compiled: bool = False):
         d, t_len, u, e = x.shape
-        hs = w_ih.shape[1] // 3
-        gi = torch.bmm(x.reshape(d, t_len * u, e), w_ih.transpose(1, 2)).add_(b_ih.unsqueeze(1))
-        gi = gi.view(d, t_len, u, 3, hs).permute(1, 2, 3, 0, 4)  # [T, U, gate, D, H]
-        gi_rz = gi[:, :, :2].reshape(t_len, u, 2 * d * hs)
-        gi_n = gi[:, :, 2].reshape(t_len, u, d * hs)
+        gi = torch.baddbmm(b_ih.unsqueeze(1), x.reshape(d, t_len * u, e), w_ih.transpose(1, 2))
+        gi = gi.view(d, t_len, u, -1).transpose(0, 1).contiguous()  # [T, D, U, 3H]
+        w_hh_t = w_hh.transpose(1, 2).contiguous()  # [D, H, 3H]
+        bias = b_hh.unsqueeze(1).contiguous()  # [D, 1, 3H]
         ext = _extension() if compiled and x.dtype == torch.float32 else None
         ctx.ext = ext is not None
         if ext is not None:
-            states, gh, rz, n = ext.gru_forward(gi_rz, gi_n, w_block.contiguous(), b_hh.contiguous())
-            ctx.save_for_backward(x, w_ih, w_block, states, gh, rz, n)
+            states, gh, rz, n = ext.gru_forward(gi, w_hh_t, bias)
+            ctx.save_for_backward(x, w_ih, w_hh, states, gh, rz, n)
         else:
-            states = _gru_forward_loop(gi_rz, gi_n, w_block, b_hh)
-            ctx.save_for_backward(x, w_ih, w_block, b_hh, gi_rz, gi_n, states)
-        return states[1:].view(t_len, u, d, hs)
+            states = _gru_forward_loop(gi, w_hh_t, bias)
+            ctx.save_for_backward(x, w_ih, w_hh, bias, w_hh_t, gi, states)
+        return states[1:].transpose(1, 2)  # [T, U, D, H]
 
     @staticmethod
     def backward(ctx, grad_out):
+        grad_out = grad_out.transpose(1, 2).contiguous()  # [T, D, U, H]
         if ctx.ext:
-            x, w_ih, w_block, states, gh, rz, n = ctx.saved_tensors
-            d, t_len, u, e = x.shape
-            hs = w_ih.shape[1] // 3
-            dh_ = d * hs
-            d_gh, g_n = _extension().gru_backward(grad_out.reshape(t_len, u, dh_).contiguous(), states, gh, rz, n,
-                                                  w_block.t().contiguous())
+            x, w_ih, w_hh, states, gh, rz, n = ctx.saved_tensors
+            d_gh, g_n = _extension().gru_backward(grad_out, states, gh, rz, n, w_hh.contiguous())
             return (*_StackedGRU._weight_grads(x, w_ih, states[:-1], d_gh, g_n), None)
-        x, w_ih, w_block, b_hh, gi_rz, gi_n, states = ctx.saved_tensors
-        d, t_len, u, e = x.shape
-        hs = w_ih.shape[1] // 3
-        dh_ = d * hs
-        prev = states[:-1]  # [T, U, DH]
-        gh = torch.addmm(b_hh, prev.reshape(t_len * u, dh_), w_block).view(t_len, u, 3 * dh_)
-        rz = torch.sigmoid(gi_rz + gh[..., : 2 * dh_])
-        r, z = rz[..., :dh_], rz[..., dh_:]
-        gh_n = gh[..., 2 * dh_ :]
-        n = torch.tanh(torch.addcmul(gi_n, r, gh_n))
+        x, w_ih, w_hh, bias, w_hh_t, gi, states = ctx.saved_tensors
+        t_len, d, u, hs = grad_out.shape
+        prev = states[:-1]  # [T, D, U, H]
+        gh = torch.matmul(prev, w_hh_t) + bias  # every step's hidden projection at once
+        rz = torch.sigmoid(gi[..., : 2 * hs] + gh[..., : 2 * hs])
+        r, z = rz[..., :hs], rz[..., hs:]
+        gh_n = gh[..., 2 * hs :]
+        n = torch.tanh(torch.addcmul(gi[..., 2 * hs :], r, gh_n))
         # With g = dL/dh_t: d a_n = g (1 - z)(1 - n^2); d a_r = d a_n gh_n r (1 - r);
         # d a_z = g (h_prev - n) z (1 - z); d gh = [d a_r, d a_z, d a_n r]; dL/dh_prev = g z + d gh W_hh.
         a_n = (1 - z) * (1 - n * n)
-        coef = torch.cat([a_n * gh_n * r * (1 - r), (prev - n) * z * (1 - z), a_n * r], dim=2)
-        g = _gru_backward_loop(grad_out.reshape(t_len, u, dh_).contiguous(), coef, z.contiguous(),
-                               w_block.t().contiguous())
-        d_gh = (g.unsqueeze(2) * coef.view(t_len, u, 3, dh_)).view(t_len, u, 3 * dh_)
+        coef = torch.cat([a_n * gh_n * r * (1 - r), (prev - n) * z * (1 - z), a_n * r], dim=3)
+        g = _gru_backward_loop(grad_out, coef, z.contiguous(), w_hh.contiguous())
+        d_gh = (g.unsqueeze(3) * coef.view(t_len, d, u, 3, hs)).view(t_len, d, u, 3 * hs)
         return (*_StackedGRU._weight_grads(x, w_ih, prev, d_gh, g * a_n), None)
 
     @staticmethod
     def _weight_grads(x, w_ih, prev, d_gh, g_n):
-        """Gradients of (x, w_ih, b_ih, w_block, b_hh) from the hidden-projection gradients ``d_gh``
-        [T, U, 3DH] and the input projection's n-gate gradient ``g_n`` [T, U, DH]."""
+        """Gradients of (x, w_ih, b_ih, w_hh, b_hh) from the hidden-projection gradients ``d_gh``
+        [T, D, U, 3H] and the input projection's n-gate gradient ``g_n`` [T, D, U, H]."""
         d, t_len, u, e = x.shape
-        hs = w_ih.shape[1] // 3
-        dh_ = d * hs
-        flat_gh = d_gh.view(t_len * u, 3 * dh_)
-        g_w_block = prev.reshape(t_len * u, dh_).t().mm(flat_gh)
-        g_b_hh = flat_gh.sum(0)
-        d_gi = torch.cat([d_gh[..., : 2 * dh_], g_n], dim=2).view(t_len, u, 3, d, hs)
-        gi_d = d_gi.permute(3, 0, 1, 2, 4).reshape(d, t_len * u, 3 * hs)  # [D, T*U, 3H]
+        hs = g_n.shape[3]
+        flat_gh = d_gh.transpose(0, 1).reshape(d, t_len * u, 3 * hs)  # [D, T*U, 3H]
+        flat_prev = prev.transpose(0, 1).reshape(d, t_len * u, hs)
+        g_w_hh = torch.bmm(flat_gh.transpose(1, 2), flat_prev)  # [D, 3H, H]
+        g_b_hh = flat_gh.sum(1)
+        gi_d = torch.cat([d_gh[..., : 2 * hs], g_n], dim=3).transpose(0, 1).reshape(d, t_len * u, 3 * hs)
         g_w_ih = torch.bmm(gi_d.transpose(1, 2), x.reshape(d, t_len * u, e))
         g_b_ih = gi_d.sum(1)
         g_x = torch.bmm(gi_d, w_ih).view(d, t_len, u, e)
-        return g_x, g_w_ih, g_b_ih, g_w_block, g_b_hh
-
-
-def _block_weights(w_hh: torch.Tensor, b_hh: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Block-diagonal hidden weights [DH, 3DH] and bias [3DH] of ``D`` GRUs (``w_hh [D, 3H, H]``,
-    ``b_hh [D, 3H]``), columns ordered (gate, direction, unit) so each gate is one contiguous slice."""
-    d, three_h, hs = w_hh.shape
-    block = torch.block_diag(*w_hh.transpose(1, 2).unbind(0))  # [DH, D*3H], columns (direction, gate, unit)
-    block = block.view(d * hs, d, 3, hs).transpose(1, 2).reshape(d * hs, 3 * d * hs)
-    bias = b_hh.view(d, 3, hs).transpose(0, 1).reshape(-1)
-    return block, bias
+        return g_x, g_w_ih, g_b_ih, g_w_hh, g_b_hh
 
 
 def _gru_weights(gru: nn.GRU, detach: bool) -> list[torch.Tensor]:
@@ -372,12 +360,11 @@ def encode_instructions(
         xs.append(F.embedding(both, emb_weight, padding_idx=0))  # [2, T, U, E]
         for slot, w in zip((w_ih, w_hh, b_ih, b_hh), _gru_weights(model.gru, detach=not g)):
             slot.append(w)
-    w_block, b_block = _block_weights(torch.cat(w_hh), torch.cat(b_hh))
     x = xs[0] if len(xs) == 1 else torch.cat(xs)
     # The compiled loops serve training (where the backward pass dominates); inference keeps the
     # torch loops, so evaluating a shipped agent never waits for a compiler.
     compiled = compiled and torch.is_grad_enabled() and any(grad)
-    hidden = _StackedGRU.apply(x, torch.cat(w_ih), torch.cat(b_ih), w_block, b_block, compiled)
+    hidden = _StackedGRU.apply(x, torch.cat(w_ih), torch.cat(b_ih), torch.cat(w_hh), torch.cat(b_hh), compiled)
     hidden = hidden.permute(1, 0, 2, 3)  # [U, T, D, H]
     results = []
     gather_last = last.view(-1, 1, 1).expand(-1, 1, hidden.shape[3])

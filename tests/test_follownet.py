@@ -246,7 +246,7 @@ def test_deepcopy_target_is_independent():
 
 
 def test_compiled_and_torch_gru_loops_agree():
-    from agents.follownet import _StackedGRU, _block_weights, _extension
+    from agents.follownet import _StackedGRU, _extension
 
     if _extension() is None:
         pytest.skip("no C++ toolchain: only the torch loops are used")
@@ -259,8 +259,7 @@ def test_compiled_and_torch_gru_loops_agree():
     results = []
     for compiled in (False, True):
         leaves = [t.clone().requires_grad_(True) for t in inputs]
-        w_block, b_block = _block_weights(leaves[3], leaves[4])
-        out = _StackedGRU.apply(leaves[0], leaves[1], leaves[2], w_block, b_block, compiled)
+        out = _StackedGRU.apply(*leaves, compiled)
         (out * weight).sum().backward()
         results.append((out.detach(), [t.grad for t in leaves]))
     torch.testing.assert_close(results[0][0], results[1][0], rtol=0, atol=1e-6)
