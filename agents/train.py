@@ -62,7 +62,7 @@ STATE_FORMAT = "follownet-train-state-v1"
 class Args:
     """Training options; every field is a command-line flag (``--total-steps`` for ``total_steps``)."""
 
-    agent: str = field(default="follownet", metadata={"help": "network: follownet or no-attention"})
+    agent: str = field(default="follownet", metadata={"help": f"network: {' or '.join(REFERENCE_AGENTS)}"})
     split: str = field(default="paper-train-v0", metadata={"help": "training split"})
     eval_split: str = field(default="", metadata={"help": "held-out split (default: the split's held-out pair)"})
     seed: int = field(default=0, metadata={"help": "seed of the networks, exploration, replay and env"})
@@ -91,7 +91,8 @@ class Args:
     checkpoint_every: int = field(default=100_000, metadata={"help": "env steps between resumable checkpoints"})
     out: str = field(default="", metadata={"help": "run directory (default runs/<agent>-<split>-s<seed>)"})
     compiled_loops: bool = field(default=True, metadata={"help": "GRU loops compiled with torch's cpp_extension when a compiler exists"})
-    threads: int = field(default=1, metadata={"help": "cores to use; 2 or more run each update as two branches on two threads"})
+    threads: int = field(default=1, metadata={
+        "help": "cores to use; 2 or more run each update as two branches on two threads of threads // 2 torch threads each"})
     resume: bool = field(default=True, metadata={"help": "continue from <out>/state.pt when it exists"})
     progress: bool = field(default=True, metadata={"help": "show a tqdm progress bar"})
     tensorboard: bool = field(default=True, metadata={"help": "also log to TensorBoard when installed"})
@@ -370,10 +371,11 @@ def td_update(online: FollowNet, target: FollowNet, optimizer: torch.optim.Optim
     GRU's loops in torch rather than the compiled extension.
 
     ``side`` (an executor with one worker thread) runs the update as two branches on two cores, with
-    the same numbers: the online GRU and the online net's no-grad pass over ``s'`` on the side thread
-    while the image encoders of ``s`` (online) and ``s'`` (target) run here; after the Q heads'
-    backward, the language and depth towers' backward there and the semantic tower's here. The
-    branches touch disjoint parameters, and every op sees the same inputs as in the serial update.
+    the same numbers: the online GRU and the target network's whole pass over ``s'`` on the side
+    thread while the online image towers run here (over ``s``, and with ``double_q`` over ``s'``
+    without gradients); after the Q heads' backward, the language tower's backward there and both
+    image towers' here. The branches touch disjoint parameters, and every op sees the same inputs
+    as in the serial update.
     """
     if side is not None:
         return _two_branch_update(online, target, optimizer, batch, gamma, max_grad_norm, cache, double_q, compiled,
@@ -397,7 +399,8 @@ def td_update(online: FollowNet, target: FollowNet, optimizer: torch.optim.Optim
     return _gradient_step(online, optimizer, q_all, batch["action"], td_target, max_grad_norm)
 
 
-def _target_language(target: FollowNet, batch: dict[str, Any], cache: LanguageCache | None):
+def _target_language(target: FollowNet, batch: dict[str, Any],
+                     cache: LanguageCache | None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The target network's encoding of the batch's distinct directions (from ``cache`` when given)."""
     if cache is not None:
         return cache.get(target, batch["tokens"], batch["token_ids"])

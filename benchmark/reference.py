@@ -81,7 +81,7 @@ def run_reference(results: str | Path = "results", splits: Sequence[str] | None 
             f"no per-seed reference checkpoints (<agent>-{family}-s<seed>.pt) in {directory or CHECKPOINT_DIR} of agents "
             f"{'any' if agents is None else list(agents)} and seeds {'any' if seeds is None else list(seeds)}")
     for agent, seed, path in checkpoints:
-        policy = FollowNetAgent(path, attention=(agent == "follownet"), shipped_vocabulary=True, seed=seed, epsilon=eps)
+        policy = FollowNetAgent(path, attention=REFERENCE_AGENTS[agent], shipped_vocabulary=True, seed=seed, epsilon=eps)
         name = policy.name = reference_name(agent, family, greedy=eps == 0.0)
         for split in list_splits() if splits is None else splits:
             start = time.perf_counter()

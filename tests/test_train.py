@@ -186,8 +186,11 @@ def test_fast_update_equals_naive_update(attention, double_q, compiled):
     assert any(not torch.equal(a, b) for a, b in zip(online.parameters(), target.parameters()))
 
 
-@pytest.mark.parametrize("attention,double_q", [(True, True), (True, False), (False, True)])
-def test_two_branch_update_gives_the_serial_numbers_bit_for_bit(attention, double_q):
+@pytest.mark.parametrize("attention", [True, False])
+@pytest.mark.parametrize("double_q", [True, False])
+@pytest.mark.parametrize("cached", [True, False])
+@pytest.mark.parametrize("compiled", [True, False])
+def test_two_branch_update_gives_the_serial_numbers_bit_for_bit(attention, double_q, cached, compiled):
     torch.manual_seed(1)
     online = FollowNet(30, 29, attention=attention)
     target = copy.deepcopy(online)
@@ -195,27 +198,37 @@ def test_two_branch_update_gives_the_serial_numbers_bit_for_bit(attention, doubl
         for p in target.parameters():
             p.add_(0.05 * torch.randn_like(p))
     twin = copy.deepcopy(online)
+    before = copy.deepcopy(online.state_dict())
     opt_a = torch.optim.Adam(online.parameters(), lr=1e-3)
     opt_b = torch.optim.Adam(twin.parameters(), lr=1e-3)
-    cache_a, cache_b = LanguageCache(), LanguageCache()
+    caches = (LanguageCache(), LanguageCache()) if cached else (None, None)
     with ThreadPoolExecutor(1) as side:
         for step in range(4):
             batch = _random_batch(seed=step)
-            serial = td_update(online, target, opt_a, batch, 0.99, 10.0, cache_a, double_q)
-            branched = td_update(twin, target, opt_b, batch, 0.99, 10.0, cache_b, double_q, side=side)
+            serial = td_update(online, target, opt_a, batch, 0.99, 10.0, caches[0], double_q, compiled)
+            branched = td_update(twin, target, opt_b, batch, 0.99, 10.0, caches[1], double_q, compiled, side=side)
             assert serial == branched
     for (name, a), b in zip(online.state_dict().items(), twin.state_dict().values()):
         assert torch.equal(a, b), name
-    assert not torch.equal(online.gru.weight_hh_l0, target.gru.weight_hh_l0)
+    # Every tower learnt, the side thread's (language) as much as this one's (images).
+    for name in ("gru.weight_hh_l0", "gru.weight_ih_l0_reverse", "embedding.weight", "sem_conv2.weight",
+                 "depth_conv1.weight", "q_net.0.weight"):
+        assert not torch.equal(twin.state_dict()[name], before[name]), name
 
 
-def test_two_branch_update_reports_an_error_of_the_side_branch():
+def test_two_branch_update_reports_an_error_of_either_branch_and_stays_usable():
     online = FollowNet(30, 29)
-    batch = _random_batch(seed=0)
-    batch["tokens"] = batch["tokens"].float()  # the side branch's embedding lookup refuses float ids
-    with ThreadPoolExecutor(1) as side, pytest.raises(RuntimeError):
-        td_update(online, copy.deepcopy(online), torch.optim.Adam(online.parameters()), batch, 0.99, 10.0,
-                  side=side)
+    target = copy.deepcopy(online)
+    opt = torch.optim.Adam(online.parameters())
+    with ThreadPoolExecutor(1) as side:
+        bad_tokens = dict(_random_batch(seed=0), tokens=_random_batch(seed=0)["tokens"].float())
+        with pytest.raises(RuntimeError, match="indices"):  # the side branch's embedding lookup
+            td_update(online, target, opt, bad_tokens, 0.99, 10.0, side=side)
+        bad_depth = dict(_random_batch(seed=0), depth=torch.rand(8, 31, 32))
+        with pytest.raises(RuntimeError):  # this thread's depth tower: its flattened size is wrong
+            td_update(online, target, opt, bad_depth, 0.99, 10.0, side=side)
+        loss, _ = td_update(online, target, opt, _random_batch(seed=1), 0.99, 10.0, side=side)
+        assert np.isfinite(loss)
 
 
 def _tiny_args(tmp_path, **over):
@@ -315,6 +328,7 @@ def test_training_on_one_step_directions_beats_random(tmp_path):
     assert trained >= random_success + 0.15 and trained >= 1.8 * random_success, (trained, random_success)
 
 
+@pytest.mark.slow
 def test_bench_train_prints_its_figures_for_two_cores(capsys):
     from agents import bench_train
 
