@@ -28,7 +28,11 @@ from benchmark.reference import FAMILIES
 #: past the shipped budget, benchmark.reference's ``paper-long`` family).
 TRAINING_LOG = re.compile(r"^(?P<agent>(?:%s)(?:%s)?)-(?P<split>.+)-s(?P<seed>\d+)\.csv$"
                           % ("|".join(map(re.escape, REFERENCE_AGENTS)), re.escape(FAMILIES["paper-long"])))
-CURVES = (("eval/episodic_return", "held-out mean return"), ("eval/full_success", "held-out full success"))
+#: (log key, axis label): the held-out evaluation every 10k steps (greedy, 100 fixed episodes of the
+#: held-out split) and the training episodes themselves (epsilon-greedy, the paper's "average
+#: return on the training set"), over each 10k-step log window.
+CURVES = (("eval/episodic_return", "held-out mean return"), ("eval/full_success", "held-out full success"),
+          ("charts/full_success", "training episodes: full success"))
 COLORS = {"follownet": "tab:blue", "no-attention": "tab:red"}  # the paper's colours
 
 
@@ -48,9 +52,10 @@ def read_training_logs(folder: str | Path, split: str = "paper-train-v0") -> dic
 
 
 def fig4a(logs: dict[str, dict[int, dict[str, list]]], path: Path, title: str = "paper-train-v0") -> Path:
-    """Held-out return and full success against env steps, per agent: mean over seeds, range shaded."""
+    """Held-out return and full success, and the training episodes' full success, against env steps,
+    per agent: mean over seeds, range shaded."""
     plt = _pyplot()
-    fig, axes = plt.subplots(1, len(CURVES), figsize=(5.0 * len(CURVES), 3.2), squeeze=False)
+    fig, axes = plt.subplots(1, len(CURVES), figsize=(4.2 * len(CURVES), 3.2), squeeze=False)
     for ax, (key, label) in zip(axes[0], CURVES):
         for agent in sorted(logs):
             runs = [dict(s.get(key, [])) for s in logs[agent].values()]

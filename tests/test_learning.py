@@ -10,7 +10,8 @@ from benchmark.learning import attention_episode, fig4a, fig5, read_training_log
 def test_learning_curves_from_training_logs(tmp_path):
     rows = ["env_step,updates,wall_time,key,value"]
     for step, value in ((10000, 0.0), (20000, 0.5)):
-        rows += [f"{step},1,0.0,eval/episodic_return,{value}", f"{step},1,0.0,eval/full_success,{value}"]
+        rows += [f"{step},1,0.0,eval/episodic_return,{value}", f"{step},1,0.0,eval/full_success,{value}",
+                 f"{step},1,0.0,charts/full_success,{value}"]
     for name in ("follownet-paper-train-v0-s0.csv", "follownet-paper-train-v0-s1.csv", "no-attention-gen-train-v0-s0.csv",
                  "no-attention-long-paper-train-v0-s0.csv"):
         (tmp_path / name).write_text("\n".join(rows) + "\n")
