@@ -15,7 +15,9 @@ Row fields (after merging with the base):
 * ``houses``: ``{"shipped": [names]}`` or ``{"generate": {"seed", "count", "prefix", "params"}}``
   (``params`` go to :func:`envs.generate.generate_house`).
 * ``directions``: ``{"source": "paper", "select": {metadata: value}}`` (hand-written directions of
-  the paper houses, filtered by their metadata) or ``{"source": "generated", "per_house", "steps":
+  the paper houses, filtered by their metadata), ``{"source": "split", "split": name}`` (exactly
+  the directions of another registered split, e.g. a training split's, for new start nodes) or
+  ``{"source": "generated", "per_house", "steps":
   [lo, hi], "exclude_texts_of": [split names], "options": {...}}``
   (:func:`envs.route_language.generate_directions`, given ``options`` as keyword arguments;
   candidates whose text appears in an excluded split, or that use a word outside the vocabulary when
@@ -61,6 +63,7 @@ Pose = tuple[int, int, int]
 TABLE_SCHEMA = 1
 ROLES = ("train", "eval")
 EPISODE_MODES = ("starts", "held_out", "sampled")
+DIRECTION_SOURCES = ("paper", "generated", "split")
 
 
 class UnknownSplitError(KeyError):
@@ -135,6 +138,13 @@ def resolve_table(raw: Mapping[str, Any], source: str = "splits.json") -> dict[s
         if row["episodes"].get("mode") not in EPISODE_MODES:
             raise SplitDataError(f"{source}: split {name!r}: episodes.mode must be one of {EPISODE_MODES}, "
                                  f"got {row['episodes'].get('mode')!r}")
+        directions = row["directions"]
+        if directions.get("source") not in DIRECTION_SOURCES:
+            raise SplitDataError(f"{source}: split {name!r}: directions.source must be one of {DIRECTION_SOURCES}, "
+                                 f"got {directions.get('source')!r}")
+        if directions["source"] == "split" and (directions.get("split") not in table or directions.get("split") == name):
+            raise SplitDataError(f"{source}: split {name!r}: directions.split must name another split of the table, "
+                                 f"got {directions.get('split')!r}")
         for key in ("step_limit", "robots", "seed"):
             if not isinstance(row[key], int) or row[key] < (0 if key == "seed" else 1):
                 raise SplitDataError(f"{source}: split {name!r}: {key} must be a positive integer, got {row[key]!r}")
@@ -282,8 +292,13 @@ def _directions_of(name: str, fresh: bool = False) -> dict[str, Direction]:
         directions = [d for d in _select_paper(spec.get("select", {})) if d.house in houses]
     elif source == "generated":
         directions = _generated_directions(row, houses, fresh)
+    elif source == "split":
+        if "split" not in spec:
+            raise SplitDataError(f"split {name!r}: directions.source 'split' needs directions.split (a split name)")
+        directions = [d for d in _directions_of(spec["split"], fresh).values() if d.house in houses]
     else:
-        raise SplitDataError(f"split {name!r}: directions.source must be 'paper' or 'generated', got {source!r}")
+        raise SplitDataError(f"split {name!r}: directions.source must be 'paper', 'split' or 'generated', "
+                             f"got {source!r}")
     if "count" in spec and len(directions) != spec["count"]:
         raise SplitDataError(f"split {name!r}: expected {spec['count']} directions, found {len(directions)}")
     out: dict[str, Direction] = {}

@@ -14,11 +14,11 @@ import pytest
 from envs.directions import Direction, Step
 from envs.house import House
 from envs.language import Vocabulary, tokenize
-from envs.splits import (SplitDataError, UnknownSplitError, build_split, describe_split, list_splits, load_split,
-                         resolve_table, split_row, start_nodes)
+from envs.splits import (SplitDataError, UnknownSplitError, build_split, describe_split, generated_splits, list_splits,
+                         load_split, resolve_table, split_row, start_nodes)
 
-REQUIRED = ["paper-train-v0", "paper-newstart-v0", "paper-novel-v0", "paper-table1-v0", "gen-train-v0", "gen-novel-v0",
-            "gen-unseen-v0", *(f"gen-steps{k}-v0" for k in range(1, 6))]
+REQUIRED = ["paper-train-v0", "paper-newstart-v0", "paper-novel-v0", "paper-table1-v0", "gen-train-v0", "gen-newstart-v0",
+            "gen-novel-v0", "gen-unseen-v0", *(f"gen-steps{k}-v0" for k in range(1, 6))]
 
 TWO_ROOMS = {
     "schema_version": 1, "name": "two", "grid_shape": [3, 5],
@@ -168,11 +168,41 @@ def test_paper_split_sizes():
     assert set(load_split("paper-newstart-v0").directions) == set(train.directions)
 
 
-@pytest.mark.parametrize("held_out", ["paper-newstart-v0", "paper-table1-v0"])
-def test_held_out_starts_are_disjoint_from_training_starts(held_out):
-    train = {(e.direction, e.start[:2]) for e in load_split("paper-train-v0").episodes}
+@pytest.mark.parametrize("train_split, held_out", [("paper-train-v0", "paper-newstart-v0"),
+                                                   ("paper-train-v0", "paper-table1-v0"),
+                                                   ("gen-train-v0", "gen-newstart-v0")])
+def test_held_out_starts_are_disjoint_from_training_starts(train_split, held_out):
+    train = {(e.direction, e.start[:2]) for e in load_split(train_split).episodes}
     held = {(e.direction, e.start[:2]) for e in load_split(held_out).episodes}
     assert held and not held & train
+    assert {e.direction for e in load_split(held_out).episodes} <= set(load_split(train_split).directions)
+
+
+def test_gen_newstart_has_the_training_directions_and_one_new_start_where_one_is_left():
+    train, newstart = load_split("gen-train-v0"), load_split("gen-newstart-v0")
+    assert newstart.directions == train.directions and set(newstart.houses) == set(train.houses)
+    per_direction = {}
+    for e in newstart.episodes:
+        per_direction[e.direction] = per_direction.get(e.direction, 0) + 1
+    assert set(per_direction.values()) == {1} and len(per_direction) == 402
+    used = {}
+    for e in train.episodes:
+        used.setdefault(e.direction, set()).add(e.start[:2])
+    for d_id, direction in train.directions.items():  # a direction is left out only when no start node is left
+        if d_id not in per_direction:
+            assert set(start_nodes(direction, train.houses[direction.house])) <= used[d_id]
+
+
+@pytest.mark.parametrize("directions, message", [({"source": "split"}, "directions.split must name another split"),
+                                                 ({"source": "split", "split": "a"}, "directions.split must name"),
+                                                 ({"source": "web"}, "directions.source must be one of")])
+def test_a_split_row_with_bad_directions_is_refused(directions, message):
+    row = {"name": "a", "role": "eval", "seed": 1001, "houses": {"shipped": ["paper-house1"]},
+           "directions": directions, "episodes": {"mode": "sampled", "count": 1}, "robots": 1, "step_limit": 50}
+    with pytest.raises(SplitDataError, match=message):
+        resolve_table({"schema_version": 1, "splits": [row]})
+    good = dict(row, name="b", seed=1002, directions={"source": "split", "split": "a"})
+    assert resolve_table({"schema_version": 1, "splits": [dict(row, directions={"source": "paper"}), good]})["b"]
 
 
 @pytest.mark.parametrize("name", PAPER)
@@ -254,13 +284,16 @@ def test_describe_and_load_time():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", GENERATED)
+@pytest.mark.parametrize("name", generated_splits())
 def test_shipped_generated_file_equals_regeneration(name):
     from envs.splits import generated_file, regenerate
 
-    if not generated_file(name).exists():
-        pytest.skip(f"{name} is generated at load time (no shipped file)")
+    assert generated_file(name).exists(), "run: python -m envs.splits build-generated"
     assert generated_file(name).read_bytes() == regenerate(name), "run: python -m envs.splits build-generated"
+
+
+def test_the_generated_splits_are_the_gen_splits_but_gen_newstart():
+    assert generated_splits() == [n for n in GENERATED if n != "gen-newstart-v0"]
 
 
 def write_directions(path, entries):
