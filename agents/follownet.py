@@ -22,6 +22,7 @@ Two exact shortcuts keep it fast without changing what it computes:
 
 from __future__ import annotations
 
+import os
 import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -656,10 +657,13 @@ def make_checkpoint(
 
 
 def save_checkpoint(path: str | Path, model: FollowNet, vocabulary: list[str], metadata: dict | None = None) -> None:
-    """Write a small, pickle-free checkpoint of ``model`` (loadable with ``weights_only=True``)."""
+    """Write a small, pickle-free checkpoint of ``model`` (loadable with ``weights_only=True``),
+    atomically: a run killed mid-write leaves the previous file, never a truncated one."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save(make_checkpoint(model, vocabulary, metadata), path)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(make_checkpoint(model, vocabulary, metadata), tmp)
+    os.replace(tmp, path)
 
 
 def load_checkpoint(path: str | Path) -> tuple[FollowNet, dict[str, Any]]:

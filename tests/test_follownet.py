@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -169,6 +170,23 @@ def test_checkpoint_round_trip_gives_identical_q(tmp_path, attention):
     assert torch.equal(loaded(semantic, depth, instruction), model(semantic, depth, instruction))
     assert loaded.config == model.config
     assert path.stat().st_size < 1_000_000
+
+
+def test_a_checkpoint_save_killed_midway_leaves_the_previous_file(tmp_path, monkeypatch):
+    model = _model()
+    vocabulary = ["<pad>", "<unk>"] + [f"w{i}" for i in range(VOCAB - 2)]
+    path = tmp_path / "model.pt"
+    save_checkpoint(path, model, vocabulary, {"env_steps": 1})
+
+    def dies_midway(obj, f):
+        Path(f).write_bytes(b"half a checkpoint")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(torch, "save", dies_midway)
+    with pytest.raises(KeyboardInterrupt):
+        save_checkpoint(path, model, vocabulary, {"env_steps": 2})
+    monkeypatch.undo()
+    assert torch.load(path, weights_only=True)["metadata"]["env_steps"] == 1
 
 
 def test_checkpoint_vocabulary_must_match(tmp_path):
