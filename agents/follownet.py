@@ -109,7 +109,7 @@ class _ClassLookup(torch.autograd.Function):
 _EXTENSION_SOURCE = r"""
 // Per-step loops of FollowNet's stacked GRU (agents/follownet.py), compiled on first use.
 // Layout: direction-major, [T, D, U, .] with D independent GRUs (each its own hidden weights), so a
-// step's hidden projection is one batched matmul over the D small blocks (half the work of one
+// step's hidden projection is one batched matmul over the D small blocks (1/D of the work of one
 // block-diagonal matmul, and on CPU much faster at these sizes). Gate columns r | z | n, H each.
 // Forward: one baddbmm and five vectorised ATen element-wise calls per step, gates kept for the
 // backward. Backward: one fused pass over the gates and one baddbmm per step.

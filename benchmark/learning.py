@@ -2,8 +2,9 @@
 
 - ``fig4a_learning_curves.png`` is drawn from the training logs in ``results/training/``
   (``<agent>-<split>-s<seed>.csv``, long format ``env_step, updates, wall_time, key, value`` written
-  by :mod:`agents.train`): the held-out evaluation's mean return and full success against env
-  steps, the mean over seeds with the range across them. Runs continued past the shipped budget
+  by :mod:`agents.train`): the held-out evaluation's mean return and full success, and the full
+  success of the training episodes, against env steps, the mean over seeds with the range across
+  them. Runs continued past the shipped budget
   are logged as ``<agent>-long-<split>-s<seed>.csv`` and drawn dashed, in the agent's colour.
 - ``fig5_attention.png`` plays one episode of a split with a checkpoint (the only figure that runs an
   environment, because attention weights are not in the episode logs) and draws the attention over
@@ -29,8 +30,9 @@ from benchmark.reference import FAMILIES
 TRAINING_LOG = re.compile(r"^(?P<agent>(?:%s)(?:%s)?)-(?P<split>.+)-s(?P<seed>\d+)\.csv$"
                           % ("|".join(map(re.escape, REFERENCE_AGENTS)), re.escape(FAMILIES["paper-long"])))
 #: (log key, axis label): the held-out evaluation every 10k steps (greedy, 100 fixed episodes of the
-#: held-out split) and the training episodes themselves (epsilon-greedy, the paper's "average
-#: return on the training set"), over each 10k-step log window.
+#: held-out split), and the full success of the training episodes themselves over each 10k-step
+#: log window (epsilon-greedy on the training schedule; the paper's Fig. 4a top panel plots the
+#: training set's average return).
 CURVES = (("eval/episodic_return", "held-out mean return"), ("eval/full_success", "held-out full success"),
           ("charts/full_success", "training episodes: full success"))
 COLORS = {"follownet": "tab:blue", "no-attention": "tab:red"}  # the paper's colours

@@ -15,8 +15,9 @@ Row fields (after merging with the base):
 * ``houses``: ``{"shipped": [names]}`` or ``{"generate": {"seed", "count", "prefix", "params"}}``
   (``params`` go to :func:`envs.generate.generate_house`).
 * ``directions``: ``{"source": "paper", "select": {metadata: value}}`` (hand-written directions of
-  the paper houses, filtered by their metadata), ``{"source": "split", "split": name}`` (exactly
-  the directions of another registered split, e.g. a training split's, for new start nodes) or
+  the paper houses, filtered by their metadata), ``{"source": "split", "split": name}`` (the
+  directions of another concrete split, and its houses, as that split ships them: a training
+  split's, for new start nodes; the row's own ``houses`` are then unused) or
   ``{"source": "generated", "per_house", "steps":
   [lo, hi], "exclude_texts_of": [split names], "options": {...}}``
   (:func:`envs.route_language.generate_directions`, given ``options`` as keyword arguments;
@@ -34,7 +35,8 @@ Row fields (after merging with the base):
   table can silently change a published split (bump the version instead).
 
 Start nodes are never inside the direction's first waypoint region (the first step would be done
-before the robot moves).
+before the robot moves). A direction that no episode plays (a held-out row may find no start node
+left for it) is not part of the split.
 """
 
 from __future__ import annotations
@@ -120,6 +122,8 @@ def resolve_table(raw: Mapping[str, Any], source: str = "splits.json") -> dict[s
             if base not in rows_raw:
                 raise SplitDataError(f"{source}: split {name!r}: unknown base {base!r}")
             merged = _merge(resolved(base, chain + (name,)), row)
+        if row.get("directions", {}).get("source") == "split":  # another split's directions: nothing to merge
+            merged["directions"] = dict(row["directions"])
         merged["abstract"] = bool(row.get("abstract", False))  # not inherited
         merged["expect"] = dict(row.get("expect", {}))  # not inherited: the counts of this row only
         merged["name"] = name
@@ -142,9 +146,11 @@ def resolve_table(raw: Mapping[str, Any], source: str = "splits.json") -> dict[s
         if directions.get("source") not in DIRECTION_SOURCES:
             raise SplitDataError(f"{source}: split {name!r}: directions.source must be one of {DIRECTION_SOURCES}, "
                                  f"got {directions.get('source')!r}")
-        if directions["source"] == "split" and (directions.get("split") not in table or directions.get("split") == name):
-            raise SplitDataError(f"{source}: split {name!r}: directions.split must name another split of the table, "
-                                 f"got {directions.get('split')!r}")
+        if directions["source"] == "split":
+            target = table.get(directions.get("split"))
+            if target is None or target["abstract"] or target["directions"].get("source") == "split":
+                raise SplitDataError(f"{source}: split {name!r}: directions.split must name another concrete split "
+                                     f"whose directions are its own, got {directions.get('split')!r}")
         for key in ("step_limit", "robots", "seed"):
             if not isinstance(row[key], int) or row[key] < (0 if key == "seed" else 1):
                 raise SplitDataError(f"{source}: split {name!r}: {key} must be a positive integer, got {row[key]!r}")
@@ -245,7 +251,11 @@ def _generated_houses(spec_json: str) -> tuple[House, ...]:
                  for i, child in enumerate(children))
 
 
-def _houses_of_row(row: Mapping[str, Any]) -> dict[str, House]:
+def _houses_of_row(row: Mapping[str, Any], fresh: bool = False) -> dict[str, House]:
+    source = row["directions"].get("split") if row["directions"].get("source") == "split" else None
+    if source is not None:  # the houses of the split whose directions it takes (frozen with them)
+        of = _build_registered(source, split_row(source), fresh=True) if fresh else load_split(source)
+        return dict(of.houses)
     spec = row["houses"]
     if "shipped" in spec:
         return {name: _shipped_house(name) for name in spec["shipped"]}
@@ -285,20 +295,17 @@ def _directions_of(name: str, fresh: bool = False) -> dict[str, Direction]:
     if not fresh and generated_file(name).exists():
         return dict(load_split(name).directions)
     row = split_row(name)
-    houses = _houses_of_row(row)
+    houses = _houses_of_row(row, fresh)
     spec = row["directions"]
     source = spec.get("source")
     if source == "paper":
         directions = [d for d in _select_paper(spec.get("select", {})) if d.house in houses]
     elif source == "generated":
         directions = _generated_directions(row, houses, fresh)
-    elif source == "split":
-        if "split" not in spec:
-            raise SplitDataError(f"split {name!r}: directions.source 'split' needs directions.split (a split name)")
-        directions = [d for d in _directions_of(spec["split"], fresh).values() if d.house in houses]
+    elif source == "split":  # checked by resolve_table: another concrete split, not itself taking one
+        directions = list(_directions_of(spec["split"], fresh).values())
     else:
-        raise SplitDataError(f"split {name!r}: directions.source must be 'paper', 'split' or 'generated', "
-                             f"got {source!r}")
+        raise SplitDataError(f"split {name!r}: directions.source must be one of {DIRECTION_SOURCES}, got {source!r}")
     if "count" in spec and len(directions) != spec["count"]:
         raise SplitDataError(f"split {name!r}: expected {spec['count']} directions, found {len(directions)}")
     out: dict[str, Direction] = {}
@@ -475,11 +482,13 @@ def _check_expected(split: Split, row: Mapping[str, Any]) -> Split:
 
 
 def _build_registered(name: str, row: Mapping[str, Any], fresh: bool = False) -> Split:
-    all_houses = _houses_of_row(row)
+    all_houses = _houses_of_row(row, fresh)
     directions = _directions_of(name, fresh)
+    episodes = _episodes_of(name, row, all_houses, directions)
+    played = {e.direction for e in episodes}  # a direction no episode plays is not part of the split
+    directions = {k: d for k, d in directions.items() if k in played}
     used = {d.house for d in directions.values()}
     houses = {h: house for h, house in all_houses.items() if h in used}
-    episodes = _episodes_of(name, row, houses, directions)
     meta = {"role": row["role"], "base": row.get("base"), "family": row.get("family", ""),
             "episodes_spec": row["episodes"]}
     return _check_expected(Split(name=name, houses=MappingProxyType(houses), directions=MappingProxyType(directions),

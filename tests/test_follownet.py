@@ -263,13 +263,14 @@ def test_deepcopy_target_is_independent():
     assert not torch.equal(online.sem_fc.weight, target.sem_fc.weight)
 
 
-def test_compiled_and_torch_gru_loops_agree():
+@pytest.mark.parametrize("d", [1, 2, 4])  # one direction, a bidirectional GRU, online + target
+def test_compiled_and_torch_gru_loops_agree(d):
     from agents.follownet import _StackedGRU, _extension
 
     if _extension() is None:
         pytest.skip("no C++ toolchain: only the torch loops are used")
     g = torch.Generator().manual_seed(3)
-    d, t_len, u, e, h = 2, 11, 5, 7, 6
+    t_len, u, e, h = 11, 5, 7, 6
     inputs = [torch.randn(d, t_len, u, e, generator=g), 0.3 * torch.randn(d, 3 * h, e, generator=g),
               0.1 * torch.randn(d, 3 * h, generator=g), 0.3 * torch.randn(d, 3 * h, h, generator=g),
               0.1 * torch.randn(d, 3 * h, generator=g)]

@@ -21,6 +21,21 @@ def test_learning_curves_from_training_logs(tmp_path):
     assert fig4a(logs, tmp_path / "fig4a.png").stat().st_size > 1000
 
 
+def test_every_curve_of_fig4a_is_in_every_committed_training_log():
+    from pathlib import Path
+
+    from benchmark.learning import CURVES
+
+    folder = Path(__file__).resolve().parents[1] / "results" / "training"
+    for split in ("paper-train-v0", "gen-train-v0"):
+        logs = read_training_logs(folder, split)
+        assert logs, split
+        for agent, seeds in logs.items():
+            for seed, series in seeds.items():
+                for key, _ in CURVES:
+                    assert len(series.get(key, [])) >= 5, (split, agent, seed, key)
+
+
 def test_attention_of_one_episode_sums_to_one_over_the_direction(tmp_path):
     tokens, attention, outcome = attention_episode(None, "paper-table1-v0", 0)
     assert attention.shape[1] == len(tokens) and len(attention) >= 1

@@ -17,8 +17,8 @@ from envs.language import Vocabulary, tokenize
 from envs.splits import (SplitDataError, UnknownSplitError, build_split, describe_split, generated_splits, list_splits,
                          load_split, resolve_table, split_row, start_nodes)
 
-REQUIRED = ["paper-train-v0", "paper-newstart-v0", "paper-novel-v0", "paper-table1-v0", "gen-train-v0", "gen-newstart-v0",
-            "gen-novel-v0", "gen-unseen-v0", *(f"gen-steps{k}-v0" for k in range(1, 6))]
+REQUIRED = ["paper-train-v0", "paper-newstart-v0", "paper-novel-v0", "paper-table1-v0", "gen-train-v0",
+            "gen-newstart-v0", "gen-novel-v0", "gen-unseen-v0", *(f"gen-steps{k}-v0" for k in range(1, 6))]
 
 TWO_ROOMS = {
     "schema_version": 1, "name": "two", "grid_shape": [3, 5],
@@ -180,11 +180,15 @@ def test_held_out_starts_are_disjoint_from_training_starts(train_split, held_out
 
 def test_gen_newstart_has_the_training_directions_and_one_new_start_where_one_is_left():
     train, newstart = load_split("gen-train-v0"), load_split("gen-newstart-v0")
-    assert newstart.directions == train.directions and set(newstart.houses) == set(train.houses)
+    assert set(newstart.houses) == set(train.houses)
+    for name, house in newstart.houses.items():  # gen-train-v0's frozen houses, not regenerated ones
+        assert house.to_dict() == train.houses[name].to_dict()
     per_direction = {}
     for e in newstart.episodes:
         per_direction[e.direction] = per_direction.get(e.direction, 0) + 1
     assert set(per_direction.values()) == {1} and len(per_direction) == 402
+    assert set(newstart.directions) == set(per_direction)  # only the directions it plays
+    assert all(newstart.directions[d] == train.directions[d] for d in per_direction)
     used = {}
     for e in train.episodes:
         used.setdefault(e.direction, set()).add(e.start[:2])
@@ -193,14 +197,20 @@ def test_gen_newstart_has_the_training_directions_and_one_new_start_where_one_is
             assert set(start_nodes(direction, train.houses[direction.house])) <= used[d_id]
 
 
-@pytest.mark.parametrize("directions, message", [({"source": "split"}, "directions.split must name another split"),
-                                                 ({"source": "split", "split": "a"}, "directions.split must name"),
-                                                 ({"source": "web"}, "directions.source must be one of")])
-def test_a_split_row_with_bad_directions_is_refused(directions, message):
+@pytest.mark.parametrize("directions, others, message", [
+    ({"source": "split"}, [], "directions.split must name another concrete split"),
+    ({"source": "split", "split": "a"}, [], "directions.split must name"),  # itself
+    ({"source": "split", "split": "_x"}, [{"name": "_x", "abstract": True}], "directions.split must name"),
+    ({"source": "split", "split": "c"}, [{"name": "c", "seed": 1003, "directions": {"source": "split", "split": "a"}}],
+     "directions.split must name"),  # a cycle a -> c -> a (and any chain) is refused
+    ({"source": "web"}, [], "directions.source must be one of"),
+])
+def test_a_split_row_with_bad_directions_is_refused(directions, others, message):
     row = {"name": "a", "role": "eval", "seed": 1001, "houses": {"shipped": ["paper-house1"]},
            "directions": directions, "episodes": {"mode": "sampled", "count": 1}, "robots": 1, "step_limit": 50}
+    others = [{**row, **other} for other in others]
     with pytest.raises(SplitDataError, match=message):
-        resolve_table({"schema_version": 1, "splits": [row]})
+        resolve_table({"schema_version": 1, "splits": [row, *others]})
     good = dict(row, name="b", seed=1002, directions={"source": "split", "split": "a"})
     assert resolve_table({"schema_version": 1, "splits": [dict(row, directions={"source": "paper"}), good]})["b"]
 
@@ -288,8 +298,8 @@ def test_describe_and_load_time():
 def test_shipped_generated_file_equals_regeneration(name):
     from envs.splits import generated_file, regenerate
 
-    assert generated_file(name).exists(), "run: python -m envs.splits build-generated"
-    assert generated_file(name).read_bytes() == regenerate(name), "run: python -m envs.splits build-generated"
+    assert generated_file(name).exists(), "run: python -m benchmark splits --build-generated"
+    assert generated_file(name).read_bytes() == regenerate(name), "run: python -m benchmark splits --build-generated"
 
 
 def test_the_generated_splits_are_the_gen_splits_but_gen_newstart():
