@@ -442,10 +442,7 @@ def _two_branch_update(online: FollowNet, target: FollowNet, optimizer: torch.op
     outputs, final, mask = lang
     leaves = [t.detach().requires_grad_() for t in (v_s, v_d, outputs, final)]
     q_all, _ = online.head(leaves[0], leaves[1], (leaves[2], leaves[3], mask), inverse, length)
-    q = q_all.gather(1, batch["action"].unsqueeze(1)).squeeze(1)
-    loss = F.smooth_l1_loss(q, td_target)
-    optimizer.zero_grad(set_to_none=True)
-    loss.backward()
+    loss, q = _loss_backward(optimizer, q_all, batch["action"], td_target)
     reached = [(tower, leaf.grad) for tower, leaf in zip((outputs, final), leaves[2:]) if leaf.grad is not None]
     pending = side.submit(torch.autograd.backward, *map(list, zip(*reached)))
     try:
@@ -470,11 +467,19 @@ def _td_target(batch: dict[str, Any], q_next: torch.Tensor, gamma: float, choose
 def _gradient_step(online: FollowNet, optimizer: torch.optim.Optimizer, q_all: torch.Tensor, action: torch.Tensor,
                    td_target: torch.Tensor, max_grad_norm: float) -> tuple[float, float]:
     """Huber loss of the taken actions' Q against the TD target, one clipped Adam step; (loss, mean Q)."""
+    loss, q = _loss_backward(optimizer, q_all, action, td_target)
+    return _clip_and_step(online, optimizer, loss, q, max_grad_norm)
+
+
+def _loss_backward(optimizer: torch.optim.Optimizer, q_all: torch.Tensor, action: torch.Tensor,
+                   td_target: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Huber loss of the taken actions' Q against the TD target, back-propagated into fresh gradients;
+    (loss, Q of the taken actions)."""
     q = q_all.gather(1, action.unsqueeze(1)).squeeze(1)
     loss = F.smooth_l1_loss(q, td_target)
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
-    return _clip_and_step(online, optimizer, loss, q, max_grad_norm)
+    return loss, q
 
 
 def _clip_and_step(online: FollowNet, optimizer: torch.optim.Optimizer, loss: torch.Tensor, q: torch.Tensor,

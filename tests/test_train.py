@@ -162,18 +162,24 @@ def _random_batch(vocab=30, seed=0):
     }
 
 
-@pytest.mark.parametrize("attention,double_q,compiled", [(True, False, True), (False, False, True), (True, True, True),
-                                                          (True, True, False)])
-def test_fast_update_equals_naive_update(attention, double_q, compiled):
-    torch.manual_seed(0)
+def _online_target_twin(seed, attention):
+    """An online net, a target that differs from it, an identical twin of the online net, and an Adam
+    optimiser for each of the two learners."""
+    torch.manual_seed(seed)
     online = FollowNet(30, 29, attention=attention)
     target = copy.deepcopy(online)
     with torch.no_grad():
         for p in target.parameters():
             p.add_(0.05 * torch.randn_like(p))
     twin = copy.deepcopy(online)
-    opt_a = torch.optim.Adam(online.parameters(), lr=1e-3)
-    opt_b = torch.optim.Adam(twin.parameters(), lr=1e-3)
+    return (online, target, twin, torch.optim.Adam(online.parameters(), lr=1e-3),
+            torch.optim.Adam(twin.parameters(), lr=1e-3))
+
+
+@pytest.mark.parametrize("attention,double_q,compiled", [(True, False, True), (False, False, True), (True, True, True),
+                                                          (True, True, False)])
+def test_fast_update_equals_naive_update(attention, double_q, compiled):
+    online, target, twin, opt_a, opt_b = _online_target_twin(0, attention)
     cache = LanguageCache()
     for step in range(3):
         batch = _random_batch(seed=step)
@@ -191,16 +197,8 @@ def test_fast_update_equals_naive_update(attention, double_q, compiled):
 @pytest.mark.parametrize("cached", [True, False])
 @pytest.mark.parametrize("compiled", [True, False])
 def test_two_branch_update_gives_the_serial_numbers_bit_for_bit(attention, double_q, cached, compiled):
-    torch.manual_seed(1)
-    online = FollowNet(30, 29, attention=attention)
-    target = copy.deepcopy(online)
-    with torch.no_grad():
-        for p in target.parameters():
-            p.add_(0.05 * torch.randn_like(p))
-    twin = copy.deepcopy(online)
+    online, target, twin, opt_a, opt_b = _online_target_twin(1, attention)
     before = copy.deepcopy(online.state_dict())
-    opt_a = torch.optim.Adam(online.parameters(), lr=1e-3)
-    opt_b = torch.optim.Adam(twin.parameters(), lr=1e-3)
     caches = (LanguageCache(), LanguageCache()) if cached else (None, None)
     with ThreadPoolExecutor(1) as side:
         for step in range(4):
