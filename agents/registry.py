@@ -4,6 +4,9 @@ A spec is one of
 
 - a registered name: ``oracle``, ``random``, ``forward``, ``turn-at-wall``, ``follownet``,
   ``no-attention`` (the last two import :mod:`agents.follownet`, and torch, only when asked);
+- ``path/to/model.pt``: a FollowNet or no-attention checkpoint written by ``agents.train`` (the
+  architecture comes from the checkpoint), acting epsilon-greedy like the registered ones; its
+  name is the file's stem;
 - ``path/to/file.py:Name``: ``Name`` from a Python file (loaded as a fresh module);
 - ``package.module:name``: ``name`` from an importable module.
 
@@ -101,9 +104,23 @@ def _resolve(spec: str) -> tuple[Any, str]:
     """The class/factory/object named by ``spec`` and the agent's default name."""
     if spec in REGISTERED:
         return REGISTERED[spec](), spec
+    if spec.endswith(".pt") and ":" not in spec:
+        path = Path(spec)
+        if not path.is_file():
+            raise AgentSpecError(f"agent spec {spec!r}: no such checkpoint file {path}")
+
+        def checkpoint_agent(seed: int = 0) -> Any:
+            from agents.follownet import FollowNetAgent
+
+            agent = FollowNetAgent(path, shipped_vocabulary=True, seed=seed)
+            agent.name = path.stem  # not the architecture's name: results/runs/<stem>/ stays apart from the shipped agent's
+            return agent
+
+        return checkpoint_agent, path.stem
     if ":" not in spec:
         raise AgentSpecError(
-            f"unknown agent {spec!r}: use one of {', '.join(REGISTERED)}, path/to/file.py:Name or package.module:name"
+            f"unknown agent {spec!r}: use one of {', '.join(REGISTERED)}, path/to/model.pt, path/to/file.py:Name or "
+            "package.module:name"
         )
     where, _, attribute = spec.rpartition(":")
     if not attribute or not where:

@@ -9,6 +9,7 @@ Commands:
   replay RUN EPISODE    write an animated GIF of one episode of a run folder or episode log
   baselines             evaluate oracle, random, forward, turn-at-wall on every split into results/logs/
   reference             evaluate the shipped per-seed FollowNet / no-attention checkpoints on every split
+  controls              the reference agents under the language controls (swap, shuffle) on the paper splits
   learning              learning curves (Fig. 4a) from results/training/ and an attention heat map (Fig. 5)
   bench world|env|eval|train   speed benchmarks
 """
@@ -27,6 +28,7 @@ COMMANDS: dict[str, str] = {
     "replay": "benchmark.replay",
     "baselines": "benchmark.baselines",
     "reference": "benchmark.reference",
+    "controls": "benchmark.controls",
     "learning": "benchmark.learning",
 }
 BENCHES: dict[str, str] = {

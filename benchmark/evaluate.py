@@ -22,6 +22,12 @@ What is written, in ``out`` (default ``results/runs/<agent>/<split>/``):
   (full / partial / no success, SPL, nDTW, SDTW, ... with 95% intervals), the waypoint-fraction
   histogram and the breakdown by number of waypoints.
 
+Language controls. ``language="swap"`` or ``"shuffle"`` (``--language``) shows the agent another
+direction of the house, or its own direction's words in a random order, instead of its direction,
+while the episode is played and scored on the true one (:mod:`benchmark.controls`); the default
+output folder is then ``results/runs/<agent>/<split>-language-<control>/`` and each record says
+what was shown.
+
 Bad agents. An action outside {0, 1, 2}, a non-integer, a missing or an unknown robot id raises
 :class:`AgentError` naming the robot, the value and the episode; an exception raised by the agent
 raises :class:`AgentError` with the agent's own message. Episodes finished before that stay in
@@ -44,6 +50,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from benchmark import metrics as M
+from benchmark.controls import LANGUAGE_CONTROLS, ShownDirections, check_control
 from benchmark.records import RecordError, append_record, make_record, read_records, write_atomic, write_records
 
 __all__ = ["AgentError", "DEFAULT_RUNS", "MAX_HOUSES", "Report", "evaluate", "main", "package_version", "summary_row"]
@@ -222,12 +229,14 @@ def evaluate(
     resume: bool = False,
     houses: int | None = None,
     progress: bool = True,
+    language: str = "given",
 ) -> Report:
     """Play ``agent`` on ``split`` and write ``out/episodes.jsonl`` and ``out/summary.json``.
 
     ``agent`` is an agent object or a spec for :func:`agents.registry.load_agent` (given ``seed``);
-    ``split`` a split name or :class:`envs.directions.Split`. See the module docstring for what is
-    played and written. Raises :class:`AgentError` when the agent misbehaves (finished episodes are
+    ``split`` a split name or :class:`envs.directions.Split`. ``language`` is what the agent is shown
+    (:mod:`benchmark.controls`): ``"given"``, its episode's direction, or a control, ``"swap"`` or
+    ``"shuffle"``. See the module docstring for what is played and written. Raises :class:`AgentError` when the agent misbehaves (finished episodes are
     kept; call again with ``resume=True`` to continue).
     """
     from agents.registry import agent_name, load_agent
@@ -236,6 +245,7 @@ def evaluate(
     if isinstance(agent, str):
         agent = load_agent(agent, seed=seed)
     name = agent_name(agent)
+    language = check_control(language)
     split = _load_split(split)
     robots = int(split.robots if robots is None else robots)
     if robots < 1:
@@ -247,15 +257,18 @@ def evaluate(
         chosen = dataclasses.replace(split, episodes=split.episodes[: int(episodes)])
     all_rounds = chosen.rounds(robots)
     wanted = {e.index for r in all_rounds for e in r}
-    out = Path(out) if out is not None else DEFAULT_RUNS / name / split.name
+    if out is None:
+        out = DEFAULT_RUNS / name / (split.name if language == "given" else f"{split.name}-language-{language}")
+    out = Path(out)
     log, summary_path = out / "episodes.jsonl", out / "summary.json"
     version = package_version()
 
     kept: dict[int, dict[str, Any]] = {}
     if resume and log.exists():
         for i, record in enumerate(read_records(log, allow_partial_last=True), start=1):
-            mismatch = [(k, v) for k, v in (("agent", name), ("split", split.name), ("seed", int(seed)))
-                        if record[k] != v]
+            mismatch = [(k, v) for k, v in (("agent", name), ("split", split.name), ("seed", int(seed)),
+                                            ("language", language))
+                        if record.get(k, "given") != v]
             if mismatch:
                 key, value = mismatch[0]
                 raise RecordError(f"{log}:{i}: cannot resume: the record's {key} is {record[key]!r}, this run's is "
@@ -273,7 +286,7 @@ def evaluate(
     if to_play:
         try:
             _play(agent, name, split, _fixed_rounds_split(split, to_play), robots, houses, seed, log, kept, version,
-                  progress, len(all_rounds))
+                  progress, language)
         except AgentError as error:
             error.log, error.kept = log, len(kept)  # type: ignore[attr-defined]
             raise
@@ -281,7 +294,7 @@ def evaluate(
     records = sorted(kept.values(), key=lambda r: r["episode"])
     write_records(log, records)
     meta = {"agent": name, "split": split.name, "seed": int(seed), "robots": robots, "version": version,
-            "episodes_requested": None if episodes is None else int(episodes)}
+            "episodes_requested": None if episodes is None else int(episodes), "language": language}
     summary = build_summary(records, meta)
     write_atomic(summary_path, json.dumps(summary, indent=1, sort_keys=True, allow_nan=False) + "\n")
     return Report(agent=name, split=split.name, seed=int(seed), out=out, summary=summary, records=records)
@@ -300,7 +313,7 @@ def _robot_poses(env: Any, active: np.ndarray, ids: np.ndarray) -> dict[str, tup
 
 
 def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int | None, seed: int, log: Path,
-          kept: dict[int, dict[str, Any]], version: str, progress: bool, total_rounds: int) -> None:
+          kept: dict[int, dict[str, Any]], version: str, progress: bool, language: str) -> None:
     from envs.batched import batched_env
 
     rounds = play.rounds(robots)
@@ -310,6 +323,9 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
     privileged = bool(getattr(agent, "privileged", False))
     oracle = _Oracle(split)
     env = batched_env(play, houses=slots, robots=robots, seed=int(seed), mode="eval", copy=False)
+    shown = None
+    if language != "given":
+        shown = ShownDirections(split, language, seed, env.engine.vocabulary, env.engine.max_tokens)
     try:
         bar = None
         if progress:
@@ -329,7 +345,8 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
             reset_infos = {}
             for b in starting:
                 episode = by_index[int(infos["episode"][b])]
-                info = {"direction": str(infos["direction"][b]), "episode": episode.index, "split": split.name}
+                text = str(infos["direction"][b]) if shown is None else shown.text(episode)
+                info = {"direction": text, "episode": episode.index, "split": split.name}
                 if privileged:
                     from agents.oracle import privileged_info
 
@@ -358,6 +375,9 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
                 rid: {key: obs[key][b] for key in ("semantic", "depth", "instruction")}
                 for rid, b in zip(active_ids, active_slots)
             }
+            if shown is not None:
+                for rid in active_ids:
+                    observations[rid]["instruction"] = shown.tokens(by_index[current[rid]])
             try:
                 result = agent.act(observations)
             except Exception as error:
@@ -375,6 +395,8 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
                     index = int(final["episode"][b])
                     episode = by_index[index]
                     record = _record(split, episode, final, b, name, version, seed, oracle)
+                    if shown is not None:
+                        record["language"], record["shown"] = language, shown.text(episode)
                     if index not in kept:
                         kept[index] = record
                         append_record(log, record)
@@ -424,13 +446,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--houses", type=int, default=None, help=f"houses stepped at once (default min(rounds, {MAX_HOUSES}))")
     parser.add_argument("--out", default=None, help="output folder (default results/runs/<agent>/<split>/)")
     parser.add_argument("--resume", action="store_true", help="keep finished episodes in --out and play the rest")
+    parser.add_argument("--language", default="given", choices=LANGUAGE_CONTROLS,
+                        help="what the agent is shown: its direction (given), another direction of the house whose "
+                             "goal is elsewhere (swap), or its direction's words shuffled (shuffle); see benchmark.controls")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     from agents.registry import AgentSpecError
 
     try:
         report = evaluate(args.agent, args.split, robots=args.robots, episodes=args.episodes, seed=args.seed,
-                          out=args.out, resume=args.resume, houses=args.houses, progress=not args.no_progress)
+                          out=args.out, resume=args.resume, houses=args.houses, progress=not args.no_progress,
+                          language=args.language)
     except AgentError as error:
         kept = getattr(error, "kept", 0)
         hint = f" [{kept} finished episodes kept in {error.log}; --resume continues]" if hasattr(error, "log") else ""

@@ -9,7 +9,9 @@ One record is one robot episode, a flat JSON object (see ``docs/architecture.md`
     agent, version, seed
 
 and, optionally, ``reference``: the oracle's shortest node path ``[[r, c], ...]`` (start node
-included), which nDTW compares the robot's path with.
+included), which nDTW compares the robot's path with; and, in runs under a language control
+(:mod:`benchmark.controls`), ``language`` (``"swap"`` or ``"shuffle"``) and ``shown``, the text the
+agent was shown instead of ``text``. A record without ``language`` was played with its own direction.
 
 Writing: :func:`append_record` appends one line and fsyncs it, so a crash loses at most the
 episode being written; :func:`write_atomic` and :func:`write_records` write a whole file through a
@@ -52,7 +54,7 @@ FIELDS: tuple[str, ...] = (
     "steps", "shortest", "bumps", "return", "outcome", "agent", "version", "seed",
 )
 #: Optional fields, written after the required ones when present.
-OPTIONAL_FIELDS: tuple[str, ...] = ("reference",)
+OPTIONAL_FIELDS: tuple[str, ...] = ("reference", "language", "shown")
 OUTCOMES: tuple[str, ...] = ("full", "partial", "none")
 
 
@@ -175,6 +177,13 @@ def validate_record(record: Any, where: str = "record") -> dict[str, Any]:
         )
     if "reference" in record and record["reference"] is not None and not _check_pose_list(record["reference"], 2):
         raise bad("reference", "a list of [row, col]")
+    if "language" in record:
+        from benchmark.controls import LANGUAGE_CONTROLS
+
+        if record["language"] not in LANGUAGE_CONTROLS:
+            raise bad("language", f"one of {', '.join(LANGUAGE_CONTROLS)}")
+        if not isinstance(record.get("shown"), str):
+            raise RecordError(f"{where}: a record with 'language' needs 'shown', the text the agent was shown")
     return record
 
 

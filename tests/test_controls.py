@@ -1,0 +1,187 @@
+"""Language controls (benchmark.controls): what the agent is shown, what is scored, what is logged."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.registry import AgentSpecError, load_agent
+from benchmark.controls import ShownDirections, run_controls
+from benchmark.evaluate import evaluate
+from benchmark.records import RecordError, read_records, validate_record
+from envs.language import load_vocabulary
+from envs.splits import load_split
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+class Recorder:
+    """Turn-at-wall's policy (reads no words) that remembers what it was shown per episode."""
+
+    name = "recorder"
+
+    def __init__(self) -> None:
+        self.texts: dict[int, str] = {}
+        self.tokens: dict[int, set[bytes]] = {}
+        self.episode: dict[str, int] = {}
+
+    def reset(self, infos):
+        for rid, info in infos.items():
+            self.episode[rid] = info["episode"]
+            self.texts[info["episode"]] = info["direction"]
+
+    def act(self, observations):
+        out = {}
+        for rid, obs in observations.items():
+            self.tokens.setdefault(self.episode[rid], set()).add(np.asarray(obs["instruction"]).tobytes())
+            out[rid] = 2 if obs["depth"][:, 14:18].min() < 0.9 else 1
+        return out
+
+
+@pytest.fixture(scope="module")
+def novel():
+    return load_split("paper-novel-v0")
+
+
+def shown(split, language, seed=0):
+    vocabulary = load_vocabulary()
+    return ShownDirections(split, language, seed, vocabulary, 64)
+
+
+def test_swap_shows_another_direction_of_the_same_house_with_its_goal_elsewhere(novel):
+    a, b = shown(novel, "swap"), shown(novel, "swap")
+    by_text = {d.text: d for d in novel.directions.values()}
+    picked = set()
+    for episode in novel.episodes:
+        true = novel.direction_of(episode)
+        other = by_text[a.text(episode)]
+        assert other.house == true.house and not (other.goal & true.goal), episode.index
+        assert np.array_equal(a.tokens(episode), load_vocabulary().encode(other.text, 64))
+        assert a.text(episode) == b.text(episode)  # a pure function of (split, control, seed, episode)
+        picked.add(other.id)
+    assert len(picked) > 5  # drawn per episode, not one substitute for all
+    reseeded = shown(novel, "swap", seed=1)
+    assert any(reseeded.text(e) != a.text(e) for e in novel.episodes)
+
+
+def test_shuffle_keeps_the_words_and_loses_their_order(novel):
+    s, vocabulary = shown(novel, "shuffle"), load_vocabulary()
+    moved = 0
+    for episode in novel.episodes:
+        given = vocabulary.encode(novel.direction_of(episode).text, 64)
+        tokens = s.tokens(episode)
+        real = int(np.count_nonzero(given))
+        assert sorted(tokens[:real]) == sorted(given[:real]) and not tokens[real:].any(), episode.index
+        assert np.array_equal(vocabulary.encode(s.text(episode), 64), tokens)  # the text says what the tokens say
+        moved += not np.array_equal(tokens, given)
+    assert moved == len(novel.episodes)
+
+
+def test_unknown_control_is_refused(novel):
+    with pytest.raises(ValueError, match="unknown language control 'blank'.*given, swap, shuffle"):
+        evaluate(Recorder(), novel, language="blank", progress=False)
+
+
+@pytest.mark.parametrize("language", ["swap", "shuffle"])
+def test_agent_is_shown_the_control_and_scored_on_its_own_direction(novel, tmp_path, language):
+    given_agent, agent = Recorder(), Recorder()
+    given = evaluate(given_agent, novel, out=tmp_path / "given", progress=False)
+    report = evaluate(agent, novel, out=tmp_path / language, progress=False, language=language)
+    control = shown(novel, language)
+    for episode in novel.episodes:
+        assert agent.texts[episode.index] == control.text(episode) != novel.direction_of(episode).text
+        assert agent.tokens[episode.index] == {control.tokens(episode).tobytes()}
+    # This agent reads no words, so its episodes are the same; the records add what it was shown.
+    for g, r in zip(given.records, report.records, strict=True):
+        assert r.pop("language") == language and r.pop("shown") == control.text(novel.episodes[g["episode"]])
+        assert r == g
+    assert report.summary["language"] == language and given.summary["language"] == "given"
+    assert [validate_record(r) for r in read_records(tmp_path / language / "episodes.jsonl")]
+
+
+def test_the_oracle_still_solves_every_swapped_episode(novel, tmp_path):
+    # The privileged oracle plans on the true waypoints: swapping the words changes nothing it
+    # sees, so a full score proves that the episode is scored on its own direction.
+    report = evaluate(load_agent("oracle"), novel, out=tmp_path, progress=False, language="swap")
+    assert report.summary["full_success"] == 1.0
+
+
+def test_resume_refuses_a_log_of_another_control(novel, tmp_path):
+    evaluate(Recorder(), novel, out=tmp_path, progress=False, language="swap", episodes=10)
+    with pytest.raises(RecordError, match="language is 'swap', this run's is 'given'"):
+        evaluate(Recorder(), novel, out=tmp_path, progress=False, resume=True)
+    again = evaluate(Recorder(), novel, out=tmp_path, progress=False, resume=True, language="swap")
+    assert again.summary["episodes"] == len(novel.episodes)
+
+
+def test_record_validation_of_the_control_fields(novel, tmp_path):
+    record = evaluate(Recorder(), novel, out=tmp_path, progress=False, language="swap", episodes=1).records[0]
+    with pytest.raises(RecordError, match="'language' should be one of given, swap, shuffle"):
+        validate_record(dict(record, language="blank"))
+    del record["shown"]
+    with pytest.raises(RecordError, match="needs 'shown'"):
+        validate_record(record)
+
+
+def test_checkpoint_spec(tmp_path):
+    checkpoint = ROOT / "agents" / "checkpoints" / "no-attention-paper-s0.pt"
+    agent = load_agent(str(checkpoint), seed=3)
+    assert agent.name == "no-attention-paper-s0" and agent.seed == 3 and not agent.model.config.attention
+    with pytest.raises(AgentSpecError, match="no such checkpoint file"):
+        load_agent(str(tmp_path / "missing.pt"))
+
+
+def test_cli_language_choice(tmp_path):
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    result = subprocess.run([sys.executable, "-m", "benchmark.evaluate", "--agent", "forward", "--split",
+                             "paper-novel-v0", "--language", "blank"], capture_output=True, text=True, cwd=tmp_path, env=env)
+    assert result.returncode == 2 and "invalid choice: 'blank'" in result.stderr
+    result = subprocess.run([sys.executable, "-m", "benchmark.evaluate", "--agent", "forward", "--split",
+                             "paper-novel-v0", "--language", "shuffle", "--episodes", "4", "--no-progress"],
+                            capture_output=True, text=True, cwd=tmp_path, env=env)
+    assert result.returncode == 0, result.stderr
+    log = tmp_path / "results" / "runs" / "forward" / "paper-novel-v0-language-shuffle" / "episodes.jsonl"
+    assert [r["language"] for r in read_records(log)] == ["shuffle"] * 4
+
+
+@pytest.mark.slow
+def test_a_trained_agent_follows_its_words(tmp_path):
+    """The shipped no-attention agent, trained longest, needs its own direction: shown another
+    direction of the house it almost never finishes the episode, and with the words shuffled it
+    finishes far fewer."""
+    rows = {language: summary["full_success"] for _, _, _, language, summary, _ in run_controls(
+        tmp_path, ["paper-newstart-v0"], "paper-long", ("swap", "shuffle"), ["no-attention"])}
+    stored = [r["outcome"] == "full" and "language" not in r for r in read_records(
+        ROOT / "results" / "logs" / "no-attention-long" / "paper-newstart-v0" / "s0" / "episodes.jsonl.gz")]
+    full = sum(stored) / len(stored)
+    assert full > 0.4 and rows["swap"] < full / 4 and rows["shuffle"] < full / 2, (full, rows)
+    assert {r.get("language") for r in stored_records(tmp_path, "swap")} == {"swap"}
+
+
+def stored_records(results, language):
+    return read_records(results / "logs" / "controls" / language / "no-attention-long" / "paper-newstart-v0" / "s0" /
+                        "episodes.jsonl.gz")
+
+
+def test_tables_keep_controlled_logs_off_the_leaderboard(novel, tmp_path):
+    from benchmark.records import write_records
+    from benchmark.tables import write_tables
+
+    given = evaluate(Recorder(), novel, out=tmp_path / "run-given", progress=False, episodes=20)
+    swap = evaluate(Recorder(), novel, out=tmp_path / "run-swap", progress=False, episodes=20, language="swap")
+    write_records(tmp_path / "logs" / "recorder" / "paper-novel-v0" / "episodes.jsonl.gz", given.records)
+    write_records(tmp_path / "logs" / "controls" / "swap" / "recorder" / "paper-novel-v0" / "episodes.jsonl.gz",
+                  swap.records)
+    written = {p.relative_to(tmp_path).as_posix() for p in write_tables(tmp_path)}
+    assert "tables/language_controls.md" in written
+    rows = [line.split(",") for line in (tmp_path / "leaderboard.csv").read_text().splitlines()]
+    assert [r[4] for r in rows if r[:2] == ["paper-novel-v0", "recorder"]] == ["20"]  # the swap run is not in it
+    full = f"{100 * given.summary['full_success']:.1f}"
+    line = next(line for line in (tmp_path / "tables" / "language_controls.md").read_text().splitlines()
+                if line.startswith("| paper-novel-v0 | recorder |"))
+    assert line.split(" | ")[2].startswith(full) and line.split(" | ")[3].startswith(full)  # it reads no words
