@@ -6,7 +6,8 @@ A spec is one of
   ``no-attention`` (the last two import :mod:`agents.follownet`, and torch, only when asked);
 - ``path/to/model.pt``: a FollowNet or no-attention checkpoint written by ``agents.train`` (the
   architecture comes from the checkpoint), acting epsilon-greedy like the registered ones; its
-  name is the file's stem;
+  name is the file's stem, or for the trainer's ``<run>/model*.pt`` the run folder's name before
+  it (``follownet-paper-train-v0-s0``), so that two runs' results never share a folder;
 - ``path/to/file.py:Name``: ``Name`` from a Python file (loaded as a fresh module);
 - ``package.module:name``: ``name`` from an importable module.
 
@@ -109,14 +110,22 @@ def _resolve(spec: str) -> tuple[Any, str]:
         if not path.is_file():
             raise AgentSpecError(f"agent spec {spec!r}: no such checkpoint file {path}")
 
+        # Not the architecture's name: results/runs/<name>/ stays apart from the shipped agent's.
+        name = path.stem if not path.stem.startswith("model") else f"{path.resolve().parent.name}-{path.stem}"
+        name = name.removesuffix("-model")
+
         def checkpoint_agent(seed: int = 0) -> Any:
             from agents.follownet import FollowNetAgent
 
-            agent = FollowNetAgent(path, shipped_vocabulary=True, seed=seed)
-            agent.name = path.stem  # not the architecture's name: results/runs/<stem>/ stays apart from the shipped agent's
+            try:
+                agent = FollowNetAgent(path, shipped_vocabulary=True, seed=seed)
+            except Exception as error:
+                raise AgentSpecError(f"agent spec {spec!r}: {path} is not a checkpoint written by agents.train that "
+                                     f"loads here ({type(error).__name__}: {error})") from None
+            agent.name = name
             return agent
 
-        return checkpoint_agent, path.stem
+        return checkpoint_agent, name
     if ":" not in spec:
         raise AgentSpecError(
             f"unknown agent {spec!r}: use one of {', '.join(REGISTERED)}, path/to/model.pt, path/to/file.py:Name or "

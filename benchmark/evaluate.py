@@ -1,7 +1,7 @@
 """Score an agent on a split: every agent meets the identical, seeded episodes and companions.
 
 ``benchmark.evaluate(agent, split, ...)`` and ``python -m benchmark.evaluate --agent SPEC --split
-NAME [--robots N] [--episodes N] [--seed S] [--out DIR] [--resume]``.
+NAME [--robots N] [--episodes N] [--seed S] [--out DIR] [--resume] [--language given|swap|shuffle]``.
 
 What is played. The split's episodes are grouped into rounds by ``split.rounds(robots)`` (robots
 per house: the split's default unless given); each round is what one house plays at once, so every
@@ -50,7 +50,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from benchmark import metrics as M
-from benchmark.controls import LANGUAGE_CONTROLS, ShownDirections, check_control
+from benchmark.controls import LANGUAGE_CONTROLS, ShownDirections, check_control, controlled_out
 from benchmark.records import RecordError, append_record, make_record, read_records, write_atomic, write_records
 
 __all__ = ["AgentError", "DEFAULT_RUNS", "MAX_HOUSES", "Report", "evaluate", "main", "package_version", "summary_row"]
@@ -258,7 +258,7 @@ def evaluate(
     all_rounds = chosen.rounds(robots)
     wanted = {e.index for r in all_rounds for e in r}
     if out is None:
-        out = DEFAULT_RUNS / name / (split.name if language == "given" else f"{split.name}-language-{language}")
+        out = DEFAULT_RUNS / name / controlled_out(split.name, language)
     out = Path(out)
     log, summary_path = out / "episodes.jsonl", out / "summary.json"
     version = package_version()
@@ -271,7 +271,7 @@ def evaluate(
                         if record.get(k, "given") != v]
             if mismatch:
                 key, value = mismatch[0]
-                raise RecordError(f"{log}:{i}: cannot resume: the record's {key} is {record[key]!r}, this run's is "
+                raise RecordError(f"{log}:{i}: cannot resume: the record's {key} is {record.get(key, 'given')!r}, this run's is "
                                   f"{value!r} (use another --out)")
             if record["episode"] in wanted:
                 kept.setdefault(record["episode"], record)
@@ -323,11 +323,11 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
     privileged = bool(getattr(agent, "privileged", False))
     oracle = _Oracle(split)
     env = batched_env(play, houses=slots, robots=robots, seed=int(seed), mode="eval", copy=False)
-    shown = None
-    if language != "given":
-        shown = ShownDirections(split, language, seed, env.engine.vocabulary, env.engine.max_tokens)
+    bar = None
     try:
-        bar = None
+        shown = None  # drawn for every episode before any is played: a missing substitute stops nothing half-done
+        if language != "given":
+            shown = ShownDirections(split, language, seed, env.engine.vocabulary, env.engine.max_tokens)
         if progress:
             from tqdm import tqdm
 
@@ -444,7 +444,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=None, help="play only the split's first N episodes")
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed (given to the env and seeded agents)")
     parser.add_argument("--houses", type=int, default=None, help=f"houses stepped at once (default min(rounds, {MAX_HOUSES}))")
-    parser.add_argument("--out", default=None, help="output folder (default results/runs/<agent>/<split>/)")
+    parser.add_argument("--out", default=None, help="output folder (default results/runs/<agent>/<split>/, or <split>-language-<control>/)")
     parser.add_argument("--resume", action="store_true", help="keep finished episodes in --out and play the rest")
     parser.add_argument("--language", default="given", choices=LANGUAGE_CONTROLS,
                         help="what the agent is shown: its direction (given), another direction of the house whose "

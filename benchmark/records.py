@@ -180,8 +180,8 @@ def validate_record(record: Any, where: str = "record") -> dict[str, Any]:
     if "language" in record:
         from benchmark.controls import LANGUAGE_CONTROLS
 
-        if record["language"] not in LANGUAGE_CONTROLS:
-            raise bad("language", f"one of {', '.join(LANGUAGE_CONTROLS)}")
+        if record["language"] not in LANGUAGE_CONTROLS[1:]:  # a record played with its own direction has none
+            raise bad("language", f"one of {', '.join(LANGUAGE_CONTROLS[1:])}")
         if not isinstance(record.get("shown"), str):
             raise RecordError(f"{where}: a record with 'language' needs 'shown', the text the agent was shown")
     return record

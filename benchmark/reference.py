@@ -54,19 +54,28 @@ def reference_name(agent: str, family: str, greedy: bool = False) -> str:
 
 def run_reference(results: str | Path = "results", splits: Sequence[str] | None = None, family: str = "paper",
                   progress: bool = False, directory: str | Path | None = None, agents: Sequence[str] | None = None,
-                  seeds: Sequence[int] | None = None, epsilon: float | None = None
+                  seeds: Sequence[int] | None = None, epsilon: float | None = None, language: str = "given"
                   ) -> Iterator[tuple[str, int, str, dict, float]]:
     """Evaluate every per-seed checkpoint (of ``agents`` and ``seeds``, default all) on ``splits``
     (default: all), yielding ``(name, seed, split, summary, seconds)`` as each log is written.
 
     The agents act epsilon-greedy with ``epsilon`` (default :data:`agents.follownet.EVAL_EPSILON`);
-    ``epsilon=0`` is the paper's greedy protocol and logs under ``<name>-greedy``.
+    ``epsilon=0`` is the paper's greedy protocol and logs under ``<name>-greedy``. ``language`` is
+    what they are shown (:mod:`benchmark.controls`); a control's logs go to
+    ``results/logs/controls/<control>/``, apart from the leaderboard's.
     """
     from agents.follownet import EVAL_EPSILON, FollowNetAgent
+    from benchmark.controls import check_control, control_log, controlled_out
     from benchmark.evaluate import evaluate
     from benchmark.records import write_records
     from envs.splits import list_splits
 
+    language = check_control(language)
+    known = list_splits()
+    splits = known if splits is None else list(splits)
+    unknown = [s for s in splits if s not in known]
+    if unknown:  # before anything is played
+        raise ValueError(f"unknown split {unknown[0]!r}; python -m benchmark splits lists them")
     results = Path(results)
     eps = EVAL_EPSILON if epsilon is None else float(epsilon)
     if eps not in (0.0, EVAL_EPSILON):
@@ -83,11 +92,11 @@ def run_reference(results: str | Path = "results", splits: Sequence[str] | None 
     for agent, seed, path in checkpoints:
         policy = FollowNetAgent(path, attention=REFERENCE_AGENTS[agent], shipped_vocabulary=True, seed=seed, epsilon=eps)
         name = policy.name = reference_name(agent, family, greedy=eps == 0.0)
-        for split in list_splits() if splits is None else splits:
+        for split in splits:
             start = time.perf_counter()
-            report = evaluate(policy, split, seed=seed, out=results / "runs" / f"{name}-s{seed}" / split,
-                              progress=progress)
-            write_records(results / "logs" / name / split / f"s{seed}" / "episodes.jsonl.gz", report.records)
+            report = evaluate(policy, split, seed=seed, out=results / "runs" / f"{name}-s{seed}" /
+                              controlled_out(split, language), progress=progress, language=language)
+            write_records(control_log(results, language, name, split, seed), report.records)
             yield name, seed, split, report.summary, time.perf_counter() - start
 
 

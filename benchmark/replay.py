@@ -82,7 +82,11 @@ def replay(record: dict[str, Any], out: str | Path, fps: int = 4, house: Any = N
     for ax in (ax_map, ax_sem, ax_dep, ax_text):
         ax.axis("off")
     reached = record["reached"]
-    ax_text.text(0, 0.5, "\n".join(textwrap.wrap(record["text"], 120)), fontsize=8, va="center")
+    parts = [record["text"]]
+    if "shown" in record:  # a run under a language control (benchmark.controls)
+        parts.append(f"[language control {record['language']}: the agent was shown] {record['shown']}")
+    ax_text.text(0, 0.5, "\n".join(line for part in parts for line in textwrap.wrap(part, 120)), fontsize=8,
+                 va="center")
     im_map = ax_map.imshow(topdown(house, robots=[path[0]], highlight=regions, scale=scale))
     im_sem = ax_sem.imshow(palette[semantic[0]])
     im_dep = ax_dep.imshow(depth[0], cmap="gray_r", vmin=0, vmax=camera.max_depth)

@@ -45,6 +45,7 @@ from benchmark.reference import FAMILIES, reference_name
 __all__ = [
     "AGENT_ORDER",
     "METRICS",
+    "build_all",
     "build_tables",
     "controls_table",
     "find_logs",
@@ -131,6 +132,10 @@ def controls_table(by_language: Mapping[str, Groups]) -> str:
     controls = [c for c in LANGUAGE_CONTROLS[1:] if c in by_language]
     keys = sorted({key for c in controls for key in by_language[c]}, key=lambda k: (k[0], agent_sort_key(k[1])))
     languages = ["given", *controls]
+
+    def played(key: tuple[str, str]) -> set[tuple[int, int]]:  # (seed, episode) of the controlled runs
+        return {(seed, r["episode"]) for c in controls for seed, recs in by_language[c].get(key, {}).items()
+                for r in recs}
     lines = [
         "# Language controls",
         "",
@@ -140,18 +145,22 @@ def controls_table(by_language: Mapping[str, Groups]) -> str:
         " its own direction (`given`, the leaderboard's logs), another direction of the house whose goal is"
         " elsewhere (`swap`), or its own direction's words in a random order (`shuffle`); every episode is"
         " scored on its own direction. An agent that follows its words loses under `swap`; what it keeps"
-        " under `shuffle` is what the words give without their order. Logs:"
+        " under `shuffle` is what the words give without their order. `given` counts only the seeds and"
+        " episodes that the controls played, so every cell of a row is the same episodes. Logs:"
         " `results/logs/controls/<control>/<agent>/<split>/`; `python -m benchmark controls` replays them.",
         "",
-        "| split | agent | " + " | ".join(languages) + " |",
-        "|" + "---|" * (2 + len(languages)),
+        "| split | agent | seeds | episodes | " + " | ".join(languages) + " |",
+        "|" + "---|" * (4 + len(languages)),
     ]
-    for split, agent in keys:
+    for key in keys:
+        wanted = played(key)
         cells = []
         for language in languages:
-            by_seed = by_language.get(language, {}).get((split, agent))
+            by_seed = {seed: kept for seed, recs in by_language.get(language, {}).get(key, {}).items()
+                       if (kept := [r for r in recs if (seed, r["episode"]) in wanted])}
             cells.append(_cell(score(by_seed)["full_success"], True) if by_seed else "—")
-        lines.append(f"| {split} | {agent} | " + " | ".join(cells) + " |")
+        seeds = len({seed for seed, _ in wanted})
+        lines.append(f"| {key[0]} | {key[1]} | {seeds} | {len(wanted) // max(seeds, 1)} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -321,16 +330,30 @@ def build_tables(groups: Groups) -> dict[str, str]:
     return files
 
 
-def write_tables(results: str | Path = "results", include_runs: bool = False) -> list[Path]:
-    """Rebuild every table under ``results`` from its logs; returns the files written (sorted)."""
-    results = Path(results)
-    logs = find_logs(results, include_runs=include_runs)
-    if not logs:
-        raise FileNotFoundError(f"no episode logs (episodes.jsonl[.gz]) under {results / 'logs'}")
-    by_language = group_by_language(logs)
+CONTROLS_TABLE = "tables/language_controls.md"
+
+
+def build_all(by_language: Mapping[str, Groups]) -> dict[str, str]:
+    """:func:`build_tables` of the leaderboard's records and, when there are controlled ones,
+    :func:`controls_table` as ``tables/language_controls.md``."""
     files = build_tables(by_language.get("given", {}))
     if set(by_language) - {"given"}:
-        files["tables/language_controls.md"] = controls_table(by_language)
+        files[CONTROLS_TABLE] = controls_table(by_language)
+    return files
+
+
+def write_tables(results: str | Path = "results", include_runs: bool = False) -> list[Path]:
+    """Rebuild every table under ``results`` from its logs; returns the files written (sorted).
+    A ``tables/language_controls.md`` left from logs that are gone is removed."""
+    results = Path(results)
+    logs = find_logs(results, include_runs=include_runs)
+    by_language = group_by_language(logs)
+    if "given" not in by_language:
+        raise FileNotFoundError(f"no episode logs (episodes.jsonl[.gz]) under {results / 'logs'}"
+                                + (" other than runs under a language control" if by_language else ""))
+    files = build_all(by_language)
+    if CONTROLS_TABLE not in files and (results / CONTROLS_TABLE).exists():
+        (results / CONTROLS_TABLE).unlink()
     written = []
     for rel, text in sorted(files.items()):
         write_atomic(results / rel, text)

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -94,7 +96,8 @@ def test_agent_is_shown_the_control_and_scored_on_its_own_direction(novel, tmp_p
     report = evaluate(agent, novel, out=tmp_path / language, progress=False, language=language)
     control = shown(novel, language)
     for episode in novel.episodes:
-        assert agent.texts[episode.index] == control.text(episode) != novel.direction_of(episode).text
+        assert agent.texts[episode.index] == control.text(episode)
+        assert not np.array_equal(control.tokens(episode), load_vocabulary().encode(novel.direction_of(episode).text, 64))
         assert agent.tokens[episode.index] == {control.tokens(episode).tobytes()}
     # This agent reads no words, so its episodes are the same; the records add what it was shown.
     for g, r in zip(given.records, report.records, strict=True):
@@ -115,14 +118,20 @@ def test_resume_refuses_a_log_of_another_control(novel, tmp_path):
     evaluate(Recorder(), novel, out=tmp_path, progress=False, language="swap", episodes=10)
     with pytest.raises(RecordError, match="language is 'swap', this run's is 'given'"):
         evaluate(Recorder(), novel, out=tmp_path, progress=False, resume=True)
+    with pytest.raises(RecordError, match="language is 'swap', this run's is 'shuffle'"):
+        evaluate(Recorder(), novel, out=tmp_path, progress=False, resume=True, language="shuffle")
+    evaluate(Recorder(), novel, out=tmp_path / "plain", progress=False, episodes=10)
+    with pytest.raises(RecordError, match="language is 'given', this run's is 'swap'"):
+        evaluate(Recorder(), novel, out=tmp_path / "plain", progress=False, resume=True, language="swap")
     again = evaluate(Recorder(), novel, out=tmp_path, progress=False, resume=True, language="swap")
     assert again.summary["episodes"] == len(novel.episodes)
 
 
 def test_record_validation_of_the_control_fields(novel, tmp_path):
     record = evaluate(Recorder(), novel, out=tmp_path, progress=False, language="swap", episodes=1).records[0]
-    with pytest.raises(RecordError, match="'language' should be one of given, swap, shuffle"):
-        validate_record(dict(record, language="blank"))
+    for language in ("blank", "given"):  # a record played with its own direction has no language field
+        with pytest.raises(RecordError, match="'language' should be one of swap, shuffle"):
+            validate_record(dict(record, language=language))
     del record["shown"]
     with pytest.raises(RecordError, match="needs 'shown'"):
         validate_record(record)
@@ -132,8 +141,18 @@ def test_checkpoint_spec(tmp_path):
     checkpoint = ROOT / "agents" / "checkpoints" / "no-attention-paper-s0.pt"
     agent = load_agent(str(checkpoint), seed=3)
     assert agent.name == "no-attention-paper-s0" and agent.seed == 3 and not agent.model.config.attention
+    # The trainer writes <run>/model.pt: such checkpoints are named after their run, never all "model".
+    for run, stem in (("follownet-paper-train-v0-s0", "model"), ("no-attention-paper-train-v0-s1", "model-200k")):
+        (tmp_path / run).mkdir()
+        shutil.copy(ROOT / "agents" / "checkpoints" / "follownet-paper-s0.pt", tmp_path / run / f"{stem}.pt")
+    assert load_agent(str(tmp_path / "follownet-paper-train-v0-s0" / "model.pt")).name == "follownet-paper-train-v0-s0"
+    assert load_agent(str(tmp_path / "no-attention-paper-train-v0-s1" / "model-200k.pt")).name == (
+        "no-attention-paper-train-v0-s1-model-200k")
     with pytest.raises(AgentSpecError, match="no such checkpoint file"):
         load_agent(str(tmp_path / "missing.pt"))
+    (tmp_path / "bad.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(AgentSpecError, match="bad.pt is not a checkpoint written by agents.train"):
+        load_agent(str(tmp_path / "bad.pt"))
 
 
 def test_cli_language_choice(tmp_path):
@@ -172,16 +191,90 @@ def test_tables_keep_controlled_logs_off_the_leaderboard(novel, tmp_path):
     from benchmark.records import write_records
     from benchmark.tables import write_tables
 
-    given = evaluate(Recorder(), novel, out=tmp_path / "run-given", progress=False, episodes=20)
-    swap = evaluate(Recorder(), novel, out=tmp_path / "run-swap", progress=False, episodes=20, language="swap")
-    write_records(tmp_path / "logs" / "recorder" / "paper-novel-v0" / "episodes.jsonl.gz", given.records)
-    write_records(tmp_path / "logs" / "controls" / "swap" / "recorder" / "paper-novel-v0" / "episodes.jsonl.gz",
-                  swap.records)
+    given = evaluate(load_agent("oracle"), novel, out=tmp_path / "run-given", progress=False, episodes=20).records
+    # A hand-made control log of the first 10 episodes, none of them reached: the control column
+    # must show 0 and the given column the same 10 episodes' 100, not all 20 pooled.
+    swap = [dict(r, reached=[None] * r["waypoints"], outcome="none", language="swap", shown="elsewhere")
+            for r in given[:10]]
+    write_records(tmp_path / "logs" / "oracle" / "paper-novel-v0" / "episodes.jsonl.gz", given)
+    write_records(tmp_path / "logs" / "controls" / "swap" / "oracle" / "paper-novel-v0" / "episodes.jsonl.gz", swap)
+    given[3] = dict(given[3], reached=[None] * given[3]["waypoints"], outcome="none")  # a failure outside the 10
+    given[15] = dict(given[15], reached=[None] * given[15]["waypoints"], outcome="none")
+    write_records(tmp_path / "logs" / "oracle" / "paper-novel-v0" / "episodes.jsonl.gz", given)
     written = {p.relative_to(tmp_path).as_posix() for p in write_tables(tmp_path)}
     assert "tables/language_controls.md" in written
     rows = [line.split(",") for line in (tmp_path / "leaderboard.csv").read_text().splitlines()]
-    assert [r[4] for r in rows if r[:2] == ["paper-novel-v0", "recorder"]] == ["20"]  # the swap run is not in it
-    full = f"{100 * given.summary['full_success']:.1f}"
+    oracle = [r for r in rows if r[:2] == ["paper-novel-v0", "oracle"]]
+    assert [r[4] for r in oracle] == ["20"] and float(oracle[0][5]) == 0.9  # the swap run is not in it
     line = next(line for line in (tmp_path / "tables" / "language_controls.md").read_text().splitlines()
-                if line.startswith("| paper-novel-v0 | recorder |"))
-    assert line.split(" | ")[2].startswith(full) and line.split(" | ")[3].startswith(full)  # it reads no words
+                if line.startswith("| paper-novel-v0 | oracle |"))
+    cells = [c.strip() for c in line.strip("|").split("|")]
+    assert cells[2:4] == ["1", "10"] and cells[4].startswith("90.0 [") and cells[5].startswith("0.0 [")
+    # Once the controlled logs are gone, so is their table.
+    (tmp_path / "logs" / "controls" / "swap" / "oracle" / "paper-novel-v0" / "episodes.jsonl.gz").unlink()
+    write_tables(tmp_path)
+    assert not (tmp_path / "tables" / "language_controls.md").exists()
+
+
+def test_tables_refuse_a_results_folder_with_only_controlled_logs(novel, tmp_path):
+    from benchmark.records import write_records
+    from benchmark.tables import write_tables
+
+    records = evaluate(Recorder(), novel, out=tmp_path / "run", progress=False, episodes=4, language="swap").records
+    write_records(tmp_path / "logs" / "controls" / "swap" / "recorder" / "paper-novel-v0" / "episodes.jsonl.gz", records)
+    with pytest.raises(FileNotFoundError, match="other than runs under a language control"):
+        write_tables(tmp_path)
+    assert not (tmp_path / "leaderboard.md").exists()
+
+
+def test_a_missing_substitute_stops_the_run_before_any_episode(tmp_path):
+    from conftest import fixture_split
+
+    split = fixture_split()
+    lonely = dataclasses.replace(split, directions={"d1": split.directions["d1"]},
+                                 episodes=tuple(e for e in split.episodes if e.direction == "d1"))
+    with pytest.raises(ValueError, match="direction 'd1' of split fixture-v0 has no other direction in house"):
+        evaluate(Recorder(), lonely, out=tmp_path, progress=False, language="swap")
+    assert not (tmp_path / "episodes.jsonl").exists()
+
+
+def test_shuffle_keeps_words_outside_the_vocabulary_and_always_moves_one():
+    from conftest import fixture_split
+    from envs.language import Vocabulary, tokenize
+
+    split = fixture_split()
+    vocabulary = Vocabulary.from_corpus(["walk to the", "turn around ."])
+    s = ShownDirections(split, "shuffle", 0, vocabulary, 16)
+    for episode in split.episodes:
+        true = tokenize(split.direction_of(episode).text)
+        assert sorted(s.text(episode).split()) == sorted(true) and s.text(episode).split() != true
+        assert np.array_equal(s.tokens(episode), vocabulary.encode(s.text(episode), 16))
+    assert "door" in s.text(split.episodes[0])  # an unknown word is shown as itself, encoded as <unk>
+    with pytest.raises(ValueError, match="read-only"):
+        s.tokens(split.episodes[0])[0] = 5
+
+
+def test_shuffle_runs_are_the_same_however_the_houses_are_batched(novel, tmp_path):
+    agent = load_agent(str(ROOT / "agents" / "checkpoints" / "no-attention-paper-s0.pt"))
+    logs = []
+    for houses, robots in ((1, 2), (5, 2)):  # companions fixed by robots per house; houses only batch
+        out = tmp_path / f"{houses}x{robots}"
+        evaluate(agent, novel, out=out, progress=False, language="shuffle", episodes=24, houses=houses, robots=robots)
+        logs.append((out / "episodes.jsonl").read_bytes())
+    assert logs[0] == logs[1] and b'"language":"shuffle"' in logs[0]
+
+
+def test_controls_cli(tmp_path):
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    run = [sys.executable, "-m", "benchmark", "controls", "--family", "paper", "--agents", "no-attention",
+           "--seeds", "0", "--results", str(tmp_path)]
+    bad = subprocess.run(run + ["--splits", "paper-table1-v0", "no-such-v0"], capture_output=True, text=True, env=env)
+    assert bad.returncode == 2 and bad.stderr.strip() == (
+        "error: unknown split 'no-such-v0'; python -m benchmark splits lists them")
+    assert not (tmp_path / "logs").exists()  # refused before anything was played
+    good = subprocess.run(run + ["--splits", "paper-table1-v0", "--languages", "swap"], capture_output=True, text=True,
+                          env=env)
+    assert good.returncode == 0, good.stderr
+    assert "paper-table1-v0" in good.stdout and "no-attention s0 swap" in good.stdout
+    log = tmp_path / "logs" / "controls" / "swap" / "no-attention" / "paper-table1-v0" / "s0" / "episodes.jsonl.gz"
+    assert {r["language"] for r in read_records(log)} == {"swap"} and len(read_records(log)) == 30

@@ -98,7 +98,9 @@ def test_committed_tables_are_what_the_committed_logs_give():
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1] / "results"
-    built = T.build_tables(T.group_records(T.find_logs(root)))
+    built = T.build_all(T.group_by_language(T.find_logs(root)))
     assert built, "no logs under results/logs"
     for name, text in built.items():
         assert (root / name).read_text() == text, f"results/{name} is stale: run python -m benchmark tables"
+    if T.CONTROLS_TABLE not in built:
+        assert not (root / T.CONTROLS_TABLE).exists(), f"results/{T.CONTROLS_TABLE} has no logs left"
