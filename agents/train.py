@@ -70,6 +70,9 @@ class Args:
     houses: int = field(default=0, metadata={"help": "house slots in the training env (0: enough for ~32 robots)"})
     robots: int = field(default=0, metadata={"help": "robots per house slot (0: the split's default)"})
     step_limit: int = field(default=0, metadata={"help": "training episodes' step limit (0: twice the split's longest route)"})
+    prefixes: bool = field(default=False, metadata={
+        "help": "also train on each direction's first k < n steps as directions of their own, from the same starts "
+                "(half the episodes; envs.splits.with_prefixes; not in the paper)"})
     buffer_size: int = field(default=100_000, metadata={"help": "replay capacity (transitions)"})
     learning_rate: float = field(default=1.70974e-4, metadata={"help": "Adam learning rate (the paper's)"})
     gamma: float = field(default=0.990022, metadata={"help": "discount (the paper's)"})
@@ -646,6 +649,10 @@ def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: E
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     train_split = resolve_split(split if split is not None else args.split)
+    if args.prefixes:
+        from envs.splits import with_prefixes
+
+        train_split = with_prefixes(train_split)
     train_split = dataclasses.replace(train_split, step_limit=training_step_limit(train_split, args.step_limit))
     held_out = resolve_split(eval_split if eval_split is not None else args.eval_split)
     robots = args.robots or train_split.robots

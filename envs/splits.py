@@ -664,6 +664,43 @@ def build_split(name: str, houses: Sequence[House | str | Path], directions: str
                  description=description, metadata=MappingProxyType({"role": "user"}))
 
 
+#: Separator of a prefix direction's id: ``<direction id>:<number of steps>``.
+PREFIX_SEPARATOR = ":"
+
+
+def with_prefixes(split: Split) -> Split:
+    """``split`` with, besides each of its multi-step directions, that direction's proper prefixes
+    (its first ``k`` steps, ``k < n``) as directions of their own, played from the same starts: a
+    training-time augmentation, not part of the paper's protocol.
+
+    The prefix of ``d`` with ``k`` steps has id ``f"{d.id}:{k}"``, the text of those steps, their
+    waypoints (the last one is its goal, paid +1) and ``d``'s start region. Every episode of an
+    ``n``-step direction becomes ``n - 1`` copies of itself and one episode of each of its ``n - 1``
+    prefixes, in that order, so that the full directions keep half of the uniformly drawn training
+    episodes; one-step directions stay one episode. Episodes are renumbered in order; the result is
+    a pure function of ``split``.
+    """
+    directions: dict[str, Direction] = dict(split.directions)
+    episodes: list[Episode] = []
+    for episode in split.episodes:
+        direction = split.direction_of(episode)
+        n = len(direction.steps)
+        for _ in range(max(n - 1, 1)):
+            episodes.append(Episode(len(episodes), episode.house, direction.id, episode.start))
+        for k in range(1, n):
+            key = f"{direction.id}{PREFIX_SEPARATOR}{k}"
+            if key not in directions:
+                directions[key] = Direction(key, direction.house, direction.steps[:k], direction.start_region,
+                                            direction.writer)
+            elif directions[key].steps != direction.steps[:k]:
+                raise SplitDataError(f"split {split.name!r}: direction id {key!r} exists and is not the first {k} "
+                                     f"steps of {direction.id!r}")
+            episodes.append(Episode(len(episodes), episode.house, key, episode.start))
+    return replace(split, name=f"{split.name}+prefixes", directions=MappingProxyType(directions),
+                   episodes=tuple(episodes),
+                   description=f"{split.description} With every direction's proper prefixes (envs.splits.with_prefixes).")
+
+
 def _first_unreachable(house: House, d: Direction, pose: Pose) -> str:
     from agents.oracle import value_table
 

@@ -369,3 +369,25 @@ def test_a_changed_split_is_refused_by_its_digest():
     moved = dataclasses.replace(split, step_limit=split.step_limit + 1)
     with pytest.raises(SplitDataError, match="paper-novel-v0.*data changed"):
         _check_expected(moved, row)
+
+
+def test_with_prefixes_adds_each_directions_first_steps_from_the_same_starts():
+    from agents.oracle import value_table
+    from conftest import fixture_split
+    from envs.splits import with_prefixes
+
+    split = fixture_split()
+    aug = with_prefixes(split)
+    assert aug.name == "fixture-v0+prefixes" and set(aug.directions) == {"d0", "d1", "d2", "d0:1", "d0:2", "d2:1"}
+    d0, p2 = aug.directions["d0"], aug.directions["d0:2"]
+    assert p2.steps == d0.steps[:2] and p2.text == "walk to the door. go into the hall." and p2.goal == {(1, 4)}
+    assert p2.start_region == d0.start_region
+    # d0 (3 steps) from (1, 0, 1): two copies of itself, then its two prefixes; d1 (1 step) stays one episode.
+    assert [(e.index, e.direction, e.start) for e in aug.episodes[:5]] == [
+        (0, "d0", (1, 0, 1)), (1, "d0", (1, 0, 1)), (2, "d0:1", (1, 0, 1)), (3, "d0:2", (1, 0, 1)), (4, "d1", (1, 1, 0))]
+    assert len(aug.episodes) == 2 * 4 + 2 * 1 + 2 * 2  # d0 and d2 episodes 4 and 2 each, d1's 1 each
+    assert sum(e.direction in split.directions for e in aug.episodes) * 2 - len(aug.episodes) == 2  # half, d1 aside
+    for episode in aug.episodes:  # every prefix episode is feasible
+        table = value_table(aug.house_of(episode), aug.direction_of(episode).waypoints)
+        assert table.distance(episode.start, 0) < 100, episode
+    assert with_prefixes(split) == aug  # a pure function of the split

@@ -335,3 +335,22 @@ def test_bench_train_prints_its_figures_for_two_cores(capsys):
     out = capsys.readouterr().out
     assert "env steps/s" in out and "updates/s" in out
     assert "two branches" in out and "projected 2.5M-step run" in out
+
+
+def test_prefixes_flag_trains_on_the_directions_and_their_prefixes(tmp_path, monkeypatch):
+    import envs.batched
+    from envs.splits import with_prefixes
+
+    split = fixture_split()
+    assert parse_args(["--prefixes"]).prefixes and not parse_args([]).prefixes
+    made = []
+    real = envs.batched.batched_env
+    monkeypatch.setattr(envs.batched, "batched_env", lambda s, **kw: made.append((s, kw["mode"])) or real(s, **kw))
+    result = train(_tiny_args(tmp_path, total_steps=600, prefixes=True), split=split, eval_split=split)
+    trained = [s for s, mode in made if mode == "train"]
+    assert [s.name for s in trained] == ["fixture-v0+prefixes"] and len(trained[0].directions) == 6
+    assert [s.name for s, mode in made if mode == "eval"] == ["fixture-v0"]  # held out: the directions alone
+    _, data = load_checkpoint(tmp_path / "run" / "model.pt")
+    assert data["metadata"]["args"]["prefixes"] is True and result["env_steps"] >= 600
+    texts = {d.text for d in with_prefixes(split).directions.values()} - {d.text for d in split.directions.values()}
+    assert texts == {"walk to the door.", "walk to the door. go into the hall.", "turn around."}
