@@ -40,6 +40,7 @@ import csv
 import dataclasses
 import io
 import os
+import sys
 import time
 from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass, field, fields
@@ -602,6 +603,34 @@ def _rng_state(rng: np.random.Generator) -> dict[str, Any]:
             "has_uint32": int(state["has_uint32"]), "uinteger": int(state["uinteger"])}
 
 
+#: Options that make a run what it is: resuming a state with other values would be another experiment.
+IDENTITY_ARGS = ("agent", "split", "seed", "prefixes")
+#: Options that change neither what is learned nor the numbers (how the run is executed and shown).
+EXECUTION_ARGS = ("out", "threads", "compiled_loops", "resume", "progress", "tensorboard")
+
+
+def check_resumed_args(saved: dict[str, Any], args: Args, state_path: Path, env_step: int) -> list[str]:
+    """Compare the options a state was written with to this run's: a different agent, split, seed or
+    prefixes setting is refused (ValueError, use another --out); other changed options (a longer
+    ``--total-steps``, a new epsilon schedule, ...) are printed to stderr and returned as
+    ``"name: old -> new"``. Options missing from an older state count as their defaults."""
+    defaults = {f.name: f.default for f in fields(Args)}
+    changed = []
+    for f in fields(Args):
+        if f.name in EXECUTION_ARGS:
+            continue
+        old, new = saved.get(f.name, defaults[f.name]), getattr(args, f.name)
+        if old == new:
+            continue
+        if f.name in IDENTITY_ARGS:
+            raise ValueError(f"{state_path} is a run with --{f.name.replace('_', '-')} {old!r}, not {new!r}: resuming it "
+                             "would be another experiment; use another --out (or --no-resume to start afresh)")
+        changed.append(f"{f.name}: {old!r} -> {new!r}")
+    if changed:
+        print(f"resuming {state_path} at env step {env_step} with changed options: {'; '.join(changed)}", file=sys.stderr)
+    return changed
+
+
 def save_state(path: Path, payload: dict[str, Any], replay: ReplayBuffer) -> None:
     """Write ``state.pt`` (weights_only-loadable) and ``replay.npz`` atomically (temp file, rename).
 
@@ -687,6 +716,7 @@ def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: E
         state = torch.load(state_path, map_location="cpu", weights_only=True)
         if state.get("format") != STATE_FORMAT:
             raise ValueError(f"{state_path} is not a training state (format {state.get('format')!r})")
+        check_resumed_args(state.get("args", {}), args, state_path, int(state["env_step"]))
         online.load_state_dict(state["online"])
         target.load_state_dict(state["target"])
         optimizer.load_state_dict(state["optimizer"])

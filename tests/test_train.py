@@ -354,3 +354,19 @@ def test_prefixes_flag_trains_on_the_directions_and_their_prefixes(tmp_path, mon
     assert data["metadata"]["args"]["prefixes"] is True and result["env_steps"] >= 600
     texts = {d.text for d in with_prefixes(split).directions.values()} - {d.text for d in split.directions.values()}
     assert texts == {"walk to the door.", "walk to the door. go into the hall.", "turn around."}
+
+
+def test_resuming_with_other_options_says_so_and_refuses_another_experiment(tmp_path, capsys):
+    split = fixture_split()
+    train(_tiny_args(tmp_path, total_steps=600), split=split, eval_split=split)
+    capsys.readouterr()
+    with pytest.raises(ValueError, match=r"run with --seed 3, not 4: resuming it would be another experiment"):
+        train(_tiny_args(tmp_path, total_steps=1200, seed=4), split=split, eval_split=split)
+    with pytest.raises(ValueError, match=r"run with --prefixes False, not True"):
+        train(_tiny_args(tmp_path, total_steps=1200, prefixes=True), split=split, eval_split=split)
+    result = train(_tiny_args(tmp_path, total_steps=1200, exploration_fraction=0.5, threads=2), split=split,
+                   eval_split=split)
+    assert result["env_steps"] >= 1200
+    err = capsys.readouterr().err
+    assert "with changed options: total_steps: 600 -> 1200; exploration_fraction: 0.2 -> 0.5" in err
+    assert "threads" not in err  # how a run executes is not a change of the experiment
