@@ -93,7 +93,7 @@ class Args:
     eval_houses: int = field(default=8, metadata={"help": "house slots of the evaluation env"})
     log_every: int = field(default=10_000, metadata={"help": "env steps between training log rows"})
     checkpoint_every: int = field(default=100_000, metadata={"help": "env steps between resumable checkpoints"})
-    out: str = field(default="", metadata={"help": "run directory (default runs/<agent>-<split>-s<seed>)"})
+    out: str = field(default="", metadata={"help": "run directory (default runs/<agent>-<split>[+prefixes]-s<seed>)"})
     compiled_loops: bool = field(default=True, metadata={"help": "GRU loops compiled with torch's cpp_extension when a compiler exists"})
     threads: int = field(default=1, metadata={
         "help": "cores to use; 2 or more run each update as two branches on two threads of threads // 2 torch threads each"})
@@ -107,7 +107,7 @@ class Args:
         if not self.eval_split:
             self.eval_split = HELD_OUT.get(self.split, self.split)
         if not self.out:
-            self.out = f"runs/{self.agent}-{self.split}-s{self.seed}"
+            self.out = f"runs/{self.agent}-{self.split}{'+prefixes' if self.prefixes else ''}-s{self.seed}"
         for name in ("total_steps", "buffer_size", "batch_size", "n_step", "train_frequency", "checkpoint_every",
                      "eval_every"):
             if getattr(self, name) < 1:
@@ -560,9 +560,9 @@ class Logger:
 
     def __init__(self, out: Path, truncate_to: int | None, tensorboard: bool) -> None:
         self.path = out / "metrics.csv"
-        if truncate_to is not None and self.path.exists():
+        if self.path.exists():  # resumed: cut back to the checkpoint's rows; a fresh run starts a fresh file
             with open(self.path, "r+b") as fh:
-                fh.truncate(truncate_to)
+                fh.truncate(truncate_to or 0)
         new = not self.path.exists() or self.path.stat().st_size == 0
         self.file = open(self.path, "a", newline="")
         self.writer = csv.writer(self.file)
@@ -603,31 +603,47 @@ def _rng_state(rng: np.random.Generator) -> dict[str, Any]:
             "has_uint32": int(state["has_uint32"]), "uinteger": int(state["uinteger"])}
 
 
-#: Options that make a run what it is: resuming a state with other values would be another experiment.
-IDENTITY_ARGS = ("agent", "split", "seed", "prefixes")
-#: Options that change neither what is learned nor the numbers (how the run is executed and shown).
-EXECUTION_ARGS = ("out", "threads", "compiled_loops", "resume", "progress", "tensorboard")
+#: Options a resumed run may change: how long it runs and its epsilon schedule, how often it
+#: checkpoints and evaluates, and how it is executed and shown. Every other option is what the saved
+#: state was built with (the replay's shape, the update schedule, the optimiser, the held-out
+#: curve, the experiment itself), so resuming with another value is refused.
+RESUMABLE_ARGS = ("total_steps", "exploration_fraction", "start_e", "end_e", "checkpoint_every", "eval_every",
+                  "log_every", "eval_houses", "out", "threads", "compiled_loops", "resume", "progress", "tensorboard")
+
+
+def _flag(name: str, value: Any) -> str:
+    flag = "--" + name.replace("_", "-")
+    if isinstance(value, bool):
+        return flag if value else "--no-" + name.replace("_", "-")
+    return f"{flag} {value!r}"
 
 
 def check_resumed_args(saved: dict[str, Any], args: Args, state_path: Path, env_step: int) -> list[str]:
-    """Compare the options a state was written with to this run's: a different agent, split, seed or
-    prefixes setting is refused (ValueError, use another --out); other changed options (a longer
-    ``--total-steps``, a new epsilon schedule, ...) are printed to stderr and returned as
-    ``"name: old -> new"``. Options missing from an older state count as their defaults."""
+    """Compare the options a state was written with to this run's.
+
+    An option outside :data:`RESUMABLE_ARGS` with another value is refused (ValueError naming every
+    such option, old and new: use the old values, or another ``--out``). Changed resumable options
+    are printed to stderr, with the epsilon they give at ``env_step`` when the schedule moves, and
+    returned as ``"name: old -> new"``. Options missing from an older state count as their defaults.
+    """
     defaults = {f.name: f.default for f in fields(Args)}
-    changed = []
-    for f in fields(Args):
-        if f.name in EXECUTION_ARGS:
-            continue
-        old, new = saved.get(f.name, defaults[f.name]), getattr(args, f.name)
-        if old == new:
-            continue
-        if f.name in IDENTITY_ARGS:
-            raise ValueError(f"{state_path} is a run with --{f.name.replace('_', '-')} {old!r}, not {new!r}: resuming it "
-                             "would be another experiment; use another --out (or --no-resume to start afresh)")
-        changed.append(f"{f.name}: {old!r} -> {new!r}")
+    old_of = {f.name: saved.get(f.name, defaults[f.name]) for f in fields(Args)}
+    refused = [f"{_flag(f.name, old_of[f.name])} (this run: {_flag(f.name, getattr(args, f.name))})"
+               for f in fields(Args) if f.name not in RESUMABLE_ARGS and old_of[f.name] != getattr(args, f.name)]
+    if refused:
+        raise ValueError(f"{state_path} was trained with {', '.join(refused)}: resuming it with other values would "
+                         "not continue that run; pass its values, or another --out for a new run")
+    changed = [f"{f.name}: {old_of[f.name]!r} -> {getattr(args, f.name)!r}" for f in fields(Args)
+               if f.name not in ("out", "threads", "compiled_loops", "resume", "progress", "tensorboard")
+               and old_of[f.name] != getattr(args, f.name)]
     if changed:
-        print(f"resuming {state_path} at env step {env_step} with changed options: {'; '.join(changed)}", file=sys.stderr)
+        def epsilon(a: Any) -> float:
+            return linear_schedule(a["start_e"], a["end_e"], a["exploration_fraction"] * a["total_steps"], env_step)
+
+        before, after = epsilon(old_of), epsilon({f.name: getattr(args, f.name) for f in fields(Args)})
+        moved = f" (epsilon at this step: {before:.3f} -> {after:.3f})" if abs(before - after) > 1e-9 else ""
+        print(f"resuming {state_path} at env step {env_step} with changed options: {'; '.join(changed)}{moved}",
+              file=sys.stderr)
     return changed
 
 

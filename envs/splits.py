@@ -674,28 +674,37 @@ def with_prefixes(split: Split) -> Split:
     training-time augmentation, not part of the paper's protocol.
 
     The prefix of ``d`` with ``k`` steps has id ``f"{d.id}:{k}"``, the text of those steps, their
-    waypoints (the last one is its goal, paid +1) and ``d``'s start region. Every episode of an
-    ``n``-step direction becomes ``n - 1`` copies of itself and one episode of each of its ``n - 1``
-    prefixes, in that order, so that the full directions keep half of the uniformly drawn training
-    episodes; one-step directions stay one episode. Episodes are renumbered in order; the result is
-    a pure function of ``split``.
+    waypoints (the last one is its goal, paid +1) and ``d``'s start region. Each episode of the
+    split becomes ``2 m`` episodes from its start and in its house, where ``m`` is the least common
+    multiple of ``n - 1`` over the split's multi-step directions: ``m`` copies of itself, then
+    ``m / (n - 1)`` of each of its ``n - 1`` prefixes (a one-step direction: ``2 m`` copies of
+    itself). Drawn uniformly, as the batched env draws training episodes within a house, every
+    episode of the split keeps its share, and half of it goes to its prefixes. Episodes are
+    renumbered in order; the result is a pure function of ``split``.
     """
+    lengths = {len(d.steps) - 1 for d in split.directions.values() if len(d.steps) > 1}
+    m = math.lcm(*lengths) if lengths else 1
     directions: dict[str, Direction] = dict(split.directions)
     episodes: list[Episode] = []
+
+    def add(direction_id: str, source: Episode, copies: int) -> None:
+        for _ in range(copies):
+            episodes.append(Episode(len(episodes), source.house, direction_id, source.start))
+
     for episode in split.episodes:
         direction = split.direction_of(episode)
         n = len(direction.steps)
-        for _ in range(max(n - 1, 1)):
-            episodes.append(Episode(len(episodes), episode.house, direction.id, episode.start))
+        if n == 1:
+            add(direction.id, episode, 2 * m)
+            continue
+        add(direction.id, episode, m)
         for k in range(1, n):
             key = f"{direction.id}{PREFIX_SEPARATOR}{k}"
-            if key not in directions:
-                directions[key] = Direction(key, direction.house, direction.steps[:k], direction.start_region,
-                                            direction.writer)
-            elif directions[key].steps != direction.steps[:k]:
+            prefix = Direction(key, direction.house, direction.steps[:k], direction.start_region, direction.writer)
+            if directions.setdefault(key, prefix) != prefix:
                 raise SplitDataError(f"split {split.name!r}: direction id {key!r} exists and is not the first {k} "
-                                     f"steps of {direction.id!r}")
-            episodes.append(Episode(len(episodes), episode.house, key, episode.start))
+                                     f"steps of {direction.id!r} (same house and start region)")
+            add(key, episode, m // (n - 1))
     return replace(split, name=f"{split.name}+prefixes", directions=MappingProxyType(directions),
                    episodes=tuple(episodes),
                    description=f"{split.description} With every direction's proper prefixes (envs.splits.with_prefixes).")

@@ -382,11 +382,16 @@ def test_with_prefixes_adds_each_directions_first_steps_from_the_same_starts():
     d0, p2 = aug.directions["d0"], aug.directions["d0:2"]
     assert p2.steps == d0.steps[:2] and p2.text == "walk to the door. go into the hall." and p2.goal == {(1, 4)}
     assert p2.start_region == d0.start_region
-    # d0 (3 steps) from (1, 0, 1): two copies of itself, then its two prefixes; d1 (1 step) stays one episode.
-    assert [(e.index, e.direction, e.start) for e in aug.episodes[:5]] == [
-        (0, "d0", (1, 0, 1)), (1, "d0", (1, 0, 1)), (2, "d0:1", (1, 0, 1)), (3, "d0:2", (1, 0, 1)), (4, "d1", (1, 1, 0))]
-    assert len(aug.episodes) == 2 * 4 + 2 * 1 + 2 * 2  # d0 and d2 episodes 4 and 2 each, d1's 1 each
-    assert sum(e.direction in split.directions for e in aug.episodes) * 2 - len(aug.episodes) == 2  # half, d1 aside
+    # m = lcm(3 - 1, 2 - 1) = 2, so each episode becomes 4: d0 (3 steps) twice, then d0:1 and d0:2 once
+    # each; d1 (1 step) 4 times; d2 (2 steps) twice, then d2:1 twice.
+    assert [(e.index, e.direction) for e in aug.episodes[:8]] == [
+        (0, "d0"), (1, "d0"), (2, "d0:1"), (3, "d0:2"), (4, "d1"), (5, "d1"), (6, "d1"), (7, "d1")]
+    assert len(aug.episodes) == 4 * len(split.episodes)
+    for source in split.episodes:  # from its own start and house, every episode keeps its share, half of it prefixes
+        mine = aug.episodes[4 * source.index: 4 * source.index + 4]
+        assert {(e.house, e.start) for e in mine} == {(source.house, source.start)}
+        assert [e.direction.split(":")[0] for e in mine] == [source.direction] * 4
+        assert sum(e.direction == source.direction for e in mine) == (4 if source.direction == "d1" else 2)
     for episode in aug.episodes:  # every prefix episode is feasible
         table = value_table(aug.house_of(episode), aug.direction_of(episode).waypoints)
         assert table.distance(episode.start, 0) < 100, episode

@@ -360,13 +360,28 @@ def test_resuming_with_other_options_says_so_and_refuses_another_experiment(tmp_
     split = fixture_split()
     train(_tiny_args(tmp_path, total_steps=600), split=split, eval_split=split)
     capsys.readouterr()
-    with pytest.raises(ValueError, match=r"run with --seed 3, not 4: resuming it would be another experiment"):
+    with pytest.raises(ValueError, match=r"was trained with --seed 3 \(this run: --seed 4\): resuming it with other"):
         train(_tiny_args(tmp_path, total_steps=1200, seed=4), split=split, eval_split=split)
-    with pytest.raises(ValueError, match=r"run with --prefixes False, not True"):
+    with pytest.raises(ValueError, match=r"--no-prefixes \(this run: --prefixes\)"):
         train(_tiny_args(tmp_path, total_steps=1200, prefixes=True), split=split, eval_split=split)
-    result = train(_tiny_args(tmp_path, total_steps=1200, exploration_fraction=0.5, threads=2), split=split,
+    # What the saved state was built with (replay shape, update schedule, optimiser) cannot change either.
+    with pytest.raises(ValueError, match=r"--buffer-size 600 \(this run: --buffer-size 1200\), --learning-rate "
+                                         r"0.000170974 \(this run: --learning-rate 0.01\), --train-frequency 4 "):
+        train(_tiny_args(tmp_path, total_steps=1200, buffer_size=1200, learning_rate=0.01, train_frequency=1),
+              split=split, eval_split=split)
+    result = train(_tiny_args(tmp_path, total_steps=1200, exploration_fraction=0.75, threads=2), split=split,
                    eval_split=split)
     assert result["env_steps"] >= 1200
     err = capsys.readouterr().err
-    assert "with changed options: total_steps: 600 -> 1200; exploration_fraction: 0.2 -> 0.5" in err
+    assert "at env step 600 with changed options: total_steps: 600 -> 1200; exploration_fraction: 0.2 -> 0.75" in err
+    assert "(epsilon at this step: 0.050 -> 0.367)" in err
     assert "threads" not in err  # how a run executes is not a change of the experiment
+
+
+def test_a_fresh_run_over_an_old_folder_starts_a_fresh_log(tmp_path):
+    split = fixture_split()
+    train(_tiny_args(tmp_path, total_steps=600), split=split, eval_split=split)
+    first = (tmp_path / "run" / "metrics.csv").read_text()
+    train(_tiny_args(tmp_path, total_steps=600, resume=False), split=split, eval_split=split)
+    again = (tmp_path / "run" / "metrics.csv").read_text()
+    assert again.count("env_step,updates") == 1 and len(again.splitlines()) == len(first.splitlines())
