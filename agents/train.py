@@ -71,6 +71,9 @@ class Args:
     houses: int = field(default=0, metadata={"help": "house slots in the training env (0: enough for ~32 robots)"})
     robots: int = field(default=0, metadata={"help": "robots per house slot (0: the split's default)"})
     step_limit: int = field(default=0, metadata={"help": "training episodes' step limit (0: twice the split's longest route)"})
+    generated: int = field(default=0, metadata={
+        "help": "also train on this many generated directions per house (about half the episodes, routes no longer "
+                "than the split's; envs.splits.with_generated; not in the paper)"})
     prefixes: bool = field(default=False, metadata={
         "help": "also train on each direction's first k < n steps as directions of their own, from the same starts "
                 "(half the episodes; envs.splits.with_prefixes; not in the paper)"})
@@ -93,7 +96,8 @@ class Args:
     eval_houses: int = field(default=8, metadata={"help": "house slots of the evaluation env"})
     log_every: int = field(default=10_000, metadata={"help": "env steps between training log rows"})
     checkpoint_every: int = field(default=100_000, metadata={"help": "env steps between resumable checkpoints"})
-    out: str = field(default="", metadata={"help": "run directory (default runs/<agent>-<split>[+prefixes]-s<seed>)"})
+    out: str = field(default="", metadata={
+        "help": "run directory (default runs/<agent>-<split>[+generatedN][+prefixes]-s<seed>)"})
     compiled_loops: bool = field(default=True, metadata={"help": "GRU loops compiled with torch's cpp_extension when a compiler exists"})
     threads: int = field(default=1, metadata={
         "help": "cores to use; 2 or more run each update as two branches on two threads of threads // 2 torch threads each"})
@@ -107,7 +111,9 @@ class Args:
         if not self.eval_split:
             self.eval_split = HELD_OUT.get(self.split, self.split)
         if not self.out:
-            self.out = f"runs/{self.agent}-{self.split}{'+prefixes' if self.prefixes else ''}-s{self.seed}"
+            self.out = f"runs/{self.agent}-{self.split}{augmentation_suffix(self)}-s{self.seed}"
+        if self.generated < 0:
+            raise ValueError(f"--generated must be >= 0, got {self.generated}")
         for name in ("total_steps", "buffer_size", "batch_size", "n_step", "train_frequency", "checkpoint_every",
                      "eval_every"):
             if getattr(self, name) < 1:
@@ -125,6 +131,28 @@ def parse_args(argv: list[str] | None = None) -> Args:
             kind = {"int": int, "float": float, "str": str}[f.type if isinstance(f.type, str) else f.type.__name__]
             parser.add_argument(flag, type=kind, default=f.default, help=f.metadata["help"])
     return Args(**vars(parser.parse_args(argv)))
+
+
+def augmentation_suffix(args: Args) -> str:
+    """What ``--generated`` / ``--prefixes`` add to a training split's name (``+generated60+prefixes``)."""
+    return (f"+generated{args.generated}" if args.generated else "") + ("+prefixes" if args.prefixes else "")
+
+
+def training_split(args: Args, split: Any) -> Any:
+    """The split the training env plays: ``split`` with ``--generated`` directions, then with
+    ``--prefixes``, and the training step limit of ``split`` itself (:func:`training_step_limit`), so
+    that an augmentation never changes how long the split's own episodes may run."""
+    from envs.splits import with_generated, with_prefixes
+
+    limit = training_step_limit(split, args.step_limit)
+    out = split
+    if args.generated:
+        from agents.oracle import route_lengths
+
+        out = with_generated(out, args.generated, seed=args.seed, max_route=max(route_lengths(split)))
+    if args.prefixes:
+        out = with_prefixes(out)
+    return dataclasses.replace(out, step_limit=limit)
 
 
 def training_step_limit(split: Any, requested: int = 0) -> int:
@@ -693,12 +721,7 @@ def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: E
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    train_split = resolve_split(split if split is not None else args.split)
-    if args.prefixes:
-        from envs.splits import with_prefixes
-
-        train_split = with_prefixes(train_split)
-    train_split = dataclasses.replace(train_split, step_limit=training_step_limit(train_split, args.step_limit))
+    train_split = training_split(args, resolve_split(split if split is not None else args.split))
     held_out = resolve_split(eval_split if eval_split is not None else args.eval_split)
     robots = args.robots or train_split.robots
     houses = args.houses or max(1, round(32 / robots))

@@ -710,6 +710,80 @@ def with_prefixes(split: Split) -> Split:
                    description=f"{split.description} With every direction's proper prefixes (envs.splits.with_prefixes).")
 
 
+def with_generated(split: Split, per_house: int, seed: int = 0, steps: tuple[int, int] = (1, 3),
+                   starts: tuple[int, int] = (3, 5), max_route: int | None = None) -> Split:
+    """``split`` with ``per_house`` more directions in each of its houses, from the grounded generator
+    (:mod:`envs.route_language`, every phrase true of its route), for training only: an augmentation
+    that the paper names as future work ("a much larger dataset"), not its protocol.
+
+    Generated directions have ``steps`` steps, only words of the shipped vocabulary (which the
+    networks embed) and no text of any direction of a registered split (so no evaluation direction
+    is trained on); ids are ``"gen:<house>/<nnn>"``. Each is played from ``starts`` start poses drawn
+    from its start region as training starts are, keeping only starts whose shortest route (the
+    oracle's, in actions) is at most ``max_route`` when given. Within each house the generated
+    episodes are repeated ``round(own / generated)`` times (at least once), so that they hold about
+    half of the uniform draw. A pure function of its arguments.
+    """
+    from agents.oracle import value_table
+
+    from envs.language import load_vocabulary
+
+    if per_house < 1:
+        raise ValueError(f"per_house must be >= 1, got {per_house}")
+    vocabulary = load_vocabulary()
+    excluded = {d.text for name in list_splits() for d in load_split(name).directions.values()}
+    excluded |= {d.text for d in split.directions.values()}
+    directions: dict[str, Direction] = dict(split.directions)
+    generated: dict[str, list[tuple[str, Pose]]] = {}
+    children = np.random.SeedSequence([int(seed), 2_000_003]).spawn(len(split.houses))
+    for (house_name, house), child in zip(sorted(split.houses.items()), children):
+        rng = np.random.default_rng(child)
+        pairs = generated.setdefault(house_name, [])
+        kept = 0
+        for _round in range(20):
+            for direction in _generate(house, rng, per_house, steps, {}):
+                if kept == per_house:
+                    break
+                if direction.text in excluded or vocabulary.unknown_tokens(direction.text):
+                    continue
+                if not steps[0] <= len(direction.steps) <= steps[1]:
+                    continue
+                nodes = start_nodes(direction, house)
+                if not nodes:
+                    continue
+                poses = _train_starts(rng, nodes, starts[0], starts[1], 0.0)
+                if max_route is not None:
+                    table = value_table(house, direction.waypoints)
+                    poses = [p for p in poses if 0 <= table.distance(p) <= max_route]
+                if not poses:
+                    continue
+                excluded.add(direction.text)
+                key = f"gen:{house_name}/{kept:03d}"
+                directions[key] = replace(direction, id=key, house=house_name)
+                pairs.extend((key, pose) for pose in poses)
+                kept += 1
+            if kept == per_house:
+                break
+        if kept < per_house:
+            raise SplitDataError(f"with_generated: only {kept} of {per_house} generated directions in house "
+                                 f"{house_name!r} use the shipped vocabulary and no registered split's text")
+    own: dict[str, list[Episode]] = {}
+    for episode in split.episodes:
+        own.setdefault(episode.house, []).append(episode)
+    pairs_out: list[tuple[str, str, Pose]] = []
+    for house_name in split.houses:
+        mine, theirs = own.get(house_name, []), generated.get(house_name, [])
+        repeat = max(1, round(len(mine) / len(theirs)))
+        pairs_out += [(house_name, e.direction, e.start) for e in mine]
+        for key, pose in theirs:
+            pairs_out += [(house_name, key, pose)] * repeat
+    episodes = [Episode(i, house, key, pose) for i, (house, key, pose) in enumerate(pairs_out)]
+    return replace(split, name=f"{split.name}+generated{per_house}", directions=MappingProxyType(directions),
+                   episodes=tuple(episodes),
+                   description=f"{split.description} With {per_house} generated directions per house "
+                               "(envs.splits.with_generated).")
+
+
 def _first_unreachable(house: House, d: Direction, pose: Pose) -> str:
     from agents.oracle import value_table
 

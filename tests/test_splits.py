@@ -396,3 +396,31 @@ def test_with_prefixes_adds_each_directions_first_steps_from_the_same_starts():
         table = value_table(aug.house_of(episode), aug.direction_of(episode).waypoints)
         assert table.distance(episode.start, 0) < 100, episode
     assert with_prefixes(split) == aug  # a pure function of the split
+
+
+def test_with_generated_adds_true_directions_in_the_vocabulary_and_never_an_evaluation_text():
+    from collections import Counter
+
+    from agents.oracle import route_lengths
+    from envs.language import load_vocabulary
+    from envs.splits import with_generated
+
+    split = load_split("paper-train-v0")
+    aug = with_generated(split, 5, seed=0, max_route=33)
+    assert aug.name == "paper-train-v0+generated5" and with_generated(split, 5, seed=0, max_route=33) == aug
+    new = {k: d for k, d in aug.directions.items() if k not in split.directions}
+    assert sorted(new) == [f"gen:{h}/{i:03d}" for h in ("paper-house1", "paper-house2") for i in range(5)]
+    registered = {d.text for name in list_splits() for d in load_split(name).directions.values()}
+    vocabulary = load_vocabulary()
+    for d in new.values():
+        assert d.text not in registered and not vocabulary.unknown_tokens(d.text) and 1 <= len(d.steps) <= 3
+    # The split's own episodes are all there, once each; every generated one is feasible within max_route.
+    own = Counter((e.house, e.direction, e.start) for e in aug.episodes if e.direction in split.directions)
+    assert own == Counter((e.house, e.direction, e.start) for e in split.episodes)
+    lengths = route_lengths(dataclasses.replace(aug, episodes=tuple(e for e in aug.episodes if e.direction in new)))
+    assert min(lengths) >= 0 and max(lengths) <= 33
+    for house in split.houses:  # about half of each house's draws
+        mine = [e for e in aug.episodes if e.house == house]
+        share = sum(e.direction in new for e in mine) / len(mine)
+        assert 0.4 < share < 0.6, (house, share)
+    assert {d.text for d in with_generated(split, 5, seed=1).directions.values()} != {d.text for d in aug.directions.values()}

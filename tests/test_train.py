@@ -21,6 +21,7 @@ from agents.train import (
     parse_args,
     td_update,
     train,
+    training_split,
 )
 from conftest import fixture_split
 
@@ -385,3 +386,20 @@ def test_a_fresh_run_over_an_old_folder_starts_a_fresh_log(tmp_path):
     train(_tiny_args(tmp_path, total_steps=600, resume=False), split=split, eval_split=split)
     again = (tmp_path / "run" / "metrics.csv").read_text()
     assert again.count("env_step,updates") == 1 and len(again.splitlines()) == len(first.splitlines())
+
+
+def test_training_split_augments_and_keeps_the_splits_own_step_limit():
+    from envs.splits import load_split
+
+    split = load_split("paper-train-v0")
+    args = Args(generated=4, prefixes=True, progress=False)
+    assert args.out == "runs/follownet-paper-train-v0+generated4+prefixes-s0"
+    assert Args(prefixes=True).out == "runs/follownet-paper-train-v0+prefixes-s0"
+    trained = training_split(args, split)
+    assert trained.name == "paper-train-v0+generated4+prefixes" and trained.step_limit == 66
+    assert {k for k in trained.directions if k.startswith("gen:") and ":" not in k[4:]} == {
+        f"gen:{h}/{i:03d}" for h in ("paper-house1", "paper-house2") for i in range(4)}
+    assert any(k.startswith("gen:") and k.count(":") == 2 for k in trained.directions)  # prefixes of generated ones
+    assert training_split(Args(), split).episodes == split.episodes
+    with pytest.raises(ValueError, match="--generated must be >= 0"):
+        Args(generated=-1)
