@@ -690,7 +690,7 @@ def save_state(path: Path, payload: dict[str, Any], replay: ReplayBuffer) -> Non
     os.replace(tmp, path / "state.pt")
 
 
-def model_metadata(args: Args, env_step: int, updates: int, extra: dict[str, float] | None = None) -> dict[str, Any]:
+def model_metadata(args: Args, env_step: int, updates: int, extra: dict[str, Any] | None = None) -> dict[str, Any]:
     """Training metadata stored in the small model checkpoints."""
     meta = {"agent": args.agent, "split": args.split, "eval_split": args.eval_split, "seed": args.seed,
             "env_steps": env_step, "updates": updates, "total_steps": args.total_steps,
@@ -721,7 +721,11 @@ def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: E
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    from envs.splits import split_digest
+
     train_split = training_split(args, resolve_split(split if split is not None else args.split))
+    # What the env plays, so a resumed run can tell if an augmentation would now give other episodes.
+    played = {"train_split": train_split.name, "train_split_digest": split_digest(train_split)}
     held_out = resolve_split(eval_split if eval_split is not None else args.eval_split)
     robots = args.robots or train_split.robots
     houses = args.houses or max(1, round(32 / robots))
@@ -756,6 +760,11 @@ def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: E
         if state.get("format") != STATE_FORMAT:
             raise ValueError(f"{state_path} is not a training state (format {state.get('format')!r})")
         check_resumed_args(state.get("args", {}), args, state_path, int(state["env_step"]))
+        saved_digest = state.get("train_split_digest", played["train_split_digest"])  # older states lack it
+        if saved_digest != played["train_split_digest"]:
+            raise ValueError(f"{state_path} was trained on {state.get('train_split')!r} with digest {saved_digest[:16]}, "
+                             f"but the same options now give digest {played['train_split_digest'][:16]} (the generator, "
+                             "the vocabulary or the registered splits changed): resuming would train on other episodes")
         online.load_state_dict(state["online"])
         target.load_state_dict(state["target"])
         optimizer.load_state_dict(state["optimizer"])
@@ -783,10 +792,10 @@ def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: E
             "format": STATE_FORMAT, "online": online.state_dict(), "target": target.state_dict(),
             "optimizer": optimizer.state_dict(), "rng": _rng_state(rng), "torch_rng": torch.get_rng_state(),
             "env_step": env_step, "updates": updates, "stats": stats, "csv_bytes": logger.tell(),
-            "args": {f.name: getattr(args, f.name) for f in fields(Args)},
+            "args": {f.name: getattr(args, f.name) for f in fields(Args)}, **played,
         }
         save_state(out, payload, replay)
-        save_checkpoint(out / "model.pt", online, vocabulary, model_metadata(args, env_step, updates))
+        save_checkpoint(out / "model.pt", online, vocabulary, model_metadata(args, env_step, updates, played))
 
     obs, infos = boundary()
     t0 = time.time()
@@ -865,7 +874,7 @@ def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: E
     if bar is not None:
         bar.close()
     final_eval = last_eval or evaluate(online, eval_env)
-    save_checkpoint(out / "model.pt", online, vocabulary, model_metadata(args, env_step, updates, final_eval))
+    save_checkpoint(out / "model.pt", online, vocabulary, model_metadata(args, env_step, updates, {**played, **final_eval}))
     logger.close()
     return {"env_steps": env_step, "updates": updates, "wall_time": time.time() - t0, **final_eval,
             "online": online, "out": str(out)}

@@ -712,44 +712,51 @@ def with_prefixes(split: Split) -> Split:
 
 def with_generated(split: Split, per_house: int, seed: int = 0, steps: tuple[int, int] = (1, 3),
                    starts: tuple[int, int] = (3, 5), max_route: int | None = None) -> Split:
-    """``split`` with ``per_house`` more directions in each of its houses, from the grounded generator
+    """``split`` with ``per_house`` more directions in each house it plays, from the grounded generator
     (:mod:`envs.route_language`, every phrase true of its route), for training only: an augmentation
     that the paper names as future work ("a much larger dataset"), not its protocol.
 
-    Generated directions have ``steps`` steps, only words of the shipped vocabulary (which the
-    networks embed) and no text of any direction of a registered split (so no evaluation direction
-    is trained on); ids are ``"gen:<house>/<nnn>"``. Each is played from ``starts`` start poses drawn
-    from its start region as training starts are, keeping only starts whose shortest route (the
-    oracle's, in actions) is at most ``max_route`` when given. Within each house the generated
-    episodes are repeated ``round(own / generated)`` times (at least once), so that they hold about
-    half of the uniform draw. A pure function of its arguments.
+    Generated directions have ``steps`` steps (1 to 3 by default, whatever the split's own), only
+    words of the shipped vocabulary (which the networks embed), and neither the words nor the route
+    (house and waypoints) of any direction of a registered evaluation split, nor the words of any
+    registered split (so no evaluation task is trained on, even paraphrased); ids are
+    ``"gen/<house>/<nnn>"``. Each is played from ``starts`` start poses drawn from its start region
+    as training starts are, keeping only starts whose shortest route (the oracle's, in actions, from
+    the pose) is at most ``max_route`` when given. Within each house, the split's episodes and the
+    generated ones are repeated so that each side holds about half of the uniform draw (the smaller
+    side ``round(larger / smaller)`` times). Houses without episodes of the split get none. The
+    result depends on the arguments, the generator, the shipped vocabulary and the registered splits;
+    ``split_digest`` of it says which set a run was trained on.
     """
     from agents.oracle import value_table
-
-    from envs.language import load_vocabulary
+    from envs.language import load_vocabulary, tokenize
 
     if per_house < 1:
         raise ValueError(f"per_house must be >= 1, got {per_house}")
     vocabulary = load_vocabulary()
-    excluded = {d.text for name in list_splits() for d in load_split(name).directions.values()}
-    excluded |= {d.text for d in split.directions.values()}
+    registered = [load_split(name) for name in list_splits()]
+    taken_words = {tuple(tokenize(d.text)) for other in (*registered, split) for d in other.directions.values()}
+    taken_routes = {(d.house, d.waypoints) for other in registered if other.metadata.get("role") == "eval"
+                    for d in other.directions.values()}
     directions: dict[str, Direction] = dict(split.directions)
+    own: dict[str, list[Episode]] = {}
+    for episode in split.episodes:
+        own.setdefault(episode.house, []).append(episode)
     generated: dict[str, list[tuple[str, Pose]]] = {}
-    children = np.random.SeedSequence([int(seed), 2_000_003]).spawn(len(split.houses))
-    for (house_name, house), child in zip(sorted(split.houses.items()), children):
+    played = sorted(own)
+    children = np.random.SeedSequence([int(seed), 2_000_003]).spawn(len(played))
+    for house_name, child in zip(played, children):
+        house = split.houses[house_name]
         rng = np.random.default_rng(child)
         pairs = generated.setdefault(house_name, [])
-        kept = 0
+        kept = drawn = 0
         for _round in range(20):
-            for direction in _generate(house, rng, per_house, steps, {}):
-                if kept == per_house:
-                    break
-                if direction.text in excluded or vocabulary.unknown_tokens(direction.text):
+            for direction in _generate(house, rng, per_house - kept, steps, {}):
+                drawn += 1
+                words = tuple(tokenize(direction.text))
+                if words in taken_words or (house_name, direction.waypoints) in taken_routes:
                     continue
-                if not steps[0] <= len(direction.steps) <= steps[1]:
-                    continue
-                nodes = start_nodes(direction, house)
-                if not nodes:
+                if vocabulary.unknown_tokens(direction.text) or not (nodes := start_nodes(direction, house)):
                     continue
                 poses = _train_starts(rng, nodes, starts[0], starts[1], 0.0)
                 if max_route is not None:
@@ -757,26 +764,28 @@ def with_generated(split: Split, per_house: int, seed: int = 0, steps: tuple[int
                     poses = [p for p in poses if 0 <= table.distance(p) <= max_route]
                 if not poses:
                     continue
-                excluded.add(direction.text)
-                key = f"gen:{house_name}/{kept:03d}"
+                taken_words.add(words)
+                key = f"gen/{house_name}/{kept:03d}"
                 directions[key] = replace(direction, id=key, house=house_name)
                 pairs.extend((key, pose) for pose in poses)
                 kept += 1
             if kept == per_house:
                 break
         if kept < per_house:
-            raise SplitDataError(f"with_generated: only {kept} of {per_house} generated directions in house "
-                                 f"{house_name!r} use the shipped vocabulary and no registered split's text")
-    own: dict[str, list[Episode]] = {}
-    for episode in split.episodes:
-        own.setdefault(episode.house, []).append(episode)
+            raise SplitDataError(f"with_generated: house {house_name!r} gave only {kept} of {per_house} directions from "
+                                 f"{drawn} drawn (each needs words of the shipped vocabulary, a text and route no "
+                                 f"registered split has, and a start within max_route={max_route})")
     pairs_out: list[tuple[str, str, Pose]] = []
-    for house_name in split.houses:
-        mine, theirs = own.get(house_name, []), generated.get(house_name, [])
-        repeat = max(1, round(len(mine) / len(theirs)))
-        pairs_out += [(house_name, e.direction, e.start) for e in mine]
+    for house_name in played:
+        mine, theirs = own[house_name], generated[house_name]
+        if len(mine) >= len(theirs):
+            repeat_mine, repeat_theirs = 1, max(1, round(len(mine) / len(theirs)))
+        else:
+            repeat_mine, repeat_theirs = max(1, round(len(theirs) / len(mine))), 1
+        for e in mine:
+            pairs_out += [(house_name, e.direction, e.start)] * repeat_mine
         for key, pose in theirs:
-            pairs_out += [(house_name, key, pose)] * repeat
+            pairs_out += [(house_name, key, pose)] * repeat_theirs
     episodes = [Episode(i, house, key, pose) for i, (house, key, pose) in enumerate(pairs_out)]
     return replace(split, name=f"{split.name}+generated{per_house}", directions=MappingProxyType(directions),
                    episodes=tuple(episodes),

@@ -398,9 +398,10 @@ def test_with_prefixes_adds_each_directions_first_steps_from_the_same_starts():
     assert with_prefixes(split) == aug  # a pure function of the split
 
 
-def test_with_generated_adds_true_directions_in_the_vocabulary_and_never_an_evaluation_text():
+def test_with_generated_adds_true_directions_in_the_vocabulary_and_never_an_evaluation_task(monkeypatch):
     from collections import Counter
 
+    import envs.splits as S
     from agents.oracle import route_lengths
     from envs.language import load_vocabulary
     from envs.splits import with_generated
@@ -409,18 +410,38 @@ def test_with_generated_adds_true_directions_in_the_vocabulary_and_never_an_eval
     aug = with_generated(split, 5, seed=0, max_route=33)
     assert aug.name == "paper-train-v0+generated5" and with_generated(split, 5, seed=0, max_route=33) == aug
     new = {k: d for k, d in aug.directions.items() if k not in split.directions}
-    assert sorted(new) == [f"gen:{h}/{i:03d}" for h in ("paper-house1", "paper-house2") for i in range(5)]
-    registered = {d.text for name in list_splits() for d in load_split(name).directions.values()}
+    assert sorted(new) == [f"gen/{h}/{i:03d}" for h in ("paper-house1", "paper-house2") for i in range(5)]
     vocabulary = load_vocabulary()
     for d in new.values():
-        assert d.text not in registered and not vocabulary.unknown_tokens(d.text) and 1 <= len(d.steps) <= 3
-    # The split's own episodes are all there, once each; every generated one is feasible within max_route.
+        assert not vocabulary.unknown_tokens(d.text) and 1 <= len(d.steps) <= 3
+    # The split's own episodes are all there, once each; every generated one is feasible.
     own = Counter((e.house, e.direction, e.start) for e in aug.episodes if e.direction in split.directions)
     assert own == Counter((e.house, e.direction, e.start) for e in split.episodes)
-    lengths = route_lengths(dataclasses.replace(aug, episodes=tuple(e for e in aug.episodes if e.direction in new)))
-    assert min(lengths) >= 0 and max(lengths) <= 33
     for house in split.houses:  # about half of each house's draws
         mine = [e for e in aug.episodes if e.house == house]
         share = sum(e.direction in new for e in mine) / len(mine)
         assert 0.4 < share < 0.6, (house, share)
+    many = with_generated(split, 120, seed=0)  # more generated episodes than the split's own: still about half
+    assert 0.4 < sum(e.direction.startswith("gen/") for e in many.episodes) / len(many.episodes) < 0.6
     assert {d.text for d in with_generated(split, 5, seed=1).directions.values()} != {d.text for d in aug.directions.values()}
+
+    # max_route drops the starts whose shortest route is longer (some are, at 12 actions).
+    short = with_generated(split, 5, seed=0, max_route=12)
+    gen_only = lambda sp: dataclasses.replace(sp, episodes=tuple(e for e in sp.episodes if e.direction.startswith("gen/")))
+    assert max(route_lengths(gen_only(short))) <= 12 < max(route_lengths(gen_only(with_generated(split, 5, seed=0))))
+
+    # An evaluation direction's words, or its route in other words, are never taken.
+    novel = next(iter(load_split("paper-novel-v0").directions.values()))
+    real = S._generate
+
+    def with_evaluation_tasks(house, rng, count, steps, options):
+        if house.name == novel.house:
+            yield dataclasses.replace(novel, id="copy")
+            words = "go straight down the hall and turn left".split()  # training words in another order
+            yield dataclasses.replace(novel, id="paraphrase", steps=tuple(
+                dataclasses.replace(step, text=" ".join(words[i:] + words[:i])) for i, step in enumerate(novel.steps)))
+        yield from real(house, rng, count, steps, options)
+
+    monkeypatch.setattr(S, "_generate", with_evaluation_tasks)
+    guarded = with_generated(split, 5, seed=0)
+    assert all(d.waypoints != novel.waypoints for k, d in guarded.directions.items() if k.startswith("gen/"))

@@ -397,9 +397,25 @@ def test_training_split_augments_and_keeps_the_splits_own_step_limit():
     assert Args(prefixes=True).out == "runs/follownet-paper-train-v0+prefixes-s0"
     trained = training_split(args, split)
     assert trained.name == "paper-train-v0+generated4+prefixes" and trained.step_limit == 66
-    assert {k for k in trained.directions if k.startswith("gen:") and ":" not in k[4:]} == {
-        f"gen:{h}/{i:03d}" for h in ("paper-house1", "paper-house2") for i in range(4)}
-    assert any(k.startswith("gen:") and k.count(":") == 2 for k in trained.directions)  # prefixes of generated ones
+    assert {k for k in trained.directions if k.startswith("gen/") and ":" not in k} == {
+        f"gen/{h}/{i:03d}" for h in ("paper-house1", "paper-house2") for i in range(4)}
+    assert any(k.startswith("gen/") and ":" in k for k in trained.directions)  # prefixes of generated ones
+    from agents.oracle import route_lengths
+
+    assert max(route_lengths(trained)) <= max(route_lengths(split)) == 33  # within the split's own routes
     assert training_split(Args(), split).episodes == split.episodes
     with pytest.raises(ValueError, match="--generated must be >= 0"):
         Args(generated=-1)
+
+
+def test_resume_refuses_when_the_same_options_now_give_other_episodes(tmp_path):
+    split = fixture_split()
+    train(_tiny_args(tmp_path, total_steps=600), split=split, eval_split=split)
+    state = torch.load(tmp_path / "run" / "state.pt", weights_only=True)
+    _, data = load_checkpoint(tmp_path / "run" / "model.pt")
+    assert data["metadata"]["train_split"] == "fixture-v0" and data["metadata"]["train_split_digest"] == (
+        state["train_split_digest"])
+    state["train_split_digest"] = "0" * 64  # as if the generator or the registered splits had changed
+    torch.save(state, tmp_path / "run" / "state.pt")
+    with pytest.raises(ValueError, match="trained on 'fixture-v0' with digest 0000000000000000, but the same options"):
+        train(_tiny_args(tmp_path, total_steps=1200), split=split, eval_split=split)
