@@ -6,9 +6,10 @@
   success of the training episodes, against env steps, the mean over seeds with the range across
   them. Runs continued past the shipped budget
   are logged as ``<agent>-long-<split>-s<seed>.csv`` and drawn dashed, in the agent's colour.
-- ``fig5_attention.png`` plays one episode of a split with a checkpoint (the only figure that runs an
-  environment, because attention weights are not in the episode logs) and draws the attention over
-  the direction's tokens at every step.
+- ``fig5_attention.png`` plays one episode of a split with a checkpoint (the longest-trained
+  FollowNet, ``follownet-paper-long-s0.pt``, unless ``--checkpoint`` names one; the only figure that
+  runs an environment, because attention weights are not in the episode logs) and draws the
+  attention over the direction's tokens at every step.
 """
 
 from __future__ import annotations
@@ -146,8 +147,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--split", default="paper-novel-v0", help="split of the attention episode")
     parser.add_argument("--episode", type=int, default=None,
                         help="episode index of the attention figure (default: the first fully successful one)")
-    parser.add_argument("--checkpoint", default=None, help="FollowNet checkpoint (default: the shipped one)")
+    parser.add_argument("--checkpoint", default=None,
+                        help="FollowNet checkpoint (default: the longest-trained shipped one, follownet-paper-long-s0.pt)")
     args = parser.parse_args(argv)
+    if args.checkpoint is None:
+        from agents.follownet import CHECKPOINT_DIR
+
+        longest = CHECKPOINT_DIR / "follownet-paper-long-s0.pt"
+        args.checkpoint = longest if longest.exists() else None  # None: the shipped follownet.pt
     results = Path(args.results)
     logs = read_training_logs(results / "training")
     if logs:
