@@ -635,8 +635,10 @@ def _rng_state(rng: np.random.Generator) -> dict[str, Any]:
 #: checkpoints and evaluates, and how it is executed and shown. Every other option is what the saved
 #: state was built with (the replay's shape, the update schedule, the optimiser, the held-out
 #: curve, the experiment itself), so resuming with another value is refused.
+#: How a run is executed and shown: never worth a line in the resume message.
+EXECUTION_ARGS = ("out", "threads", "compiled_loops", "resume", "progress", "tensorboard")
 RESUMABLE_ARGS = ("total_steps", "exploration_fraction", "start_e", "end_e", "checkpoint_every", "eval_every",
-                  "log_every", "eval_houses", "out", "threads", "compiled_loops", "resume", "progress", "tensorboard")
+                  "log_every", "eval_houses") + EXECUTION_ARGS
 
 
 def _flag(name: str, value: Any) -> str:
@@ -662,8 +664,7 @@ def check_resumed_args(saved: dict[str, Any], args: Args, state_path: Path, env_
         raise ValueError(f"{state_path} was trained with {', '.join(refused)}: resuming it with other values would "
                          "not continue that run; pass its values, or another --out for a new run")
     changed = [f"{f.name}: {old_of[f.name]!r} -> {getattr(args, f.name)!r}" for f in fields(Args)
-               if f.name not in ("out", "threads", "compiled_loops", "resume", "progress", "tensorboard")
-               and old_of[f.name] != getattr(args, f.name)]
+               if f.name not in EXECUTION_ARGS and old_of[f.name] != getattr(args, f.name)]
     if changed:
         def epsilon(a: Any) -> float:
             return linear_schedule(a["start_e"], a["end_e"], a["exploration_fraction"] * a["total_steps"], env_step)
