@@ -121,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     opts = [torch.optim.Adam(m.parameters(), lr=defaults.learning_rate) for m in check]
     la, _ = td_update(check[0], target, opts[0], batches[0], defaults.gamma, defaults.max_grad_norm, LanguageCache(), dq)
     lb, _ = naive_td_update(check[1], target, opts[1], batches[0], defaults.gamma, defaults.max_grad_norm, dq)
-    diff = max(float((a - b).abs().max()) for a, b in zip(check[0].parameters(), check[1].parameters()))
+    diff = max(float((a - b).detach().abs().max()) for a, b in zip(check[0].parameters(), check[1].parameters()))
 
     it = iter(range(10**9))
 

@@ -688,6 +688,12 @@ def _reference_name(attention: bool) -> str:
     return next(name for name, attends in REFERENCE_AGENTS.items() if attends == bool(attention))
 
 
+def shipped_checkpoint(agent: str) -> str:
+    """File name (in :data:`CHECKPOINT_DIR`) of the registered reference agent ``agent``: its
+    full-budget paper-train-v0 run of training seed 0 (benchmark.reference's ``paper`` family)."""
+    return f"{agent}-paper-s0.pt"
+
+
 class FollowNetAgent:
     """FollowNet (or baseline) policy implementing the agent contract (``reset`` / ``act``).
 
@@ -712,7 +718,7 @@ class FollowNetAgent:
         self._rngs: dict[str, np.random.Generator] = {}
         if model is None:
             if checkpoint is None:
-                checkpoint = CHECKPOINT_DIR / f"{_reference_name(attention)}.pt"
+                checkpoint = CHECKPOINT_DIR / shipped_checkpoint(_reference_name(attention))
             model, data = load_checkpoint(checkpoint)
             self.vocabulary: list[str] | None = data["vocabulary"]
             from envs.language import load_vocabulary
@@ -768,13 +774,13 @@ class FollowNetAgent:
 
 
 def load_follownet(checkpoint: str | Path | None = None, seed: int = 0, epsilon: float = EVAL_EPSILON) -> FollowNetAgent:
-    """The shipped FollowNet agent (agents/checkpoints/follownet.pt unless ``checkpoint`` is given)."""
+    """The shipped FollowNet agent (agents/checkpoints/follownet-paper-s0.pt unless ``checkpoint`` is given)."""
     return FollowNetAgent(checkpoint, attention=True, shipped_vocabulary=True, epsilon=epsilon, seed=seed)
 
 
 def load_no_attention(checkpoint: str | Path | None = None, seed: int = 0,
                       epsilon: float = EVAL_EPSILON) -> FollowNetAgent:
-    """The shipped no-attention baseline (agents/checkpoints/no-attention.pt unless ``checkpoint``)."""
+    """The shipped no-attention baseline (agents/checkpoints/no-attention-paper-s0.pt unless ``checkpoint``)."""
     return FollowNetAgent(checkpoint, attention=False, shipped_vocabulary=True, epsilon=epsilon, seed=seed)
 
 

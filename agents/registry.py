@@ -48,12 +48,13 @@ def _baseline(name: str) -> Callable[[], Callable[..., Any]]:
     return get
 
 
-def _follownet(attribute: str, checkpoint: str) -> Callable[[], Callable[..., Any]]:
+def _follownet(attribute: str) -> Callable[[], Callable[..., Any]]:
     def get() -> Callable[..., Any]:
         try:
             module = importlib.import_module("agents.follownet")
         except ImportError as error:
             raise AgentSpecError(f"agent {attribute!r} needs agents.follownet, which failed to import: {error}") from None
+        checkpoint = module.shipped_checkpoint(attribute.replace("_", "-"))
         directory = Path(getattr(module, "CHECKPOINT_DIR", Path(module.__file__).parent / "checkpoints"))
         if not (directory / checkpoint).exists():
             raise AgentSpecError(
@@ -71,8 +72,8 @@ REGISTERED: dict[str, Callable[[], Callable[..., Any]]] = {
     "random": _baseline("RandomAgent"),
     "forward": _baseline("ForwardAgent"),
     "turn-at-wall": _baseline("TurnAtWallAgent"),
-    "follownet": _follownet("follownet", "follownet.pt"),
-    "no-attention": _follownet("no_attention", "no-attention.pt"),
+    "follownet": _follownet("follownet"),
+    "no-attention": _follownet("no_attention"),
 }
 
 

@@ -89,7 +89,8 @@ class Args:
     tau: float = field(default=1.0, metadata={"help": "target update rate (1: hard copy)"})
     start_e: float = field(default=1.0, metadata={"help": "initial exploration epsilon"})
     end_e: float = field(default=0.05, metadata={"help": "final exploration epsilon"})
-    exploration_fraction: float = field(default=0.2, metadata={"help": "fraction of total_steps to anneal epsilon"})
+    exploration_fraction: float = field(default=0.016, metadata={
+        "help": "fraction of total_steps to anneal epsilon (0.016: the first 40,000 of the default 2.5M)"})
     max_grad_norm: float = field(default=10.0, metadata={"help": "gradient clipping (global L2 norm)"})
     eval_every: int = field(default=10_000, metadata={"help": "env steps between held-out evaluations"})
     eval_episodes: int = field(default=100, metadata={"help": "held-out episodes per evaluation (fixed, seeded)"})

@@ -118,7 +118,7 @@ def control_log(results: str | Path, language: str, name: str, split: str, seed:
     return base / name / split / f"s{seed}" / "episodes.jsonl.gz"
 
 
-def run_controls(results: str | Path = "results", splits: Sequence[str] | None = None, family: str = "paper-long",
+def run_controls(results: str | Path = "results", splits: Sequence[str] | None = None, family: str = "paper",
                  languages: Sequence[str] = ("swap", "shuffle"), agents: Sequence[str] | None = None,
                  seeds: Sequence[int] | None = None, progress: bool = False
                  ) -> Iterator[tuple[str, int, str, str, dict, float]]:
@@ -144,8 +144,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from benchmark.reference import FAMILIES
 
     parser = argparse.ArgumentParser(prog="python -m benchmark controls", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--family", default="paper-long", choices=tuple(FAMILIES),
-                        help="training family of the checkpoints (default: paper-long, the longest-trained)")
+    parser.add_argument("--family", default="paper", choices=tuple(FAMILIES),
+                        help="training family of the checkpoints (default: paper, the full-budget ones)")
     parser.add_argument("--splits", nargs="+", default=None, help=f"default: {' '.join(CONTROL_SPLITS)}")
     parser.add_argument("--languages", nargs="+", default=["swap", "shuffle"], choices=LANGUAGE_CONTROLS[1:],
                         help="controls to play (default: both)")

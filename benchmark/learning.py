@@ -4,10 +4,10 @@
   (``<agent>-<split>-s<seed>.csv``, long format ``env_step, updates, wall_time, key, value`` written
   by :mod:`agents.train`): the held-out evaluation's mean return and full success, and the full
   success of the training episodes, against env steps, the mean over seeds with the range across
-  them. Runs continued past the shipped budget
-  are logged as ``<agent>-long-<split>-s<seed>.csv`` and drawn dashed, in the agent's colour.
-- ``fig5_attention.png`` plays one episode of a split with a checkpoint (the longest-trained
-  FollowNet, ``follownet-paper-long-s0.pt``, unless ``--checkpoint`` names one; the only figure that
+  them. The 200,000-step runs of benchmark.reference's ``paper-200k`` family are logged as
+  ``<agent>-200k-<split>-s<seed>.csv`` and drawn dashed, in the agent's colour.
+- ``fig5_attention.png`` plays one episode of a split with a checkpoint (the shipped
+  FollowNet, ``follownet-paper-s0.pt``, unless ``--checkpoint`` names one; the only figure that
   runs an environment, because attention weights are not in the episode logs) and draws the
   attention over the direction's tokens at every step.
 """
@@ -26,10 +26,11 @@ from agents.base import REFERENCE_AGENTS
 from benchmark.figures import _pyplot, _save
 from benchmark.reference import FAMILIES
 
-#: ``<agent>[-long]-<split>-s<seed>.csv``: a reference agent's training log (``-long``: a run continued
-#: past the shipped budget, benchmark.reference's ``paper-long`` family).
+#: ``<agent>[-200k]-<split>-s<seed>.csv``: a reference agent's training log (``-200k``: a run of
+#: benchmark.reference's ``paper-200k`` family, 200,000 steps).
+SHORT = FAMILIES["paper-200k"]
 TRAINING_LOG = re.compile(r"^(?P<agent>(?:%s)(?:%s)?)-(?P<split>.+)-s(?P<seed>\d+)\.csv$"
-                          % ("|".join(map(re.escape, REFERENCE_AGENTS)), re.escape(FAMILIES["paper-long"])))
+                          % ("|".join(map(re.escape, REFERENCE_AGENTS)), re.escape(SHORT)))
 #: (log key, axis label): the held-out evaluation every 10k steps (greedy, 100 fixed episodes of the
 #: held-out split), and the full success of the training episodes themselves over each 10k-step
 #: log window (epsilon-greedy on the training schedule; the paper's Fig. 4a top panel plots the
@@ -66,8 +67,8 @@ def fig4a(logs: dict[str, dict[int, dict[str, list]]], path: Path, title: str = 
             if not steps:
                 continue
             values = np.array([[r[t] for t in steps] for r in runs])
-            color = COLORS.get(agent.removesuffix("-long"))
-            style = "--" if agent.endswith("-long") else "-"
+            color = COLORS.get(agent.removesuffix(SHORT))
+            style = "--" if agent.endswith(SHORT) else "-"
             seeds = f"{len(runs)} seed{'s' if len(runs) > 1 else ''}"
             ax.plot(steps, values.mean(0), style, color=color, label=f"{agent} ({seeds})")
             if len(runs) > 1:
@@ -148,13 +149,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--episode", type=int, default=None,
                         help="episode index of the attention figure (default: the first fully successful one)")
     parser.add_argument("--checkpoint", default=None,
-                        help="FollowNet checkpoint (default: the longest-trained shipped one, follownet-paper-long-s0.pt)")
+                        help="FollowNet checkpoint (default: the shipped one, follownet-paper-s0.pt)")
     args = parser.parse_args(argv)
-    if args.checkpoint is None:
-        from agents.follownet import CHECKPOINT_DIR
-
-        longest = CHECKPOINT_DIR / "follownet-paper-long-s0.pt"
-        args.checkpoint = longest if longest.exists() else None  # None: the shipped follownet.pt
     results = Path(args.results)
     logs = read_training_logs(results / "training")
     if logs:

@@ -8,9 +8,10 @@ leaderboard then shows, per split, the mean over training seeds with the interva
 The agents act epsilon-greedy (epsilon 0.05, the DQN evaluation protocol); ``--epsilon 0`` scores
 the greedy policy, the paper's protocol, and logs it as ``<name>-greedy``.
 ``<name>`` is the agent (``follownet``, ``no-attention``) for the checkpoints trained on
-``paper-train-v0``, ``<agent>-long`` for paper-train-v0 runs continued past that budget
-(``follownet-paper-long-s0.pt``) and ``<agent>-gen`` for those trained on ``gen-train-v0``, so the
-families sit on the leaderboard side by side. Scratch output goes to ``results/runs/<name>-s<s>/<split>/``.
+``paper-train-v0`` for the trainer's full budget (2,500,000 env steps), ``<agent>-200k`` for the
+shorter paper-train-v0 runs of 200,000 steps (``follownet-paper-200k-s0.pt``; the first reference
+agents, kept as a budget comparison) and ``<agent>-gen`` for those trained on ``gen-train-v0``, so
+the families sit on the leaderboard side by side. Scratch output goes to ``results/runs/<name>-s<s>/<split>/``.
 """
 
 from __future__ import annotations
@@ -24,12 +25,13 @@ from typing import Iterator, Sequence
 from agents.base import REFERENCE_AGENTS
 
 #: training family of a checkpoint -> suffix of its leaderboard name. ``paper``: trained on
-#: paper-train-v0 for the shipped budget; ``paper-long``: runs on paper-train-v0 continued past it
-#: (kept apart so that a row never averages seeds of different budgets); ``gen``: gen-train-v0.
-FAMILIES = {"paper": "", "paper-long": "-long", "gen": "-gen"}
+#: paper-train-v0 for the full budget (the registered ``follownet`` / ``no-attention`` are its seed
+#: 0); ``paper-200k``: paper-train-v0 runs of 200,000 steps (kept apart so that a row never
+#: averages seeds of different budgets); ``gen``: gen-train-v0.
+FAMILIES = {"paper": "", "paper-200k": "-200k", "gen": "-gen"}
 CHECKPOINT = re.compile(r"^(?P<agent>%s)-(?P<family>%s)-s(?P<seed>\d+)\.pt$"
                         % ("|".join(map(re.escape, REFERENCE_AGENTS)),
-                           "|".join(sorted(FAMILIES, key=len, reverse=True))))  # longest first: paper-long before paper
+                           "|".join(sorted(FAMILIES, key=len, reverse=True))))  # longest first: paper-200k before paper
 
 
 def reference_checkpoints(directory: str | Path | None = None, family: str = "paper") -> list[tuple[str, int, Path]]:
@@ -46,7 +48,7 @@ def reference_checkpoints(directory: str | Path | None = None, family: str = "pa
 
 
 def reference_name(agent: str, family: str, greedy: bool = False) -> str:
-    """Leaderboard name of a reference checkpoint: ``follownet`` (paper family), ``follownet-long``,
+    """Leaderboard name of a reference checkpoint: ``follownet`` (paper family), ``follownet-200k``,
     ``follownet-gen``; with ``greedy`` (evaluated with epsilon 0, the paper's protocol) ``-greedy``
     is appended."""
     return agent + FAMILIES[family] + ("-greedy" if greedy else "")

@@ -57,7 +57,7 @@ def test_missing_checkpoint_is_clear(monkeypatch, tmp_path):
     import agents.follownet as follownet
 
     monkeypatch.setattr(follownet, "CHECKPOINT_DIR", tmp_path)
-    with pytest.raises(AgentSpecError, match="checkpoint .*no-attention.pt is missing"):
+    with pytest.raises(AgentSpecError, match="checkpoint .*no-attention-paper-s0.pt is missing"):
         load_agent("no-attention")
 
 

@@ -170,20 +170,20 @@ def test_cli_language_choice(tmp_path):
 
 @pytest.mark.slow
 def test_a_trained_agent_follows_its_words(tmp_path):
-    """The shipped no-attention agent, trained longest, needs its own direction: shown another
+    """The shipped no-attention agent needs its own direction: shown another
     direction of the house it almost never finishes the episode, and with the words shuffled it
     finishes far fewer."""
     rows = {language: summary["full_success"] for _, _, _, language, summary, _ in run_controls(
-        tmp_path, ["paper-newstart-v0"], "paper-long", ("swap", "shuffle"), ["no-attention"])}
+        tmp_path, ["paper-newstart-v0"], "paper", ("swap", "shuffle"), ["no-attention"], [0])}
     stored = [r["outcome"] == "full" and "language" not in r for r in read_records(
-        ROOT / "results" / "logs" / "no-attention-long" / "paper-newstart-v0" / "s0" / "episodes.jsonl.gz")]
+        ROOT / "results" / "logs" / "no-attention" / "paper-newstart-v0" / "s0" / "episodes.jsonl.gz")]
     full = sum(stored) / len(stored)
     assert full > 0.4 and rows["swap"] < full / 4 and rows["shuffle"] < full / 2, (full, rows)
     assert {r.get("language") for r in stored_records(tmp_path, "swap")} == {"swap"}
 
 
 def stored_records(results, language):
-    return read_records(results / "logs" / "controls" / language / "no-attention-long" / "paper-newstart-v0" / "s0" /
+    return read_records(results / "logs" / "controls" / language / "no-attention" / "paper-newstart-v0" / "s0" /
                         "episodes.jsonl.gz")
 
 

@@ -30,18 +30,18 @@ def test_per_seed_checkpoints_are_scored_under_their_seed(tmp_path):
 def test_gen_family_checkpoints_get_their_own_leaderboard_name(tmp_path):
     vocabulary = list(load_vocabulary().tokens)
     torch.manual_seed(0)
-    for name in ("follownet-paper-s0.pt", "follownet-gen-s0.pt", "follownet-paper-long-s0.pt"):
+    for name in ("follownet-paper-s0.pt", "follownet-gen-s0.pt", "follownet-paper-200k-s0.pt"):
         save_checkpoint(tmp_path / "ck" / name, FollowNet(len(vocabulary), NUM_CLASSES, attention=True), vocabulary)
     assert [a for a, _, _ in reference_checkpoints(tmp_path / "ck", family="gen")] == ["follownet"]
     assert [p.name for _, _, p in reference_checkpoints(tmp_path / "ck")] == ["follownet-paper-s0.pt"]
-    assert [p.name for _, _, p in reference_checkpoints(tmp_path / "ck", family="paper-long")] == [
-        "follownet-paper-long-s0.pt"]
+    assert [p.name for _, _, p in reference_checkpoints(tmp_path / "ck", family="paper-200k")] == [
+        "follownet-paper-200k-s0.pt"]
     list(run_reference(tmp_path / "results", splits=["paper-table1-v0"], family="paper", directory=tmp_path / "ck"))
     rows = list(run_reference(tmp_path / "results", splits=["paper-table1-v0"], family="gen", directory=tmp_path / "ck"))
     assert [(agent, seed) for agent, seed, _, _, _ in rows] == [("follownet-gen", 0)]
-    rows = list(run_reference(tmp_path / "results", splits=["paper-table1-v0"], family="paper-long",
+    rows = list(run_reference(tmp_path / "results", splits=["paper-table1-v0"], family="paper-200k",
                               directory=tmp_path / "ck"))
-    assert [(agent, seed) for agent, seed, _, _, _ in rows] == [("follownet-long", 0)]
+    assert [(agent, seed) for agent, seed, _, _, _ in rows] == [("follownet-200k", 0)]
     gen = read_records(tmp_path / "results/logs/follownet-gen/paper-table1-v0/s0/episodes.jsonl.gz")
     paper = read_records(tmp_path / "results/logs/follownet/paper-table1-v0/s0/episodes.jsonl.gz")
     assert {r["agent"] for r in gen} == {"follownet-gen"} and {r["agent"] for r in paper} == {"follownet"}

@@ -235,7 +235,7 @@ def _tiny_args(tmp_path, **over):
                 houses=2, robots=3, buffer_size=600, learning_starts=200, train_frequency=4,
                 target_network_frequency=150, eval_every=400, eval_episodes=6, eval_houses=2, log_every=200,
                 checkpoint_every=600, out=str(tmp_path / "run"), progress=False, tensorboard=False,
-                batch_size=16)
+                batch_size=16, exploration_fraction=0.2)
     base.update(over)
     return Args(**base)
 
