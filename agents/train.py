@@ -649,28 +649,50 @@ def _flag(name: str, value: Any) -> str:
     return f"{flag} {value!r}"
 
 
-def check_resumed_args(saved: dict[str, Any], args: Args, state_path: Path, env_step: int) -> list[str]:
+def resolved_sizes(values: dict[str, Any], split: Any) -> dict[str, int]:
+    """The values that ``houses``, ``robots`` and ``step_limit`` of 0 ("the default") stand for on
+    ``split`` (the training split before any augmentation), as the training env is built with them."""
+    robots = int(values["robots"] or split.robots)
+    return {"robots": robots, "houses": int(values["houses"] or max(1, round(32 / robots))),
+            "step_limit": training_step_limit(split, values["step_limit"])}
+
+
+def check_resumed_args(saved: dict[str, Any], args: Args, state_path: Path, env_step: int,
+                       split: Any = None) -> list[str]:
     """Compare the options a state was written with to this run's.
 
     An option outside :data:`RESUMABLE_ARGS` with another value is refused (ValueError naming every
     such option, old and new: use the old values, or another ``--out``). Changed resumable options
     are printed to stderr, with the epsilon they give at ``env_step`` when the schedule moves, and
     returned as ``"name: old -> new"``. Options missing from an older state count as their defaults.
+    With ``split`` (the training split), ``--houses``, ``--robots`` and ``--step-limit`` are compared
+    by what they resolve to (:func:`resolved_sizes`), so that 0 and the value 0 stands for agree.
     """
     defaults = {f.name: f.default for f in fields(Args)}
     old_of = {f.name: saved.get(f.name, defaults[f.name]) for f in fields(Args)}
-    refused = [f"{_flag(f.name, old_of[f.name])} (this run: {_flag(f.name, getattr(args, f.name))})"
-               for f in fields(Args) if f.name not in RESUMABLE_ARGS and old_of[f.name] != getattr(args, f.name)]
+    new_of = {f.name: getattr(args, f.name) for f in fields(Args)}
+    differs = {name: old_of[name] != new_of[name] for name in old_of}
+    shown: dict[str, dict[str, str]] = {"old": {}, "new": {}}  # "--houses 0" is shown as "--houses 0 (= 16)"
+    if split is not None:
+        old_sizes, new_sizes = resolved_sizes(old_of, split), resolved_sizes(new_of, split)
+        for name in old_sizes:
+            differs[name] = old_sizes[name] != new_sizes[name]  # the same env either way is not a change
+            for side, values, sizes in (("old", old_of, old_sizes), ("new", new_of, new_sizes)):
+                if values[name] == 0:
+                    shown[side][name] = f" (= {sizes[name]})"
+    refused = [f"{_flag(f.name, old_of[f.name])}{shown['old'].get(f.name, '')} (this run: "
+               f"{_flag(f.name, new_of[f.name])}{shown['new'].get(f.name, '')})"
+               for f in fields(Args) if f.name not in RESUMABLE_ARGS and differs[f.name]]
     if refused:
         raise ValueError(f"{state_path} was trained with {', '.join(refused)}: resuming it with other values would "
                          "not continue that run; pass its values, or another --out for a new run")
-    changed = [f"{f.name}: {old_of[f.name]!r} -> {getattr(args, f.name)!r}" for f in fields(Args)
-               if f.name not in EXECUTION_ARGS and old_of[f.name] != getattr(args, f.name)]
+    changed = [f"{f.name}: {old_of[f.name]!r} -> {new_of[f.name]!r}" for f in fields(Args)
+               if f.name not in EXECUTION_ARGS and differs[f.name]]
     if changed:
         def epsilon(a: Any) -> float:
             return linear_schedule(a["start_e"], a["end_e"], a["exploration_fraction"] * a["total_steps"], env_step)
 
-        before, after = epsilon(old_of), epsilon({f.name: getattr(args, f.name) for f in fields(Args)})
+        before, after = epsilon(old_of), epsilon(new_of)
         moved = f" (epsilon at this step: {before:.3f} -> {after:.3f})" if abs(before - after) > 1e-9 else ""
         print(f"resuming {state_path} at env step {env_step} with changed options: {'; '.join(changed)}{moved}",
               file=sys.stderr)
@@ -725,12 +747,13 @@ def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: E
     out.mkdir(parents=True, exist_ok=True)
     from envs.splits import split_digest
 
-    train_split = training_split(args, resolve_split(split if split is not None else args.split))
+    base_split = resolve_split(split if split is not None else args.split)
+    train_split = training_split(args, base_split)
     # What the env plays, so a resumed run can tell if an augmentation would now give other episodes.
     played = {"train_split": train_split.name, "train_split_digest": split_digest(train_split)}
     held_out = resolve_split(eval_split if eval_split is not None else args.eval_split)
-    robots = args.robots or train_split.robots
-    houses = args.houses or max(1, round(32 / robots))
+    sizes = resolved_sizes(vars(args), base_split)
+    robots, houses = sizes["robots"], sizes["houses"]
     env = batched_env(train_split, houses=houses, robots=robots, seed=args.seed, mode="train", copy=False)
     eval_env = batched_env(eval_subset(held_out, args.eval_episodes, seed=0), houses=args.eval_houses,
                            robots=held_out.robots, seed=0, mode="eval", copy=False)
@@ -761,7 +784,7 @@ def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: E
         state = torch.load(state_path, map_location="cpu", weights_only=True)
         if state.get("format") != STATE_FORMAT:
             raise ValueError(f"{state_path} is not a training state (format {state.get('format')!r})")
-        check_resumed_args(state.get("args", {}), args, state_path, int(state["env_step"]))
+        check_resumed_args(state.get("args", {}), args, state_path, int(state["env_step"]), base_split)
         saved_digest = state.get("train_split_digest", played["train_split_digest"])  # older states lack it
         if saved_digest != played["train_split_digest"]:
             raise ValueError(f"{state_path} was trained on {state.get('train_split')!r} with digest {saved_digest[:16]}, "
