@@ -55,9 +55,27 @@ def read_training_logs(folder: str | Path, split: str = "paper-train-v0") -> dic
     return dict(out)
 
 
+#: Points of the centred moving average drawn over each curve (the raw mean is drawn faintly
+#: beneath): one held-out evaluation is only 100 greedy episodes, so consecutive points scatter by
+#: several percent.
+SMOOTHING = 9
+
+
+def smooth(values: np.ndarray, window: int) -> np.ndarray:
+    """Centred moving average of ``values`` over ``window`` points, shrinking at the ends (the same
+    length; ``window`` 1 or fewer points than it return the mean of what is there)."""
+    values = np.asarray(values, dtype=float)
+    half = max(window, 1) // 2
+    sums = np.concatenate([[0.0], np.cumsum(values)])
+    lo = np.clip(np.arange(len(values)) - half, 0, len(values))
+    hi = np.clip(np.arange(len(values)) + half + 1, 0, len(values))
+    return (sums[hi] - sums[lo]) / (hi - lo)
+
+
 def fig4a(logs: dict[str, dict[int, dict[str, list]]], path: Path, title: str = "paper-train-v0") -> Path:
     """Held-out return and full success, and the training episodes' full success, against env steps,
-    per agent: mean over seeds, range shaded."""
+    per agent: mean over seeds (faint) and its moving average over :data:`SMOOTHING` points, the
+    range across seeds shaded."""
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(CURVES), figsize=(4.2 * len(CURVES), 3.2), squeeze=False)
     for ax, (key, label) in zip(axes[0], CURVES):
@@ -70,9 +88,12 @@ def fig4a(logs: dict[str, dict[int, dict[str, list]]], path: Path, title: str = 
             color = COLORS.get(agent.removesuffix(SHORT))
             style = "--" if agent.endswith(SHORT) else "-"
             seeds = f"{len(runs)} seed{'s' if len(runs) > 1 else ''}"
-            ax.plot(steps, values.mean(0), style, color=color, label=f"{agent} ({seeds})")
+            mean = values.mean(0)
+            ax.plot(steps, mean, style, color=color, alpha=0.25, linewidth=0.6)
+            ax.plot(steps, smooth(mean, SMOOTHING), style, color=color, label=f"{agent} ({seeds})")
             if len(runs) > 1:
-                ax.fill_between(steps, values.min(0), values.max(0), color=color, alpha=0.2, linewidth=0)
+                ax.fill_between(steps, smooth(values.min(0), SMOOTHING), smooth(values.max(0), SMOOTHING),
+                                color=color, alpha=0.2, linewidth=0)
         ax.xaxis.set_major_formatter(lambda x, _pos: f"{x / 1000:g}k")
         ax.set_xlabel("env steps (robot-steps)")
         ax.set_ylabel(label)
