@@ -96,7 +96,8 @@ class Args:
     eval_episodes: int = field(default=100, metadata={"help": "held-out episodes per evaluation (fixed, seeded)"})
     eval_houses: int = field(default=8, metadata={"help": "house slots of the evaluation env"})
     log_every: int = field(default=10_000, metadata={"help": "env steps between training log rows"})
-    checkpoint_every: int = field(default=100_000, metadata={"help": "env steps between resumable checkpoints"})
+    checkpoint_every: int = field(default=30_000, metadata={
+        "help": "env steps between resumable checkpoints (each cuts the robots' open episodes and re-seeds the env)"})
     out: str = field(default="", metadata={
         "help": "run directory (default runs/<agent>-<split>[+generatedN][+prefixes]-s<seed>)"})
     compiled_loops: bool = field(default=True, metadata={"help": "GRU loops compiled with torch's cpp_extension when a compiler exists"})
@@ -673,7 +674,7 @@ def check_resumed_args(saved: dict[str, Any], args: Args, state_path: Path, env_
     new_of = {f.name: getattr(args, f.name) for f in fields(Args)}
     differs = {name: old_of[name] != new_of[name] for name in old_of}
     shown: dict[str, dict[str, str]] = {"old": {}, "new": {}}  # "--houses 0" is shown as "--houses 0 (= 16)"
-    if split is not None:
+    if split is not None and old_of["split"] == new_of["split"]:  # else refused on --split anyway
         old_sizes, new_sizes = resolved_sizes(old_of, split), resolved_sizes(new_of, split)
         for name in old_sizes:
             differs[name] = old_sizes[name] != new_sizes[name]  # the same env either way is not a change

@@ -62,10 +62,12 @@ SMOOTHING = 9
 
 
 def smooth(values: np.ndarray, window: int) -> np.ndarray:
-    """Centred moving average of ``values`` over ``window`` points, shrinking at the ends (the same
-    length; ``window`` 1 or fewer points than it return the mean of what is there)."""
+    """Centred moving average of ``values`` over ``window`` (odd) points, over fewer near the ends so
+    that the result has the same length; a window wider than the series averages all of it."""
+    if window < 1 or window % 2 == 0:
+        raise ValueError(f"the moving average needs an odd window of at least 1 point, got {window}")
     values = np.asarray(values, dtype=float)
-    half = max(window, 1) // 2
+    half = window // 2
     sums = np.concatenate([[0.0], np.cumsum(values)])
     lo = np.clip(np.arange(len(values)) - half, 0, len(values))
     hi = np.clip(np.arange(len(values)) + half + 1, 0, len(values))

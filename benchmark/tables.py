@@ -14,9 +14,10 @@ writes
   (:mod:`benchmark.controls`, records with a ``language``): full success with the agent's own
   direction and under each control. Those records never enter the leaderboard.
 
-Rows are ordered oracle, random, forward, turn-at-wall, follownet, no-attention (trained on
-paper-train-v0), follownet-gen, no-attention-gen (trained on gen-train-v0), then any other agent by
-name, then the paper's published figures on the paper splits; splits are sorted by name.
+Rows are ordered oracle, random, forward, turn-at-wall, then the reference agents family by family
+(:data:`benchmark.reference.FAMILIES`: follownet, no-attention, their ``-greedy`` rows, then the
+``-200k`` and the ``-gen`` ones likewise), then any other agent by name, then the paper's published
+figures on the paper splits; splits are sorted by name.
 Floats have fixed formats and the bootstrap has a fixed seed, so the same logs always give the
 same bytes.
 

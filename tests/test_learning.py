@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from benchmark.learning import attention_episode, fig4a, fig5, read_training_logs, smooth
 
@@ -11,6 +12,8 @@ def test_smoothing_is_a_centred_moving_average_that_shrinks_at_the_ends():
     values = np.array([0.0, 3.0, 6.0, 3.0, 0.0])
     assert np.allclose(smooth(values, 3), [1.5, 3.0, 4.0, 3.0, 1.5])
     assert np.allclose(smooth(values, 1), values) and np.allclose(smooth(values, 99), [2.4] * 5)
+    with pytest.raises(ValueError, match="odd window"):
+        smooth(values, 4)
 
 
 def test_learning_curves_from_training_logs(tmp_path):

@@ -65,3 +65,32 @@ def test_agent_and_seed_filters_pick_checkpoints_and_name_a_miss(tmp_path):
         next(run_reference(tmp_path / "results", directory=tmp_path / "ck", epsilon=0.1))
     with pytest.raises(FileNotFoundError, match="seeds \\[7\\]"):
         next(run_reference(tmp_path / "results", directory=tmp_path / "ck", seeds=[7]))
+
+
+def test_shipped_checkpoints_were_trained_with_the_documented_recipe():
+    """Each shipped checkpoint's training options are the trainer's defaults (the README's one
+    command), but for what its family changes; the full-budget ones ran their whole budget, and the
+    registered agents are seed 0 of them."""
+    import dataclasses
+
+    from agents.follownet import load_checkpoint
+    from agents.registry import load_agent
+    from agents.train import EXECUTION_ARGS, Args
+
+    recipes = {"paper": {}, "paper-200k": {"total_steps": 200_000, "exploration_fraction": 0.2},
+               "gen": {"split": "gen-train-v0", "total_steps": 150_000, "exploration_fraction": 0.2}}
+    for family, changes in recipes.items():
+        found = reference_checkpoints(family=family)
+        assert {agent for agent, _, _ in found} == {"follownet", "no-attention"}, family
+        for agent, seed, path in found:
+            _, data = load_checkpoint(path)
+            meta = data["metadata"]
+            expected = dataclasses.asdict(Args(agent=agent, seed=seed, **changes))
+            options = [name for name in expected if name not in EXECUTION_ARGS]
+            defaults = {f.name: f.default for f in dataclasses.fields(Args)}  # options newer than the run
+            assert {k: meta["args"].get(k, defaults[k]) for k in options} == {k: expected[k] for k in options}, path.name
+            if family != "gen":  # follownet-gen stopped at 90,024 of its 150,000
+                assert meta["env_steps"] >= expected["total_steps"], path.name
+    for agent in ("follownet", "no-attention"):
+        shipped = load_agent(agent)
+        assert shipped.metadata["env_steps"] >= 2_500_000 and shipped.metadata["seed"] == 0

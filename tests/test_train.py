@@ -392,13 +392,14 @@ def test_resuming_compares_what_the_default_sizes_resolve_to(tmp_path, capsys):
     assert result["env_steps"] >= 1200
     err = capsys.readouterr().err
     assert "total_steps: 600 -> 1200" in err and "robots" not in err and "houses" not in err and "step_limit" not in err
-    # The resumed state now says 11 / 3 / limit; 0 still means those on this split, other values do not.
+    # The state now holds 11 / 3 / limit; 0 still means those on this split (and the state then holds 0s).
     train(_tiny_args(tmp_path, total_steps=1800, houses=0, robots=0, step_limit=0), split=split, eval_split=split)
     with pytest.raises(ValueError, match=r"--houses 0 \(= 11\) \(this run: --houses 0 \(= 16\)\), --robots 0 "
                                          r"\(= 3\) \(this run: --robots 2\)"):
         train(_tiny_args(tmp_path, total_steps=2400, houses=0, robots=2, step_limit=0), split=split, eval_split=split)
     with pytest.raises(ValueError, match=rf"--step-limit 0 \(= {limit}\) \(this run: --step-limit {limit + 1}\)"):
-        train(_tiny_args(tmp_path, total_steps=2400, step_limit=limit + 1), split=split, eval_split=split)
+        train(_tiny_args(tmp_path, total_steps=2400, houses=0, robots=0, step_limit=limit + 1), split=split,
+              eval_split=split)
 
 
 def test_a_fresh_run_over_an_old_folder_starts_a_fresh_log(tmp_path):
