@@ -11,6 +11,9 @@ Prints, measured in this process on this machine:
   whether both give the same numbers; with ``--threads 2`` or more also the optimised update run as
   two branches on two threads (what the trainer does then), timed in blocks interleaved with the
   serial one so that the machine's drift falls on both alike;
+- where the time of one (serial) optimised update goes: each phase of it timed alone (the online
+  language tower, the image towers with and without gradients, the heads and loss, clipping,
+  Adam), against the whole update;
 - updates per second and env steps per second of the real training loop (a short run), and the
   projected wall time of a 2,500,000-step run.
 """
@@ -39,6 +42,68 @@ def _time(fn, repeats: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return float(np.median(times))
+
+
+def update_phases(online, target, optimizer, batches: list[dict], cache, double_q: bool, repeats: int
+                  ) -> dict[str, float]:
+    """Median seconds of each phase of the serial optimised update (``agents.train.td_update``),
+    each timed alone over ``batches``: what a speed-up of one phase can win at most."""
+    from agents.follownet import encode_instructions
+    from agents.train import _target_language
+
+    it = iter(range(10**9))
+
+    def batch():
+        return batches[next(it) % len(batches)]
+
+    def language():
+        outputs, final, _ = encode_instructions([online], batch()["tokens"])[0]
+        (outputs.sum() + final.sum()).backward()
+
+    def towers_with_gradients():
+        b = batch()
+        (online.encode_semantic(b["semantic"]).sum() + online.encode_depth(b["depth"]).sum()).backward()
+
+    def towers_without_gradients():
+        b = batch()
+        with torch.no_grad():
+            for net in (target, online) if double_q else (target,):
+                net.encode_semantic(b["next_semantic"]), net.encode_depth(b["next_depth"])
+
+    with torch.no_grad():  # the heads' inputs, computed before the timing
+        encoded = [(b, online.encode_semantic(b["semantic"]), online.encode_depth(b["depth"]),
+                    encode_instructions([online], b["tokens"])[0]) for b in batches]
+    heads_it = iter(range(10**9))
+
+    def heads_and_loss():
+        b, v_s, v_d, (outputs, final, mask) = encoded[next(heads_it) % len(encoded)]
+        inverse, length = b["inverse"], b["tokens"].shape[1]
+        leaves = [t.detach().requires_grad_() for t in (v_s, v_d, outputs, final)]
+        with torch.no_grad():
+            target.head(v_s, v_d, _target_language(target, b, cache), inverse, length)
+            if double_q:
+                online.head(v_s, v_d, (outputs, final, mask), inverse, length)
+        q, _ = online.head(leaves[0], leaves[1], (leaves[2], leaves[3], mask), inverse, length)
+        torch.nn.functional.smooth_l1_loss(q.gather(1, b["action"].unsqueeze(1)).squeeze(1), b["reward"]).backward()
+
+    def clipping():
+        torch.nn.utils.clip_grad_norm_(online.parameters(), 10.0, foreach=True)
+
+    optimizer.zero_grad(set_to_none=False)
+    for p in online.parameters():  # gradients to clip and step with
+        p.grad = torch.zeros_like(p)
+    phases = {"online language tower, forward + backward": language,
+              "online image towers over s, forward + backward": towers_with_gradients,
+              "image towers over s' without gradients (target" + (", online" if double_q else "") + ")":
+                  towers_without_gradients,
+              "heads, loss and the heads' backward (target encodings cached)": heads_and_loss,
+              "gradient clipping": clipping, "Adam step": optimizer.step}
+    snapshot = [p.detach().clone() for p in online.parameters()]
+    out = {name: _time(fn, repeats) for name, fn in phases.items()}
+    with torch.no_grad():  # the timed Adam steps moved the weights: put them back
+        for p, saved in zip(online.parameters(), snapshot):
+            p.copy_(saved)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -138,6 +203,11 @@ def main(argv: list[str] | None = None) -> int:
     t_fast = _time(fast, ns.updates)
     print(f"one update ({defaults.n_step}-step returns, Double DQN {'on' if dq else 'off'}), batch 32: naive {t_naive * 1e3:.1f} ms, optimised {t_fast * 1e3:.1f} ms "
           f"({t_naive / t_fast:.1f}x); same loss {la:.6f} vs {lb:.6f}, max weight difference after one step {diff:.1e}")
+    phases = update_phases(online, target, opt_fast, batches, cache, dq, max(10, ns.updates // 2))
+    print(f"where one optimised update goes (each phase timed alone; whole update {t_fast * 1e3:.1f} ms, phases sum "
+          f"to {sum(phases.values()) * 1e3:.1f} ms):")
+    for name, seconds in sorted(phases.items(), key=lambda kv: -kv[1]):
+        print(f"  {seconds * 1e3:6.2f} ms  {100 * seconds / t_fast:4.0f}%  {name}")
     t_update = t_fast
     if ns.threads >= 2:
         with ThreadPoolExecutor(1) as side:

@@ -336,6 +336,7 @@ def test_bench_train_prints_its_figures_for_two_cores(capsys):
     out = capsys.readouterr().out
     assert "env steps/s" in out and "updates/s" in out
     assert "two branches" in out and "projected 2.5M-step run" in out
+    assert "where one optimised update goes" in out and "Adam step" in out and "online language tower" in out
 
 
 def test_prefixes_flag_trains_on_the_directions_and_their_prefixes(tmp_path, monkeypatch):
