@@ -37,7 +37,7 @@ from typing import Any, Iterator, Sequence
 
 import numpy as np
 
-__all__ = ["CONTROL_SPLITS", "LANGUAGE_CONTROLS", "ShownDirections", "check_control", "control_log", "controlled_out",
+__all__ = ["CONTROL_SPLITS", "LANGUAGE_CONTROLS", "ShownDirections", "check_control", "controlled_out", "reference_log",
            "run_controls", "main"]
 
 #: The language an agent is shown; ``given`` is the normal evaluation.
@@ -111,7 +111,7 @@ class ShownDirections:
         return self._shown[int(episode.index)][1]
 
 
-def control_log(results: str | Path, language: str, name: str, split: str, seed: int) -> Path:
+def reference_log(results: str | Path, language: str, name: str, split: str, seed: int) -> Path:
     """Where the stored log of a reference run lives: ``logs/<name>/<split>/s<seed>/`` for the given
     language (the leaderboard's), ``logs/controls/<control>/<name>/<split>/s<seed>/`` under a control."""
     base = Path(results) / "logs" / ("" if language == "given" else f"controls/{language}")
@@ -124,7 +124,7 @@ def run_controls(results: str | Path = "results", splits: Sequence[str] | None =
                  ) -> Iterator[tuple[str, int, str, str, dict, float]]:
     """Evaluate the reference checkpoints of ``family`` (epsilon 0.05, as on the leaderboard) under
     each control of ``languages`` on ``splits`` (default :data:`CONTROL_SPLITS`), storing each log at
-    :func:`control_log`; yields ``(name, seed, split, language, summary, seconds)``."""
+    :func:`reference_log`; yields ``(name, seed, split, language, summary, seconds)``."""
     from benchmark.reference import run_reference
 
     languages = [check_control(language) for language in languages]

@@ -67,7 +67,7 @@ def run_reference(results: str | Path = "results", splits: Sequence[str] | None 
     ``results/logs/controls/<control>/``, apart from the leaderboard's.
     """
     from agents.follownet import EVAL_EPSILON, FollowNetAgent
-    from benchmark.controls import check_control, control_log, controlled_out
+    from benchmark.controls import check_control, controlled_out, reference_log
     from benchmark.evaluate import evaluate
     from benchmark.records import write_records
     from envs.splits import list_splits
@@ -98,7 +98,7 @@ def run_reference(results: str | Path = "results", splits: Sequence[str] | None 
             start = time.perf_counter()
             report = evaluate(policy, split, seed=seed, out=results / "runs" / f"{name}-s{seed}" /
                               controlled_out(split, language), progress=progress, language=language)
-            write_records(control_log(results, language, name, split, seed), report.records)
+            write_records(reference_log(results, language, name, split, seed), report.records)
             yield name, seed, split, report.summary, time.perf_counter() - start
 
 
