@@ -77,30 +77,42 @@ def smooth(values: np.ndarray, window: int) -> np.ndarray:
 def fig4a(logs: dict[str, dict[int, dict[str, list]]], path: Path, title: str = "paper-train-v0") -> Path:
     """Held-out return and full success, and the training episodes' full success, against env steps,
     per agent: mean over seeds (faint) and its moving average over :data:`SMOOTHING` points, the
-    range across seeds shaded."""
+    range across seeds shaded. When some agent's runs are much shorter than the longest (the
+    ``-200k`` family beside the full budget), a second row zooms on their range."""
     plt = _pyplot()
-    fig, axes = plt.subplots(1, len(CURVES), figsize=(4.2 * len(CURVES), 3.2), squeeze=False)
-    for ax, (key, label) in zip(axes[0], CURVES):
+    curves: dict[str, list[tuple[str, list[int], np.ndarray]]] = {}
+    for key, _ in CURVES:
+        curves[key] = []
         for agent in sorted(logs):
             runs = [dict(s.get(key, [])) for s in logs[agent].values()]
             steps = sorted(set.intersection(*(set(r) for r in runs))) if runs else []
-            if not steps:
-                continue
-            values = np.array([[r[t] for t in steps] for r in runs])
-            color = COLORS.get(agent.removesuffix(SHORT))
-            style = "--" if agent.endswith(SHORT) else "-"
-            seeds = f"{len(runs)} seed{'s' if len(runs) > 1 else ''}"
-            mean = values.mean(0)
-            ax.plot(steps, mean, style, color=color, alpha=0.25, linewidth=0.6)
-            ax.plot(steps, smooth(mean, SMOOTHING), style, color=color, label=f"{agent} ({seeds})")
-            if len(runs) > 1:
-                ax.fill_between(steps, smooth(values.min(0), SMOOTHING), smooth(values.max(0), SMOOTHING),
-                                color=color, alpha=0.2, linewidth=0)
-        ax.xaxis.set_major_formatter(lambda x, _pos: f"{x / 1000:g}k")
-        ax.set_xlabel("env steps (robot-steps)")
-        ax.set_ylabel(label)
-        ax.set_title(f"trained on {title}", fontsize=9)
-        ax.legend(fontsize=7)
+            if steps:
+                curves[key].append((agent, steps, np.array([[r[t] for t in steps] for r in runs])))
+    ends = [steps[-1] for drawn in curves.values() for _, steps, _ in drawn]
+    zoom = min(ends) if ends and min(ends) < 0.5 * max(ends) else None
+    rows = 1 if zoom is None else 2
+    fig, axes = plt.subplots(rows, len(CURVES), figsize=(4.2 * len(CURVES), 3.2 * rows), squeeze=False)
+    for row in range(rows):
+        for ax, (key, label) in zip(axes[row], CURVES):
+            for agent, steps, values in curves[key]:
+                color = COLORS.get(agent.removesuffix(SHORT))
+                style = "--" if agent.endswith(SHORT) else "-"
+                seeds = f"{len(values)} seed{'s' if len(values) > 1 else ''}"
+                mean = values.mean(0)
+                ax.plot(steps, mean, style, color=color, alpha=0.25, linewidth=0.6)
+                ax.plot(steps, smooth(mean, SMOOTHING), style, color=color, label=f"{agent} ({seeds})")
+                if len(values) > 1:
+                    ax.fill_between(steps, smooth(values.min(0), SMOOTHING), smooth(values.max(0), SMOOTHING),
+                                    color=color, alpha=0.2, linewidth=0)
+            ax.xaxis.set_major_formatter(lambda x, _pos: f"{x / 1000:g}k")
+            ax.set_xlabel("env steps (robot-steps)")
+            ax.set_ylabel(label)
+            if row == 0:
+                ax.set_title(f"trained on {title}", fontsize=9)
+            else:
+                ax.set_xlim(0, zoom * 1.02)
+                ax.set_title(f"trained on {title}: the first {zoom / 1000:g}k steps", fontsize=9)
+            ax.legend(fontsize=7)
     fig.tight_layout()
     return _save(fig, path)
 

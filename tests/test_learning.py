@@ -28,6 +28,16 @@ def test_learning_curves_from_training_logs(tmp_path):
     assert sorted(logs) == ["follownet", "no-attention-200k"] and sorted(logs["follownet"]) == [0, 1]
     assert logs["follownet"][1]["eval/full_success"] == [(10000, 0.0), (20000, 0.5)]
     assert fig4a(logs, tmp_path / "fig4a.png").stat().st_size > 1000
+    # A run 25 times as long as the others: a second row zooms on the short ones.
+    import matplotlib.image
+
+    one_row = matplotlib.image.imread(fig4a(logs, tmp_path / "one.png")).shape[0]
+    longer = "\n".join(rows + [f"500000,1,0.0,{k},0.1" for k in
+                               ("eval/episodic_return", "eval/full_success", "charts/full_success")]) + "\n"
+    (tmp_path / "follownet-paper-train-v0-s0.csv").write_text(longer)
+    (tmp_path / "follownet-paper-train-v0-s1.csv").write_text(longer)
+    two_rows = matplotlib.image.imread(fig4a(read_training_logs(tmp_path), tmp_path / "two.png")).shape[0]
+    assert two_rows > 1.8 * one_row
 
 
 def test_every_curve_of_fig4a_is_in_every_committed_training_log():
