@@ -688,10 +688,16 @@ def _reference_name(attention: bool) -> str:
     return next(name for name, attends in REFERENCE_AGENTS.items() if attends == bool(attention))
 
 
+def checkpoint_file(agent: str, family: str, seed: int) -> str:
+    """File name (in :data:`CHECKPOINT_DIR`) of a per-seed reference checkpoint:
+    ``<agent>-<family>-s<seed>.pt`` (families: benchmark.reference.FAMILIES)."""
+    return f"{agent}-{family}-s{int(seed)}.pt"
+
+
 def shipped_checkpoint(agent: str) -> str:
     """File name (in :data:`CHECKPOINT_DIR`) of the registered reference agent ``agent``: its
     full-budget paper-train-v0 run of training seed 0 (benchmark.reference's ``paper`` family)."""
-    return f"{agent}-paper-s0.pt"
+    return checkpoint_file(agent, "paper", 0)
 
 
 class FollowNetAgent:

@@ -140,13 +140,14 @@ def augmentation_suffix(args: Args) -> str:
     return (f"+generated{args.generated}" if args.generated else "") + ("+prefixes" if args.prefixes else "")
 
 
-def training_split(args: Args, split: Any) -> Any:
+def training_split(args: Args, split: Any, step_limit: int | None = None) -> Any:
     """The split the training env plays: ``split`` with ``--generated`` directions, then with
-    ``--prefixes``, and the training step limit of ``split`` itself (:func:`training_step_limit`), so
-    that an augmentation never changes how long the split's own episodes may run."""
+    ``--prefixes``, and the training step limit of ``split`` itself (:func:`training_step_limit`, or
+    ``step_limit`` when the caller has resolved it already), so that an augmentation never changes how
+    long the split's own episodes may run."""
     from envs.splits import with_generated, with_prefixes
 
-    limit = training_step_limit(split, args.step_limit)
+    limit = step_limit if step_limit is not None else training_step_limit(split, args.step_limit)
     out = split
     if args.generated:
         from agents.oracle import route_lengths
@@ -650,16 +651,17 @@ def _flag(name: str, value: Any) -> str:
     return f"{flag} {value!r}"
 
 
-def resolved_sizes(values: dict[str, Any], split: Any) -> dict[str, int]:
+def resolved_sizes(values: dict[str, Any], split: Any, step_limit: int | None = None) -> dict[str, int]:
     """The values that ``houses``, ``robots`` and ``step_limit`` of 0 ("the default") stand for on
-    ``split`` (the training split before any augmentation), as the training env is built with them."""
+    ``split`` (the training split before any augmentation), as the training env is built with them.
+    ``step_limit``, when given, is the already resolved limit (resolving it plans every episode's route)."""
     robots = int(values["robots"] or split.robots)
-    return {"robots": robots, "houses": int(values["houses"] or max(1, round(32 / robots))),
-            "step_limit": training_step_limit(split, values["step_limit"])}
+    limit = step_limit if step_limit is not None else training_step_limit(split, values["step_limit"])
+    return {"robots": robots, "houses": int(values["houses"] or max(1, round(32 / robots))), "step_limit": limit}
 
 
 def check_resumed_args(saved: dict[str, Any], args: Args, state_path: Path, env_step: int,
-                       split: Any = None) -> list[str]:
+                       split: Any = None, sizes: dict[str, int] | None = None) -> list[str]:
     """Compare the options a state was written with to this run's.
 
     An option outside :data:`RESUMABLE_ARGS` with another value is refused (ValueError naming every
@@ -667,7 +669,8 @@ def check_resumed_args(saved: dict[str, Any], args: Args, state_path: Path, env_
     are printed to stderr, with the epsilon they give at ``env_step`` when the schedule moves, and
     returned as ``"name: old -> new"``. Options missing from an older state count as their defaults.
     With ``split`` (the training split), ``--houses``, ``--robots`` and ``--step-limit`` are compared
-    by what they resolve to (:func:`resolved_sizes`), so that 0 and the value 0 stands for agree.
+    by what they resolve to (:func:`resolved_sizes`), so that 0 and the value 0 stands for agree;
+    ``sizes`` are this run's, when already resolved.
     """
     defaults = {f.name: f.default for f in fields(Args)}
     old_of = {f.name: saved.get(f.name, defaults[f.name]) for f in fields(Args)}
@@ -675,7 +678,9 @@ def check_resumed_args(saved: dict[str, Any], args: Args, state_path: Path, env_
     differs = {name: old_of[name] != new_of[name] for name in old_of}
     shown: dict[str, dict[str, str]] = {"old": {}, "new": {}}  # "--houses 0" is shown as "--houses 0 (= 16)"
     if split is not None and old_of["split"] == new_of["split"]:  # else refused on --split anyway
-        old_sizes, new_sizes = resolved_sizes(old_of, split), resolved_sizes(new_of, split)
+        new_sizes = sizes if sizes is not None else resolved_sizes(new_of, split)
+        same_limit = old_of["step_limit"] == new_of["step_limit"]  # then it resolves the same: plan once
+        old_sizes = resolved_sizes(old_of, split, new_sizes["step_limit"] if same_limit else None)
         for name in old_sizes:
             differs[name] = old_sizes[name] != new_sizes[name]  # the same env either way is not a change
             for side, values, sizes in (("old", old_of, old_sizes), ("new", new_of, new_sizes)):
@@ -749,11 +754,11 @@ def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: E
     from envs.splits import split_digest
 
     base_split = resolve_split(split if split is not None else args.split)
-    train_split = training_split(args, base_split)
+    sizes = resolved_sizes(vars(args), base_split)
+    train_split = training_split(args, base_split, sizes["step_limit"])
     # What the env plays, so a resumed run can tell if an augmentation would now give other episodes.
     played = {"train_split": train_split.name, "train_split_digest": split_digest(train_split)}
     held_out = resolve_split(eval_split if eval_split is not None else args.eval_split)
-    sizes = resolved_sizes(vars(args), base_split)
     robots, houses = sizes["robots"], sizes["houses"]
     env = batched_env(train_split, houses=houses, robots=robots, seed=args.seed, mode="train", copy=False)
     eval_env = batched_env(eval_subset(held_out, args.eval_episodes, seed=0), houses=args.eval_houses,
@@ -785,7 +790,7 @@ def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: E
         state = torch.load(state_path, map_location="cpu", weights_only=True)
         if state.get("format") != STATE_FORMAT:
             raise ValueError(f"{state_path} is not a training state (format {state.get('format')!r})")
-        check_resumed_args(state.get("args", {}), args, state_path, int(state["env_step"]), base_split)
+        check_resumed_args(state.get("args", {}), args, state_path, int(state["env_step"]), base_split, sizes)
         saved_digest = state.get("train_split_digest", played["train_split_digest"])  # older states lack it
         if saved_digest != played["train_split_digest"]:
             raise ValueError(f"{state_path} was trained on {state.get('train_split')!r} with digest {saved_digest[:16]}, "

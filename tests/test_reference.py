@@ -5,9 +5,10 @@ from __future__ import annotations
 import pytest
 import torch
 
-from agents.follownet import FollowNet, save_checkpoint
+from agents.base import REFERENCE_AGENTS
+from agents.follownet import FollowNet, checkpoint_file, save_checkpoint, shipped_checkpoint
 from benchmark.records import read_records
-from benchmark.reference import reference_checkpoints, run_reference
+from benchmark.reference import CHECKPOINT, FAMILIES, reference_checkpoints, run_reference
 from envs.catalog import NUM_CLASSES
 from envs.language import load_vocabulary
 
@@ -25,6 +26,15 @@ def test_per_seed_checkpoints_are_scored_under_their_seed(tmp_path):
         ("follownet", 3, "paper-table1-v0"), ("no-attention", 1, "paper-table1-v0")]
     records = read_records(tmp_path / "results/logs/follownet/paper-table1-v0/s3/episodes.jsonl.gz")
     assert len(records) == 30 and {r["seed"] for r in records} == {3} and {r["agent"] for r in records} == {"follownet"}
+
+
+def test_checkpoint_file_names_parse_back_for_every_agent_family_and_seed():
+    for agent in REFERENCE_AGENTS:
+        for family in FAMILIES:
+            for seed in (0, 12):
+                match = CHECKPOINT.match(checkpoint_file(agent, family, seed))
+                assert match and (match["agent"], match["family"], int(match["seed"])) == (agent, family, seed)
+        assert CHECKPOINT.match(shipped_checkpoint(agent))["family"] == "paper"
 
 
 def test_gen_family_checkpoints_get_their_own_leaderboard_name(tmp_path):
