@@ -140,14 +140,13 @@ def augmentation_suffix(args: Args) -> str:
     return (f"+generated{args.generated}" if args.generated else "") + ("+prefixes" if args.prefixes else "")
 
 
-def training_split(args: Args, split: Any, step_limit: int | None = None) -> Any:
+def training_split(args: Args, split: Any) -> Any:
     """The split the training env plays: ``split`` with ``--generated`` directions, then with
-    ``--prefixes``, and the training step limit of ``split`` itself (:func:`training_step_limit`, or
-    ``step_limit`` when the caller has resolved it already), so that an augmentation never changes how
-    long the split's own episodes may run."""
+    ``--prefixes``, and the training step limit of ``split`` itself (:func:`training_step_limit`), so
+    that an augmentation never changes how long the split's own episodes may run."""
     from envs.splits import with_generated, with_prefixes
 
-    limit = step_limit if step_limit is not None else training_step_limit(split, args.step_limit)
+    limit = training_step_limit(split, args.step_limit)
     out = split
     if args.generated:
         from agents.oracle import route_lengths
@@ -683,9 +682,9 @@ def check_resumed_args(saved: dict[str, Any], args: Args, state_path: Path, env_
         old_sizes = resolved_sizes(old_of, split, new_sizes["step_limit"] if same_limit else None)
         for name in old_sizes:
             differs[name] = old_sizes[name] != new_sizes[name]  # the same env either way is not a change
-            for side, values, sizes in (("old", old_of, old_sizes), ("new", new_of, new_sizes)):
+            for side, values, resolved in (("old", old_of, old_sizes), ("new", new_of, new_sizes)):
                 if values[name] == 0:
-                    shown[side][name] = f" (= {sizes[name]})"
+                    shown[side][name] = f" (= {resolved[name]})"
     refused = [f"{_flag(f.name, old_of[f.name])}{shown['old'].get(f.name, '')} (this run: "
                f"{_flag(f.name, new_of[f.name])}{shown['new'].get(f.name, '')})"
                for f in fields(Args) if f.name not in RESUMABLE_ARGS and differs[f.name]]
@@ -754,8 +753,8 @@ def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: E
     from envs.splits import split_digest
 
     base_split = resolve_split(split if split is not None else args.split)
-    sizes = resolved_sizes(vars(args), base_split)
-    train_split = training_split(args, base_split, sizes["step_limit"])
+    train_split = training_split(args, base_split)
+    sizes = resolved_sizes(vars(args), base_split, train_split.step_limit)  # its limit is the resolved one
     # What the env plays, so a resumed run can tell if an augmentation would now give other episodes.
     played = {"train_split": train_split.name, "train_split_digest": split_digest(train_split)}
     held_out = resolve_split(eval_split if eval_split is not None else args.eval_split)
