@@ -332,12 +332,20 @@ def build_tables(groups: Groups) -> dict[str, str]:
 
 
 CONTROLS_TABLE = "tables/language_controls.md"
+COVERAGE_TABLE = "tables/route_coverage.md"
 
 
 def build_all(by_language: Mapping[str, Groups]) -> dict[str, str]:
-    """:func:`build_tables` of the leaderboard's records and, when there are controlled ones,
-    :func:`controls_table` as ``tables/language_controls.md``."""
-    files = build_tables(by_language.get("given", {}))
+    """:func:`build_tables` of the leaderboard's records, :func:`benchmark.coverage.coverage_table`
+    as ``tables/route_coverage.md`` when the logs hold training routes and evaluation episodes in
+    their houses, and, when there are controlled records, :func:`controls_table` as
+    ``tables/language_controls.md``."""
+    from benchmark.coverage import coverage_table
+
+    given = by_language.get("given", {})
+    files = build_tables(given)
+    if (text := coverage_table(given, AGENT_ORDER)) is not None:
+        files[COVERAGE_TABLE] = text
     if set(by_language) - {"given"}:
         files[CONTROLS_TABLE] = controls_table(by_language)
     return files
@@ -345,7 +353,8 @@ def build_all(by_language: Mapping[str, Groups]) -> dict[str, str]:
 
 def write_tables(results: str | Path = "results", include_runs: bool = False) -> list[Path]:
     """Rebuild every table under ``results`` from its logs; returns the files written (sorted).
-    A ``tables/language_controls.md`` left from logs that are gone is removed."""
+    A ``tables/language_controls.md`` or ``tables/route_coverage.md`` left from logs that are gone
+    is removed."""
     results = Path(results)
     logs = find_logs(results, include_runs=include_runs)
     by_language = group_by_language(logs)
@@ -353,8 +362,9 @@ def write_tables(results: str | Path = "results", include_runs: bool = False) ->
         raise FileNotFoundError(f"no episode logs (episodes.jsonl[.gz]) under {results / 'logs'}"
                                 + (" other than runs under a language control" if by_language else ""))
     files = build_all(by_language)
-    if CONTROLS_TABLE not in files and (results / CONTROLS_TABLE).exists():
-        (results / CONTROLS_TABLE).unlink()
+    for optional in (CONTROLS_TABLE, COVERAGE_TABLE):
+        if optional not in files and (results / optional).exists():
+            (results / optional).unlink()
     written = []
     for rel, text in sorted(files.items()):
         write_atomic(results / rel, text)

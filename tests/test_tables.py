@@ -102,5 +102,6 @@ def test_committed_tables_are_what_the_committed_logs_give():
     assert built, "no logs under results/logs"
     for name, text in built.items():
         assert (root / name).read_text() == text, f"results/{name} is stale: run python -m benchmark tables"
-    if T.CONTROLS_TABLE not in built:
-        assert not (root / T.CONTROLS_TABLE).exists(), f"results/{T.CONTROLS_TABLE} has no logs left"
+    for optional in (T.CONTROLS_TABLE, T.COVERAGE_TABLE):
+        if optional not in built:
+            assert not (root / optional).exists(), f"results/{optional} has no logs left"

@@ -1,0 +1,163 @@
+"""Route coverage: how much of an evaluation episode's route the training episodes already drive.
+
+A *move* is an ordered pair of consecutive nodes of a reference route (the oracle's shortest node
+path through the waypoints, the records' ``reference``). The coverage of an evaluation episode is
+the share of its route's moves that some training episode's route in the same house also makes
+(a training episode: a record of a split whose role is ``train``, :func:`envs.splits.training_splits`).
+At coverage 1 the episode asks for no move that training never rewarded, every door taken the way a
+training direction takes it: an agent that fails there has the moves and misses the reading of the
+words. At low coverage the route itself is new, and failing it says less about language.
+
+``tables/route_coverage.md`` (written by ``python -m benchmark tables`` with the other tables, from
+the logs alone) gives, for every evaluation split whose houses have training routes in the logs,
+full success per agent by coverage band, and for splits of at most :data:`DETAIL_MAX` directions,
+one row per direction. Coverage is measured against the training split of the episode's houses
+(``paper-train-v0`` for the paper houses, ``gen-train-v0`` for the generated training houses), so it
+describes an agent trained on that split; an agent trained elsewhere never drove those routes.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from typing import Any, Iterable, Mapping, Sequence
+
+__all__ = ["BANDS", "DETAIL_MAX", "coverage", "coverage_table", "training_moves"]
+
+Move = tuple[tuple[int, int], tuple[int, int]]
+Groups = Mapping[tuple[str, str], Mapping[int, Sequence[Mapping[str, Any]]]]
+
+#: Titles and lower bounds of the coverage bands, best first: all moves trained, at least 80%, less.
+BANDS: tuple[tuple[str, float], ...] = (("100%", 1.0), ("80% to <100%", 0.8), ("under 80%", 0.0))
+#: Splits with at most this many directions also get one row per direction.
+DETAIL_MAX = 20
+#: The agents of the per-direction rows, when present: the word-blind baseline and the references.
+DETAIL_AGENTS: tuple[str, ...] = ("turn-at-wall", "follownet", "no-attention")
+
+
+def _moves(route: Sequence[Sequence[int]]) -> list[Move]:
+    nodes = [(int(n[0]), int(n[1])) for n in route]
+    return list(zip(nodes, nodes[1:]))
+
+
+def training_moves(records: Iterable[Mapping[str, Any]]) -> dict[str, set[Move]]:
+    """Every move of the reference routes of ``records`` (training episodes), keyed by house.
+    Records without a ``reference`` contribute nothing."""
+    moves: dict[str, set[Move]] = defaultdict(set)
+    for record in records:
+        if record.get("reference"):
+            moves[record["house"]].update(_moves(record["reference"]))
+    return dict(moves)
+
+
+def coverage(record: Mapping[str, Any], moves: Mapping[str, set[Move]]) -> float | None:
+    """Share of the moves of ``record``'s reference route that are in ``moves[record's house]``;
+    None when the record has no reference or its house has no training moves. A route of one node
+    (start on the goal) has no move and counts as covered."""
+    route = record.get("reference")
+    trained = moves.get(record["house"])
+    if not route or not trained:
+        return None
+    own = _moves(route)
+    return 1.0 if not own else sum(m in trained for m in own) / len(own)
+
+
+def _band(value: float) -> int:
+    """Index in :data:`BANDS` of a coverage (a share of a route's moves: 1.0 exactly when all are)."""
+    return next(i for i, (_, lo) in enumerate(BANDS) if value >= lo)
+
+
+def _training_records(groups: Groups) -> list[Mapping[str, Any]]:
+    from envs.splits import training_splits
+
+    train = set(training_splits())
+    return [r for (split, _), by_seed in sorted(groups.items()) if split in train
+            for recs in by_seed.values() for r in recs]
+
+
+def _reference_routes(groups: Groups, split: str) -> dict[int, Mapping[str, Any]]:
+    """One record per episode of ``split`` that carries its reference route (any agent's: the route
+    is the episode's, not the agent's)."""
+    out: dict[int, Mapping[str, Any]] = {}
+    for (s, _), by_seed in sorted(groups.items()):
+        if s == split:
+            for recs in by_seed.values():
+                for r in recs:
+                    if r.get("reference") and r["episode"] not in out:
+                        out[r["episode"]] = r
+    return out
+
+
+def coverage_table(groups: Groups, agent_order: Sequence[str]) -> str | None:
+    """``tables/route_coverage.md``'s text, or None when no evaluation split has covered episodes.
+
+    ``groups`` is :func:`benchmark.tables.group_records`'s ``{(split, agent): {seed: records}}``;
+    ``agent_order`` orders the rows. A cell is full success in percent, the mean over the agent's
+    seeds of each seed's rate over the band's episodes (the band's episode count is in the header).
+    """
+    from envs.splits import training_splits
+
+    from benchmark.tables import agent_sort_key
+
+    moves = training_moves(_training_records(groups))
+    if not moves:
+        return None
+    train = set(training_splits())
+    rank = {a: i for i, a in enumerate(agent_order)}
+    lines = [
+        "# Route coverage",
+        "",
+        "<!-- Generated by `python -m benchmark tables` from results/logs/; do not edit by hand. -->",
+        "",
+        "Coverage of an episode: the share of the moves of its shortest route (ordered pairs of"
+        " consecutive nodes) that some training episode's shortest route in the same house also makes"
+        " (`benchmark/coverage.py`). At 100% the route asks for no move training never rewarded, so an"
+        " agent that fails it fails on the words, not on the way. Coverage is against the training"
+        " split of the episode's houses (paper-train-v0 for the paper houses, gen-train-v0 for the"
+        " generated training houses): it describes the agents trained there. Cells: full success in"
+        " percent (several seeds: the mean of the seeds' rates).",
+    ]
+    splits = sorted({s for s, _ in groups if s not in train})
+    wrote = False
+    for split in splits:
+        routes = _reference_routes(groups, split)
+        cover = {ep: c for ep, r in routes.items() if (c := coverage(r, moves)) is not None}
+        if not cover:
+            continue
+        wrote = True
+        band_of = {ep: _band(c) for ep, c in cover.items()}
+        counts = [sum(1 for b in band_of.values() if b == i) for i in range(len(BANDS))]
+        agents = sorted({a for s, a in groups if s == split},
+                        key=lambda a: (rank.get(a, len(rank)), agent_sort_key(a)))
+        lines += ["", f"## {split}", "",
+                  f"{len(cover)} episodes with a reference route; mean coverage"
+                  f" {100 * sum(cover.values()) / len(cover):.1f}%.", "",
+                  "| agent | " + " | ".join(f"{t} ({n} ep.)" for (t, _), n in zip(BANDS, counts)) + " |",
+                  "|" + "---|" * (1 + len(BANDS))]
+        for agent in agents:
+            cells = [_band_rate(groups[(split, agent)], lambda ep, i=i: band_of.get(ep) == i) for i in range(len(BANDS))]
+            lines.append(f"| {agent} | " + " | ".join(cells) + " |")
+        directions = sorted({r["direction"] for r in routes.values()})
+        if len(directions) <= DETAIL_MAX:
+            shown = [a for a in DETAIL_AGENTS if (split, a) in groups]
+            lines += ["", "| direction | text | episodes | coverage | " + " | ".join(shown) + " |",
+                      "|" + "---|" * (4 + len(shown))]
+            for direction in directions:
+                eps = sorted(ep for ep, r in routes.items() if r["direction"] == direction and ep in cover)
+                if not eps:
+                    continue
+                text = routes[eps[0]]["text"].replace("|", "/")
+                mean_cov = sum(cover[ep] for ep in eps) / len(eps)
+                wanted = set(eps)
+                cells = [_band_rate(groups[(split, a)], lambda ep: ep in wanted) for a in shown]
+                lines.append(f"| {direction} | {text} | {len(eps)} | {100 * mean_cov:.0f}% | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n" if wrote else None
+
+
+def _band_rate(by_seed: Mapping[int, Sequence[Mapping[str, Any]]], keep) -> str:
+    """Mean over seeds of each seed's full-success rate over its records whose episode ``keep``s."""
+    rates = []
+    for recs in by_seed.values():
+        kept = [r for r in recs if keep(r["episode"])]
+        if kept:
+            rates.append(sum(r["outcome"] == "full" for r in kept) / len(kept))
+    return f"{100 * sum(rates) / len(rates):.1f}" if rates else "—"

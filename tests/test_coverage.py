@@ -1,0 +1,85 @@
+"""Route coverage: the share of an evaluation route's moves that training routes make, and its table."""
+
+from __future__ import annotations
+
+import pytest
+
+from benchmark import coverage as C
+from benchmark import tables as T
+from benchmark.records import make_record, write_records
+
+
+def rec(split, episode, reference, outcome="full", agent="oracle", house="h", direction="d", seed=0):
+    reached = {"full": [1], "none": [None]}[outcome]
+    path = [[*reference[0], 1], [*reference[0], 2]]
+    return make_record(
+        split=split, episode=episode, house=house, direction=direction, text="exit the room.",
+        start=path[0], reached=reached, path=path, shortest=1, bumps=0, return_=0.0, agent=agent,
+        version="0", seed=seed, reference=reference,
+    )
+
+
+# Training routes in house h: (0,0) -> (0,1) -> (0,2) and (0,2) -> (1,2).
+TRAIN = [rec("paper-train-v0", 0, [[0, 0], [0, 1], [0, 2]]), rec("paper-train-v0", 1, [[0, 2], [1, 2]])]
+
+
+def test_coverage_counts_ordered_moves_of_the_same_house():
+    moves = C.training_moves(TRAIN)
+    assert moves == {"h": {((0, 0), (0, 1)), ((0, 1), (0, 2)), ((0, 2), (1, 2))}}
+    assert C.coverage(rec("e", 0, [[0, 0], [0, 1], [0, 2], [1, 2]]), moves) == 1.0
+    assert C.coverage(rec("e", 0, [[0, 0], [0, 1], [1, 1]]), moves) == 0.5
+    # The same nodes walked the other way are moves training never made.
+    assert C.coverage(rec("e", 0, [[0, 2], [0, 1], [0, 0]]), moves) == 0.0
+    assert C.coverage(rec("e", 0, [[0, 1]]), moves) == 1.0  # no move to make
+    assert C.coverage(rec("e", 0, [[0, 0], [0, 1]], house="other"), moves) is None
+    no_reference = rec("e", 0, [[0, 0], [0, 1]])
+    del no_reference["reference"]
+    assert C.coverage(no_reference, moves) is None
+    assert C.training_moves([no_reference]) == {}
+
+
+def test_table_bands_and_per_direction_rows(tmp_path):
+    logs = tmp_path / "logs"
+    write_records(logs / "oracle/paper-train-v0/episodes.jsonl.gz", TRAIN)
+    novel = {  # episode: (route, direction); coverage 1, 1, 0.5, 0
+        0: ([[0, 0], [0, 1], [0, 2]], "a"), 1: ([[0, 2], [1, 2]], "a"),
+        2: ([[0, 0], [0, 1], [1, 1]], "b"), 3: ([[1, 2], [0, 2]], "b"),
+    }
+    # turn-at-wall finishes 0 and 2; follownet seed 0 finishes 0 and 1, seed 1 finishes 0 and 3.
+    write_records(logs / "turn-at-wall/paper-novel-v0/episodes.jsonl.gz", [
+        rec("paper-novel-v0", ep, r, "full" if ep in (0, 2) else "none", "turn-at-wall", direction=d)
+        for ep, (r, d) in novel.items()])
+    for seed, done in ((0, (0, 1)), (1, (0, 3))):
+        write_records(logs / f"follownet/paper-novel-v0/s{seed}/episodes.jsonl.gz", [
+            rec("paper-novel-v0", ep, r, "full" if ep in done else "none", "follownet", direction=d, seed=seed)
+            for ep, (r, d) in novel.items()])
+    written = {p.relative_to(tmp_path).as_posix() for p in T.write_tables(tmp_path)}
+    assert T.COVERAGE_TABLE in written
+    text = (tmp_path / T.COVERAGE_TABLE).read_text()
+    assert "## paper-train-v0" not in text and "## paper-novel-v0" in text
+    assert "4 episodes with a reference route; mean coverage 62.5%." in text
+    assert "| agent | 100% (2 ep.) | 80% to <100% (0 ep.) | under 80% (2 ep.) |" in text
+    assert "| turn-at-wall | 50.0 | — | 50.0 |" in text
+    assert "| follownet | 75.0 | — | 25.0 |" in text  # seeds 2/2 and 1/2 on the covered band
+    assert "| direction | text | episodes | coverage | turn-at-wall | follownet |" in text
+    assert "| a | exit the room. | 2 | 100% | 50.0 | 75.0 |" in text
+    assert "| b | exit the room. | 2 | 25% | 50.0 | 25.0 |" in text
+    # Without training routes in the logs the table has nothing to say, and a stale one goes.
+    (logs / "oracle/paper-train-v0/episodes.jsonl.gz").unlink()
+    written = {p.relative_to(tmp_path).as_posix() for p in T.write_tables(tmp_path)}
+    assert T.COVERAGE_TABLE not in written and not (tmp_path / T.COVERAGE_TABLE).exists()
+
+
+def test_committed_novel_routes_are_mostly_trained_moves():
+    """The finding README reports: most paper-novel-v0 routes make only moves that paper-train-v0's
+    routes make, so failing them is not for want of a trained way."""
+    from pathlib import Path
+
+    from benchmark.records import read_records
+
+    oracle = Path(__file__).resolve().parents[1] / "results" / "logs" / "oracle"
+    moves = C.training_moves(read_records(oracle / "paper-train-v0" / "episodes.jsonl.gz"))
+    novel = read_records(oracle / "paper-novel-v0" / "episodes.jsonl.gz")
+    covered = [C.coverage(r, moves) for r in novel]
+    assert len(novel) == 100 and None not in covered
+    assert covered.count(1.0) == 62 and min(covered) < 0.5
