@@ -79,8 +79,8 @@ def test_agent_and_seed_filters_pick_checkpoints_and_name_a_miss(tmp_path):
 
 def test_shipped_checkpoints_were_trained_with_the_documented_recipe():
     """Each shipped checkpoint's training options are the trainer's defaults (the README's one
-    command), but for what its family changes; the full-budget ones ran their whole budget, and the
-    registered agents are seed 0 of them."""
+    command), but for what its family changes; every one ran its whole budget, and the registered
+    agents are seed 0 of the full-budget ones."""
     import dataclasses
 
     from agents.follownet import load_checkpoint
@@ -99,8 +99,7 @@ def test_shipped_checkpoints_were_trained_with_the_documented_recipe():
             options = [name for name in expected if name not in EXECUTION_ARGS]
             defaults = {f.name: f.default for f in dataclasses.fields(Args)}  # options newer than the run
             assert {k: meta["args"].get(k, defaults[k]) for k in options} == {k: expected[k] for k in options}, path.name
-            if family != "gen":  # follownet-gen stopped at 90,024 of its 150,000
-                assert meta["env_steps"] >= expected["total_steps"], path.name
+            assert meta["env_steps"] >= expected["total_steps"], path.name
     for agent in ("follownet", "no-attention"):
         shipped = load_agent(agent)
         assert shipped.metadata["env_steps"] >= 2_500_000 and shipped.metadata["seed"] == 0
