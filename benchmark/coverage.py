@@ -19,7 +19,9 @@ describes an agent trained on that split; an agent trained elsewhere never drove
 from __future__ import annotations
 
 from collections import defaultdict
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+from envs.splits import training_splits
 
 __all__ = ["BANDS", "DETAIL_MAX", "coverage", "coverage_table", "training_moves"]
 
@@ -66,10 +68,7 @@ def _band(value: float) -> int:
     return next(i for i, (_, lo) in enumerate(BANDS) if value >= lo)
 
 
-def _training_records(groups: Groups) -> list[Mapping[str, Any]]:
-    from envs.splits import training_splits
-
-    train = set(training_splits())
+def _training_records(groups: Groups, train: set[str]) -> list[Mapping[str, Any]]:
     return [r for (split, _), by_seed in sorted(groups.items()) if split in train
             for recs in by_seed.values() for r in recs]
 
@@ -87,22 +86,18 @@ def _reference_routes(groups: Groups, split: str) -> dict[int, Mapping[str, Any]
     return out
 
 
-def coverage_table(groups: Groups, agent_order: Sequence[str]) -> str | None:
+def coverage_table(groups: Groups, sort_key: Callable[[str], Any] = str) -> str | None:
     """``tables/route_coverage.md``'s text, or None when no evaluation split has covered episodes.
 
     ``groups`` is :func:`benchmark.tables.group_records`'s ``{(split, agent): {seed: records}}``;
-    ``agent_order`` orders the rows. A cell is full success in percent, the mean over the agent's
-    seeds of each seed's rate over the band's episodes (the band's episode count is in the header).
+    ``sort_key`` orders the agents' rows (the leaderboard passes :func:`benchmark.tables.agent_sort_key`).
+    A cell is full success in percent: the mean over the agent's seeds of each seed's rate over the
+    band's episodes (the band's episode count is in the header).
     """
-    from envs.splits import training_splits
-
-    from benchmark.tables import agent_sort_key
-
-    moves = training_moves(_training_records(groups))
+    train = set(training_splits())
+    moves = training_moves(_training_records(groups, train))
     if not moves:
         return None
-    train = set(training_splits())
-    rank = {a: i for i, a in enumerate(agent_order)}
     lines = [
         "# Route coverage",
         "",
@@ -126,15 +121,15 @@ def coverage_table(groups: Groups, agent_order: Sequence[str]) -> str | None:
         wrote = True
         band_of = {ep: _band(c) for ep, c in cover.items()}
         counts = [sum(1 for b in band_of.values() if b == i) for i in range(len(BANDS))]
-        agents = sorted({a for s, a in groups if s == split},
-                        key=lambda a: (rank.get(a, len(rank)), agent_sort_key(a)))
+        agents = sorted({a for s, a in groups if s == split}, key=sort_key)
         lines += ["", f"## {split}", "",
                   f"{len(cover)} episodes with a reference route; mean coverage"
                   f" {100 * sum(cover.values()) / len(cover):.1f}%.", "",
                   "| agent | " + " | ".join(f"{t} ({n} ep.)" for (t, _), n in zip(BANDS, counts)) + " |",
                   "|" + "---|" * (1 + len(BANDS))]
         for agent in agents:
-            cells = [_band_rate(groups[(split, agent)], lambda ep, i=i: band_of.get(ep) == i) for i in range(len(BANDS))]
+            by_seed = groups[(split, agent)]
+            cells = [_band_rate(by_seed, lambda ep, i=i: band_of.get(ep) == i) for i in range(len(BANDS))]
             lines.append(f"| {agent} | " + " | ".join(cells) + " |")
         directions = sorted({r["direction"] for r in routes.values()})
         if len(directions) <= DETAIL_MAX:
@@ -149,7 +144,8 @@ def coverage_table(groups: Groups, agent_order: Sequence[str]) -> str | None:
                 mean_cov = sum(cover[ep] for ep in eps) / len(eps)
                 wanted = set(eps)
                 cells = [_band_rate(groups[(split, a)], lambda ep: ep in wanted) for a in shown]
-                lines.append(f"| {direction} | {text} | {len(eps)} | {100 * mean_cov:.0f}% | " + " | ".join(cells) + " |")
+                lines.append(f"| {direction} | {text} | {len(eps)} | {100 * mean_cov:.0f}% | "
+                             + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n" if wrote else None
 
 

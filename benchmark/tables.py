@@ -344,7 +344,7 @@ def build_all(by_language: Mapping[str, Groups]) -> dict[str, str]:
 
     given = by_language.get("given", {})
     files = build_tables(given)
-    if (text := coverage_table(given, AGENT_ORDER)) is not None:
+    if (text := coverage_table(given, agent_sort_key)) is not None:
         files[COVERAGE_TABLE] = text
     if set(by_language) - {"given"}:
         files[CONTROLS_TABLE] = controls_table(by_language)
