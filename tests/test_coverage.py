@@ -23,10 +23,17 @@ def rec(split, episode, reference, outcome="full", agent="oracle", house="h", di
 TRAIN = [rec("paper-train-v0", 0, [[0, 0], [0, 1], [0, 2]]), rec("paper-train-v0", 1, [[0, 2], [1, 2]])]
 
 
-def test_coverage_counts_ordered_moves_of_the_same_house():
+def test_coverage_counts_moves_with_where_they_came_from_in_the_same_house():
     moves = C.training_moves(TRAIN)
-    assert moves == {"h": {((0, 0), (0, 1)), ((0, 1), (0, 2)), ((0, 2), (1, 2))}}
-    assert C.coverage(rec("e", 0, [[0, 0], [0, 1], [0, 2], [1, 2]]), moves) == 1.0
+    a, b, c, d = (0, 0), (0, 1), (0, 2), (1, 2)
+    assert moves == {"h": {(None, a, b), (a, b, c), (None, b, c),  # route 0 and its "from anywhere" moves
+                           (None, c, d)}}  # route 1
+    # From (0, 1) any heading may leave for (0, 2); arriving from (0, 0) it goes straight on to (0, 2).
+    assert C.coverage(rec("e", 0, [[0, 1], [0, 2]]), moves) == 1.0
+    assert C.coverage(rec("e", 0, [[0, 0], [0, 1], [0, 2]]), moves) == 1.0
+    # Every pair of nodes of (0,0) (0,1) (0,2) (1,2) is trained, but no training route arrives at
+    # (0, 2) from (0, 1) and turns to (1, 2): one of three moves is new.
+    assert C.coverage(rec("e", 0, [[0, 0], [0, 1], [0, 2], [1, 2]]), moves) == pytest.approx(2 / 3)
     assert C.coverage(rec("e", 0, [[0, 0], [0, 1], [1, 1]]), moves) == 0.5
     # The same nodes walked the other way are moves training never made.
     assert C.coverage(rec("e", 0, [[0, 2], [0, 1], [0, 0]]), moves) == 0.0
@@ -41,29 +48,37 @@ def test_coverage_counts_ordered_moves_of_the_same_house():
 def test_table_bands_and_per_direction_rows(tmp_path):
     logs = tmp_path / "logs"
     write_records(logs / "oracle/paper-train-v0/episodes.jsonl.gz", TRAIN)
-    novel = {  # episode: (route, direction); coverage 1, 1, 0.5, 0
+    # A long straight training corridor, so that 5-move routes can be 4/5 (band edge 0.8) and 3/5 trained.
+    corridor = [[5, c] for c in range(7)]
+    write_records(logs / "oracle/paper-train-v0/episodes.jsonl.gz",
+                  TRAIN + [rec("paper-train-v0", 2, corridor)])
+    novel = {  # episode: (route, direction); coverage 1, 1, 0.5, 0, 0.8, 0.6
         0: ([[0, 0], [0, 1], [0, 2]], "a"), 1: ([[0, 2], [1, 2]], "a"),
         2: ([[0, 0], [0, 1], [1, 1]], "b"), 3: ([[1, 2], [0, 2]], "b"),
+        4: (corridor[:5] + [[6, 4]], "c"), 5: (corridor[:4] + [[6, 3], [7, 3]], "c"),
     }
-    # turn-at-wall finishes 0 and 2; follownet seed 0 finishes 0 and 1, seed 1 finishes 0 and 3.
+    # turn-at-wall finishes 0, 2 and 4; follownet seed 0 finishes 0, 1 and 5, seed 1 (which never
+    # played episode 1) finishes 3 and 4.
     write_records(logs / "turn-at-wall/paper-novel-v0/episodes.jsonl.gz", [
-        rec("paper-novel-v0", ep, r, "full" if ep in (0, 2) else "none", "turn-at-wall", direction=d)
+        rec("paper-novel-v0", ep, r, "full" if ep in (0, 2, 4) else "none", "turn-at-wall", direction=d)
         for ep, (r, d) in novel.items()])
-    for seed, done in ((0, (0, 1)), (1, (0, 3))):
+    for seed, done in ((0, (0, 1, 5)), (1, (3, 4))):
         write_records(logs / f"follownet/paper-novel-v0/s{seed}/episodes.jsonl.gz", [
             rec("paper-novel-v0", ep, r, "full" if ep in done else "none", "follownet", direction=d, seed=seed)
-            for ep, (r, d) in novel.items()])
+            for ep, (r, d) in novel.items() if (seed, ep) != (1, 1)])
     written = {p.relative_to(tmp_path).as_posix() for p in T.write_tables(tmp_path)}
     assert T.COVERAGE_TABLE in written
     text = (tmp_path / T.COVERAGE_TABLE).read_text()
     assert "## paper-train-v0" not in text and "## paper-novel-v0" in text
-    assert "4 episodes with a reference route; mean coverage 62.5%." in text
-    assert "| agent | 100% (2 ep.) | 80% to <100% (0 ep.) | under 80% (2 ep.) |" in text
-    assert "| turn-at-wall | 50.0 | — | 50.0 |" in text
-    assert "| follownet | 75.0 | — | 25.0 |" in text  # seeds 2/2 and 1/2 on the covered band
+    assert "6 episodes with a reference route; mean coverage 65.0%." in text
+    assert "| agent | 100% (2 ep.) | 80% to <100% (1 ep.) | under 80% (3 ep.) |" in text
+    assert "| turn-at-wall | 50.0 | 100.0 | 33.3 |" in text
+    # The mean of the seeds' rates, 2/2 and 0/1 on the covered band (pooled it would be 2/3 = 66.7).
+    assert "| follownet | 50.0 | 50.0 | 33.3 |" in text
     assert "| direction | text | episodes | coverage | turn-at-wall | follownet |" in text
-    assert "| a | exit the room. | 2 | 100% | 50.0 | 75.0 |" in text
+    assert "| a | exit the room. | 2 | 100% | 50.0 | 50.0 |" in text
     assert "| b | exit the room. | 2 | 25% | 50.0 | 25.0 |" in text
+    assert "| c | exit the room. | 2 | 70% | 50.0 | 50.0 |" in text
     # Without training routes in the logs the table has nothing to say, and a stale one goes.
     (logs / "oracle/paper-train-v0/episodes.jsonl.gz").unlink()
     written = {p.relative_to(tmp_path).as_posix() for p in T.write_tables(tmp_path)}
@@ -71,8 +86,8 @@ def test_table_bands_and_per_direction_rows(tmp_path):
 
 
 def test_committed_novel_routes_are_mostly_trained_moves():
-    """The finding README reports: most paper-novel-v0 routes make only moves that paper-train-v0's
-    routes make, so failing them is not for want of a trained way."""
+    """The figures README reports: 22 of the 100 paper-novel-v0 routes make only moves that
+    paper-train-v0's routes make, and some make fewer than half."""
     from pathlib import Path
 
     from benchmark.records import read_records
@@ -82,4 +97,4 @@ def test_committed_novel_routes_are_mostly_trained_moves():
     novel = read_records(oracle / "paper-novel-v0" / "episodes.jsonl.gz")
     covered = [C.coverage(r, moves) for r in novel]
     assert len(novel) == 100 and None not in covered
-    assert covered.count(1.0) == 62 and min(covered) < 0.5
+    assert covered.count(1.0) == 22 and min(covered) < 0.5
