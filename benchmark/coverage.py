@@ -81,16 +81,15 @@ def _training_records(groups: Groups, train: set[str]) -> list[Mapping[str, Any]
             for recs in by_seed.values() for r in recs]
 
 
-def _reference_routes(groups: Groups, split: str) -> dict[int, Mapping[str, Any]]:
-    """One record per episode of ``split`` that carries its reference route (any agent's: the route
+def _reference_routes(groups: Groups) -> dict[str, dict[int, Mapping[str, Any]]]:
+    """Per split, one record per episode that carries its reference route (any agent's: the route
     is the episode's, not the agent's)."""
-    out: dict[int, Mapping[str, Any]] = {}
-    for (s, _), by_seed in sorted(groups.items()):
-        if s == split:
-            for recs in by_seed.values():
-                for r in recs:
-                    if r.get("reference") and r["episode"] not in out:
-                        out[r["episode"]] = r
+    out: dict[str, dict[int, Mapping[str, Any]]] = defaultdict(dict)
+    for (split, _), by_seed in sorted(groups.items()):
+        for recs in by_seed.values():
+            for r in recs:
+                if r.get("reference"):
+                    out[split].setdefault(r["episode"], r)
     return out
 
 
@@ -121,10 +120,11 @@ def coverage_table(groups: Groups, sort_key: Callable[[str], Any] = str) -> str 
         " generated training houses): it describes the agents trained there. Cells: full success in"
         " percent (several seeds: the mean of the seeds' rates).",
     ]
+    routes_of = _reference_routes(groups)
     splits = sorted({s for s, _ in groups if s not in train})
     wrote = False
     for split in splits:
-        routes = _reference_routes(groups, split)
+        routes = routes_of.get(split, {})
         cover = {ep: c for ep, r in routes.items() if (c := coverage(r, moves)) is not None}
         if not cover:
             continue
@@ -159,7 +159,7 @@ def coverage_table(groups: Groups, sort_key: Callable[[str], Any] = str) -> str 
     return "\n".join(lines) + "\n" if wrote else None
 
 
-def _band_rate(by_seed: Mapping[int, Sequence[Mapping[str, Any]]], keep) -> str:
+def _band_rate(by_seed: Mapping[int, Sequence[Mapping[str, Any]]], keep: Callable[[int], bool]) -> str:
     """Mean over seeds of each seed's full-success rate over its records whose episode ``keep``s."""
     rates = []
     for recs in by_seed.values():

@@ -47,7 +47,6 @@ def test_coverage_counts_moves_with_where_they_came_from_in_the_same_house():
 
 def test_table_bands_and_per_direction_rows(tmp_path):
     logs = tmp_path / "logs"
-    write_records(logs / "oracle/paper-train-v0/episodes.jsonl.gz", TRAIN)
     # A long straight training corridor, so that 5-move routes can be 4/5 (band edge 0.8) and 3/5 trained.
     corridor = [[5, c] for c in range(7)]
     write_records(logs / "oracle/paper-train-v0/episodes.jsonl.gz",
