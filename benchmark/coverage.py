@@ -17,7 +17,9 @@ the logs alone) gives, for every evaluation split whose houses have training rou
 full success per agent by coverage band, and for splits of at most :data:`DETAIL_MAX` directions,
 one row per direction. Coverage is measured against the training split of the episode's houses
 (``paper-train-v0`` for the paper houses, ``gen-train-v0`` for the generated training houses), so it
-describes an agent trained on that split; an agent trained elsewhere never drove those routes.
+describes an agent trained on that split; an agent trained elsewhere never drove those routes, and
+its row is marked (``trained_on`` names each agent's training split; by default the reference
+agents', :func:`benchmark.reference.trained_on`).
 """
 
 from __future__ import annotations
@@ -76,6 +78,14 @@ def _band(value: float) -> int:
     return next(i for i, (_, lo) in enumerate(BANDS) if value >= lo)
 
 
+def _house_splits(records: Iterable[Mapping[str, Any]]) -> dict[str, set[str]]:
+    """The training splits each house has records in."""
+    out: dict[str, set[str]] = defaultdict(set)
+    for record in records:
+        out[record["house"]].add(record["split"])
+    return dict(out)
+
+
 def _training_records(groups: Groups, train: set[str]) -> list[Mapping[str, Any]]:
     return [r for (split, _), by_seed in sorted(groups.items()) if split in train
             for recs in by_seed.values() for r in recs]
@@ -93,16 +103,23 @@ def _reference_routes(groups: Groups) -> dict[str, dict[int, Mapping[str, Any]]]
     return out
 
 
-def coverage_table(groups: Groups, sort_key: Callable[[str], Any] = str) -> str | None:
+def coverage_table(groups: Groups, sort_key: Callable[[str], Any] = str,
+                   trained_on: Callable[[str], str | None] | None = None) -> str | None:
     """``tables/route_coverage.md``'s text, or None when no evaluation split has covered episodes.
 
     ``groups`` is :func:`benchmark.tables.group_records`'s ``{(split, agent): {seed: records}}``;
     ``sort_key`` orders the agents' rows (the leaderboard passes :func:`benchmark.tables.agent_sort_key`).
     A cell is full success in percent: the mean over the agent's seeds of each seed's rate over the
-    band's episodes (the band's episode count is in the header).
+    band's episodes (the band's episode count is in the header). ``trained_on(agent)`` is the split
+    an agent was trained on (None: unknown or untrained); an agent trained on a split other than the
+    one of the episodes' houses is marked with a dagger and named below the table.
     """
+    if trained_on is None:
+        from benchmark.reference import trained_on
     train = set(training_splits())
-    moves = training_moves(_training_records(groups, train))
+    records = _training_records(groups, train)
+    moves = training_moves(records)
+    house_splits = _house_splits(records)
     if not moves:
         return None
     lines = [
@@ -117,8 +134,9 @@ def coverage_table(groups: Groups, sort_key: Callable[[str], Any] = str) -> str 
         " training route makes where it makes it, so an agent that fails it fails on the words, not on"
         " the way. Coverage is against the training"
         " split of the episode's houses (paper-train-v0 for the paper houses, gen-train-v0 for the"
-        " generated training houses): it describes the agents trained there. Cells: full success in"
-        " percent (several seeds: the mean of the seeds' rates).",
+        " generated training houses): it describes the agents trained there; † marks an agent trained on"
+        " other houses, which never drove these routes. Cells: full success in percent (several seeds:"
+        " the mean of the seeds' rates).",
     ]
     routes_of = _reference_routes(groups)
     splits = sorted({s for s, _ in groups if s not in train})
@@ -132,6 +150,8 @@ def coverage_table(groups: Groups, sort_key: Callable[[str], Any] = str) -> str 
         band_of = {ep: _band(c) for ep, c in cover.items()}
         counts = [sum(1 for b in band_of.values() if b == i) for i in range(len(BANDS))]
         agents = sorted({a for s, a in groups if s == split}, key=sort_key)
+        own = set().union(*(house_splits.get(routes[ep]["house"], set()) for ep in cover))
+        elsewhere = {a: t for a in agents if (t := trained_on(a)) is not None and t not in own}
         lines += ["", f"## {split}", "",
                   f"{len(cover)} episodes with a reference route; mean coverage"
                   f" {100 * sum(cover.values()) / len(cover):.1f}%.", "",
@@ -140,11 +160,14 @@ def coverage_table(groups: Groups, sort_key: Callable[[str], Any] = str) -> str 
         for agent in agents:
             by_seed = groups[(split, agent)]
             cells = [_band_rate(by_seed, lambda ep, i=i: band_of.get(ep) == i) for i in range(len(BANDS))]
-            lines.append(f"| {agent} | " + " | ".join(cells) + " |")
+            lines.append(f"| {agent}{' †' if agent in elsewhere else ''} | " + " | ".join(cells) + " |")
+        if elsewhere:
+            lines += ["", f"† trained on {' or '.join(sorted(set(elsewhere.values())))}, not on these houses."]
         directions = sorted({r["direction"] for r in routes.values()})
         if len(directions) <= DETAIL_MAX:
             shown = [a for a in DETAIL_AGENTS if (split, a) in groups]
-            lines += ["", "| direction | text | episodes | coverage | " + " | ".join(shown) + " |",
+            heads = [a + (" †" if a in elsewhere else "") for a in shown]
+            lines += ["", "| direction | text | episodes | coverage | " + " | ".join(heads) + " |",
                       "|" + "---|" * (4 + len(shown))]
             for direction in directions:
                 eps = sorted(ep for ep, r in routes.items() if r["direction"] == direction and ep in cover)

@@ -29,6 +29,8 @@ from agents.base import REFERENCE_AGENTS
 #: 0); ``paper-200k``: paper-train-v0 runs of 200,000 steps (kept apart so that a row never
 #: averages seeds of different budgets); ``gen``: gen-train-v0.
 FAMILIES = {"paper": "", "paper-200k": "-200k", "gen": "-gen"}
+#: training family -> the split its checkpoints were trained on.
+FAMILY_SPLITS = {"paper": "paper-train-v0", "paper-200k": "paper-train-v0", "gen": "gen-train-v0"}
 CHECKPOINT = re.compile(r"^(?P<agent>%s)-(?P<family>%s)-s(?P<seed>\d+)\.pt$"
                         % ("|".join(map(re.escape, REFERENCE_AGENTS)),
                            "|".join(sorted(FAMILIES, key=len, reverse=True))))  # longest first: paper-200k before paper
@@ -52,6 +54,16 @@ def reference_name(agent: str, family: str, greedy: bool = False) -> str:
     ``follownet-gen``; with ``greedy`` (evaluated with epsilon 0, the paper's protocol) ``-greedy``
     is appended."""
     return agent + FAMILIES[family] + ("-greedy" if greedy else "")
+
+
+def trained_on(name: str) -> str | None:
+    """The training split of the reference agent called ``name`` on the leaderboard (``follownet``,
+    ``no-attention-gen-greedy``, ...), or None for any other agent (baselines, users' agents)."""
+    base = name.removesuffix("-greedy")
+    for family, suffix in FAMILIES.items():
+        if any(base == agent + suffix for agent in REFERENCE_AGENTS):
+            return FAMILY_SPLITS[family]
+    return None
 
 
 def run_reference(results: str | Path = "results", splits: Sequence[str] | None = None, family: str = "paper",

@@ -84,6 +84,31 @@ def test_table_bands_and_per_direction_rows(tmp_path):
     assert T.COVERAGE_TABLE not in written and not (tmp_path / T.COVERAGE_TABLE).exists()
 
 
+def test_agents_trained_on_other_houses_are_marked():
+    """Coverage of the generated houses' episodes is against gen-train-v0's routes: it describes
+    follownet-gen, not follownet (trained on paper-train-v0), whose row and column get a dagger."""
+    from benchmark.reference import trained_on
+
+    assert [trained_on(a) for a in ("follownet", "no-attention-greedy", "follownet-200k", "no-attention-gen-greedy",
+                                    "turn-at-wall", "my-agent", "follownet-gen-x")] == [
+        "paper-train-v0", "paper-train-v0", "paper-train-v0", "gen-train-v0", None, None, None]
+    groups = {("gen-train-v0", "oracle"): {0: [rec("gen-train-v0", 0, [[0, 0], [0, 1], [0, 2]], house="g")]}}
+    for agent in ("turn-at-wall", "follownet", "follownet-gen", "no-attention-greedy"):
+        groups[("gen-novel-v0", agent)] = {0: [rec("gen-novel-v0", 0, [[0, 0], [0, 1]], agent=agent, house="g")]}
+    text = C.coverage_table(groups)
+    rows = {line.split(" | ")[0]: line for line in text.splitlines() if line.startswith("| ")}
+    assert {"| follownet †", "| no-attention-greedy †", "| follownet-gen", "| turn-at-wall"} <= set(rows)
+    assert "† trained on paper-train-v0, not on these houses." in text
+    assert "| direction | text | episodes | coverage | turn-at-wall | follownet † |" in text
+    # On paper houses (paper-train-v0's routes) follownet is unmarked and follownet-gen is marked.
+    groups = {("paper-train-v0", "oracle"): {0: TRAIN}}
+    for agent in ("follownet", "follownet-gen"):
+        groups[("paper-novel-v0", agent)] = {0: [rec("paper-novel-v0", 0, [[0, 0], [0, 1]], agent=agent)]}
+    text = C.coverage_table(groups, trained_on=lambda a: {"follownet-gen": "gen-train-v0"}.get(a, "paper-train-v0"))
+    assert "| follownet | 100.0" in text and "| follownet-gen † | 100.0" in text
+    assert "† trained on gen-train-v0, not on these houses." in text
+
+
 def test_committed_novel_routes_are_mostly_trained_moves():
     """The figures README reports: 22 of the 100 paper-novel-v0 routes make only moves that
     paper-train-v0's routes make, and some make fewer than half."""
