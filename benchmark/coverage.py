@@ -112,7 +112,10 @@ def coverage_table(groups: Groups, sort_key: Callable[[str], Any] = str,
     A cell is full success in percent: the mean over the agent's seeds of each seed's rate over the
     band's episodes (the band's episode count is in the header). ``trained_on(agent)`` is the split
     an agent was trained on (None: unknown or untrained); an agent trained on a split other than the
-    one of the episodes' houses is marked with a dagger and named below the table.
+    one of the episodes' houses is marked with a dagger and named below the table (a split whose
+    houses lie in several training splits marks no agent trained on any of them). In the
+    per-direction rows such an agent gives way to its variant trained on these houses, when the
+    logs have one (``follownet-gen`` for ``follownet`` on the generated houses).
     """
     if trained_on is None:
         from benchmark.reference import trained_on
@@ -165,7 +168,7 @@ def coverage_table(groups: Groups, sort_key: Callable[[str], Any] = str,
             lines += ["", f"† trained on {' or '.join(sorted(set(elsewhere.values())))}, not on these houses."]
         directions = sorted({r["direction"] for r in routes.values()})
         if len(directions) <= DETAIL_MAX:
-            shown = [a for a in DETAIL_AGENTS if (split, a) in groups]
+            shown = [_detail_agent(a, agents, elsewhere) for a in DETAIL_AGENTS if (split, a) in groups]
             heads = [a + (" †" if a in elsewhere else "") for a in shown]
             lines += ["", "| direction | text | episodes | coverage | " + " | ".join(heads) + " |",
                       "|" + "---|" * (4 + len(shown))]
@@ -180,6 +183,15 @@ def coverage_table(groups: Groups, sort_key: Callable[[str], Any] = str,
                 lines.append(f"| {direction} | {text} | {len(eps)} | {100 * mean_cov:.0f}% | "
                              + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n" if wrote else None
+
+
+def _detail_agent(agent: str, agents: Sequence[str], elsewhere: Mapping[str, str]) -> str:
+    """The per-direction column for ``agent``: itself, or when it was trained on other houses the
+    first of its family's variants (``follownet-gen`` for ``follownet``) that was trained on these."""
+    if agent not in elsewhere:
+        return agent
+    return next((a for a in agents if a.startswith(agent + "-") and not a.endswith("-greedy")
+                 and a not in elsewhere), agent)
 
 
 def _band_rate(by_seed: Mapping[int, Sequence[Mapping[str, Any]]], keep: Callable[[int], bool]) -> str:

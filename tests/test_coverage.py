@@ -87,11 +87,13 @@ def test_table_bands_and_per_direction_rows(tmp_path):
 def test_agents_trained_on_other_houses_are_marked():
     """Coverage of the generated houses' episodes is against gen-train-v0's routes: it describes
     follownet-gen, not follownet (trained on paper-train-v0), whose row and column get a dagger."""
-    from benchmark.reference import trained_on
+    from benchmark.reference import FAMILIES, FAMILY_SPLITS, trained_on
 
-    assert [trained_on(a) for a in ("follownet", "no-attention-greedy", "follownet-200k", "no-attention-gen-greedy",
-                                    "turn-at-wall", "my-agent", "follownet-gen-x")] == [
-        "paper-train-v0", "paper-train-v0", "paper-train-v0", "gen-train-v0", None, None, None]
+    assert set(FAMILY_SPLITS) == set(FAMILIES)
+    assert [trained_on(a) for a in ("follownet", "no-attention-greedy", "follownet-200k", "follownet-gen",
+                                    "no-attention-gen-greedy", "turn-at-wall", "my-agent", "my-agent-greedy",
+                                    "follownet-gen-x")] == [
+        "paper-train-v0", "paper-train-v0", "paper-train-v0", "gen-train-v0", "gen-train-v0", None, None, None, None]
     groups = {("gen-train-v0", "oracle"): {0: [rec("gen-train-v0", 0, [[0, 0], [0, 1], [0, 2]], house="g")]}}
     for agent in ("turn-at-wall", "follownet", "follownet-gen", "no-attention-greedy"):
         groups[("gen-novel-v0", agent)] = {0: [rec("gen-novel-v0", 0, [[0, 0], [0, 1]], agent=agent, house="g")]}
@@ -99,13 +101,19 @@ def test_agents_trained_on_other_houses_are_marked():
     rows = {line.split(" | ")[0]: line for line in text.splitlines() if line.startswith("| ")}
     assert {"| follownet †", "| no-attention-greedy †", "| follownet-gen", "| turn-at-wall"} <= set(rows)
     assert "† trained on paper-train-v0, not on these houses." in text
-    assert "| direction | text | episodes | coverage | turn-at-wall | follownet † |" in text
+    # Per direction, follownet gives way to follownet-gen, trained on these houses; no-attention has
+    # no such variant here and stays, marked.
+    assert "| direction | text | episodes | coverage | turn-at-wall | follownet-gen |" in text
+    groups[("gen-novel-v0", "no-attention")] = groups.pop(("gen-novel-v0", "no-attention-greedy"))
+    text = C.coverage_table(groups)
+    assert "| direction | text | episodes | coverage | turn-at-wall | follownet-gen | no-attention † |" in text
     # On paper houses (paper-train-v0's routes) follownet is unmarked and follownet-gen is marked.
     groups = {("paper-train-v0", "oracle"): {0: TRAIN}}
     for agent in ("follownet", "follownet-gen"):
         groups[("paper-novel-v0", agent)] = {0: [rec("paper-novel-v0", 0, [[0, 0], [0, 1]], agent=agent)]}
-    text = C.coverage_table(groups, trained_on=lambda a: {"follownet-gen": "gen-train-v0"}.get(a, "paper-train-v0"))
+    text = C.coverage_table(groups)
     assert "| follownet | 100.0" in text and "| follownet-gen † | 100.0" in text
+    assert "| direction | text | episodes | coverage | follownet |" in text
     assert "† trained on gen-train-v0, not on these houses." in text
 
 
