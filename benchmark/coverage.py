@@ -154,7 +154,9 @@ def coverage_table(groups: Groups, sort_key: Callable[[str], Any] = str,
         counts = [sum(1 for b in band_of.values() if b == i) for i in range(len(BANDS))]
         agents = sorted({a for s, a in groups if s == split}, key=sort_key)
         own = set().union(*(house_splits.get(routes[ep]["house"], set()) for ep in cover))
-        elsewhere = {a: t for a in agents if (t := trained_on(a)) is not None and t not in own}
+        trained = {a: t for a in agents if (t := trained_on(a)) is not None}
+        elsewhere = {a: t for a, t in trained.items() if t not in own}
+        here = [a for a in agents if a in trained and a not in elsewhere]
         lines += ["", f"## {split}", "",
                   f"{len(cover)} episodes with a reference route; mean coverage"
                   f" {100 * sum(cover.values()) / len(cover):.1f}%.", "",
@@ -168,7 +170,7 @@ def coverage_table(groups: Groups, sort_key: Callable[[str], Any] = str,
             lines += ["", f"† trained on {' or '.join(sorted(set(elsewhere.values())))}, not on these houses."]
         directions = sorted({r["direction"] for r in routes.values()})
         if len(directions) <= DETAIL_MAX:
-            shown = [_detail_agent(a, agents, elsewhere) for a in DETAIL_AGENTS if (split, a) in groups]
+            shown = [_detail_agent(a, here, elsewhere) for a in DETAIL_AGENTS if (split, a) in groups]
             heads = [a + (" †" if a in elsewhere else "") for a in shown]
             lines += ["", "| direction | text | episodes | coverage | " + " | ".join(heads) + " |",
                       "|" + "---|" * (4 + len(shown))]
@@ -185,13 +187,12 @@ def coverage_table(groups: Groups, sort_key: Callable[[str], Any] = str,
     return "\n".join(lines) + "\n" if wrote else None
 
 
-def _detail_agent(agent: str, agents: Sequence[str], elsewhere: Mapping[str, str]) -> str:
+def _detail_agent(agent: str, here: Sequence[str], elsewhere: Mapping[str, str]) -> str:
     """The per-direction column for ``agent``: itself, or when it was trained on other houses the
-    first of its family's variants (``follownet-gen`` for ``follownet``) that was trained on these."""
+    first of its variants trained on these (``here``; ``follownet-gen`` for ``follownet``)."""
     if agent not in elsewhere:
         return agent
-    return next((a for a in agents if a.startswith(agent + "-") and not a.endswith("-greedy")
-                 and a not in elsewhere), agent)
+    return next((a for a in here if a.startswith(agent + "-") and not a.endswith("-greedy")), agent)
 
 
 def _band_rate(by_seed: Mapping[int, Sequence[Mapping[str, Any]]], keep: Callable[[int], bool]) -> str:

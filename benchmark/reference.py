@@ -59,10 +59,10 @@ def reference_name(agent: str, family: str, greedy: bool = False) -> str:
 def trained_on(name: str) -> str | None:
     """The training split of the reference agent called ``name`` on the leaderboard (``follownet``,
     ``no-attention-gen-greedy``, ...), or None for any other agent (baselines, users' agents)."""
-    base = name.removesuffix("-greedy")
-    for family, suffix in FAMILIES.items():
-        if any(base == agent + suffix for agent in REFERENCE_AGENTS):
-            return FAMILY_SPLITS[family]
+    for family in FAMILIES:
+        for agent in REFERENCE_AGENTS:
+            if name in (reference_name(agent, family), reference_name(agent, family, greedy=True)):
+                return FAMILY_SPLITS[family]
     return None
 
 
