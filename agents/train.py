@@ -15,6 +15,9 @@ One file, top to bottom: arguments, replay buffer, evaluation, checkpointing, th
   or, when the episode was truncated, an entry of a small ring of final observations.
 - **Exact resume**: a checkpoint (``<out>/state.pt`` + ``<out>/replay.npz``) holds the networks, the
   optimiser, the replay buffer, the numpy Generator's state, the counters and the CSV length. The
+  replay file stores each distinct view once, compressed (under 1 MB for a full buffer of the paper
+  houses, where the raw arrays take 340 MB), so a stopped run's folder (about 5 MB) can be carried to
+  another machine and resumed there. The
   env's internal state is not saved; instead, at every checkpoint boundary -- in a straight run as
   in a resumed one -- the unfinished transitions are closed with their true next observation and the
   env is reset with a seed drawn from the trainer's Generator. A run stopped after a checkpoint and
@@ -363,18 +366,53 @@ class ReplayBuffer:
             "terminated": torch.from_numpy(self.terminated[idx].astype(np.float32)),
         }
 
+    IMAGES = ("semantic", "depth", "f_semantic", "f_depth")
+
     def state(self) -> dict[str, np.ndarray]:
-        """Arrays that restore the buffer exactly (for ``np.savez``)."""
-        out = {name: getattr(self, name) for name in self.ARRAYS}
+        """Arrays that restore the buffer exactly (for ``np.savez_compressed``).
+
+        The images are stored once per distinct view: robots see the same views over and over (a
+        paper house has about 1,300 poses; other robots in sight add some), so ``views_semantic`` /
+        ``views_depth`` hold each distinct (semantic, depth) pair once, in order of first appearance,
+        and ``view`` / ``f_view`` index them for every record and final entry. A full buffer of
+        100,000 paper-train-v0 transitions holds about 4,100 distinct views: 13 MB instead of 340 MB,
+        0.7 MB compressed, which is what lets a stopped run move to another machine.
+        """
+        out = {name: getattr(self, name) for name in self.ARRAYS if name not in self.IMAGES}
+        semantic = np.concatenate([self.semantic, self.f_semantic])
+        depth = np.concatenate([self.depth, self.f_depth])
+        n = len(semantic)
+        rows = np.concatenate([semantic.reshape(n, -1), depth.reshape(n, -1).view(np.uint8)], axis=1)
+        first: dict[bytes, int] = {}
+        view = np.empty(n, np.int32)
+        for i, row in enumerate(rows):
+            view[i] = first.setdefault(row.tobytes(), i)
+        distinct = np.fromiter(first.values(), np.int64, len(first))
+        rank = np.zeros(n, np.int32)
+        rank[distinct] = np.arange(len(distinct), dtype=np.int32)
+        view = rank[view]  # record -> index among the distinct views
+        out["views_semantic"], out["views_depth"] = semantic[distinct], depth[distinct]
+        out["view"], out["f_view"] = view[: self.capacity], view[self.capacity:]
         out["counters"] = np.asarray([self.pos, self.size, self.f_pos], np.int64)
         width = self.tokens[0].shape[0] if self.tokens else 0
         out["tokens"] = np.stack(self.tokens) if self.tokens else np.zeros((0, width), np.int64)
         return out
 
     def load_state(self, data: Any) -> None:
-        """Inverse of :meth:`state`."""
+        """Inverse of :meth:`state` (also reads the older files that stored every record's images)."""
+        files = set(data.files) if hasattr(data, "files") else set(data)
+        arrays = {name: data[name] for name in self.ARRAYS if name not in self.IMAGES}
+        if "views_semantic" in files:
+            views_semantic, views_depth = data["views_semantic"], data["views_depth"]
+            for name, idx in (("view", data["view"]), ("f_view", data["f_view"])):
+                if idx.size and (idx.min() < 0 or idx.max() >= len(views_semantic)):
+                    raise ValueError(f"replay array {name!r} indexes views outside 0..{len(views_semantic) - 1}")
+            arrays["semantic"], arrays["depth"] = views_semantic[data["view"]], views_depth[data["view"]]
+            arrays["f_semantic"], arrays["f_depth"] = views_semantic[data["f_view"]], views_depth[data["f_view"]]
+        else:
+            arrays.update({name: data[name] for name in self.IMAGES})
         for name in self.ARRAYS:
-            value = data[name]
+            value = arrays[name]
             if value.shape != getattr(self, name).shape:
                 raise ValueError(f"replay array {name!r} has shape {value.shape}, expected {getattr(self, name).shape}")
             getattr(self, name)[...] = value
@@ -714,7 +752,7 @@ def save_state(path: Path, payload: dict[str, Any], replay: ReplayBuffer) -> Non
     torch.save(payload, tmp)
     buf = path / "replay.npz.tmp"
     with open(buf, "wb") as fh:
-        np.savez(fh, **replay.state(), env_step=np.int64(payload["env_step"]))
+        np.savez_compressed(fh, **replay.state(), env_step=np.int64(payload["env_step"]))
     os.replace(buf, path / "replay.npz")
     os.replace(tmp, path / "state.pt")
 

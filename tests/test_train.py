@@ -112,6 +112,54 @@ def test_replay_overwritten_final_invalidates_its_owner_and_state_round_trips():
     assert b["next_semantic"][:, 0, 0].tolist() == [101, 102]
 
 
+def _filled_buffer_with_repeated_views():
+    """Two robots walking 40 steps through 5 views, with truncations (finals) and a terminal."""
+    rb = ReplayBuffer(capacity=64, slots=2, image_shape=(2, 2), final_capacity=8)
+    slots = np.array([0, 1])
+    for t in range(40):
+        rec = rb.add_observations(slots, _obs([t % 5, (t + 2) % 5]), np.array([t % 3, (t + 1) % 3]))
+        trunc = np.array([t % 7 == 6, t % 11 == 10])
+        term = np.array([False, t == 25])
+        rb.add_outcomes(slots, rec, np.array([0.05 * (t % 2), 0.0]), term, trunc & ~term, _obs([3, 4]))
+    rb.close_pending(_obs([1, 2]))
+    return rb
+
+
+def test_replay_state_stores_each_distinct_view_once_and_restores_every_array():
+    rb = _filled_buffer_with_repeated_views()
+    state = rb.state()
+    assert not {"semantic", "depth", "f_semantic", "f_depth"} & set(state)
+    # 64 records and 8 final entries, 5 distinct views: those of the walk (the finals show views 1 to 4, the
+    # rows never written are all zeros, which is view 0)
+    assert len(state["views_semantic"]) == 5
+    pairs = {(int(s[0, 0]), float(d[0, 0])) for s, d in zip(state["views_semantic"], state["views_depth"])}
+    assert pairs == {(v, float(np.float16(v / 10))) for v in range(5)}
+    other = ReplayBuffer(capacity=64, slots=2, image_shape=(2, 2), final_capacity=8)
+    other.load_state(state)
+    for name in ReplayBuffer.ARRAYS:
+        assert np.array_equal(getattr(rb, name), getattr(other, name)), name
+    assert (other.pos, other.size, other.f_pos) == (rb.pos, rb.size, rb.f_pos)
+    idx = np.nonzero(rb.valid)[0]
+    a, b = rb.gather(idx, 0.99, 3), other.gather(idx, 0.99, 3)
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
+
+
+def test_replay_loads_the_older_files_with_every_records_images_and_refuses_bad_view_indices():
+    rb = _filled_buffer_with_repeated_views()
+    old = {name: getattr(rb, name) for name in ReplayBuffer.ARRAYS}
+    old.update(counters=np.asarray([rb.pos, rb.size, rb.f_pos], np.int64), tokens=np.stack(rb.tokens))
+    other = ReplayBuffer(capacity=64, slots=2, image_shape=(2, 2), final_capacity=8)
+    other.load_state(old)
+    for name in ReplayBuffer.ARRAYS:
+        assert np.array_equal(getattr(rb, name), getattr(other, name)), name
+    state = rb.state()
+    state["f_view"] = state["f_view"].copy()
+    state["f_view"][0] = len(state["views_semantic"])
+    with pytest.raises(ValueError, match="'f_view' indexes views outside 0..4"):
+        other.load_state(state)
+
+
 def test_n_step_returns_follow_the_robot_and_stop_at_episode_ends():
     rb = ReplayBuffer(capacity=32, slots=2, image_shape=(2, 2), final_capacity=4)
     slots = np.array([0, 1])
@@ -265,6 +313,8 @@ def test_resume_continues_exactly(tmp_path):
     assert data["metadata"]["env_steps"] == straight["env_steps"] and data["metadata"]["agent"] == "follownet"
     raw = torch.load(tmp_path / "a" / "run" / "state.pt", weights_only=True)
     assert raw["env_step"] == straight["env_steps"]
+    with np.load(tmp_path / "b" / "run" / "replay.npz") as replay:  # what the resumed run read back
+        assert len(replay["views_semantic"]) < len(replay["view"]) == 600
 
 
 def test_resume_refuses_a_replay_from_another_checkpoint(tmp_path):
