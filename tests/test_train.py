@@ -493,3 +493,30 @@ def test_resume_refuses_when_the_same_options_now_give_other_episodes(tmp_path):
     torch.save(state, tmp_path / "run" / "state.pt")
     with pytest.raises(ValueError, match="trained on 'fixture-v0' with digest 0000000000000000, but the same options"):
         train(_tiny_args(tmp_path, total_steps=1200), split=split, eval_split=split)
+
+
+def test_every_carried_unfinished_run_is_a_consistent_resumable_checkpoint():
+    """results/training/unfinished/<run>/ holds matching state, replay, model and log, and its README
+    row gives the env step and the flags the state was trained with."""
+    import re
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parents[1] / "results" / "training" / "unfinished"
+    runs = sorted(p for p in folder.glob("*") if p.is_dir())
+    table = (folder / "README.md").read_text() if runs else ""
+    for run in runs:
+        state = torch.load(run / "state.pt", weights_only=True)
+        step = int(state["env_step"])
+        with np.load(run / "replay.npz") as replay:
+            assert int(replay["env_step"]) == step, run.name
+            assert "views_semantic" in replay.files, run.name  # carried in the compact form
+        meta = torch.load(run / "model.pt", weights_only=True)["metadata"]
+        assert meta["env_steps"] == step and meta["seed"] == state["args"]["seed"], run.name
+        assert (run / "metrics.csv").stat().st_size == int(state["csv_bytes"]), run.name
+        row = re.search(rf"^\| {re.escape(run.name)} \| ([\d,]+) of ([\d,]+) \| `(.*)` \|$", table, re.M)
+        assert row, f"{run.name} has no row in {folder / 'README.md'}"
+        assert int(row[1].replace(",", "")) == step and int(row[2].replace(",", "")) == state["args"]["total_steps"]
+        flags = dict(re.findall(r"--([\w-]+) (\S+)", row[3]))
+        for flag, value in flags.items():
+            assert str(state["args"][flag.replace("-", "_")]) == value, (run.name, flag)
+        assert {"agent", "split", "seed"} <= set(flags), run.name
