@@ -404,11 +404,12 @@ class ReplayBuffer:
         arrays = {name: data[name] for name in self.ARRAYS if name not in self.IMAGES}
         if "views_semantic" in files:
             views_semantic, views_depth = data["views_semantic"], data["views_depth"]
-            for name, idx in (("view", data["view"]), ("f_view", data["f_view"])):
+            view, f_view = data["view"], data["f_view"]  # (an npz file decompresses at every access)
+            for name, idx in (("view", view), ("f_view", f_view)):
                 if idx.size and (idx.min() < 0 or idx.max() >= len(views_semantic)):
                     raise ValueError(f"replay array {name!r} indexes views outside 0..{len(views_semantic) - 1}")
-            arrays["semantic"], arrays["depth"] = views_semantic[data["view"]], views_depth[data["view"]]
-            arrays["f_semantic"], arrays["f_depth"] = views_semantic[data["f_view"]], views_depth[data["f_view"]]
+            arrays["semantic"], arrays["depth"] = views_semantic[view], views_depth[view]
+            arrays["f_semantic"], arrays["f_depth"] = views_semantic[f_view], views_depth[f_view]
         else:
             arrays.update({name: data[name] for name in self.IMAGES})
         for name in self.ARRAYS:
