@@ -15,7 +15,7 @@ One file, top to bottom: arguments, replay buffer, evaluation, checkpointing, th
   or, when the episode was truncated, an entry of a small ring of final observations.
 - **Exact resume**: a checkpoint (``<out>/state.pt`` + ``<out>/replay.npz``) holds the networks, the
   optimiser, the replay buffer, the numpy Generator's state, the counters and the CSV length. The
-  replay file stores each distinct view once, compressed (under 1 MB for a full buffer of the paper
+  replay file stores each distinct view once, compressed (about 1 MB for a full buffer of the paper
   houses, where the raw arrays take 340 MB), so a stopped run's folder (about 5 MB) can be carried to
   another machine and resumed there. The
   env's internal state is not saved; instead, at every checkpoint boundary -- in a straight run as
@@ -373,26 +373,27 @@ class ReplayBuffer:
 
         The images are stored once per distinct view: robots see the same views over and over (a
         paper house has about 1,300 poses; other robots in sight add some), so ``views_semantic`` /
-        ``views_depth`` hold each distinct (semantic, depth) pair once, in order of first appearance,
-        and ``view`` / ``f_view`` index them for every record and final entry. A full buffer of
-        100,000 paper-train-v0 transitions holds about 4,100 distinct views: 13 MB instead of 340 MB,
-        0.7 MB compressed, which is what lets a stopped run move to another machine.
+        ``views_depth`` hold each distinct (semantic, depth) pair once, in order of first appearance
+        (records, then the final ring), and ``view`` / ``f_view`` index them for every record and
+        final entry. A full buffer of 100,000 paper-train-v0 transitions holds about 4,000 distinct
+        views: 12 MB instead of 340 MB, about 1 MB compressed, which is what lets a stopped run move
+        to another machine. Views are matched by their bytes, so the restored arrays are identical.
         """
         out = {name: getattr(self, name) for name in self.ARRAYS if name not in self.IMAGES}
-        semantic = np.concatenate([self.semantic, self.f_semantic])
-        depth = np.concatenate([self.depth, self.f_depth])
-        n = len(semantic)
-        rows = np.concatenate([semantic.reshape(n, -1), depth.reshape(n, -1).view(np.uint8)], axis=1)
-        first: dict[bytes, int] = {}
-        view = np.empty(n, np.int32)
-        for i, row in enumerate(rows):
-            view[i] = first.setdefault(row.tobytes(), i)
-        distinct = np.fromiter(first.values(), np.int64, len(first))
-        rank = np.zeros(n, np.int32)
-        rank[distinct] = np.arange(len(distinct), dtype=np.int32)
-        view = rank[view]  # record -> index among the distinct views
-        out["views_semantic"], out["views_depth"] = semantic[distinct], depth[distinct]
-        out["view"], out["f_view"] = view[: self.capacity], view[self.capacity:]
+        index: dict[bytes, int] = {}
+        picks: list[np.ndarray] = []  # per distinct view: its (semantic, depth) rows
+        for name, semantic, depth in (("view", self.semantic, self.depth), ("f_view", self.f_semantic, self.f_depth)):
+            ids = np.empty(len(semantic), np.int32)
+            for i in range(len(semantic)):
+                key = semantic[i].tobytes() + depth[i].tobytes()
+                j = index.get(key)
+                if j is None:
+                    j = index[key] = len(picks)
+                    picks.append((semantic[i], depth[i]))
+                ids[i] = j
+            out[name] = ids
+        out["views_semantic"] = np.stack([s for s, _ in picks])
+        out["views_depth"] = np.stack([d for _, d in picks])
         out["counters"] = np.asarray([self.pos, self.size, self.f_pos], np.int64)
         width = self.tokens[0].shape[0] if self.tokens else 0
         out["tokens"] = np.stack(self.tokens) if self.tokens else np.zeros((0, width), np.int64)
@@ -404,12 +405,16 @@ class ReplayBuffer:
         arrays = {name: data[name] for name in self.ARRAYS if name not in self.IMAGES}
         if "views_semantic" in files:
             views_semantic, views_depth = data["views_semantic"], data["views_depth"]
-            view, f_view = data["view"], data["f_view"]  # (an npz file decompresses at every access)
-            for name, idx in (("view", view), ("f_view", f_view)):
+            if views_depth.shape != views_semantic.shape:
+                raise ValueError(f"replay arrays 'views_semantic' {views_semantic.shape} and 'views_depth' "
+                                 f"{views_depth.shape} must have the same shape")
+            for name, idx, rows in (("view", data["view"], self.capacity), ("f_view", data["f_view"], self.final_capacity)):
+                if not np.issubdtype(idx.dtype, np.integer) or idx.shape != (rows,):
+                    raise ValueError(f"replay array {name!r} must be {rows} integers, got {idx.dtype} {idx.shape}")
                 if idx.size and (idx.min() < 0 or idx.max() >= len(views_semantic)):
                     raise ValueError(f"replay array {name!r} indexes views outside 0..{len(views_semantic) - 1}")
-            arrays["semantic"], arrays["depth"] = views_semantic[view], views_depth[view]
-            arrays["f_semantic"], arrays["f_depth"] = views_semantic[f_view], views_depth[f_view]
+                images = ("semantic", "depth") if name == "view" else ("f_semantic", "f_depth")
+                arrays[images[0]], arrays[images[1]] = views_semantic[idx], views_depth[idx]
         else:
             arrays.update({name: data[name] for name in self.IMAGES})
         for name in self.ARRAYS:

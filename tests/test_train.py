@@ -129,8 +129,7 @@ def test_replay_state_stores_each_distinct_view_once_and_restores_every_array():
     rb = _filled_buffer_with_repeated_views()
     state = rb.state()
     assert not {"semantic", "depth", "f_semantic", "f_depth"} & set(state)
-    # 64 records and 8 final entries, 5 distinct views: those of the walk (the finals show views 1 to 4, the
-    # rows never written are all zeros, which is view 0)
+    # 64 records and 8 final entries (all written, the rings wrapped), 5 distinct views: those of the walk
     assert len(state["views_semantic"]) == 5
     pairs = {(int(s[0, 0]), float(d[0, 0])) for s, d in zip(state["views_semantic"], state["views_depth"])}
     assert pairs == {(v, float(np.float16(v / 10))) for v in range(5)}
@@ -145,6 +144,24 @@ def test_replay_state_stores_each_distinct_view_once_and_restores_every_array():
         assert torch.equal(a[key], b[key]), key
 
 
+def test_replay_state_of_a_partly_filled_buffer_keeps_the_never_written_rows():
+    rb = ReplayBuffer(capacity=64, slots=2, image_shape=(2, 2), final_capacity=8)
+    slots = np.array([0, 1])
+    for t in range(3):
+        rec = rb.add_observations(slots, _obs([7 + t, 9]), np.array([1, 2]))
+        rb.add_outcomes(slots, rec, np.zeros(2), np.zeros(2, bool), np.array([False, t == 1]), _obs([5, 6]))
+    state = rb.state()
+    # in order of first appearance: the records' views 7, 9, 8, the zeros of the records never
+    # written, then robot 1's final view 6
+    assert [int(v[0, 0]) for v in state["views_semantic"]] == [7, 9, 8, 0, 6]
+    other = ReplayBuffer(capacity=64, slots=2, image_shape=(2, 2), final_capacity=8)
+    other.semantic[:] = 1  # stale content must be overwritten, zeros included
+    other.load_state(state)
+    for name in ReplayBuffer.ARRAYS:
+        assert np.array_equal(getattr(rb, name), getattr(other, name)), name
+    assert (other.pos, other.size, other.f_pos) == (rb.pos, rb.size, rb.f_pos) == (6, 6, 1)
+
+
 def test_replay_loads_the_older_files_with_every_records_images_and_refuses_bad_view_indices():
     rb = _filled_buffer_with_repeated_views()
     old = {name: getattr(rb, name) for name in ReplayBuffer.ARRAYS}
@@ -157,6 +174,10 @@ def test_replay_loads_the_older_files_with_every_records_images_and_refuses_bad_
     state["f_view"] = state["f_view"].copy()
     state["f_view"][0] = len(state["views_semantic"])
     with pytest.raises(ValueError, match="'f_view' indexes views outside 0..4"):
+        other.load_state(state)
+    state = rb.state()
+    state["view"] = state["view"][:-1]
+    with pytest.raises(ValueError, match="'view' must be 64 integers"):
         other.load_state(state)
 
 
@@ -496,27 +517,35 @@ def test_resume_refuses_when_the_same_options_now_give_other_episodes(tmp_path):
 
 
 def test_every_carried_unfinished_run_is_a_consistent_resumable_checkpoint():
-    """results/training/unfinished/<run>/ holds matching state, replay, model and log, and its README
-    row gives the env step and the flags the state was trained with."""
+    """results/training/unfinished/<run>/ holds matching state, replay, model and log; its README row
+    gives the env step, and flags that the trainer accepts for resuming that state."""
     import re
+    import shlex
     from pathlib import Path
+
+    from agents.train import check_resumed_args, parse_args
 
     folder = Path(__file__).resolve().parents[1] / "results" / "training" / "unfinished"
     runs = sorted(p for p in folder.glob("*") if p.is_dir())
-    table = (folder / "README.md").read_text() if runs else ""
+    table = (folder / "README.md").read_text()
+    listed = re.findall(r"^\| ([\w.-]+-s\d+) \|", table, re.M)
+    assert sorted(listed) == [run.name for run in runs], "README rows and carried folders differ"
     for run in runs:
         state = torch.load(run / "state.pt", weights_only=True)
         step = int(state["env_step"])
-        with np.load(run / "replay.npz") as replay:
-            assert int(replay["env_step"]) == step, run.name
-            assert "views_semantic" in replay.files, run.name  # carried in the compact form
-        meta = torch.load(run / "model.pt", weights_only=True)["metadata"]
-        assert meta["env_steps"] == step and meta["seed"] == state["args"]["seed"], run.name
-        assert (run / "metrics.csv").stat().st_size == int(state["csv_bytes"]), run.name
         row = re.search(rf"^\| {re.escape(run.name)} \| ([\d,]+) of ([\d,]+) \| `(.*)` \|$", table, re.M)
-        assert row, f"{run.name} has no row in {folder / 'README.md'}"
-        assert int(row[1].replace(",", "")) == step and int(row[2].replace(",", "")) == state["args"]["total_steps"]
-        flags = dict(re.findall(r"--([\w-]+) (\S+)", row[3]))
-        for flag, value in flags.items():
-            assert str(state["args"][flag.replace("-", "_")]) == value, (run.name, flag)
-        assert {"agent", "split", "seed"} <= set(flags), run.name
+        assert row and int(row[1].replace(",", "")) == step, run.name
+        args = parse_args(shlex.split(row[3]) + ["--out", str(run)])
+        assert int(row[2].replace(",", "")) == args.total_steps
+        check_resumed_args(state["args"], args, run / "state.pt", step)  # raises where a resume would refuse
+        with np.load(run / "replay.npz") as data:
+            assert int(data["env_step"]) == step and "views_semantic" in data.files, run.name
+            replay = ReplayBuffer(args.buffer_size, len(data["pending"]), data["views_semantic"].shape[1:],
+                                  len(data["f_view"]))
+            replay.load_state(data)
+        assert replay.valid.any()
+        model = torch.load(run / "model.pt", weights_only=True)
+        assert model["metadata"]["env_steps"] == step, run.name
+        for name, value in state["online"].items():
+            assert torch.equal(model["state_dict"][name], value), (run.name, name)
+        assert (run / "metrics.csv").stat().st_size == int(state["csv_bytes"]), run.name
