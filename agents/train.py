@@ -366,7 +366,9 @@ class ReplayBuffer:
             "terminated": torch.from_numpy(self.terminated[idx].astype(np.float32)),
         }
 
-    IMAGES = ("semantic", "depth", "f_semantic", "f_depth")
+    #: each index array of the compact file and the (semantic, depth) arrays it restores
+    VIEW_INDEX = {"view": ("semantic", "depth"), "f_view": ("f_semantic", "f_depth")}
+    IMAGES = tuple(name for pair in VIEW_INDEX.values() for name in pair)
 
     def state(self) -> dict[str, np.ndarray]:
         """Arrays that restore the buffer exactly (for ``np.savez_compressed``).
@@ -381,8 +383,9 @@ class ReplayBuffer:
         """
         out = {name: getattr(self, name) for name in self.ARRAYS if name not in self.IMAGES}
         index: dict[bytes, int] = {}
-        picks: list[np.ndarray] = []  # per distinct view: its (semantic, depth) rows
-        for name, semantic, depth in (("view", self.semantic, self.depth), ("f_view", self.f_semantic, self.f_depth)):
+        picks: list[tuple[np.ndarray, np.ndarray]] = []  # per distinct view: its (semantic, depth) rows
+        for name, (sem_name, depth_name) in self.VIEW_INDEX.items():
+            semantic, depth = getattr(self, sem_name), getattr(self, depth_name)
             ids = np.empty(len(semantic), np.int32)
             for i in range(len(semantic)):
                 key = semantic[i].tobytes() + depth[i].tobytes()
@@ -401,20 +404,19 @@ class ReplayBuffer:
 
     def load_state(self, data: Any) -> None:
         """Inverse of :meth:`state` (also reads the older files that stored every record's images)."""
-        files = set(data.files) if hasattr(data, "files") else set(data)
         arrays = {name: data[name] for name in self.ARRAYS if name not in self.IMAGES}
-        if "views_semantic" in files:
+        if "views_semantic" in data:  # a dict or an npz file
             views_semantic, views_depth = data["views_semantic"], data["views_depth"]
             if views_depth.shape != views_semantic.shape:
                 raise ValueError(f"replay arrays 'views_semantic' {views_semantic.shape} and 'views_depth' "
                                  f"{views_depth.shape} must have the same shape")
-            for name, idx, rows in (("view", data["view"], self.capacity), ("f_view", data["f_view"], self.final_capacity)):
+            for name, (sem_name, depth_name) in self.VIEW_INDEX.items():
+                idx, rows = data[name], len(getattr(self, sem_name))
                 if not np.issubdtype(idx.dtype, np.integer) or idx.shape != (rows,):
                     raise ValueError(f"replay array {name!r} must be {rows} integers, got {idx.dtype} {idx.shape}")
                 if idx.size and (idx.min() < 0 or idx.max() >= len(views_semantic)):
                     raise ValueError(f"replay array {name!r} indexes views outside 0..{len(views_semantic) - 1}")
-                images = ("semantic", "depth") if name == "view" else ("f_semantic", "f_depth")
-                arrays[images[0]], arrays[images[1]] = views_semantic[idx], views_depth[idx]
+                arrays[sem_name], arrays[depth_name] = views_semantic[idx], views_depth[idx]
         else:
             arrays.update({name: data[name] for name in self.IMAGES})
         for name in self.ARRAYS:
