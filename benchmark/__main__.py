@@ -5,6 +5,7 @@ Commands:
   evaluate ...          score an agent on a split (same as ``python -m benchmark.evaluate``)
   splits [NAME]         list the splits, or describe one
   tables                rebuild results/leaderboard.{md,csv} and results/tables/ from results/logs/
+  readme [--check]      rewrite README.md's results tables from results/leaderboard.md
   figures               draw results/figures/*.png from results/logs/
   replay RUN EPISODE    write an animated GIF of one episode of a run folder or episode log
   baselines             evaluate oracle, random, forward, turn-at-wall on every split into results/logs/
@@ -24,6 +25,7 @@ COMMANDS: dict[str, str] = {
     "evaluate": "benchmark.evaluate",
     "splits": "benchmark.splits_cli",
     "tables": "benchmark.tables",
+    "readme": "benchmark.readme",
     "figures": "benchmark.figures",
     "replay": "benchmark.replay",
     "baselines": "benchmark.baselines",

@@ -1,0 +1,91 @@
+"""README's results tables: generated from results/leaderboard.md, and the committed README is current."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from benchmark import readme as R
+from benchmark import tables as T
+from benchmark.records import write_records
+from test_tables import rec  # pytest puts tests/ on sys.path (no __init__.py)
+
+ROOT = Path(__file__).resolve().parents[1]
+README = "intro\n\n{baselines}\n\nbetween\n\n{reference}\n\nend\n"
+
+
+def blocks(baselines: str = "old", reference: str = "old") -> str:
+    out = {}
+    for name, body in (("baselines", baselines), ("reference", reference)):
+        begin, end = R._markers(name)
+        out[name] = f"{begin}\n{body}\n{end}"
+    return README.format(**out)
+
+
+@pytest.fixture
+def board(tmp_path) -> R.Leaderboard:
+    """A leaderboard of every README split: oracle 1 seed, follownet 2 seeds (3/4 and 1/4 full),
+    no-attention 1 seed on one split only."""
+    logs = tmp_path / "logs"
+    for split in R.README_SPLITS:
+        write_records(logs / f"oracle/{split}/episodes.jsonl.gz", [rec(split, "oracle", i, "full") for i in range(4)])
+        for seed, outs in ((0, ["full", "full", "full", "none"]), (1, ["full", "none", "none", "none"])):
+            write_records(logs / f"follownet/{split}/s{seed}/episodes.jsonl.gz",
+                          [rec(split, "follownet", i, o, seed) for i, o in enumerate(outs)])
+    write_records(logs / "no-attention/paper-novel-v0/episodes.jsonl.gz",
+                  [rec("paper-novel-v0", "no-attention", i, o) for i, o in enumerate(["full", "none"])])
+    T.write_tables(tmp_path)
+    return R.parse_leaderboard((tmp_path / "leaderboard.md").read_text())
+
+
+def test_rows_are_the_leaderboards_cells(board):
+    text = R.update_readme(blocks(), board)
+    baselines = text.split(R._markers("baselines")[0])[1].split(R._markers("baselines")[1])[0]
+    reference = text.split(R._markers("reference")[0])[1].split(R._markers("reference")[1])[0]
+    assert "| agent | paper-novel-v0 | paper-newstart-v0 |" in baselines
+    # one seed: the value alone; the IQM cell as the leaderboard gives it
+    assert "| oracle | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 [100.0, 100.0] (7 splits) |" in baselines
+    assert "| paper: follownet | 52.0 | 54.0 | — |" in baselines
+    assert "| paper: no-attention | 40.0 | — |" in baselines
+    # two seeds: the mean with the t interval (clipped), and the seed count in the label
+    assert "| follownet (2 seeds) | 50.0 [0.0, 100.0] | 50.0 [0.0, 100.0] |" in reference
+    # an agent played on one split only: its other cells are dashes
+    assert "| no-attention (1 seed) | 50.0 | — | — | — | — | — | — |" in reference
+    assert "oracle" not in reference and "follownet" not in baselines.replace("paper: follownet", "")
+    assert text.startswith("intro\n\n") and "\n\nbetween\n\n" in text and text.endswith("\n\nend\n")
+    assert R.update_readme(text, board) == text  # idempotent
+
+
+def test_missing_or_doubled_markers_are_named(board):
+    begin, end = R._markers("reference")
+    with pytest.raises(R.ReadmeError, match=r"docs/README.md: needs exactly one .*reference.*found 0"):
+        R.update_readme(blocks().replace(begin, ""), board, "docs/README.md")
+    with pytest.raises(R.ReadmeError, match="found 2"):
+        R.update_readme(blocks() + f"{begin}\nx\n{end}\n", board)
+
+
+def test_leaderboard_without_its_table_is_an_error():
+    with pytest.raises(R.ReadmeError, match="lb.md: no '## Full success by split'"):
+        R.parse_leaderboard("# Leaderboard\n", "lb.md")
+
+
+def test_check_reports_and_leaves_the_file(board, tmp_path, capsys):
+    readme = tmp_path / "README.md"
+    readme.write_text(blocks())
+    leaderboard = str(tmp_path / "leaderboard.md")
+    assert R.main(["--readme", str(readme), "--leaderboard", leaderboard, "--check"]) == 1
+    assert readme.read_text() == blocks()
+    assert "-old" in capsys.readouterr().err
+    assert R.main(["--readme", str(readme), "--leaderboard", leaderboard]) == 0
+    assert readme.read_text() == R.update_readme(blocks(), board)
+    assert R.main(["--readme", str(readme), "--leaderboard", leaderboard, "--check"]) == 0
+
+
+def test_committed_readme_tables_are_the_committed_leaderboards():
+    """README.md's tables are `python -m benchmark readme` of results/leaderboard.md (which
+    test_tables checks against the logs)."""
+    board = R.parse_leaderboard((ROOT / "results/leaderboard.md").read_text())
+    text = (ROOT / "README.md").read_text()
+    assert R.update_readme(text, board) == text, "README.md's tables are stale: run python -m benchmark readme"
+    assert "| follownet (" in text and "| turn-at-wall |" in text
