@@ -15,7 +15,12 @@ Prints, measured in this process on this machine:
   language tower, the image towers with and without gradients, the heads and loss, clipping,
   Adam), against the whole update;
 - updates per second and env steps per second of the real training loop (a short run), and the
-  projected wall time of a 2,500,000-step run.
+  projected wall time of a 2,500,000-step run;
+- that projection scaled to the machine of the speed target (issue 6: "a naive FollowNet DQN update
+  on a batch of 32 at 32 x 32 images takes about 22 ms", a 2.5M-step run to fit in 2 hours) by the
+  ratio of the naive update timed in this run to those 22 ms: the machines this runs on differ
+  several-fold (the naive update has taken 48.6 ms on one and 178 ms on another), so the hours
+  alone say more about the machine than about the trainer.
 """
 
 from __future__ import annotations
@@ -30,6 +35,9 @@ import numpy as np
 import torch
 
 from agents.base import REFERENCE_AGENTS
+
+#: The speed target's reference (issue 6): a naive update took about this long on its machine.
+ISSUE_NAIVE_SECONDS = 0.022
 
 
 def _time(fn, repeats: int) -> float:
@@ -243,6 +251,10 @@ def main(argv: list[str] | None = None) -> int:
           f"{sps:,.0f} env steps/s, {ups:.1f} updates/s")
     print(f"projected 2.5M-step run: {projected / 3600:.2f} h at this loop speed "
           f"(updates alone at the optimised time: {625_000 * t_update / 3600:.2f} h; naive: {625_000 * t_naive / 3600:.2f} h)")
+    scaled = projected * ISSUE_NAIVE_SECONDS / t_naive
+    print(f"scaled to the issue's machine (naive update about {ISSUE_NAIVE_SECONDS * 1e3:.0f} ms there, "
+          f"{t_naive * 1e3:.1f} ms here: {t_naive / ISSUE_NAIVE_SECONDS:.1f}x): {scaled / 3600:.2f} h "
+          f"(target 2 h, mark 1 h; assumes the whole loop scales as the naive update does)")
     return 0
 
 

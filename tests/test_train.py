@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import csv
 import dataclasses
+import re
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -408,6 +409,11 @@ def test_bench_train_prints_its_figures_for_two_cores(capsys):
     assert "env steps/s" in out and "updates/s" in out
     assert "two branches" in out and "projected 2.5M-step run" in out
     assert "where one optimised update goes" in out and "Adam step" in out and "online language tower" in out
+    # the projection scaled to the target's machine by the naive update timed in the same run
+    projected = float(re.search(r"projected 2.5M-step run: ([0-9.]+) h", out).group(1))
+    naive_ms = float(re.search(r"naive ([0-9.]+) ms, optimised", out).group(1))
+    scaled = float(re.search(r"scaled to the issue's machine .*?: ([0-9.]+) h \(target 2 h", out).group(1))
+    assert scaled == pytest.approx(projected * 22.0 / naive_ms, rel=0.02, abs=0.01), (projected, naive_ms, scaled)
 
 
 def test_prefixes_flag_trains_on_the_directions_and_their_prefixes(tmp_path, monkeypatch):
