@@ -5,7 +5,8 @@
   by :mod:`agents.train`): the held-out evaluation's mean return and full success, and the full
   success of the training episodes, against env steps, the mean over seeds with the range across
   them. The 200,000-step runs of benchmark.reference's ``paper-200k`` family are logged as
-  ``<agent>-200k-<split>-s<seed>.csv`` and drawn dashed, in the agent's colour.
+  ``<agent>-200k-<split>-s<seed>.csv`` and drawn dashed, in the agent's colour (the 150,000-step
+  ``gen-150k`` runs as ``<agent>-150k-gen-train-v0-s<seed>.csv``).
 - ``fig5_attention.png`` plays one episode of a split with a checkpoint (the shipped
   FollowNet, ``follownet-paper-s0.pt``, unless ``--checkpoint`` names one; the only figure that
   runs an environment, because attention weights are not in the episode logs) and draws the
@@ -24,13 +25,14 @@ import numpy as np
 
 from agents.base import REFERENCE_AGENTS
 from benchmark.figures import _pyplot, _save
-from benchmark.reference import FAMILIES
+from benchmark.reference import FAMILY_LOG_TAGS
 
-#: ``<agent>[-200k]-<split>-s<seed>.csv``: a reference agent's training log (``-200k``: a run of
-#: benchmark.reference's ``paper-200k`` family, 200,000 steps).
-SHORT = FAMILIES["paper-200k"]
+#: ``<agent>[<tag>]-<split>-s<seed>.csv``: a reference agent's training log; the tag names a
+#: shorter budget (benchmark.reference.FAMILY_LOG_TAGS: ``-200k`` for the ``paper-200k`` family,
+#: ``-150k`` for ``gen-150k``).
+SHORT_TAGS = tuple(sorted({tag for tag in FAMILY_LOG_TAGS.values() if tag}))
 TRAINING_LOG = re.compile(r"^(?P<agent>(?:%s)(?:%s)?)-(?P<split>.+)-s(?P<seed>\d+)\.csv$"
-                          % ("|".join(map(re.escape, REFERENCE_AGENTS)), re.escape(SHORT)))
+                          % ("|".join(map(re.escape, REFERENCE_AGENTS)), "|".join(map(re.escape, SHORT_TAGS))))
 #: (log key, axis label): the held-out evaluation every 10k steps (greedy, 100 fixed episodes of the
 #: held-out split), and the full success of the training episodes themselves over each 10k-step
 #: log window (epsilon-greedy on the training schedule; the paper's Fig. 4a top panel plots the
@@ -95,8 +97,9 @@ def fig4a(logs: dict[str, dict[int, dict[str, list]]], path: Path, title: str = 
     for row in range(rows):
         for ax, (key, label) in zip(axes[row], CURVES):
             for agent, steps, values in curves[key]:
-                color = COLORS.get(agent.removesuffix(SHORT))
-                style = "--" if agent.endswith(SHORT) else "-"
+                short = next((tag for tag in SHORT_TAGS if agent.endswith(tag)), "")
+                color = COLORS.get(agent.removesuffix(short))
+                style = "--" if short else "-"
                 seeds = f"{len(values)} seed{'s' if len(values) > 1 else ''}"
                 mean = values.mean(0)
                 ax.plot(steps, mean, style, color=color, alpha=0.25, linewidth=0.6)

@@ -10,8 +10,9 @@ the greedy policy, the paper's protocol, and logs it as ``<name>-greedy``.
 ``<name>`` is the agent (``follownet``, ``no-attention``) for the checkpoints trained on
 ``paper-train-v0`` for the trainer's full budget (2,500,000 env steps), ``<agent>-200k`` for the
 shorter paper-train-v0 runs of 200,000 steps (``follownet-paper-200k-s0.pt``; the first reference
-agents, kept as a budget comparison) and ``<agent>-gen`` for those trained on ``gen-train-v0``, so
-the families sit on the leaderboard side by side. Scratch output goes to ``results/runs/<name>-s<s>/<split>/``.
+agents, kept as a budget comparison), ``<agent>-gen`` for those trained on ``gen-train-v0`` for the
+full budget and ``<agent>-gen-150k`` for the gen-train-v0 runs of 150,000 steps
+(``follownet-gen-150k-s0.pt``), so the families sit on the leaderboard side by side. Scratch output goes to ``results/runs/<name>-s<s>/<split>/``.
 """
 
 from __future__ import annotations
@@ -27,10 +28,15 @@ from agents.base import REFERENCE_AGENTS
 #: training family of a checkpoint -> suffix of its leaderboard name. ``paper``: trained on
 #: paper-train-v0 for the full budget (the registered ``follownet`` / ``no-attention`` are its seed
 #: 0); ``paper-200k``: paper-train-v0 runs of 200,000 steps (kept apart so that a row never
-#: averages seeds of different budgets); ``gen``: gen-train-v0.
-FAMILIES = {"paper": "", "paper-200k": "-200k", "gen": "-gen"}
+#: averages seeds of different budgets); ``gen``: gen-train-v0 for the full budget; ``gen-150k``:
+#: gen-train-v0 runs of 150,000 steps.
+FAMILIES = {"paper": "", "paper-200k": "-200k", "gen": "-gen", "gen-150k": "-gen-150k"}
 #: training family -> the split its checkpoints were trained on.
-FAMILY_SPLITS = {"paper": "paper-train-v0", "paper-200k": "paper-train-v0", "gen": "gen-train-v0"}
+FAMILY_SPLITS = {"paper": "paper-train-v0", "paper-200k": "paper-train-v0", "gen": "gen-train-v0",
+                 "gen-150k": "gen-train-v0"}
+#: training family -> the budget tag of its training logs' names (benchmark.learning:
+#: ``<agent><tag>-<split>-s<seed>.csv``); the full-budget families have none.
+FAMILY_LOG_TAGS = {"paper": "", "paper-200k": "-200k", "gen": "", "gen-150k": "-150k"}
 CHECKPOINT = re.compile(r"^(?P<agent>%s)-(?P<family>%s)-s(?P<seed>\d+)\.pt$"
                         % ("|".join(map(re.escape, REFERENCE_AGENTS)),
                            "|".join(sorted(FAMILIES, key=len, reverse=True))))  # longest first: paper-200k before paper
@@ -51,7 +57,7 @@ def reference_checkpoints(directory: str | Path | None = None, family: str = "pa
 
 def reference_name(agent: str, family: str, greedy: bool = False) -> str:
     """Leaderboard name of a reference checkpoint: ``follownet`` (paper family), ``follownet-200k``,
-    ``follownet-gen``; with ``greedy`` (evaluated with epsilon 0, the paper's protocol) ``-greedy``
+    ``follownet-gen``, ``follownet-gen-150k``; with ``greedy`` (evaluated with epsilon 0, the paper's protocol) ``-greedy``
     is appended."""
     return agent + FAMILIES[family] + ("-greedy" if greedy else "")
 

@@ -16,7 +16,7 @@ writes
 
 Rows are ordered oracle, random, forward, turn-at-wall, then the reference agents family by family
 (:data:`benchmark.reference.FAMILIES`: follownet, no-attention, their ``-greedy`` rows, then the
-``-200k`` and the ``-gen`` ones likewise), then any other agent by name, then the paper's published
+``-200k``, the ``-gen`` and the ``-gen-150k`` ones likewise), then any other agent by name, then the paper's published
 figures on the paper splits; splits are sorted by name.
 Floats have fixed formats and the bootstrap has a fixed seed, so the same logs always give the
 same bytes.

@@ -92,8 +92,9 @@ def test_agents_trained_on_other_houses_are_marked():
     assert set(FAMILY_SPLITS) == set(FAMILIES)
     assert [trained_on(a) for a in ("follownet", "no-attention-greedy", "follownet-200k", "follownet-gen",
                                     "no-attention-gen-greedy", "turn-at-wall", "my-agent", "my-agent-greedy",
-                                    "follownet-gen-x")] == [
-        "paper-train-v0", "paper-train-v0", "paper-train-v0", "gen-train-v0", "gen-train-v0", None, None, None, None]
+                                    "follownet-gen-x", "follownet-gen-150k", "no-attention-gen-150k-greedy")] == [
+        "paper-train-v0", "paper-train-v0", "paper-train-v0", "gen-train-v0", "gen-train-v0", None, None, None, None,
+        "gen-train-v0", "gen-train-v0"]
     groups = {("gen-train-v0", "oracle"): {0: [rec("gen-train-v0", 0, [[0, 0], [0, 1], [0, 2]], house="g")]}}
     for agent in ("turn-at-wall", "follownet", "follownet-gen", "no-attention-greedy"):
         groups[("gen-novel-v0", agent)] = {0: [rec("gen-novel-v0", 0, [[0, 0], [0, 1]], agent=agent, house="g")]}

@@ -22,10 +22,12 @@ def test_learning_curves_from_training_logs(tmp_path):
         rows += [f"{step},1,0.0,eval/episodic_return,{value}", f"{step},1,0.0,eval/full_success,{value}",
                  f"{step},1,0.0,charts/full_success,{value}"]
     for name in ("follownet-paper-train-v0-s0.csv", "follownet-paper-train-v0-s1.csv", "no-attention-gen-train-v0-s0.csv",
-                 "no-attention-200k-paper-train-v0-s0.csv", "random-paper-train-v0-s0.csv"):
+                 "no-attention-200k-paper-train-v0-s0.csv", "random-paper-train-v0-s0.csv",
+                 "follownet-150k-gen-train-v0-s0.csv"):
         (tmp_path / name).write_text("\n".join(rows) + "\n")
     logs = read_training_logs(tmp_path)
     assert sorted(logs) == ["follownet", "no-attention-200k"] and sorted(logs["follownet"]) == [0, 1]
+    assert sorted(read_training_logs(tmp_path, split="gen-train-v0")) == ["follownet-150k", "no-attention"]
     assert logs["follownet"][1]["eval/full_success"] == [(10000, 0.0), (20000, 0.5)]
     assert fig4a(logs, tmp_path / "fig4a.png").stat().st_size > 1000
     # A run 25 times as long as the others: a second row zooms on the short ones.

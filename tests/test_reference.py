@@ -40,9 +40,11 @@ def test_checkpoint_file_names_parse_back_for_every_agent_family_and_seed():
 def test_gen_family_checkpoints_get_their_own_leaderboard_name(tmp_path):
     vocabulary = list(load_vocabulary().tokens)
     torch.manual_seed(0)
-    for name in ("follownet-paper-s0.pt", "follownet-gen-s0.pt", "follownet-paper-200k-s0.pt"):
+    for name in ("follownet-paper-s0.pt", "follownet-gen-s0.pt", "follownet-paper-200k-s0.pt", "follownet-gen-150k-s0.pt"):
         save_checkpoint(tmp_path / "ck" / name, FollowNet(len(vocabulary), NUM_CLASSES, attention=True), vocabulary)
-    assert [a for a, _, _ in reference_checkpoints(tmp_path / "ck", family="gen")] == ["follownet"]
+    assert [p.name for _, _, p in reference_checkpoints(tmp_path / "ck", family="gen")] == ["follownet-gen-s0.pt"]
+    assert [p.name for _, _, p in reference_checkpoints(tmp_path / "ck", family="gen-150k")] == [
+        "follownet-gen-150k-s0.pt"]
     assert [p.name for _, _, p in reference_checkpoints(tmp_path / "ck")] == ["follownet-paper-s0.pt"]
     assert [p.name for _, _, p in reference_checkpoints(tmp_path / "ck", family="paper-200k")] == [
         "follownet-paper-200k-s0.pt"]
@@ -52,6 +54,9 @@ def test_gen_family_checkpoints_get_their_own_leaderboard_name(tmp_path):
     rows = list(run_reference(tmp_path / "results", splits=["paper-table1-v0"], family="paper-200k",
                               directory=tmp_path / "ck"))
     assert [(agent, seed) for agent, seed, _, _, _ in rows] == [("follownet-200k", 0)]
+    rows = list(run_reference(tmp_path / "results", splits=["paper-table1-v0"], family="gen-150k",
+                              directory=tmp_path / "ck", epsilon=0.0))
+    assert [(agent, seed) for agent, seed, _, _, _ in rows] == [("follownet-gen-150k-greedy", 0)]
     gen = read_records(tmp_path / "results/logs/follownet-gen/paper-table1-v0/s0/episodes.jsonl.gz")
     paper = read_records(tmp_path / "results/logs/follownet/paper-table1-v0/s0/episodes.jsonl.gz")
     assert {r["agent"] for r in gen} == {"follownet-gen"} and {r["agent"] for r in paper} == {"follownet"}
@@ -88,10 +93,13 @@ def test_shipped_checkpoints_were_trained_with_the_documented_recipe():
     from agents.train import EXECUTION_ARGS, Args
 
     recipes = {"paper": {}, "paper-200k": {"total_steps": 200_000, "exploration_fraction": 0.2},
-               "gen": {"split": "gen-train-v0", "total_steps": 150_000, "exploration_fraction": 0.2}}
+               "gen": {"split": "gen-train-v0"},
+               "gen-150k": {"split": "gen-train-v0", "total_steps": 150_000, "exploration_fraction": 0.2}}
+    assert set(recipes) == set(FAMILIES)
     for family, changes in recipes.items():
         found = reference_checkpoints(family=family)
-        assert {agent for agent, _, _ in found} == {"follownet", "no-attention"}, family
+        if family != "gen":  # the full-budget gen-train-v0 runs are still training (results/training/unfinished/)
+            assert {agent for agent, _, _ in found} == {"follownet", "no-attention"}, family
         for agent, seed, path in found:
             _, data = load_checkpoint(path)
             meta = data["metadata"]
