@@ -40,7 +40,24 @@ def test_tables_are_byte_identical_and_complete(results):
     second = T.write_tables(results)
     assert first == second and {p: p.read_bytes() for p in second} == contents
     names = sorted(p.relative_to(results).as_posix() for p in first)
-    assert names == ["leaderboard.csv", "leaderboard.md", "tables/gen-unseen-v0.md", "tables/paper-novel-v0.md"]
+    assert names == ["leaderboard.csv", "leaderboard.md", "tables/gen-unseen-v0.md", "tables/paper-novel-v0.md",
+                     "tables/seeds.md"]
+
+
+def test_seeds_table_lists_each_seed_and_their_mean(results):
+    T.write_tables(results)
+    text = (results / T.SEEDS_TABLE).read_text()
+    assert "| agent | seed | gen-unseen-v0 | paper-novel-v0 |" in text
+    # follownet: seeds 0 and 1 at 3/4 and 1/4 on paper-novel-v0, not played on gen-unseen-v0; one-seed agents are left out
+    assert "| follownet | 0 | — | 75.0 |\n| follownet | 1 | — | 25.0 |\n| follownet | mean | — | 50.0 |" in text
+    assert "| oracle |" not in text and "| random |" not in text
+    # the mean is the leaderboard's cell
+    assert "| follownet | 2 | 8 | 50.0 [0.0, 100.0]" in (results / "tables/paper-novel-v0.md").read_text()
+    # with one seed left, the table goes
+    import shutil
+
+    shutil.rmtree(results / "logs/follownet/paper-novel-v0/seed1")
+    assert results / T.SEEDS_TABLE not in T.write_tables(results) and not (results / T.SEEDS_TABLE).exists()
 
 
 def test_numbers_in_the_tables(results):
@@ -102,6 +119,6 @@ def test_committed_tables_are_what_the_committed_logs_give():
     assert built, "no logs under results/logs"
     for name, text in built.items():
         assert (root / name).read_text() == text, f"results/{name} is stale: run python -m benchmark tables"
-    for optional in (T.CONTROLS_TABLE, T.COVERAGE_TABLE):
+    for optional in (T.CONTROLS_TABLE, T.COVERAGE_TABLE, T.SEEDS_TABLE):
         if optional not in built:
             assert not (root / optional).exists(), f"results/{optional} has no logs left"
