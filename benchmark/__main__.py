@@ -11,7 +11,7 @@ Commands:
   baselines             evaluate oracle, random, forward, turn-at-wall on every split into results/logs/
   reference             evaluate the shipped per-seed FollowNet / no-attention checkpoints on every split
   controls              the reference agents under the language controls (swap, shuffle) on the paper splits
-  learning              learning curves (Fig. 4a) from results/training/ and an attention heat map (Fig. 5)
+  learning              learning curves (Fig. 4a) and tables/held_out.md from results/training/, an attention heat map (Fig. 5)
   bench world|env|eval|train   speed benchmarks
 """
 

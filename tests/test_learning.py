@@ -63,3 +63,29 @@ def test_attention_of_one_episode_sums_to_one_over_the_direction(tmp_path):
     assert np.allclose(attention.sum(1), 1.0, atol=1e-5)
     assert outcome in ("full", "partial", "none")
     assert fig5(None, "paper-table1-v0", 0, tmp_path / "fig5.png").stat().st_size > 1000
+
+
+def test_held_out_table_means_each_quarter_after_the_first_200k_steps():
+    from benchmark.learning import held_out_table
+
+    def run(end):
+        points = [(step, step / 1_000_000 - 0.2) for step in range(100_000, end + 1, 100_000)]
+        return {"eval/full_success": points}
+
+    logs = {"follownet": {0: run(1_000_000)}, "follownet-200k": {0: run(200_000)}}
+    text = held_out_table(logs)
+    # quarters of (200k, 1M]: evaluations at 300k+400k, 500k+600k, 700k+800k, 900k+1M (values 0.1 ... 0.8)
+    assert "| follownet | 0 | 200,000-1,000,000 | 15.0 | 35.0 | 55.0 | 75.0 | 45.0 |" in text
+    assert "follownet-200k" not in text  # no steps after the first 200k
+    assert held_out_table({"follownet-200k": {0: run(200_000)}}) is None
+
+
+def test_committed_held_out_table_is_what_the_committed_training_logs_give():
+    from pathlib import Path
+
+    from benchmark.learning import HELD_OUT_TABLE, held_out_table
+
+    results = Path(__file__).resolve().parents[1] / "results"
+    text = held_out_table(read_training_logs(results / "training"))
+    assert text is not None and "| no-attention | 2 |" in text
+    assert (results / HELD_OUT_TABLE).read_text() == text, "results/tables/held_out.md is stale: run python -m benchmark learning"
