@@ -254,7 +254,8 @@ def main(argv: list[str] | None = None) -> int:
     scaled = projected * ISSUE_NAIVE_SECONDS / t_naive
     print(f"scaled to the issue's machine (naive update about {ISSUE_NAIVE_SECONDS * 1e3:.0f} ms there, "
           f"{t_naive * 1e3:.1f} ms here: {t_naive / ISSUE_NAIVE_SECONDS:.1f}x): {scaled / 3600:.2f} h "
-          f"(target 2 h, mark 1 h; assumes the whole loop scales as the naive update does)")
+          f"(target 2 h, mark 1 h; assumes the issue timed this naive update and that the whole loop scales "
+          f"as it does)")
     return 0
 
 

@@ -243,6 +243,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if (text := held_out_table(logs)) is not None:
         write_atomic(results / HELD_OUT_TABLE, text)
         print(results / HELD_OUT_TABLE)
+    elif (results / HELD_OUT_TABLE).exists():  # left from training logs that are gone
+        (results / HELD_OUT_TABLE).unlink()
     print(fig5(args.checkpoint, args.split, args.episode, results / "figures" / "fig5_attention.png"))
     return 0
 

@@ -91,13 +91,16 @@ def parse_leaderboard(text: str, source: str = "results/leaderboard.md") -> Lead
             board.paper[agent.removeprefix("paper: ")] = dict(zip(board.splits, cells[1:-1]))
         else:
             board.iqm[agent] = cells[-1]
-    split = None
+    split, in_table = None, False
     for i, line in enumerate(lines):
-        if line.startswith("## "):
-            split = line[3:] if line[3:] in board.splits else None
+        if line.startswith("#"):
+            split, in_table = (line[3:] if line.startswith("## ") and line[3:] in board.splits else None), False
         elif split and line.startswith("| agent | seeds | episodes | full |"):
-            continue
-        elif split and line.startswith("| ") and not line.startswith("| paper: "):
+            in_table = True
+        elif not line.startswith("|"):
+            split = split if not in_table else None  # the split's table ends at its first non-table line
+            in_table = False
+        elif in_table and line.startswith("| ") and not line.startswith("| paper: "):
             cells = _cells(line)
             if len(cells) < 4:
                 raise ReadmeError(f"{source}:{i + 1}: a row of {split}'s table with {len(cells)} cells")
@@ -111,6 +114,8 @@ def parse_leaderboard(text: str, source: str = "results/leaderboard.md") -> Lead
 
 
 def _seeds_label(counts: set[int]) -> str:
+    if not counts:
+        return "no seeds"
     low, high = min(counts), max(counts)
     if low == high:
         return f"{low} seed" + ("s" if low != 1 else "")
@@ -153,9 +158,10 @@ def update_readme(readme: str, board: Leaderboard, source: str = "README.md") ->
     for name in TABLES:
         begin, end = _markers(name)
         pattern = re.compile(re.escape(begin) + r"\n.*?" + re.escape(end), re.DOTALL)
-        if len(pattern.findall(readme)) != 1:
-            raise ReadmeError(f"{source}: needs exactly one '{begin}' ... '{end}' block, "
-                              f"found {len(pattern.findall(readme))}")
+        found = (readme.count(begin), readme.count(end), len(pattern.findall(readme)))
+        if found != (1, 1, 1):
+            raise ReadmeError(f"{source}: needs exactly one '{begin}' ... '{end}' block, found "
+                              f"{found[0]} begin and {found[1]} end markers")
         readme = pattern.sub(lambda _: f"{begin}\n{render(name, board)}\n{end}", readme)
     return readme
 

@@ -29,7 +29,7 @@ import io
 import json
 import math
 import os
-import tempfile
+import secrets
 from pathlib import Path
 from typing import Any, Iterable, Iterator, Sequence
 
@@ -221,19 +221,24 @@ def _gzip_bytes(data: bytes) -> bytes:
 def write_atomic(path: str | Path, data: str | bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file in the same folder and ``os.replace``.
 
-    A ``.gz`` path is gzip-compressed deterministically.
+    A ``.gz`` path is gzip-compressed deterministically. The file keeps its permissions; a new one
+    gets those of a plain ``open()`` under the umask.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     raw = data.encode("utf-8") if isinstance(data, str) else data
     if path.suffix == ".gz":
         raw = _gzip_bytes(raw)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    # Not tempfile.mkstemp, which makes the file 0600: opened as a plain file is (0666 less the umask).
+    tmp = str(path.parent / f"{path.name}.{os.getpid()}.{secrets.token_hex(6)}.tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(raw)
             handle.flush()
             os.fsync(handle.fileno())
+        if path.exists():
+            os.chmod(tmp, path.stat().st_mode & 0o7777)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

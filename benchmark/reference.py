@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import re
+import sys
 import time
 from pathlib import Path
 from typing import Iterator, Sequence
@@ -137,8 +138,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     rows = run_reference(args.results, args.splits, args.family, args.progress, agents=args.agents, seeds=args.seeds,
                          epsilon=args.epsilon)
-    for agent, seed, split, summary, seconds in rows:
-        print(summary_row(split, f"{agent} s{seed}", summary, seconds), flush=True)
+    try:
+        for agent, seed, split, summary, seconds in rows:
+            print(summary_row(split, f"{agent} s{seed}", summary, seconds), flush=True)
+    except (FileNotFoundError, ValueError) as error:  # no checkpoint of the family / agents / seeds, a bad split
+        print(f"error: {error}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -59,10 +59,21 @@ def test_rows_are_the_leaderboards_cells(board):
 
 def test_missing_or_doubled_markers_are_named(board):
     begin, end = R._markers("reference")
-    with pytest.raises(R.ReadmeError, match=r"docs/README.md: needs exactly one .*reference.*found 0"):
+    with pytest.raises(R.ReadmeError, match=r"docs/README.md: needs exactly one .*reference.*found 0 begin and 1 end"):
         R.update_readme(blocks().replace(begin, ""), board, "docs/README.md")
-    with pytest.raises(R.ReadmeError, match="found 2"):
+    with pytest.raises(R.ReadmeError, match="found 2 begin and 2 end"):
         R.update_readme(blocks() + f"{begin}\nx\n{end}\n", board)
+    with pytest.raises(R.ReadmeError, match="found 2 begin and 1 end"):  # a stray marker would swallow text
+        R.update_readme(f"{begin}\nKEEP ME\n" + blocks(), board)
+
+
+def test_a_table_after_a_splits_table_is_not_read_as_its_rows(board, tmp_path):
+    text = (tmp_path / "leaderboard.md").read_text()
+    extra = text.replace("## paper-novel-v0\n", "## paper-novel-v0\n", 1)
+    head = extra.index("## paper-novel-v0")
+    end = extra.index("\n\n", extra.index("| agent | seeds |", head))
+    extra = extra[:end] + "\n\n### breakdown\n\n| agent | 1 wp |\n|---|---|\n| follownet | 9.9 |" + extra[end:]
+    assert R.parse_leaderboard(extra).full == board.full and R.parse_leaderboard(extra).seeds == board.seeds
 
 
 def test_leaderboard_without_its_table_is_an_error():

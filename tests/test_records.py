@@ -115,3 +115,18 @@ def test_write_atomic_leaves_no_temporary(tmp_path):
     write_atomic(target, '{"a": 1}')
     assert target.read_text() == '{"a": 1}'
     assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]
+
+
+def test_write_atomic_gives_a_plain_files_permissions_and_keeps_a_files_own(tmp_path):
+    import os
+
+    umask = os.umask(0o022)
+    try:
+        write_atomic(tmp_path / "new.md", "x")
+        assert (tmp_path / "new.md").stat().st_mode & 0o777 == 0o644  # not mkstemp's 0600
+        (tmp_path / "own.md").write_text("x")
+        os.chmod(tmp_path / "own.md", 0o640)
+        write_atomic(tmp_path / "own.md", "y")
+        assert (tmp_path / "own.md").stat().st_mode & 0o777 == 0o640 and (tmp_path / "own.md").read_text() == "y"
+    finally:
+        os.umask(umask)

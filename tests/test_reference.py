@@ -111,3 +111,12 @@ def test_shipped_checkpoints_were_trained_with_the_documented_recipe():
     for agent in ("follownet", "no-attention"):
         shipped = load_agent(agent)
         assert shipped.metadata["env_steps"] >= 2_500_000 and shipped.metadata["seed"] == 0
+
+
+def test_command_line_names_a_missing_checkpoint_without_a_traceback(capsys):
+    from benchmark.reference import main
+
+    assert main(["--family", "gen-150k", "--seeds", "99", "--splits", "paper-table1-v0"]) == 1
+    assert "error: no per-seed reference checkpoints (<agent>-gen-150k-s<seed>.pt)" in capsys.readouterr().err
+    assert main(["--splits", "no-such-split"]) == 1
+    assert "unknown split 'no-such-split'" in capsys.readouterr().err

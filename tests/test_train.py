@@ -413,7 +413,7 @@ def test_bench_train_prints_its_figures_for_two_cores(capsys):
     projected = float(re.search(r"projected 2.5M-step run: ([0-9.]+) h", out).group(1))
     naive_ms = float(re.search(r"naive ([0-9.]+) ms, optimised", out).group(1))
     scaled = float(re.search(r"scaled to the issue's machine .*?: ([0-9.]+) h \(target 2 h", out).group(1))
-    assert scaled == pytest.approx(projected * 22.0 / naive_ms, rel=0.02, abs=0.01), (projected, naive_ms, scaled)
+    assert scaled == pytest.approx(projected * bench_train.ISSUE_NAIVE_SECONDS * 1e3 / naive_ms, rel=0.02, abs=0.01)
 
 
 def test_prefixes_flag_trains_on_the_directions_and_their_prefixes(tmp_path, monkeypatch):
