@@ -13,7 +13,8 @@ Written to ``results/figures/`` (matplotlib, Agg), records of several seeds pool
 - ``fig6_success_per_word.png``: full-success rate per word of the direction.
 
 Figure splits: :data:`FIGURE_SPLITS` where logs exist (the paper's hold-out and new-start sets and
-the unseen-houses split).
+the unseen-houses split). Agents: the baselines, ``follownet``, ``no-attention`` and any other
+agent logged, but not the reference agents' variants (:func:`figure_agents`; ``--agents`` picks).
 """
 
 from __future__ import annotations
@@ -26,11 +27,12 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from agents.base import REFERENCE_AGENTS
 from benchmark import metrics as M
 from benchmark.records import RecordError
 from benchmark.tables import agent_sort_key, find_logs, group_records, paper_results
 
-__all__ = ["FIGURE_SPLITS", "draw_figures", "main", "pooled"]
+__all__ = ["FIGURE_SPLITS", "draw_figures", "figure_agents", "main", "pooled"]
 
 FIGURE_SPLITS: tuple[str, ...] = ("paper-novel-v0", "paper-newstart-v0", "gen-unseen-v0")
 _DPI = 72
@@ -73,6 +75,23 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
+def _legend(fig: Any, axes: Sequence[Any]) -> None:
+    """One legend for the whole figure, below its axes (so that it covers no data), then the layout."""
+    handles, labels = [], []
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            if label not in labels:
+                handles.append(handle)
+                labels.append(label)
+    ncol = min(len(labels), 7) or 1
+    rows = -(-len(labels) // ncol)
+    height = fig.get_figheight()
+    bottom = min(0.5, (0.25 * rows + 0.15) / height)  # inches of legend as a fraction of the figure
+    if labels:
+        fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=7, frameon=False)
+    fig.tight_layout(rect=(0, bottom if labels else 0, 1, 1))
+
+
 def _grid(n: int, width: float = 4.2, height: float = 3.0):
     plt = _pyplot()
     fig, axes = plt.subplots(1, n, figsize=(width * n, height), squeeze=False)
@@ -108,8 +127,7 @@ def fig4b(data: Mapping[str, Mapping[str, list]], splits: Sequence[str], path: P
         ax.set_xlabel("fraction of waypoints reached", fontsize=8)
         ax.set_ylabel("fraction of episodes", fontsize=8)
         ax.set_ylim(0, 1)
-    axes[-1].legend(fontsize=6, loc="upper center")
-    fig.tight_layout()
+    _legend(fig, axes)
     return _save(fig, path)
 
 
@@ -131,8 +149,7 @@ def fig7c(data: Mapping[str, Mapping[str, list]], splits: Sequence[str], path: P
         ax.set_xlabel("waypoints in the direction", fontsize=8)
         ax.set_ylabel("full success", fontsize=8)
         ax.set_ylim(-0.02, 1.02)
-    axes[-1].legend(fontsize=6)
-    fig.tight_layout()
+    _legend(fig, axes)
     return _save(fig, path)
 
 
@@ -173,8 +190,7 @@ def fig7b(data: Mapping[str, Mapping[str, list]], splits: Sequence[str], path: P
         ax.set_xlabel("waypoints in the direction", fontsize=8)
         ax.set_ylabel("fraction of turning actions", fontsize=8)
         ax.set_ylim(0, 1)
-    axes[-1].legend(fontsize=6)
-    fig.tight_layout()
+    _legend(fig, axes)
     return _save(fig, path)
 
 
@@ -197,19 +213,36 @@ def fig6(data: Mapping[str, Mapping[str, list]], splits: Sequence[str], path: Pa
         ax.set_xlim(-1, len(words))
         ax.set_ylim(0, 1)
         ax.set_title(f"{split}: full success per word (words in >= {min_count} episodes)", fontsize=9)
-    axes[0, 0].legend(fontsize=6, ncol=len(agents))
-    fig.tight_layout()
+    _legend(fig, list(axes[:, 0]))
     return _save(fig, path)
 
 
+def figure_agents(agents: Sequence[str]) -> list[str]:
+    """The agents the figures draw by default: all but the reference agents' variants (``-greedy``,
+    ``-200k``, ``-gen``, ...), which the leaderboard compares; ``follownet`` and ``no-attention``,
+    the baselines and any other agent stay."""
+    from benchmark.reference import trained_on
+
+    return [a for a in agents if a in REFERENCE_AGENTS or trained_on(a) is None]
+
+
 def draw_figures(results: str | Path = "results", splits: Sequence[str] | None = None,
-                 include_runs: bool = False) -> list[Path]:
-    """Draw every figure from the logs under ``results``; returns the files written."""
+                 include_runs: bool = False, agents: Sequence[str] | None = None) -> list[Path]:
+    """Draw every figure from the logs under ``results`` for ``agents`` (default:
+    :func:`figure_agents` of those logged); returns the files written."""
     results = Path(results)
     logs = find_logs(results, include_runs=include_runs)
     if not logs:
         raise FileNotFoundError(f"no episode logs (episodes.jsonl[.gz]) under {results / 'logs'}")
     data = pooled(group_records(logs))
+    logged = sorted({a for by_agent in data.values() for a in by_agent}, key=agent_sort_key)
+    if agents is None:
+        agents = figure_agents(logged)
+    elif unknown := [a for a in agents if a not in logged]:
+        raise FileNotFoundError(f"no episode logs of agent {unknown[0]!r} under {results / 'logs'}; "
+                                f"logged: {', '.join(logged)}")
+    data = {split: {a: recs for a, recs in by_agent.items() if a in agents} for split, by_agent in data.items()}
+    data = {split: by_agent for split, by_agent in data.items() if by_agent}
     wanted = FIGURE_SPLITS if splits is None else tuple(splits)
     chosen = [s for s in wanted if s in data]
     if not chosen:
@@ -232,9 +265,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--results", default="results")
     parser.add_argument("--splits", nargs="*", default=None, help=f"splits to draw (default {', '.join(FIGURE_SPLITS)})")
     parser.add_argument("--include-runs", action="store_true", help="also read the scratch logs in DIR/runs")
+    parser.add_argument("--agents", nargs="*", default=None,
+                        help="agents to draw (default: all but the reference agents' -greedy, -200k and -gen variants)")
     args = parser.parse_args(argv)
     try:
-        written = draw_figures(args.results, args.splits, args.include_runs)
+        written = draw_figures(args.results, args.splits, args.include_runs, args.agents)
     except (FileNotFoundError, RecordError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1

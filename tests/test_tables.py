@@ -110,6 +110,27 @@ def test_figures_are_drawn(results):
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size < 200_000 for p in written)
 
 
+def test_figures_leave_out_the_reference_variants_unless_asked(results):
+    from benchmark.figures import draw_figures, figure_agents
+
+    assert figure_agents(["oracle", "follownet", "follownet-greedy", "no-attention-200k", "my-agent",
+                          "no-attention-gen-150k-greedy", "no-attention", "follownet-gen"]) == [
+        "oracle", "follownet", "my-agent", "no-attention"]
+    write_records(results / "logs/follownet-greedy/paper-novel-v0/episodes.jsonl.gz",
+                  [rec("paper-novel-v0", "follownet-greedy", i, "none") for i in range(4)])
+    import matplotlib.image
+
+    default = draw_figures(results, splits=["paper-novel-v0"])
+    one = {p.name: p.read_bytes() for p in default}
+    picked = draw_figures(results, splits=["paper-novel-v0"], agents=["oracle", "random", "follownet"])
+    assert {p.name: p.read_bytes() for p in picked} == one  # the -greedy row was left out of the default
+    chosen = draw_figures(results, splits=["paper-novel-v0"], agents=["oracle", "follownet-greedy"])
+    assert {p.name: p.read_bytes() for p in chosen} != one
+    assert matplotlib.image.imread(chosen[0]).shape[0] > 100
+    with pytest.raises(FileNotFoundError, match="no episode logs of agent 'nobody'.*logged: oracle, random"):
+        draw_figures(results, agents=["nobody"])
+
+
 def test_committed_tables_are_what_the_committed_logs_give():
     """results/leaderboard.* and results/tables/ are exactly `python -m benchmark tables` of results/logs/."""
     from pathlib import Path
