@@ -162,7 +162,8 @@ def update_readme(readme: str, board: Leaderboard, source: str = "README.md") ->
         if found != (1, 1, 1):
             raise ReadmeError(f"{source}: needs exactly one '{begin}' ... '{end}' block, found "
                               f"{found[0]} begin and {found[1]} end markers")
-        readme = pattern.sub(lambda _: f"{begin}\n{render(name, board)}\n{end}", readme)
+        start, stop = readme.index(begin), readme.index(end)
+        readme = f"{readme[:start]}{begin}\n{render(name, board)}\n{readme[stop:]}"
     return readme
 
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from test_tables import rec  # pytest puts tests/ on sys.path (no __init__.py)
 
 from benchmark import readme as R
 from benchmark import tables as T
 from benchmark.records import write_records
-from test_tables import rec  # pytest puts tests/ on sys.path (no __init__.py)
 
 ROOT = Path(__file__).resolve().parents[1]
 README = "intro\n\n{baselines}\n\nbetween\n\n{reference}\n\nend\n"
