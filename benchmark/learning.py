@@ -171,10 +171,11 @@ def fig5(checkpoint: str | Path | None, split: str, episode: int | None, path: P
         candidate, played = first
     tokens, attention, outcome = played
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(min(12.0, max(4.0, 0.25 * len(attention) + 2)), max(3.0, 0.18 * len(tokens) + 1)))
-    ax.imshow(attention.T, aspect="auto", cmap="magma", interpolation="nearest")
+    fig, ax = plt.subplots(figsize=(min(13.0, max(5.0, 0.25 * len(attention) + 3)), max(3.0, 0.18 * len(tokens) + 1)))
+    image = ax.imshow(attention.T, aspect="auto", cmap="magma", interpolation="nearest", vmin=0.0, vmax=1.0)
+    fig.colorbar(image, ax=ax, fraction=0.04, pad=0.02).set_label("attention weight", fontsize=7)
     ax.set_yticks(range(len(tokens)))
-    ax.set_yticklabels(tokens, fontsize=6)
+    ax.set_yticklabels(tokens, fontsize=7)
     ax.set_xlabel("time step")
     ax.set_title(f"FollowNet attention (epsilon {agent.epsilon:g}), {split} episode {candidate} ({outcome})", fontsize=8)
     fig.tight_layout()
