@@ -22,7 +22,9 @@ Two exact shortcuts keep it fast without changing what it computes:
 
 from __future__ import annotations
 
+import hashlib
 import os
+import sys
 import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -197,6 +199,40 @@ PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
 }
 """
 _extension_module: Any = None
+EXTENSION_NAME = "follownet_gru_v3"
+
+
+def extension_build_directory() -> Path:
+    """Where the compiled GRU loops are built: under ``$TORCH_EXTENSIONS_DIR`` (torch's default,
+    ``~/.cache/torch_extensions``), one folder per torch version and Python environment, so that two
+    virtualenvs never share (and rebuild over) one build."""
+    root = Path(os.environ.get("TORCH_EXTENSIONS_DIR") or Path.home() / ".cache" / "torch_extensions")
+    env = hashlib.sha1(os.path.realpath(sys.prefix).encode()).hexdigest()[:10]
+    return root / f"{EXTENSION_NAME}-torch{torch.__version__}-{env}"
+
+
+def _build_extension(build_dir: Path) -> Any:
+    """Build (or load the up-to-date build of) the extension in ``build_dir``.
+
+    torch guards a build with a plain ``lock`` file that a process killed mid-build leaves behind,
+    after which every later build waits on it forever. Here the build holds an ``flock`` instead,
+    which the kernel releases when its holder dies; whoever holds it is the only builder of this
+    folder, so a ``lock`` file it finds is stale and is removed."""
+    from torch.utils.cpp_extension import load_inline
+
+    build_dir.mkdir(parents=True, exist_ok=True)
+    with open(build_dir / "build.flock", "w") as guard:
+        try:
+            import fcntl
+        except ImportError:  # no flock (Windows): torch's own lock file only
+            fcntl = None
+        if fcntl is not None:
+            fcntl.flock(guard, fcntl.LOCK_EX)
+            (build_dir / "lock").unlink(missing_ok=True)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return load_inline(name=EXTENSION_NAME, cpp_sources=_EXTENSION_SOURCE, extra_cflags=["-O3"],
+                               build_directory=str(build_dir), verbose=False)
 
 
 def _extension() -> Any:
@@ -207,14 +243,8 @@ def _extension() -> Any:
     if _extension_module is None:
         _extension_module = False
         try:
-            from torch.utils.cpp_extension import load_inline
-
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                _extension_module = load_inline(
-                    name="follownet_gru_v3", cpp_sources=_EXTENSION_SOURCE, extra_cflags=["-O3"], verbose=False,
-                )
-        except Exception:  # no compiler / ninja: fall back to the torch loops
+            _extension_module = _build_extension(extension_build_directory())
+        except Exception:  # no compiler / ninja, or an unwritable cache: fall back to the torch loops
             _extension_module = False
     return _extension_module or None
 

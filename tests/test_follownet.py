@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import os
 from pathlib import Path
 
 import numpy as np
@@ -284,6 +285,30 @@ def test_compiled_and_torch_gru_loops_agree(d):
     torch.testing.assert_close(results[0][0], results[1][0], rtol=0, atol=1e-6)
     for a, b in zip(results[0][1], results[1][1]):
         torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
+
+
+def test_a_stale_build_lock_left_by_a_killed_build_does_not_hang_the_next():
+    """torch's build lock outlives a process killed mid-build, and torch takes it even to load an
+    up-to-date build: without the flock guard, every later process would wait on it forever."""
+    import subprocess
+    import sys
+
+    fcntl = pytest.importorskip("fcntl")
+    from agents.follownet import _extension, extension_build_directory
+
+    if _extension() is None:
+        pytest.skip("no C++ toolchain: only the torch loops are used")
+    build_dir = extension_build_directory()
+    stale = build_dir / "lock"
+    with open(build_dir / "build.flock", "w") as guard:  # as a builder would: no one else is in the folder
+        fcntl.flock(guard, fcntl.LOCK_EX)
+        stale.write_text("")  # what a build killed mid-way leaves
+    code = "from agents.follownet import _extension; assert _extension() is not None, 'no extension'"
+    try:
+        subprocess.run([sys.executable, "-c", code], timeout=300, check=True)
+        assert not stale.exists()
+    finally:
+        stale.unlink(missing_ok=True)
 
 
 def test_a_checkpoint_with_another_vocabulary_is_refused(tmp_path):
