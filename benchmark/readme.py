@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import difflib
-import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -157,11 +156,11 @@ def update_readme(readme: str, board: Leaderboard, source: str = "README.md") ->
     """``readme`` with the text between each table's markers replaced by :func:`render`."""
     for name in TABLES:
         begin, end = _markers(name)
-        pattern = re.compile(re.escape(begin) + r"\n.*?" + re.escape(end), re.DOTALL)
-        found = (readme.count(begin), readme.count(end), len(pattern.findall(readme)))
-        if found != (1, 1, 1):
+        counts = readme.count(begin), readme.count(end)
+        if counts != (1, 1) or readme.index(begin) > readme.index(end):
             raise ReadmeError(f"{source}: needs exactly one '{begin}' ... '{end}' block, found "
-                              f"{found[0]} begin and {found[1]} end markers")
+                              f"{counts[0]} begin and {counts[1]} end markers"
+                              + (", the end first" if counts == (1, 1) else ""))
         start, stop = readme.index(begin), readme.index(end)
         readme = f"{readme[:start]}{begin}\n{render(name, board)}\n{readme[stop:]}"
     return readme

@@ -65,6 +65,9 @@ def test_missing_or_doubled_markers_are_named(board):
         R.update_readme(blocks() + f"{begin}\nx\n{end}\n", board)
     with pytest.raises(R.ReadmeError, match="found 2 begin and 1 end"):  # a stray marker would swallow text
         R.update_readme(f"{begin}\nKEEP ME\n" + blocks(), board)
+    swapped = blocks().replace(begin, "@@").replace(end, begin).replace("@@", end)
+    with pytest.raises(R.ReadmeError, match="found 1 begin and 1 end markers, the end first"):
+        R.update_readme(swapped, board)
 
 
 def test_a_table_after_a_splits_table_is_not_read_as_its_rows(board, tmp_path):
