@@ -203,10 +203,12 @@ EXTENSION_NAME = "follownet_gru_v3"
 
 
 def extension_build_directory() -> Path:
-    """Where the compiled GRU loops are built: under ``$TORCH_EXTENSIONS_DIR`` (torch's default,
-    ``~/.cache/torch_extensions``), one folder per torch version and Python environment, so that two
-    virtualenvs never share (and rebuild over) one build."""
-    root = Path(os.environ.get("TORCH_EXTENSIONS_DIR") or Path.home() / ".cache" / "torch_extensions")
+    """Where the compiled GRU loops are built: under ``$TORCH_EXTENSIONS_DIR``, else torch's default
+    root (``~/.cache/torch_extensions``, or under ``$XDG_CACHE_HOME``), one folder per torch version
+    and Python environment, so that two virtualenvs never share (and rebuild over) one build."""
+    from torch.utils.cpp_extension import get_default_build_root
+
+    root = Path(os.environ.get("TORCH_EXTENSIONS_DIR") or get_default_build_root())
     env = hashlib.sha1(os.path.realpath(sys.prefix).encode()).hexdigest()[:10]
     return root / f"{EXTENSION_NAME}-torch{torch.__version__}-{env}"
 

@@ -243,10 +243,13 @@ def draw_figures(results: str | Path = "results", splits: Sequence[str] | None =
                                 f"logged: {', '.join(logged)}")
     data = {split: {a: recs for a, recs in by_agent.items() if a in agents} for split, by_agent in data.items()}
     data = {split: by_agent for split, by_agent in data.items() if by_agent}
-    wanted = FIGURE_SPLITS if splits is None else tuple(splits)
-    chosen = [s for s in wanted if s in data]
-    if not chosen:
-        chosen = sorted(data)[:3]
+    if splits is None:
+        chosen = [s for s in FIGURE_SPLITS if s in data] or sorted(data)[:3]
+    elif unknown := [s for s in splits if s not in data]:
+        raise FileNotFoundError(f"no episode logs of split {unknown[0]!r} (of the agents drawn) under "
+                                f"{results / 'logs'}; logged: {', '.join(sorted(data))}")
+    else:
+        chosen = list(splits)
     out = results / "figures"
     return [
         fig4b(data, chosen, out / "fig4b_waypoint_fraction.png"),
@@ -263,9 +266,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(prog="python -m benchmark figures", description="Draw the paper's figures from the logs.")
     parser.add_argument("--results", default="results")
-    parser.add_argument("--splits", nargs="*", default=None, help=f"splits to draw (default {', '.join(FIGURE_SPLITS)})")
+    parser.add_argument("--splits", nargs="+", default=None, help=f"splits to draw (default {', '.join(FIGURE_SPLITS)})")
     parser.add_argument("--include-runs", action="store_true", help="also read the scratch logs in DIR/runs")
-    parser.add_argument("--agents", nargs="*", default=None,
+    parser.add_argument("--agents", nargs="+", default=None,
                         help="agents to draw (default: all but the reference agents' -greedy, -200k and -gen variants)")
     args = parser.parse_args(argv)
     try:

@@ -1,12 +1,14 @@
-"""Figures of the trained reference agents: learning curves (paper Fig. 4a) and attention (Fig. 5).
+"""Figures of the trained reference agents, learning curves (paper Fig. 4a) and attention (Fig. 5), and the held-out table.
 
 - ``fig4a_learning_curves.png`` is drawn from the training logs in ``results/training/``
   (``<agent>-<split>-s<seed>.csv``, long format ``env_step, updates, wall_time, key, value`` written
   by :mod:`agents.train`): the held-out evaluation's mean return and full success, and the full
   success of the training episodes, against env steps, the mean over seeds with the range across
   them. The 200,000-step runs of benchmark.reference's ``paper-200k`` family are logged as
-  ``<agent>-200k-<split>-s<seed>.csv`` and drawn dashed, in the agent's colour (the 150,000-step
-  ``gen-150k`` runs as ``<agent>-150k-gen-train-v0-s<seed>.csv``).
+  ``<agent>-200k-<split>-s<seed>.csv`` and drawn dashed, in the agent's colour. The figure draws
+  the runs of one training split, ``paper-train-v0``; the logs of the other (the 150,000-step
+  ``gen-150k`` runs, ``<agent>-150k-gen-train-v0-s<seed>.csv``) are read with
+  ``read_training_logs(folder, "gen-train-v0")``.
 - ``tables/held_out.md``: each run's mean held-out full success over the quarters of its run after
   the first 200,000 steps (:func:`held_out_table`), the figures README quotes for "no trend".
 - ``fig5_attention.png`` plays one episode of a split with a checkpoint (the shipped
@@ -191,7 +193,9 @@ def held_out_table(logs: dict[str, dict[int, dict[str, list]]], start: int = QUA
                    key: str = "eval/full_success", split: str = "paper-train-v0") -> str | None:
     """``tables/held_out.md``: for every run longer than ``start`` env steps, the mean of its held-out
     ``key`` over each quarter of the rest of it (evaluations at ``a < step <= b``), and over all of
-    the rest; None when no run is that long. A curve that still climbs rises from quarter to quarter."""
+    the rest; None when no run is that long. A curve that still climbs rises from quarter to quarter.
+    ``logs`` are runs trained on ``split`` (``read_training_logs(folder, split)``); ``split`` names
+    them and their held-out split in the text."""
     rows = []
     for agent in sorted(logs):
         for seed, series in sorted(logs[agent].items()):

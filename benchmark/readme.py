@@ -79,6 +79,10 @@ def parse_leaderboard(text: str, source: str = "results/leaderboard.md") -> Lead
         raise ReadmeError(f"{source}: the 'Full success by split' section has no table")
     columns = _cells(lines[head])
     board = Leaderboard(splits=columns[1:-1])
+    missing = [s for s in README_SPLITS if s not in board.splits]
+    if missing:
+        raise ReadmeError(f"{source}:{head + 1}: the 'Full success by split' table has no column for "
+                          f"{', '.join(missing)}, which README's tables show")
     for i in range(head + 2, len(lines)):
         if not lines[i].startswith("|"):
             break
@@ -124,9 +128,6 @@ def _seeds_label(counts: set[int]) -> str:
 def render(name: str, board: Leaderboard) -> str:
     """The text of README's table ``name`` (no markers), rows in :data:`TABLES` order; agents not on
     the leaderboard are left out."""
-    missing = [s for s in README_SPLITS if s not in board.splits]
-    if missing:
-        raise ReadmeError(f"results/leaderboard.md has no column for {', '.join(missing)}")
     lines = ["| agent | " + " | ".join(README_SPLITS) + " | IQM over the splits |",
              "|" + "---|" * (len(README_SPLITS) + 2)]
     for agent in TABLES[name]:

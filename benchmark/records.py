@@ -230,8 +230,9 @@ def write_atomic(path: str | Path, data: str | bytes) -> None:
     if path.suffix == ".gz":
         raw = _gzip_bytes(raw)
     # Not tempfile.mkstemp, which makes the file 0600: opened as a plain file is (0666 less the umask).
+    # O_BINARY (Windows only) keeps the C runtime from writing each b"\n" as b"\r\n".
     tmp = str(path.parent / f"{path.name}.{os.getpid()}.{secrets.token_hex(6)}.tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(raw)

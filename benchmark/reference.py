@@ -83,12 +83,11 @@ def run_reference(results: str | Path = "results", splits: Sequence[str] | None 
     The agents act epsilon-greedy with ``epsilon`` (default :data:`agents.follownet.EVAL_EPSILON`);
     ``epsilon=0`` is the paper's greedy protocol and logs under ``<name>-greedy``. ``language`` is
     what they are shown (:mod:`benchmark.controls`); a control's logs go to
-    ``results/logs/controls/<control>/``, apart from the leaderboard's.
+    ``results/logs/controls/<control>/``, apart from the leaderboard's. The arguments are checked
+    (and a ``ValueError`` or ``FileNotFoundError`` raised) when this is called, before anything is played.
     """
-    from agents.follownet import EVAL_EPSILON, FollowNetAgent
-    from benchmark.controls import check_control, controlled_out, reference_log
-    from benchmark.evaluate import evaluate
-    from benchmark.records import write_records
+    from agents.follownet import EVAL_EPSILON
+    from benchmark.controls import check_control
     from envs.splits import list_splits
 
     language = check_control(language)
@@ -110,6 +109,16 @@ def run_reference(results: str | Path = "results", splits: Sequence[str] | None 
         raise FileNotFoundError(
             f"no per-seed reference checkpoints (<agent>-{family}-s<seed>.pt) in {directory or CHECKPOINT_DIR} of agents "
             f"{'any' if agents is None else list(agents)} and seeds {'any' if seeds is None else list(seeds)}")
+    return _play(results, splits, family, progress, checkpoints, eps, language)
+
+
+def _play(results: Path, splits: list[str], family: str, progress: bool, checkpoints: list[tuple[str, int, Path]],
+          eps: float, language: str) -> Iterator[tuple[str, int, str, dict, float]]:
+    from agents.follownet import FollowNetAgent
+    from benchmark.controls import controlled_out, reference_log
+    from benchmark.evaluate import evaluate
+    from benchmark.records import write_records
+
     for agent, seed, path in checkpoints:
         policy = FollowNetAgent(path, attention=REFERENCE_AGENTS[agent], shipped_vocabulary=True, seed=seed, epsilon=eps)
         name = policy.name = reference_name(agent, family, greedy=eps == 0.0)
@@ -126,24 +135,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     from benchmark.evaluate import summary_row
 
     parser = argparse.ArgumentParser(prog="python -m benchmark reference", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--splits", nargs="*", default=None, help="default: every split")
+    parser.add_argument("--splits", nargs="+", default=None, help="default: every split")
     parser.add_argument("--family", default="paper", choices=tuple(FAMILIES), help="training family of the checkpoints")
-    parser.add_argument("--agents", nargs="*", default=None, choices=tuple(REFERENCE_AGENTS),
+    parser.add_argument("--agents", nargs="+", default=None, choices=tuple(REFERENCE_AGENTS),
                         help="default: both")
-    parser.add_argument("--seeds", nargs="*", type=int, default=None, help="training seeds (default: every one shipped)")
+    parser.add_argument("--seeds", nargs="+", type=int, default=None, help="training seeds (default: every one shipped)")
     parser.add_argument("--epsilon", type=float, default=None,
                         help="exploration when acting: 0.05 (default) or 0 (greedy, the paper's protocol, logged as <name>-greedy)")
     parser.add_argument("--results", default="results")
     parser.add_argument("--progress", action="store_true")
     args = parser.parse_args(argv)
-    rows = run_reference(args.results, args.splits, args.family, args.progress, agents=args.agents, seeds=args.seeds,
-                         epsilon=args.epsilon)
-    try:
-        for agent, seed, split, summary, seconds in rows:
-            print(summary_row(split, f"{agent} s{seed}", summary, seconds), flush=True)
+    try:  # only the arguments' checks: an error while playing keeps its traceback
+        rows = run_reference(args.results, args.splits, args.family, args.progress, agents=args.agents,
+                             seeds=args.seeds, epsilon=args.epsilon)
     except (FileNotFoundError, ValueError) as error:  # no checkpoint of the family / agents / seeds, a bad split
         print(f"error: {error}", file=sys.stderr)
         return 1
+    for agent, seed, split, summary, seconds in rows:
+        print(summary_row(split, f"{agent} s{seed}", summary, seconds), flush=True)
     return 0
 
 

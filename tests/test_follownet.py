@@ -305,7 +305,7 @@ def test_a_stale_build_lock_left_by_a_killed_build_does_not_hang_the_next():
         stale.write_text("")  # what a build killed mid-way leaves
     code = "from agents.follownet import _extension; assert _extension() is not None, 'no extension'"
     try:
-        subprocess.run([sys.executable, "-c", code], timeout=300, check=True)
+        subprocess.run([sys.executable, "-c", code], timeout=120, check=True)  # a load, no build
         assert not stale.exists()
     finally:
         stale.unlink(missing_ok=True)

@@ -71,17 +71,31 @@ def test_missing_or_doubled_markers_are_named(board):
 
 
 def test_a_table_after_a_splits_table_is_not_read_as_its_rows(board, tmp_path):
+    """A second table of the same header after a split's table, with no heading between them, is
+    not that split's: the split's table ends at its first non-table line."""
     text = (tmp_path / "leaderboard.md").read_text()
-    extra = text.replace("## paper-novel-v0\n", "## paper-novel-v0\n", 1)
-    head = extra.index("## paper-novel-v0")
-    end = extra.index("\n\n", extra.index("| agent | seeds |", head))
-    extra = extra[:end] + "\n\n### breakdown\n\n| agent | 1 wp |\n|---|---|\n| follownet | 9.9 |" + extra[end:]
+    head = text.index("## paper-novel-v0")
+    header = text.index("| agent | seeds |", head)
+    end = text.index("\n\n", header)
+    table = text[header:end].splitlines()
+    other = [table[0], table[1], "| follownet | 1 | 100 | 99.9 |" + " x |" * (len(R._cells(table[0])) - 4)]
+    extra = text[:end] + "\n\n" + "\n".join(other) + text[end:]
     assert R.parse_leaderboard(extra).full == board.full and R.parse_leaderboard(extra).seeds == board.seeds
+    glued = text[:end] + "\n" + other[2] + text[end:]  # the same row inside the table is read
+    assert R.parse_leaderboard(glued).full["follownet"]["paper-novel-v0"] == "99.9"
 
 
 def test_leaderboard_without_its_table_is_an_error():
     with pytest.raises(R.ReadmeError, match="lb.md: no '## Full success by split'"):
         R.parse_leaderboard("# Leaderboard\n", "lb.md")
+
+
+def test_leaderboard_without_a_split_readme_shows_is_named(board, tmp_path):
+    lines = (tmp_path / "leaderboard.md").read_text().splitlines()
+    head = next(i for i in range(lines.index("## Full success by split"), len(lines)) if lines[i].startswith("| agent |"))
+    lines[head] = lines[head].replace("| gen-unseen-v0 |", "| gen-unseen-v9 |")
+    with pytest.raises(R.ReadmeError, match=rf"lb.md:{head + 1}: .* no column for gen-unseen-v0"):
+        R.parse_leaderboard("\n".join(lines), "lb.md")
 
 
 def test_check_reports_and_leaves_the_file(board, tmp_path, capsys):

@@ -77,9 +77,9 @@ def test_agent_and_seed_filters_pick_checkpoints_and_name_a_miss(tmp_path):
     records = read_records(tmp_path / "results/logs/follownet-greedy/paper-table1-v0/s1/episodes.jsonl.gz")
     assert {r["agent"] for r in records} == {"follownet-greedy"}
     with pytest.raises(ValueError, match="epsilon must be"):
-        next(run_reference(tmp_path / "results", directory=tmp_path / "ck", epsilon=0.1))
+        run_reference(tmp_path / "results", directory=tmp_path / "ck", epsilon=0.1)  # on the call: nothing played
     with pytest.raises(FileNotFoundError, match="seeds \\[7\\]"):
-        next(run_reference(tmp_path / "results", directory=tmp_path / "ck", seeds=[7]))
+        run_reference(tmp_path / "results", directory=tmp_path / "ck", seeds=[7])
 
 
 def test_shipped_checkpoints_were_trained_with_the_documented_recipe():
@@ -113,10 +113,11 @@ def test_shipped_checkpoints_were_trained_with_the_documented_recipe():
         assert shipped.metadata["env_steps"] >= 2_500_000 and shipped.metadata["seed"] == 0
 
 
-def test_command_line_names_a_missing_checkpoint_without_a_traceback(capsys):
+def test_command_line_names_a_missing_checkpoint_without_a_traceback(capsys, tmp_path):
     from benchmark.reference import main
 
-    assert main(["--family", "gen-150k", "--seeds", "99", "--splits", "paper-table1-v0"]) == 1
+    out = ["--results", str(tmp_path)]  # nothing is written, and never into the repo's results/
+    assert main(["--family", "gen-150k", "--seeds", "99", "--splits", "paper-table1-v0", *out]) == 1
     assert "error: no per-seed reference checkpoints (<agent>-gen-150k-s<seed>.pt)" in capsys.readouterr().err
-    assert main(["--splits", "no-such-split"]) == 1
+    assert main(["--splits", "no-such-split", *out]) == 1
     assert "unknown split 'no-such-split'" in capsys.readouterr().err

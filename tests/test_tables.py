@@ -129,6 +129,8 @@ def test_figures_leave_out_the_reference_variants_unless_asked(results):
     assert matplotlib.image.imread(chosen[0]).shape[0] > 100
     with pytest.raises(FileNotFoundError, match="no episode logs of agent 'nobody'.*logged: oracle, random"):
         draw_figures(results, agents=["nobody"])
+    with pytest.raises(FileNotFoundError, match="no episode logs of split 'paper-novel-v9'.*logged: .*paper-novel-v0"):
+        draw_figures(results, splits=["paper-novel-v0", "paper-novel-v9"])
 
 
 def test_committed_tables_are_what_the_committed_logs_give():
