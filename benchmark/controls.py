@@ -124,17 +124,17 @@ def run_controls(results: str | Path = "results", splits: Sequence[str] | None =
                  ) -> Iterator[tuple[str, int, str, str, dict, float]]:
     """Evaluate the reference checkpoints of ``family`` (epsilon 0.05, as on the leaderboard) under
     each control of ``languages`` on ``splits`` (default :data:`CONTROL_SPLITS`), storing each log at
-    :func:`reference_log`; yields ``(name, seed, split, language, summary, seconds)``."""
+    :func:`reference_log`; yields ``(name, seed, split, language, summary, seconds)``. The arguments
+    are checked (a ``ValueError``, ``KeyError`` or ``FileNotFoundError``) on the call, before anything is played."""
     from benchmark.reference import run_reference
 
     languages = [check_control(language) for language in languages]
     if "given" in languages:
         raise ValueError("the given language is the leaderboard's: python -m benchmark reference plays it")
-    for language in languages:
-        for name, seed, split, summary, seconds in run_reference(
-                results, CONTROL_SPLITS if splits is None else splits, family, progress, agents=agents, seeds=seeds,
-                language=language):
-            yield name, seed, split, language, summary, seconds
+    runs = [(language, run_reference(results, CONTROL_SPLITS if splits is None else splits, family, progress,
+                                     agents=agents, seeds=seeds, language=language)) for language in languages]
+    return ((name, seed, split, language, summary, seconds)
+            for language, rows in runs for name, seed, split, summary, seconds in rows)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -154,14 +154,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--results", default="results")
     parser.add_argument("--progress", action="store_true")
     args = parser.parse_args(argv)
-    try:
-        for name, seed, split, language, summary, seconds in run_controls(
-                args.results, args.splits, args.family, args.languages, args.agents, args.seeds, args.progress):
-            print(summary_row(split, f"{name} s{seed} {language}", summary, seconds), flush=True)
+    try:  # only the arguments' checks: an error while playing keeps its traceback
+        rows = run_controls(args.results, args.splits, args.family, args.languages, args.agents, args.seeds,
+                            args.progress)
     except (FileNotFoundError, ValueError, KeyError) as error:
         message = error.args[0] if isinstance(error, KeyError) and error.args else error
         print(f"error: {' '.join(str(message).split())}", file=sys.stderr)
         return 2
+    for name, seed, split, language, summary, seconds in rows:
+        print(summary_row(split, f"{name} s{seed} {language}", summary, seconds), flush=True)
     return 0
 
 

@@ -182,6 +182,18 @@ def test_a_trained_agent_follows_its_words(tmp_path):
     assert {r.get("language") for r in stored_records(tmp_path, "swap")} == {"swap"}
 
 
+def test_bad_arguments_are_refused_on_the_call_before_anything_is_played(tmp_path, capsys):
+    from benchmark.controls import main
+
+    with pytest.raises(ValueError, match="the given language is the leaderboard's"):
+        run_controls(tmp_path, languages=["swap", "given"])
+    with pytest.raises(FileNotFoundError, match="seeds \\[99\\]"):
+        run_controls(tmp_path, seeds=[99])  # a generator would raise only when first iterated
+    assert main(["--seeds", "99", "--results", str(tmp_path)]) == 2
+    assert "error: no per-seed reference checkpoints" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+
+
 def stored_records(results, language):
     return read_records(results / "logs" / "controls" / language / "no-attention" / "paper-newstart-v0" / "s0" /
                         "episodes.jsonl.gz")
