@@ -36,6 +36,11 @@ from torch import nn
 from torch.nn import functional as F
 from torch.nn.utils.rnn import pack_padded_sequence, pad_packed_sequence
 
+try:
+    import fcntl
+except ImportError:  # no flock (Windows): the extension build relies on torch's own lock file
+    fcntl = None
+
 from agents.base import REFERENCE_AGENTS, episode_rng
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
@@ -224,10 +229,6 @@ def _build_extension(build_dir: Path) -> Any:
 
     build_dir.mkdir(parents=True, exist_ok=True)
     with open(build_dir / "build.flock", "w") as guard:
-        try:
-            import fcntl
-        except ImportError:  # no flock (Windows): torch's own lock file only
-            fcntl = None
         if fcntl is not None:
             fcntl.flock(guard, fcntl.LOCK_EX)
             (build_dir / "lock").unlink(missing_ok=True)
