@@ -21,8 +21,11 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import inspect
+import os
 import re
 import sys
+import sysconfig
+import traceback
 from pathlib import Path
 from typing import Any, Callable
 
@@ -85,7 +88,44 @@ def _accepts_seed(factory: Callable[..., Any]) -> bool:
     return "seed" in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
 
 
+def _library_folders() -> tuple[str, ...]:
+    """Folders of installed code (the standard library, site-packages): not the user's code."""
+    paths = sysconfig.get_paths()
+    return tuple(os.path.normcase(os.path.abspath(paths[key])) + os.sep
+                 for key in ("stdlib", "platstdlib", "purelib", "platlib") if paths.get(key))
+
+
+def _user_frame(error: BaseException) -> str:
+    """`` (at file.py:LINE in func)``: where in the user's code ``error`` was raised.
+
+    The innermost frame of its traceback outside this module, the import machinery
+    (``<frozen importlib._bootstrap>``) and installed libraries (the standard library,
+    site-packages), or the innermost frame outside this module when every frame is a library's.
+    A ``SyntaxError`` names its file and line itself. Empty when there is no such frame.
+    """
+    if isinstance(error, SyntaxError) and error.filename:
+        return f" (at {Path(error.filename).name}:{error.lineno})"
+    frames = [frame for frame in traceback.extract_tb(error.__traceback__)
+              if frame.filename != __file__ and not frame.filename.startswith("<")]
+    libraries = _library_folders()
+    users = [frame for frame in frames
+             if not os.path.normcase(os.path.abspath(frame.filename)).startswith(libraries)]
+    frames = users or frames
+    if not frames:
+        return ""
+    frame = frames[-1]
+    return f" (at {Path(frame.filename).name}:{frame.lineno} in {frame.name})"
+
+
 def _import_file(path: Path, spec: str) -> Any:
+    """Execute ``path`` as a fresh module, as ``python path`` would run it.
+
+    While the file runs, its folder is the first entry of ``sys.path``, so that it can import the
+    modules beside it (``import my_helper`` for ``my_helper.py`` in the same folder) whatever the
+    current folder is; that entry is removed afterwards (the modules it imported stay imported).
+    An error raised by the file becomes an :class:`AgentSpecError` naming the spec and the file's
+    line that raised it, chained to the original error (its traceback is kept).
+    """
     if not path.is_file():
         raise AgentSpecError(f"agent spec {spec!r}: no such file {path}")
     module_name = "_agent_" + re.sub(r"\W", "_", str(path.resolve()))
@@ -94,11 +134,17 @@ def _import_file(path: Path, spec: str) -> Any:
         raise AgentSpecError(f"agent spec {spec!r}: cannot load {path} as Python")
     module = importlib.util.module_from_spec(loader_spec)
     sys.modules[module_name] = module
+    folder = str(path.resolve().parent)
+    sys.path.insert(0, folder)
     try:
         loader_spec.loader.exec_module(module)
     except Exception as error:
         del sys.modules[module_name]
-        raise AgentSpecError(f"agent spec {spec!r}: importing {path} failed: {type(error).__name__}: {error}") from None
+        raise AgentSpecError(f"agent spec {spec!r}: importing {path} failed{_user_frame(error)}: "
+                             f"{type(error).__name__}: {error}") from error
+    finally:
+        if folder in sys.path:  # the file may have removed it itself
+            sys.path.remove(folder)  # the first occurrence: the entry inserted above
     return module
 
 
@@ -122,7 +168,7 @@ def _resolve(spec: str) -> tuple[Any, str]:
                 agent = FollowNetAgent(path, shipped_vocabulary=True, seed=seed)
             except Exception as error:
                 raise AgentSpecError(f"agent spec {spec!r}: {path} is not a checkpoint written by agents.train that "
-                                     f"loads here ({type(error).__name__}: {error})") from None
+                                     f"loads here ({type(error).__name__}: {error})") from error
             agent.name = name
             return agent
 
@@ -141,7 +187,7 @@ def _resolve(spec: str) -> tuple[Any, str]:
         try:
             module = importlib.import_module(where)
         except ImportError as error:
-            raise AgentSpecError(f"agent spec {spec!r}: cannot import module {where!r}: {error}") from None
+            raise AgentSpecError(f"agent spec {spec!r}: cannot import module {where!r}: {error}") from error
     if not hasattr(module, attribute):
         raise AgentSpecError(f"agent spec {spec!r}: {where} has no attribute {attribute!r}")
     return getattr(module, attribute), attribute
@@ -170,7 +216,8 @@ def load_agent(spec: str, seed: int | None = None) -> Any:
         except AgentSpecError:
             raise
         except Exception as error:
-            raise AgentSpecError(f"agent spec {spec!r}: building it failed: {type(error).__name__}: {error}") from None
+            raise AgentSpecError(f"agent spec {spec!r}: building it failed{_user_frame(error)}: "
+                                 f"{type(error).__name__}: {error}") from error
     else:
         raise AgentSpecError(f"agent spec {spec!r}: {default_name} is neither a class, a factory nor an agent")
     for method in ("reset", "act"):

@@ -84,3 +84,48 @@ def test_forward_and_turn_at_wall():
     near = obs(5.0)
     near["depth"][:, 14:18] = 0.5  # a wall 0.5 m ahead
     assert agent.act({"r": near})["r"] in (0, 2)
+
+
+def test_a_file_agent_imports_its_sibling_modules_from_any_folder(tmp_path, monkeypatch):
+    import sys
+
+    folder = tmp_path / "agent_dir"
+    folder.mkdir()
+    (folder / "my_sibling_helper_xyz.py").write_text("ACTION = 1\n")
+    (folder / "uses_sibling.py").write_text(
+        "import my_sibling_helper_xyz\n\n\n"
+        "class Sibling:\n"
+        "    def reset(self, infos):\n        pass\n\n"
+        "    def act(self, obs):\n        return {k: my_sibling_helper_xyz.ACTION for k in obs}\n")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    monkeypatch.delitem(sys.modules, "my_sibling_helper_xyz", raising=False)
+    before = list(sys.path)
+    try:
+        agent = load_agent(f"{folder / 'uses_sibling.py'}:Sibling")
+        assert agent.act({"r": obs()}) == {"r": 1}
+        assert sys.path == before  # the file's folder was on sys.path only while it ran
+    finally:
+        sys.modules.pop("my_sibling_helper_xyz", None)
+
+
+def test_an_error_in_the_agent_file_names_its_line_and_keeps_its_traceback(tmp_path):
+    bad = tmp_path / "bad_import.py"
+    bad.write_text("X = 1\n\n\ndef helper():\n    return {}['missing']\n\n\nhelper()\n")
+    with pytest.raises(AgentSpecError, match=r"importing .*bad_import.py failed \(at bad_import.py:5 in helper\): "
+                                              r"KeyError: 'missing'") as caught:
+        load_agent(f"{bad}:X")
+    assert isinstance(caught.value.__cause__, KeyError)  # raised from the user's error, traceback kept
+    assert caught.value.__cause__.__traceback__ is not None
+
+    build = tmp_path / "bad_build.py"
+    build.write_text("class Agent:\n    def __init__(self):\n        self.size = 1 / 0\n\n"
+                     "    def reset(self, infos):\n        pass\n\n    def act(self, obs):\n        return {}\n")
+    with pytest.raises(AgentSpecError, match=r"building it failed \(at bad_build.py:3 in __init__\): "
+                                              r"ZeroDivisionError") as caught:
+        load_agent(f"{build}:Agent")
+    assert isinstance(caught.value.__cause__, ZeroDivisionError)
+    with pytest.raises(AgentSpecError, match=r"\(at bad_syntax.py:1\): SyntaxError"):
+        (tmp_path / "bad_syntax.py").write_text("def (:\n")
+        load_agent(f"{tmp_path / 'bad_syntax.py'}:X")
