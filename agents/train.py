@@ -125,9 +125,26 @@ class Args:
                 raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(self, name)}")
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """``--help`` shows each option's default: the flag itself for a boolean (``--resume`` or
+    ``--no-resume``), none for an empty string, whose help says what it stands for."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.default == "" or action.help is None:
+            return action.help
+        if isinstance(action, argparse.BooleanOptionalAction):
+            return f"{action.help} (default: {action.option_strings[0 if action.default else 1]})"
+        return super()._get_help_string(action)
+
+
 def parse_args(argv: list[str] | None = None) -> Args:
-    """Build an argparse parser from :class:`Args` (help text from each field's metadata)."""
-    parser = argparse.ArgumentParser(prog="python -m agents.train", description=__doc__.split("\n\n")[0])
+    """Build an argparse parser from :class:`Args` (help text from each field's metadata).
+
+    A malformed flag exits with argparse's usage message (exit code 2); a value that
+    :class:`Args` refuses raises its ``ValueError`` (:func:`main` prints it as ``error: ...``).
+    """
+    parser = argparse.ArgumentParser(prog="python -m agents.train", description=__doc__.split("\n\n")[0],
+                                     formatter_class=_HelpFormatter)
     for f in fields(Args):
         flag = "--" + f.name.replace("_", "-")
         if f.type in ("bool", bool):
@@ -956,9 +973,48 @@ def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: E
             "online": online, "out": str(out)}
 
 
+def check_cli_args(args: Args) -> None:
+    """Refuse, before anything is written, what :func:`train` would refuse about ``args``.
+
+    Raises ``ValueError`` naming the flag: an unknown ``--split`` or ``--eval-split`` (with the
+    registered names), or, when ``--resume`` would continue ``<out>/state.pt``, a state that is not a
+    training state or was trained with options that cannot change (:func:`check_resumed_args`;
+    its note about changed resumable options is left for :func:`train` to print).
+    """
+    import contextlib
+
+    from envs.splits import UnknownSplitError, load_split
+
+    for flag, name in (("--split", args.split), ("--eval-split", args.eval_split)):
+        try:
+            load_split(name)
+        except UnknownSplitError as error:
+            raise ValueError(f"{flag}: {error}") from None
+    state_path = Path(args.out) / "state.pt"
+    if not (args.resume and state_path.exists()):
+        return
+    state = torch.load(state_path, map_location="cpu", weights_only=True)
+    if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
+        found = state.get("format") if isinstance(state, dict) else type(state).__name__
+        raise ValueError(f"--out {args.out}: {state_path} is not a training state (format {found!r}); "
+                         "pass another --out, or --no-resume to start afresh over it")
+    with contextlib.redirect_stderr(io.StringIO()):  # train() prints the changed options itself
+        check_resumed_args(state.get("args", {}), args, state_path, int(state["env_step"]), load_split(args.split))
+
+
 def main(argv: list[str] | None = None) -> int:
-    """CLI entry point: ``python -m agents.train --help``."""
-    args = parse_args(argv)
+    """CLI entry point: ``python -m agents.train --help``.
+
+    Bad arguments (a value :class:`Args` refuses, an unknown split, a resume that would not continue
+    the run in ``--out``) print one ``error: ...`` line and return 2 before ``--out`` is created or
+    touched; an error while training keeps its traceback.
+    """
+    try:
+        args = parse_args(argv)
+        check_cli_args(args)
+    except ValueError as error:
+        print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
+        return 2
     result = train(args)
     print(f"trained {args.agent} on {args.split} for {result['env_steps']} env steps ({result['updates']} updates) "
           f"in {result['wall_time'] / 60:.1f} min; held-out full success {result.get('eval/full_success', 0):.3f}; "

@@ -555,3 +555,75 @@ def test_every_carried_unfinished_run_is_a_consistent_resumable_checkpoint():
         for name, value in state["online"].items():
             assert torch.equal(model["state_dict"][name], value), (run.name, name)
         assert (run / "metrics.csv").stat().st_size == int(state["csv_bytes"]), run.name
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--agent", "follownt"], "--agent must be one of ['follownet', 'no-attention'], got 'follownt'"),
+    (["--split", "nosuch"], "--split: unknown split 'nosuch'"),
+    (["--eval-split", "nosuch-either"], "--eval-split: unknown split 'nosuch-either'"),
+    (["--batch-size", "0"], "--batch-size must be positive, got 0"),
+])
+def test_train_command_refuses_bad_arguments_in_one_line_before_creating_out(argv, message, tmp_path, capsys,
+                                                                            monkeypatch):
+    import agents.train as trainer
+
+    monkeypatch.setattr(trainer, "train", lambda *a, **k: pytest.fail("trained despite bad arguments"))
+    out = tmp_path / "run"
+    assert trainer.main([*argv, "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1
+    assert "Traceback" not in err and not out.exists()
+
+
+def _saved_state(out, **over):
+    from agents.train import STATE_FORMAT
+
+    args = Args(out=str(out), **over)
+    out.mkdir(parents=True)
+    torch.save({"format": STATE_FORMAT, "env_step": 600, "args": dataclasses.asdict(args)}, out / "state.pt")
+    return (out / "state.pt").read_bytes()
+
+
+def test_train_command_refuses_a_resume_with_other_options_in_one_line(tmp_path, capsys, monkeypatch):
+    import agents.train as trainer
+
+    calls = []
+    monkeypatch.setattr(trainer, "train", lambda args: calls.append(args) or {"env_steps": 0, "updates": 0,
+                                                                              "wall_time": 0.0})
+    out = tmp_path / "run"
+    saved = _saved_state(out)
+    assert trainer.main(["--out", str(out), "--learning-rate", "1e-3", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert "was trained with --learning-rate 0.000170974 (this run: --learning-rate 0.001)" in err
+    assert sorted(p.name for p in out.iterdir()) == ["state.pt"] and (out / "state.pt").read_bytes() == saved
+    assert not calls
+    # The same options (the default sizes resolved as the state's) and resumable changes go on to train.
+    assert trainer.main(["--out", str(out), "--total-steps", "3000000", "--no-progress"]) == 0
+    assert len(calls) == 1 and calls[0].total_steps == 3_000_000
+    assert trainer.main(["--out", str(out), "--learning-rate", "1e-3", "--no-resume", "--no-progress"]) == 0
+    torch.save({"format": "something-else"}, out / "state.pt")
+    assert trainer.main(["--out", str(out), "--no-progress"]) == 2
+    assert "is not a training state (format 'something-else')" in capsys.readouterr().err
+
+
+def test_train_command_keeps_the_traceback_of_an_error_while_training(tmp_path, monkeypatch):
+    import agents.train as trainer
+
+    def broken(args):
+        raise ValueError("something broke inside the loop")
+
+    monkeypatch.setattr(trainer, "train", broken)
+    with pytest.raises(ValueError, match="something broke inside the loop"):
+        trainer.main(["--out", str(tmp_path / "run"), "--no-progress"])
+
+
+def test_train_help_shows_the_defaults(capsys):
+    from agents.train import main
+
+    with pytest.raises(SystemExit) as exited:
+        main(["--help"])
+    assert exited.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "(default: 2500000)" in text and "(default: paper-train-v0)" in text
+    assert "(default: --no-prefixes)" in text and "(default: --resume)" in text and "(default: )" not in text
