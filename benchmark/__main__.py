@@ -33,6 +33,13 @@ COMMANDS: dict[str, str] = {
     "controls": "benchmark.controls",
     "learning": "benchmark.learning",
 }
+#: ``bench`` subcommand -> what it measures (``python -m benchmark bench --help``).
+BENCH_HELP: dict[str, str] = {
+    "world": "raycaster rays/s, per-house view-cache build time and memory, robot compositing pairs/s",
+    "env": "robot-steps/s of the batched and PettingZoo envs against MiniGrid's BabyAI (needs the dev extra)",
+    "eval": "evaluation episodes/s of the oracle and random agents",
+    "train": "DQN update time, naive vs optimised, and the training loop's env steps/s",
+}
 BENCHES: dict[str, str] = {
     "world": "benchmark.bench_world",
     "env": "benchmark.bench_env",
@@ -63,8 +70,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0 if args else 2
     command, rest = args[0], args[1:]
     if command == "bench":
-        if not rest or rest[0] not in BENCHES:
-            print(f"usage: python -m benchmark bench {{{'|'.join(BENCHES)}}} [args]", file=sys.stderr)
+        usage = f"usage: python -m benchmark bench {{{'|'.join(BENCHES)}}} [args]"
+        if not rest or rest[0] in ("-h", "--help", "help"):
+            print("\n".join([usage, "", "speed benchmarks (python -m benchmark bench NAME --help for its options):",
+                             *(f"  {name:<7} {BENCH_HELP[name]}" for name in BENCHES)]), file=sys.stdout if rest else sys.stderr)
+            return 0 if rest else 2
+        if rest[0] not in BENCHES:
+            print(f"{usage}\nerror: unknown bench {rest[0]!r}; choose from {', '.join(BENCHES)}", file=sys.stderr)
             return 2
         entry = _entry(BENCHES[rest[0]], f"bench {rest[0]}")
         rest = rest[1:]

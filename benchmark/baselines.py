@@ -14,20 +14,41 @@ from typing import Sequence
 
 from benchmark.records import write_records
 
-__all__ = ["BASELINES", "main", "run_baselines"]
+__all__ = ["BASELINES", "check_arguments", "main", "run_baselines"]
 
 BASELINES: tuple[str, ...] = ("oracle", "random", "forward", "turn-at-wall")
+
+
+def check_arguments(agents: Sequence[str], splits: Sequence[str] | None) -> list[str]:
+    """The splits to play (``splits``, or every registered split when None), after checking that
+    every split is registered and every agent spec loads; raises ``ValueError`` naming the first bad
+    one (:class:`agents.registry.AgentSpecError` for an agent) before anything is played."""
+    from agents.registry import load_agent
+    from envs.splits import list_splits
+
+    known = list_splits()
+    splits = known if splits is None else list(splits)
+    unknown = [s for s in splits if s not in known]
+    if unknown:
+        raise ValueError(f"--splits: unknown split {unknown[0]!r} (known: {', '.join(known)})")
+    if not splits or not agents:
+        raise ValueError(f"--{'splits' if not splits else 'agents'}: nothing to evaluate")
+    for agent in agents:
+        load_agent(agent)  # AgentSpecError naming the spec, e.g. "unknown agent 'nosuch': use one of ..."
+    return splits
 
 
 def run_baselines(results: str | Path = "results", agents: Sequence[str] = BASELINES,
                   splits: Sequence[str] | None = None, seed: int = 0, progress: bool = True) -> list[tuple[str, str, dict, float]]:
     """Evaluate ``agents`` on ``splits`` (default: every split) and store their compressed logs.
 
-    Returns ``(agent, split, summary, seconds)`` per run.
+    Returns ``(agent, split, summary, seconds)`` per run. The arguments are checked first
+    (:func:`check_arguments`), so a bad name overwrites no log.
     """
     from benchmark.evaluate import evaluate
     from envs.splits import list_splits
 
+    splits = check_arguments(agents, splits)
     results = Path(results)
     out = []
     for split in (list_splits() if splits is None else splits):
@@ -45,13 +66,21 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from benchmark.evaluate import summary_row
 
-    parser = argparse.ArgumentParser(prog="python -m benchmark baselines", description=__doc__.splitlines()[0])
-    parser.add_argument("--agents", nargs="*", default=list(BASELINES))
-    parser.add_argument("--splits", nargs="*", default=None, help="default: every split")
-    parser.add_argument("--results", default="results")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--no-progress", action="store_true")
+    parser = argparse.ArgumentParser(prog="python -m benchmark baselines", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--agents", nargs="+", default=list(BASELINES),
+                        help=f"agent specs to evaluate (default: {' '.join(BASELINES)})")
+    parser.add_argument("--splits", nargs="+", default=None,
+                        help="splits to evaluate on (default: every split; python -m benchmark splits lists them)")
+    parser.add_argument("--results", default="results",
+                        help="results folder: logs go to <results>/logs/, scratch runs to <results>/runs/")
+    parser.add_argument("--seed", type=int, default=0, help="evaluation seed (given to the env and seeded agents)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
+    try:  # only the arguments' checks: an error while playing keeps its traceback
+        check_arguments(args.agents, args.splits)
+    except ValueError as error:  # an unknown split, an agent spec that does not load
+        print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
+        return 2
     for agent, split, s, seconds in run_baselines(args.results, args.agents, args.splits, args.seed, not args.no_progress):
         print(summary_row(split, agent, s, seconds), flush=True)
     return 0

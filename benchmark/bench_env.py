@@ -9,18 +9,28 @@ random actions (one env, one agent: one step is one robot-step):
 - the PettingZoo ParallelEnv with 3 robots (random actions, reset when all robots are done).
 
 Targets (issue 4): batched 1024 x 4 at least 150 x BabyAI; PettingZoo with 3 robots at least 3 x.
+
+The BabyAI reference needs MiniGrid, which is in the ``dev`` extra only
+(``pip install -c constraints.txt '.[dev]'``); without it the command stops with that advice, and
+``--no-reference`` measures the project's environments alone (no ratios).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.util
 import io
 import statistics
+import sys
 import time
 from typing import Callable, Sequence
 
 import numpy as np
+
+
+#: How to install MiniGrid, for the BabyAI reference: it is in pyproject.toml's ``dev`` extra only.
+MINIGRID_INSTALL = "pip install -c constraints.txt '.[dev]'"
 
 
 def _median_rate(run: Callable[[], int], repeats: int) -> float:
@@ -100,15 +110,29 @@ def parallel_rate(split, robots: int, steps: int, repeats: int) -> float:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Print the environments' speed figures and their ratios to BabyAI."""
-    parser = argparse.ArgumentParser(prog="python -m benchmark.bench_env", description=__doc__.splitlines()[0])
+    """Print the environments' speed figures and their ratios to BabyAI.
+
+    Exits 2 with a one-line ``error: ...`` for an unknown ``--split``, a non-positive count, or
+    when MiniGrid (the BabyAI reference) is not installed and ``--no-reference`` was not given.
+    """
+    parser = argparse.ArgumentParser(prog="python -m benchmark bench env", description=__doc__.split("\n\n")[0])
     parser.add_argument("--split", default=None,
                         help="split to run (default: paper-train-v0, or gen-train-v0 if the paper split cannot load)")
     parser.add_argument("--repeats", type=int, default=5, help="timed repeats per figure (median reported)")
     parser.add_argument("--steps", type=int, default=40, help="env steps per repeat of the big batched settings")
+    parser.add_argument("--no-reference", action="store_true",
+                        help="do not measure MiniGrid's BabyAI-GoToLocal-v0 (needed when MiniGrid is not installed); "
+                             "no ratios are printed")
     args = parser.parse_args(argv)
-    from envs.splits import load_split
+    from envs.splits import UnknownSplitError, load_split
 
+    def fail(message: str) -> int:
+        print(f"error: {message}", file=sys.stderr)
+        return 2
+
+    for flag in ("repeats", "steps"):
+        if getattr(args, flag) < 1:
+            return fail(f"--{flag} must be at least 1, got {getattr(args, flag)}")
     if args.split is None:
         try:
             split = load_split("paper-train-v0")
@@ -116,19 +140,31 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"paper-train-v0 cannot load ({error}); using gen-train-v0")
             split = load_split("gen-train-v0")
     else:
-        split = load_split(args.split)
+        try:
+            split = load_split(args.split)
+        except UnknownSplitError as error:
+            return fail(f"--split: {error}")
+    if not args.no_reference and importlib.util.find_spec("minigrid") is None:
+        return fail("the BabyAI reference (BabyAI-GoToLocal-v0) needs MiniGrid, which is not installed: install the "
+                    f"dev extra with `{MINIGRID_INSTALL}` (or `pip install minigrid`), or pass --no-reference to "
+                    "measure without it")
     print(f"split {split.name}: {len(split.houses)} houses, {len(split.episodes)} episodes; medians of {args.repeats} repeats")
-    base = babyai_rate(2000, args.repeats)
-    rows: list[tuple[str, float]] = [("BabyAI-GoToLocal-v0 (random actions)", base)]
+    rows: list[tuple[str, float]] = []
+    base = None
+    if args.no_reference:
+        print("BabyAI reference not measured (--no-reference): no ratios")
+    else:
+        base = babyai_rate(2000, args.repeats)
+        rows.append(("BabyAI-GoToLocal-v0 (random actions)", base))
     settings = [(1, 1, 2000, True), (64, 4, 200, True), (1024, 4, args.steps, True), (1024, 4, args.steps, False)]
     for houses, robots, steps, copy in settings:
         label = f"batched {houses} x {robots}" + ("" if copy else " (copy=False)")
         rows.append((label, batched_rate(split, houses, robots, steps, args.repeats, copy=copy)))
     rows.append(("PettingZoo parallel_env, 3 robots", parallel_rate(split, 3, 1000, args.repeats)))
     width = max(len(label) for label, _ in rows)
-    print(f"{'setting':<{width}}  {'robot-steps/s':>14}  {'x BabyAI':>9}")
+    print(f"{'setting':<{width}}  {'robot-steps/s':>14}" + ("" if base is None else f"  {'x BabyAI':>9}"))
     for label, rate in rows:
-        print(f"{label:<{width}}  {rate:>14,.0f}  {rate / base:>9.1f}")
+        print(f"{label:<{width}}  {rate:>14,.0f}" + ("" if base is None else f"  {rate / base:>9.1f}"))
     return 0
 
 

@@ -24,7 +24,8 @@ def measure(agent: str, split: str, repeats: int = 3, episodes: int | None = Non
     from envs.splits import load_split
 
     loaded = load_split(split)
-    evaluate(agent, loaded, episodes=min(4, len(loaded.episodes)), out=tempfile.mkdtemp(), progress=False)  # warm caches
+    with tempfile.TemporaryDirectory() as warm:  # warm the caches
+        evaluate(agent, loaded, episodes=min(4, len(loaded.episodes)), out=warm, progress=False)
     times, count = [], 0
     for _ in range(repeats):
         with tempfile.TemporaryDirectory() as out:
@@ -36,15 +37,40 @@ def measure(agent: str, split: str, repeats: int = 3, episodes: int | None = Non
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Print episodes per second for each agent and split."""
+    """Print episodes per second for each agent and split.
+
+    Every split and agent is checked first: an unknown one, or a count below 1, prints one
+    ``error: ...`` line and exits 2 before anything is measured.
+    """
     import argparse
 
-    parser = argparse.ArgumentParser(prog="python -m benchmark bench eval", description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--splits", nargs="*", default=list(SPLITS))
-    parser.add_argument("--agents", nargs="*", default=list(AGENTS))
+    from agents.registry import AgentSpecError, load_agent
+    from envs.splits import list_splits
+
+    parser = argparse.ArgumentParser(prog="python -m benchmark bench eval", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--repeats", type=int, default=3, help="timed evaluations per agent and split (median reported)")
+    parser.add_argument("--splits", nargs="+", default=list(SPLITS),
+                        help=f"splits to evaluate on (default: {' '.join(SPLITS)}; python -m benchmark splits lists them)")
+    parser.add_argument("--agents", nargs="+", default=list(AGENTS),
+                        help=f"agent specs to evaluate (default: {' '.join(AGENTS)})")
     parser.add_argument("--episodes", type=int, default=None, help="only the first N episodes of each split")
     args = parser.parse_args(argv)
+    known = list_splits()
+    problem = next((f"--splits: unknown split {s!r} (known: {', '.join(known)})" for s in args.splits if s not in known),
+                   None)
+    for flag in ("repeats", "episodes"):
+        value = getattr(args, flag)
+        if problem is None and value is not None and value < 1:
+            problem = f"--{flag} must be at least 1, got {value}"
+    for agent in args.agents if problem is None else ():
+        try:
+            load_agent(agent)
+        except AgentSpecError as error:
+            problem = f"--agents: {error}"
+            break
+    if problem is not None:
+        print(f"error: {' '.join(problem.split())}", file=sys.stderr)
+        return 2
     print(f"{'split':<18} {'agent':<8} {'episodes':>8} {'median s':>9} {'episodes/s':>11}")
     for split in args.splits:
         for agent in args.agents:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
 from typing import Callable, Sequence
 
@@ -28,12 +29,23 @@ def _median_seconds(fn: Callable[[], object], repeats: int) -> float:
 
 
 def _houses(names: Sequence[str] | None) -> list:
-    """The houses to measure: the given names, else every shipped house, else a generated one."""
+    """The houses to measure: the given names or files, each of which must load (else ``ValueError``
+    naming it and the shipped houses); without names every shipped house that loads (the others are
+    skipped with a note), else a generated one."""
     from envs.house import load_house, shipped_houses
 
-    names = list(names) if names else shipped_houses()
+    if names:
+        houses = []
+        for name in names:
+            try:
+                houses.append(load_house(name))
+            except KeyError as error:  # "unknown house 'x'; did you mean ...? (shipped: ...)"
+                raise ValueError(f"--houses: {error.args[0]}") from None
+            except (FileNotFoundError, ValueError) as error:
+                raise ValueError(f"--houses: {name}: {error} (shipped houses: {', '.join(shipped_houses())})") from None
+        return houses
     houses = []
-    for name in names:
+    for name in shipped_houses():
         try:
             houses.append(load_house(name))
         except (KeyError, FileNotFoundError, ValueError) as error:
@@ -49,18 +61,31 @@ def _houses(names: Sequence[str] | None) -> list:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Print the world's speed figures."""
-    parser = argparse.ArgumentParser(prog="python -m benchmark.bench_world", description=__doc__.splitlines()[0])
+    """Print the world's speed figures.
+
+    An unknown ``--houses`` name or file, or a bad camera size, prints one ``error: ...`` line and
+    exits 2 before anything is measured.
+    """
+    parser = argparse.ArgumentParser(prog="python -m benchmark bench world",
+                                     description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--repeats", type=int, default=3, help="timed repeats per figure (median reported)")
-    parser.add_argument("--houses", nargs="*", help="house names or files (default: every shipped house)")
-    parser.add_argument("--width", type=int, default=32)
-    parser.add_argument("--height", type=int, default=32)
-    parser.add_argument("--hfov", type=float, default=90.0)
+    parser.add_argument("--houses", nargs="+", help="house names or files (default: every shipped house)")
+    parser.add_argument("--width", type=int, default=32, help="camera image width in pixels (default 32)")
+    parser.add_argument("--height", type=int, default=32, help="camera image height in pixels (default 32)")
+    parser.add_argument("--hfov", type=float, default=90.0, help="camera horizontal field of view in degrees (default 90)")
     args = parser.parse_args(argv)
+    try:
+        if args.width < 1 or args.height < 1:
+            raise ValueError(f"--width and --height must be at least 1, got {args.width} x {args.height}")
+        if not 0 < args.hfov < 180:
+            raise ValueError(f"--hfov must be between 0 and 180 degrees, got {args.hfov:g}")
+        houses = _houses(args.houses)
+    except ValueError as error:
+        print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
+        return 2
     camera = Camera(width=args.width, height=args.height, hfov=args.hfov)
     repeats = max(1, args.repeats)
     print(f"camera {camera.width}x{camera.height}, hfov {camera.hfov:g} deg; median of {repeats} repeat(s)")
-    houses = _houses(args.houses)
     if not houses:
         print("no houses to measure")
         return 1

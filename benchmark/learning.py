@@ -231,17 +231,37 @@ def held_out_table(logs: dict[str, dict[int, dict[str, list]]], start: int = QUA
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m benchmark learning [--results DIR] [--split S] [--episode I]``: Fig. 4a, the
-    held-out table and Fig. 5."""
+    held-out table and Fig. 5.
+
+    An unknown ``--split``, an ``--episode`` outside it or a missing ``--checkpoint`` prints one
+    ``error: ...`` line and exits 2 before any figure or table is written."""
     import argparse
+    import sys
 
     parser = argparse.ArgumentParser(prog="python -m benchmark learning", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--results", default="results")
+    parser.add_argument("--results", default="results",
+                        help="results folder: reads <results>/training/, writes <results>/figures/ and "
+                             f"<results>/{HELD_OUT_TABLE}")
     parser.add_argument("--split", default="paper-novel-v0", help="split of the attention episode")
     parser.add_argument("--episode", type=int, default=None,
                         help="episode index of the attention figure (default: the first fully successful one)")
     parser.add_argument("--checkpoint", default=None,
                         help="FollowNet checkpoint (default: the shipped one, follownet-paper-s0.pt)")
     args = parser.parse_args(argv)
+    from envs.splits import UnknownSplitError, load_split
+
+    try:
+        split = load_split(args.split)
+        problem = None
+    except UnknownSplitError as error:
+        split, problem = None, f"--split: {error}"
+    if problem is None and args.episode is not None and not 0 <= args.episode < len(split.episodes):
+        problem = f"--episode {args.episode}: {args.split} has episodes 0 to {len(split.episodes) - 1}"
+    if problem is None and args.checkpoint is not None and not Path(args.checkpoint).is_file():
+        problem = f"--checkpoint: no such file {args.checkpoint}"
+    if problem is not None:
+        print(f"error: {' '.join(problem.split())}", file=sys.stderr)
+        return 2
     results = Path(args.results)
     logs = read_training_logs(results / "training")
     if logs:

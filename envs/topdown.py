@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import weakref
+from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -233,7 +234,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (KeyError, FileNotFoundError, ValueError) as error:
         parser.error(str(error.args[0] if isinstance(error, KeyError) else error))
     image = topdown(house, scale=args.scale, labels=not args.no_labels)
-    output = args.output or f"{house.name}.png"
+    output = Path(args.output or f"{house.name}.png")
+    output.parent.mkdir(parents=True, exist_ok=True)  # as benchmark replay does
     import matplotlib.image
 
     matplotlib.image.imsave(output, image)

@@ -89,3 +89,24 @@ def test_committed_held_out_table_is_what_the_committed_training_logs_give():
     text = held_out_table(read_training_logs(results / "training"))
     assert text is not None and "| no-attention | 2 |" in text
     assert (results / HELD_OUT_TABLE).read_text() == text, "results/tables/held_out.md is stale: run python -m benchmark learning"
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--split", "nosuch"], "--split: unknown split 'nosuch'"),
+    (["--episode", "100000"], "--episode 100000: paper-novel-v0 has episodes 0 to "),
+    (["--checkpoint", "no/such/model.pt"], "--checkpoint: no such file no/such/model.pt"),
+])
+def test_learning_command_refuses_bad_arguments_before_writing_anything(argv, message, tmp_path, capsys):
+    import shutil
+    from pathlib import Path
+
+    from benchmark.learning import main
+
+    training = tmp_path / "training"
+    training.mkdir()
+    log = Path(__file__).resolve().parents[1] / "results" / "training" / "follownet-paper-train-v0-s0.csv"
+    shutil.copy(log, training / log.name)  # a log that would draw Fig. 4a and the held-out table
+    assert main(["--results", str(tmp_path), *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1
+    assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")) == ["training", f"training/{log.name}"]

@@ -78,3 +78,12 @@ def test_command_writes_a_png(house, tmp_path, capsys):
         main(["no-such-house"])
     with pytest.raises(ValueError, match="scale"):
         topdown(house, scale=2)
+
+
+def test_command_creates_the_output_folders(house, tmp_path, capsys):
+    path = tmp_path / "pic.json"
+    house.save(path)
+    out = tmp_path / "missing" / "dir" / "x.png"
+    assert main([str(path), "-o", str(out), "--scale", "8"]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert f"wrote {out}" in capsys.readouterr().out

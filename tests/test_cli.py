@@ -1,0 +1,139 @@
+"""Command lines of benchmark baselines and the speed benchmarks: bad names are one-line errors
+(exit 2) found before anything is played, measured or written; ``bench --help`` lists the benches."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+from benchmark import __main__ as dispatch
+
+
+def _one_error_line(capsys, *expected: str) -> str:
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and len(err.strip().splitlines()) == 1, err
+    assert "Traceback" not in err
+    for text in expected:
+        assert text in err, err
+    return err
+
+
+@pytest.fixture
+def no_evaluation(monkeypatch):
+    import benchmark.evaluate
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("evaluated despite a bad argument")
+
+    monkeypatch.setattr(benchmark.evaluate, "evaluate", refuse)
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["--splits", "paper-novel-v0", "nosuch"], ["--splits: unknown split 'nosuch'", "paper-novel-v0"]),
+    (["--splits", "nosuch"], ["unknown split 'nosuch' (known: paper-train-v0"]),
+    (["--agents", "oracle", "nosuch"], ["unknown agent 'nosuch': use one of oracle"]),
+])
+def test_baselines_check_every_name_before_playing_or_overwriting(argv, expected, tmp_path, capsys, no_evaluation):
+    from benchmark.baselines import main
+
+    log = tmp_path / "logs" / "oracle" / "paper-novel-v0" / "episodes.jsonl.gz"
+    log.parent.mkdir(parents=True)
+    log.write_bytes(b"the committed log")
+    assert main(["--results", str(tmp_path), "--no-progress", *argv]) == 2
+    _one_error_line(capsys, *expected)
+    assert log.read_bytes() == b"the committed log"
+    assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")) == [
+        "logs", "logs/oracle", "logs/oracle/paper-novel-v0", "logs/oracle/paper-novel-v0/episodes.jsonl.gz"]
+
+
+def test_run_baselines_checks_the_names_when_called(tmp_path, no_evaluation):
+    from benchmark.baselines import run_baselines
+
+    with pytest.raises(ValueError, match="unknown split 'nosuch'"):
+        run_baselines(tmp_path, splits=["paper-novel-v0", "nosuch"], progress=False)
+    assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["--splits", "paper-novel-v0", "nosuch"], ["--splits: unknown split 'nosuch'"]),
+    (["--agents", "nosuch"], ["--agents: unknown agent 'nosuch'"]),
+    (["--repeats", "0"], ["--repeats must be at least 1, got 0"]),
+])
+def test_bench_eval_refuses_bad_names_before_measuring(argv, expected, capsys, monkeypatch):
+    from benchmark import bench_eval
+
+    monkeypatch.setattr(bench_eval, "measure", lambda *a, **k: pytest.fail("measured despite a bad argument"))
+    assert dispatch.main(["bench", "eval", *argv]) == 2
+    _one_error_line(capsys, *expected)
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["--houses", "nosuch"], ["--houses: unknown house 'nosuch'", "paper-house1", "paper-house2"]),
+    (["--houses", "paper-house1", "no/such/house.json"], ["no/such/house.json", "shipped houses: paper-house1"]),
+    (["--hfov", "200"], ["--hfov must be between 0 and 180"]),
+])
+def test_bench_world_refuses_an_unknown_house(argv, expected, capsys, monkeypatch):
+    from benchmark import bench_world
+
+    monkeypatch.setattr(bench_world, "_build_table", lambda *a, **k: pytest.fail("measured despite a bad house"))
+    assert dispatch.main(["bench", "world", *argv]) == 2
+    _one_error_line(capsys, *expected)
+    assert capsys.readouterr().out == ""
+
+
+def test_bench_world_help_has_the_whole_first_paragraph(capsys):
+    with pytest.raises(SystemExit) as exited:
+        dispatch.main(["bench", "world", "--help"])
+    assert exited.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert ("Speed of the world: raycaster rays per second, per-house view-cache build time and memory, and robot "
+            "compositing pairs per second.") in text
+
+
+@pytest.fixture
+def without_minigrid(monkeypatch):
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "minigrid" else find_spec(name, *a))
+
+
+def test_bench_env_without_minigrid_says_how_to_install_it(capsys, without_minigrid, monkeypatch):
+    from benchmark import bench_env
+
+    monkeypatch.setattr(bench_env, "batched_rate", lambda *a, **k: pytest.fail("measured without the reference"))
+    assert dispatch.main(["bench", "env"]) == 2
+    _one_error_line(capsys, "needs MiniGrid", "pip install -c constraints.txt '.[dev]'", "--no-reference")
+    assert (Path(__file__).resolve().parents[1] / "constraints.txt").is_file()  # the file the advice names
+
+
+def test_bench_env_no_reference_measures_without_ratios(capsys, without_minigrid, monkeypatch):
+    from benchmark import bench_env
+
+    monkeypatch.setattr(bench_env, "babyai_rate", lambda *a, **k: pytest.fail("measured BabyAI"))
+    monkeypatch.setattr(bench_env, "batched_rate", lambda *a, **k: 1000.0)
+    monkeypatch.setattr(bench_env, "parallel_rate", lambda *a, **k: 10.0)
+    assert dispatch.main(["bench", "env", "--no-reference", "--split", "paper-novel-v0", "--repeats", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "BabyAI reference not measured (--no-reference)" in out and "x BabyAI" not in out
+    assert "batched 1024 x 4" in out and "1,000" in out
+
+
+def test_bench_env_refuses_an_unknown_split(capsys, monkeypatch):
+    from benchmark import bench_env
+
+    monkeypatch.setattr(bench_env, "babyai_rate", lambda *a, **k: pytest.fail("measured despite a bad split"))
+    assert dispatch.main(["bench", "env", "--split", "nosuch"]) == 2
+    _one_error_line(capsys, "--split: unknown split 'nosuch'")
+
+
+def test_bench_help_lists_the_benches(capsys):
+    assert dispatch.main(["bench", "--help"]) == 0
+    out = capsys.readouterr().out
+    assert "usage: python -m benchmark bench {world|env|eval|train}" in out
+    for name in dispatch.BENCHES:
+        assert f"  {name} " in out
+    assert dispatch.main(["bench"]) == 2  # no bench named: the same help, as an error
+    assert "world" in capsys.readouterr().err
+    assert dispatch.main(["bench", "nosuch"]) == 2
+    assert "unknown bench 'nosuch'; choose from world, env, eval, train" in capsys.readouterr().err
