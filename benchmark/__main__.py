@@ -72,8 +72,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if command == "bench":
         usage = f"usage: python -m benchmark bench {{{'|'.join(BENCHES)}}} [args]"
         if not rest or rest[0] in ("-h", "--help", "help"):
-            print("\n".join([usage, "", "speed benchmarks (python -m benchmark bench NAME --help for its options):",
-                             *(f"  {name:<7} {BENCH_HELP[name]}" for name in BENCHES)]), file=sys.stdout if rest else sys.stderr)
+            lines = [usage, "", "speed benchmarks (python -m benchmark bench NAME --help for its options):",
+                     *(f"  {name:<7} {BENCH_HELP[name]}" for name in BENCHES)]
+            print("\n".join(lines), file=sys.stdout if rest else sys.stderr)  # asked for: exit 0; none named: 2
             return 0 if rest else 2
         if rest[0] not in BENCHES:
             print(f"{usage}\nerror: unknown bench {rest[0]!r}; choose from {', '.join(BENCHES)}", file=sys.stderr)

@@ -48,16 +48,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     from envs.splits import list_splits
 
     parser = argparse.ArgumentParser(prog="python -m benchmark bench eval", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--repeats", type=int, default=3, help="timed evaluations per agent and split (median reported)")
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="timed evaluations per agent and split (median reported)")
     parser.add_argument("--splits", nargs="+", default=list(SPLITS),
-                        help=f"splits to evaluate on (default: {' '.join(SPLITS)}; python -m benchmark splits lists them)")
+                        help=f"splits to evaluate on (default: {' '.join(SPLITS)}; "
+                             "python -m benchmark splits lists them)")
     parser.add_argument("--agents", nargs="+", default=list(AGENTS),
                         help=f"agent specs to evaluate (default: {' '.join(AGENTS)})")
     parser.add_argument("--episodes", type=int, default=None, help="only the first N episodes of each split")
     args = parser.parse_args(argv)
     known = list_splits()
-    problem = next((f"--splits: unknown split {s!r} (known: {', '.join(known)})" for s in args.splits if s not in known),
-                   None)
+    problem = next((f"--splits: unknown split {s!r} (known: {', '.join(known)})"
+                    for s in args.splits if s not in known), None)
     for flag in ("repeats", "episodes"):
         value = getattr(args, flag)
         if problem is None and value is not None and value < 1:

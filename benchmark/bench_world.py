@@ -72,7 +72,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--houses", nargs="+", help="house names or files (default: every shipped house)")
     parser.add_argument("--width", type=int, default=32, help="camera image width in pixels (default 32)")
     parser.add_argument("--height", type=int, default=32, help="camera image height in pixels (default 32)")
-    parser.add_argument("--hfov", type=float, default=90.0, help="camera horizontal field of view in degrees (default 90)")
+    parser.add_argument("--hfov", type=float, default=90.0,
+                        help="camera horizontal field of view in degrees (default 90)")
     args = parser.parse_args(argv)
     try:
         if args.width < 1 or args.height < 1:

@@ -95,7 +95,8 @@ def test_bench_world_help_has_the_whole_first_paragraph(capsys):
 @pytest.fixture
 def without_minigrid(monkeypatch):
     find_spec = importlib.util.find_spec
-    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "minigrid" else find_spec(name, *a))
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "minigrid" else find_spec(name, *a))
 
 
 def test_bench_env_without_minigrid_says_how_to_install_it(capsys, without_minigrid, monkeypatch):

@@ -109,4 +109,5 @@ def test_learning_command_refuses_bad_arguments_before_writing_anything(argv, me
     assert main(["--results", str(tmp_path), *argv]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1
-    assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")) == ["training", f"training/{log.name}"]
+    written = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*"))
+    assert written == ["training", f"training/{log.name}"]  # no figure, no held-out table
