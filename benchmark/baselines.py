@@ -33,7 +33,8 @@ def run_baselines(results: str | Path = "results", agents: Sequence[str] = BASEL
     for split in (list_splits() if splits is None else splits):
         for agent in agents:
             start = time.perf_counter()
-            report = evaluate(agent, split, seed=seed, out=results / "runs" / agent / split, progress=progress)
+            report = evaluate(agent, split, seed=seed, out=results / "runs" / agent / split, progress=progress,
+                              overwrite=True)
             write_records(results / "logs" / agent / split / "episodes.jsonl.gz", report.records)
             out.append((agent, split, report.summary, time.perf_counter() - start))
     return out

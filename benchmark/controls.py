@@ -37,7 +37,7 @@ from typing import Any, Iterator, Sequence
 
 import numpy as np
 
-__all__ = ["CONTROL_SPLITS", "LANGUAGE_CONTROLS", "ShownDirections", "check_control", "controlled_out", "reference_log",
+__all__ = ["CONTROL_SPLITS", "ControlError", "LANGUAGE_CONTROLS", "ShownDirections", "check_control", "controlled_out", "reference_log",
            "run_controls", "main"]
 
 #: The language an agent is shown; ``given`` is the normal evaluation.
@@ -48,15 +48,19 @@ CONTROL_SPLITS: tuple[str, ...] = ("paper-train-v0", "paper-newstart-v0", "paper
 _TAGS = {"swap": 1, "shuffle": 2}
 
 
+class ControlError(ValueError):
+    """An unknown language control, or a direction a control has no substitute for; names which."""
+
+
 def controlled_out(split: str, language: str) -> str:
     """The run folder's name under ``results/runs/<agent>/``: the split's, with ``-language-<control>``."""
     return split if language == "given" else f"{split}-language-{language}"
 
 
 def check_control(language: str) -> str:
-    """``language`` if it names a control, else a ValueError listing them."""
+    """``language`` if it names a control, else a :class:`ControlError` listing them."""
     if language not in LANGUAGE_CONTROLS:
-        raise ValueError(f"unknown language control {language!r}; choose one of {', '.join(LANGUAGE_CONTROLS)}")
+        raise ControlError(f"unknown language control {language!r}; choose one of {', '.join(LANGUAGE_CONTROLS)}")
     return language
 
 
@@ -66,7 +70,9 @@ class ShownDirections:
     ``vocabulary`` encodes the shown texts (the env's: ``env.engine.vocabulary``), ``max_tokens`` is
     the instruction length. ``text(episode)`` and ``tokens(episode)`` are pure functions of the
     split, the control, ``seed`` and the episode; every episode's is drawn at construction, which
-    raises ValueError naming the direction when one has no substitute. Token arrays are read-only.
+    raises :class:`ControlError` naming the direction when one has no substitute. Token arrays are
+    read-only: the evaluator copies them into the observation's own ``instruction`` buffer, so an
+    agent sees the same writable int64 rows under a control as with its own direction.
     """
 
     def __init__(self, split: Any, language: str, seed: int, vocabulary: Any, max_tokens: int) -> None:
@@ -88,7 +94,7 @@ class ShownDirections:
         elif self.language == "swap":
             others = [d for d in self._by_house[direction.house] if not (d.goal & direction.goal)]
             if not others:
-                raise ValueError(f"language control 'swap': direction {direction.id!r} of split {self.split.name} has "
+                raise ControlError(f"language control 'swap': direction {direction.id!r} of split {self.split.name} has "
                                  f"no other direction in house {direction.house!r} whose goal is elsewhere")
             other = others[int(rng.integers(len(others)))]
             text, name = other.text, other.id

@@ -1,7 +1,7 @@
 """Score an agent on a split: every agent meets the identical, seeded episodes and companions.
 
 ``benchmark.evaluate(agent, split, ...)`` and ``python -m benchmark.evaluate --agent SPEC --split
-NAME [--robots N] [--episodes N] [--seed S] [--out DIR] [--resume] [--language given|swap|shuffle]``.
+NAME [--robots N] [--episodes N] [--seed S] [--out DIR] [--resume | --overwrite] [--language given|swap|shuffle]``.
 
 What is played. The split's episodes are grouped into rounds by ``split.rounds(robots)`` (robots
 per house: the split's default unless given); each round is what one house plays at once, so every
@@ -17,10 +17,26 @@ What is written, in ``out`` (default ``results/runs/<agent>/<split>/``):
   as each episode finishes, then, at the end, rewritten atomically in episode-index order, so the
   same agent, split and seed give byte-identical files however the run was interrupted or resumed.
   Records carry ``shortest`` (the oracle's fewest actions) and ``reference`` (the oracle's shortest
-  node path, for nDTW).
+  node path, for nDTW); ``robots`` when the robots per house are not the split's default, and
+  ``privileged: true`` when the agent is privileged (both absent otherwise).
 - ``summary.json``, written atomically at the end: :func:`benchmark.metrics.summarize` of the records
-  (full / partial / no success, SPL, nDTW, SDTW, ... with 95% intervals), the waypoint-fraction
-  histogram and the breakdown by number of waypoints.
+  of the requested episodes (full / partial / no success, SPL, nDTW, SDTW, ... with 95% intervals),
+  the waypoint-fraction histogram and the breakdown by number of waypoints, with the run's
+  ``robots``, ``privileged``, ``language`` and ``episodes_requested``.
+
+An ``out`` that already holds finished episodes is never silently emptied: without ``resume`` or
+``overwrite`` the call raises :class:`RunExistsError` saying how many it holds. ``overwrite=True``
+(``--overwrite``) deletes them and plays afresh. ``resume=True`` (``--resume``) keeps every valid
+record of the same run configuration (agent, split, seed, robots per house, language, privileged;
+a record of another one is a :class:`~benchmark.records.RecordError` naming ``file:line``), also
+those outside the requested episodes: resuming a 100-episode log with ``episodes=10`` plays nothing,
+summarises the first 10 and leaves all 100 records on disk. A torn last line (a crash while
+writing) and duplicate records (the first is kept) are dropped.
+
+Privileged agents. An agent with ``privileged = True`` is given, in its ``reset`` infos, the house,
+its start pose and the waypoints (:func:`agents.oracle.privileged_info`) and, through
+``observe_privileged``, every robot's pose. Nothing checks that an agent needs this, so its records
+and summary say ``privileged: true`` and the leaderboard marks its rows (:mod:`benchmark.tables`).
 
 Language controls. ``language="swap"`` or ``"shuffle"`` (``--language``) shows the agent another
 direction of the house, or its own direction's words in a random order, instead of its direction,
@@ -30,10 +46,14 @@ what was shown.
 
 Bad agents. An action outside {0, 1, 2}, a non-integer, a missing or an unknown robot id raises
 :class:`AgentError` naming the robot, the value and the episode; an exception raised by the agent
-raises :class:`AgentError` with the agent's own message. Episodes finished before that stay in
-``episodes.jsonl``; ``resume=True`` (``--resume``) keeps them and replays every round that is not
-completely finished (a round's companions must be replayed together), keeping the first record of
-each episode. The CLI prints one line and exits with status 2, without a traceback.
+raises :class:`AgentError` with the agent's own message and the innermost frame of its traceback
+(``file.py:LINE in func``), chained to the agent's exception (``raise ... from error``), so the
+full traceback is there in Python. Episodes finished before that stay in ``episodes.jsonl``;
+``resume=True`` (``--resume``) keeps them and replays every round that is not completely finished
+(a round's companions must be replayed together), keeping the first record of each episode. The
+CLI prints one line and exits with status 2, without a traceback, for these and for bad arguments
+(an unknown split or agent, a bad log, a negative seed, ...); any other exception is a bug and
+keeps its traceback.
 """
 
 from __future__ import annotations
@@ -50,10 +70,12 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from benchmark import metrics as M
-from benchmark.controls import LANGUAGE_CONTROLS, ShownDirections, check_control, controlled_out
-from benchmark.records import RecordError, append_record, make_record, read_records, write_atomic, write_records
+from benchmark.controls import LANGUAGE_CONTROLS, ControlError, ShownDirections, check_control, controlled_out
+from benchmark.records import (RecordError, append_record, make_record, read_records, robots_of, write_atomic,
+                               write_records)
 
-__all__ = ["AgentError", "DEFAULT_RUNS", "MAX_HOUSES", "Report", "evaluate", "main", "package_version", "summary_row"]
+__all__ = ["AgentError", "DEFAULT_RUNS", "EvaluateArgumentError", "MAX_HOUSES", "Report", "RunExistsError", "evaluate",
+           "main", "package_version", "summary_row"]
 
 DEFAULT_RUNS = Path("results") / "runs"
 MAX_HOUSES = 64
@@ -62,6 +84,14 @@ _FALLBACK_VERSION = "0.1.0"
 
 class AgentError(RuntimeError):
     """The agent misbehaved (bad action, bad robot id, or an exception); the message is one line."""
+
+
+class EvaluateArgumentError(ValueError):
+    """An argument of :func:`evaluate` is out of range (robots, episodes, seed, resume with overwrite)."""
+
+
+class RunExistsError(FileExistsError):
+    """``out`` holds finished episodes and neither ``resume`` nor ``overwrite`` was given."""
 
 
 def package_version() -> str:
@@ -160,6 +190,34 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split()) or "(no message)"
 
 
+def _robots(n: int) -> str:
+    return f"{n} robot" + ("s" if n != 1 else "")
+
+
+def _episodes(n: int) -> str:
+    return f"{n} episode" + ("s" if n != 1 else "")
+
+
+def _innermost(error: BaseException) -> str:
+    """``path.py:LINE in func`` of the innermost frame of ``error``'s traceback (where it was raised),
+    the path relative to the working folder when it is inside it."""
+    import os
+    import traceback
+
+    frames = traceback.extract_tb(error.__traceback__)
+    if not frames:
+        return "(no traceback)"
+    frame = frames[-1]
+    path = frame.filename
+    try:
+        relative = os.path.relpath(path)
+        if not relative.startswith(".."):
+            path = relative
+    except ValueError:  # another drive (Windows)
+        pass
+    return f"{path}:{frame.lineno} in {frame.name}"
+
+
 def _check_actions(result: Any, active_ids: Sequence[str], episode_of: Mapping[str, int], agent: str, split: str) -> list[int]:
     """The actions for ``active_ids`` in order, or :class:`AgentError` naming what was wrong."""
     if not isinstance(result, Mapping):
@@ -230,30 +288,44 @@ def evaluate(
     houses: int | None = None,
     progress: bool = True,
     language: str = "given",
+    overwrite: bool = False,
 ) -> Report:
     """Play ``agent`` on ``split`` and write ``out/episodes.jsonl`` and ``out/summary.json``.
 
     ``agent`` is an agent object or a spec for :func:`agents.registry.load_agent` (given ``seed``);
     ``split`` a split name or :class:`envs.directions.Split`. ``language`` is what the agent is shown
     (:mod:`benchmark.controls`): ``"given"``, its episode's direction, or a control, ``"swap"`` or
-    ``"shuffle"``. See the module docstring for what is played and written. Raises :class:`AgentError` when the agent misbehaves (finished episodes are
-    kept; call again with ``resume=True`` to continue).
+    ``"shuffle"``. See the module docstring for what is played and written.
+
+    An ``out`` holding finished episodes needs ``resume=True`` (keep them, play the rest) or
+    ``overwrite=True`` (delete them), else :class:`RunExistsError`; both at once, a negative
+    ``seed``, ``robots`` or ``episodes`` below 1 raise :class:`EvaluateArgumentError`, and a
+    resumed log of another configuration :class:`~benchmark.records.RecordError` naming
+    ``file:line``. The returned :class:`Report`'s ``records`` and ``summary`` are those of the
+    requested episodes; the log on disk keeps every record of the configuration. Raises
+    :class:`AgentError` when the agent misbehaves (finished episodes are kept; call again with
+    ``resume=True`` to continue).
     """
     from agents.registry import agent_name, load_agent
-    from envs.batched import batched_env
 
-    if isinstance(agent, str):
-        agent = load_agent(agent, seed=seed)
-    name = agent_name(agent)
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise EvaluateArgumentError(f"seed (--seed) must be a non-negative integer, the evaluation seed, got {seed!r}")
+    if resume and overwrite:
+        raise EvaluateArgumentError("resume and overwrite exclude each other: resume keeps the finished episodes in "
+                                    "out, overwrite deletes them")
     language = check_control(language)
+    if isinstance(agent, str):
+        agent = load_agent(agent, seed=int(seed))
+    name = agent_name(agent)
+    privileged = bool(getattr(agent, "privileged", False))
     split = _load_split(split)
     robots = int(split.robots if robots is None else robots)
     if robots < 1:
-        raise ValueError(f"robots must be >= 1, got {robots}")
+        raise EvaluateArgumentError(f"robots (--robots) must be >= 1, the robots per house, got {robots}")
     chosen = split
     if episodes is not None:
         if int(episodes) < 1:
-            raise ValueError(f"episodes must be >= 1, got {episodes}")
+            raise EvaluateArgumentError(f"episodes (--episodes) must be >= 1, the number of the split's first episodes to play, got {episodes}")
         chosen = dataclasses.replace(split, episodes=split.episodes[: int(episodes)])
     all_rounds = chosen.rounds(robots)
     wanted = {e.index for r in all_rounds for e in r}
@@ -265,19 +337,25 @@ def evaluate(
 
     kept: dict[int, dict[str, Any]] = {}
     if resume and log.exists():
+        this_run = {"agent": name, "split": split.name, "seed": int(seed), "robots": robots, "language": language,
+                    "privileged": privileged}
         for i, record in enumerate(read_records(log, allow_partial_last=True), start=1):
-            mismatch = [(k, v) for k, v in (("agent", name), ("split", split.name), ("seed", int(seed)),
-                                            ("language", language))
-                        if record.get(k, "given") != v]
+            theirs = {"agent": record["agent"], "split": record["split"], "seed": record["seed"],
+                      "robots": robots_of(record, split.robots), "language": record.get("language", "given"),
+                      "privileged": bool(record.get("privileged", False))}
+            mismatch = [key for key in this_run if theirs[key] != this_run[key]]
             if mismatch:
-                key, value = mismatch[0]
-                raise RecordError(f"{log}:{i}: cannot resume: the record's {key} is {record.get(key, 'given')!r}, this run's is "
-                                  f"{value!r} (use another --out)")
-            if record["episode"] in wanted:
-                kept.setdefault(record["episode"], record)
+                key = mismatch[0]
+                raise RecordError(f"{log}:{i}: cannot resume: the record's {key} is {theirs[key]!r}, this run's is "
+                                  f"{this_run[key]!r} (use another --out, or --overwrite to replace the log)")
+            kept.setdefault(record["episode"], record)  # every valid record stays, also outside this run's episodes
         # Rewrite the log with the kept records only (drops a torn last line or duplicates).
         write_records(log, sorted(kept.values(), key=lambda r: r["episode"]))
-    else:
+    elif not resume:
+        finished = len(read_records(log, allow_partial_last=True)) if log.exists() and not overwrite else 0
+        if finished:
+            raise RunExistsError(f"{out} holds {finished} finished episodes ({log}): pass --resume (resume=True) to "
+                                 "continue or --overwrite (overwrite=True) to replace them")
         for path in (log, summary_path):
             if path.exists():
                 path.unlink()
@@ -286,15 +364,16 @@ def evaluate(
     if to_play:
         try:
             _play(agent, name, split, _fixed_rounds_split(split, to_play), robots, houses, seed, log, kept, version,
-                  progress, language)
+                  progress, language, privileged)
         except AgentError as error:
             error.log, error.kept = log, len(kept)  # type: ignore[attr-defined]
             raise
 
-    records = sorted(kept.values(), key=lambda r: r["episode"])
-    write_records(log, records)
+    write_records(log, sorted(kept.values(), key=lambda r: r["episode"]))
+    records = [kept[i] for i in sorted(wanted)]
     meta = {"agent": name, "split": split.name, "seed": int(seed), "robots": robots, "version": version,
-            "episodes_requested": None if episodes is None else int(episodes), "language": language}
+            "episodes_requested": None if episodes is None else int(episodes), "language": language,
+            "privileged": privileged}
     summary = build_summary(records, meta)
     write_atomic(summary_path, json.dumps(summary, indent=1, sort_keys=True, allow_nan=False) + "\n")
     return Report(agent=name, split=split.name, seed=int(seed), out=out, summary=summary, records=records)
@@ -313,14 +392,13 @@ def _robot_poses(env: Any, active: np.ndarray, ids: np.ndarray) -> dict[str, tup
 
 
 def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int | None, seed: int, log: Path,
-          kept: dict[int, dict[str, Any]], version: str, progress: bool, language: str) -> None:
+          kept: dict[int, dict[str, Any]], version: str, progress: bool, language: str, privileged: bool) -> None:
     from envs.batched import batched_env
 
     rounds = play.rounds(robots)
     slots = int(houses) if houses is not None else min(len(rounds), MAX_HOUSES)
     slots = max(1, min(slots, len(rounds)))
     by_index = {e.index: e for r in rounds for e in r}
-    privileged = bool(getattr(agent, "privileged", False))
     oracle = _Oracle(split)
     env = batched_env(play, houses=slots, robots=robots, seed=int(seed), mode="eval", copy=False)
     bar = None
@@ -357,8 +435,9 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
                 agent.reset(reset_infos)
             except Exception as error:
                 first = next(iter(reset_infos))
-                raise AgentError(f"agent {name!r} raised {type(error).__name__} in reset() for robot {first!r} "
-                                 f"in episode {episode_of[first]}: {_one_line(str(error))}") from None
+                raise AgentError(f"agent {name!r} raised {type(error).__name__} in reset() at {_innermost(error)} while "
+                                 f"starting {_episodes(len(reset_infos))} (first: robot {first!r} in episode "
+                                 f"{episode_of[first]}): {_one_line(str(error))}") from error
 
         start_episodes(infos)
         if privileged and hasattr(agent, "observe_privileged"):
@@ -371,20 +450,23 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
             active_slots = np.flatnonzero(active)
             active_ids = [str(ids[b]) for b in active_slots]
             current = {rid: episode_of[rid] for rid in active_ids}
+            if shown is not None:
+                # Into the env's own instruction buffer (rewritten by the env at every step), so that an
+                # agent sees the same writable int64 rows under a control as with its own direction.
+                instruction = obs["instruction"]
+                for rid, b in zip(active_ids, active_slots):
+                    instruction[b] = shown.tokens(by_index[current[rid]])
             observations = {
                 rid: {key: obs[key][b] for key in ("semantic", "depth", "instruction")}
                 for rid, b in zip(active_ids, active_slots)
             }
-            if shown is not None:
-                for rid in active_ids:
-                    observations[rid]["instruction"] = shown.tokens(by_index[current[rid]])
             try:
                 result = agent.act(observations)
             except Exception as error:
                 first = active_ids[0] if active_ids else "-"
-                raise AgentError(f"agent {name!r} raised {type(error).__name__} in act() (robot {first!r}, "
-                                 f"episode {current.get(first, '-')}, {len(active_ids)} robots): "
-                                 f"{_one_line(str(error))}") from None
+                raise AgentError(f"agent {name!r} raised {type(error).__name__} in act() at {_innermost(error)} while "
+                                 f"acting for {_robots(len(active_ids))} (first: robot {first!r} in episode "
+                                 f"{current.get(first, '-')}): {_one_line(str(error))}") from error
             chosen = _check_actions(result, active_ids, current, name, split.name)
             actions = np.zeros(len(ids), dtype=np.int64)
             actions[active_slots] = chosen
@@ -397,6 +479,10 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
                     record = _record(split, episode, final, b, name, version, seed, oracle)
                     if shown is not None:
                         record["language"], record["shown"] = language, shown.text(episode)
+                    if robots != split.robots:  # only then: the logs of default runs stay as they were
+                        record["robots"] = robots
+                    if privileged:
+                        record["privileged"] = True
                     if index not in kept:
                         kept[index] = record
                         append_record(log, record)
@@ -445,30 +531,37 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed (given to the env and seeded agents)")
     parser.add_argument("--houses", type=int, default=None, help=f"houses stepped at once (default min(rounds, {MAX_HOUSES}))")
     parser.add_argument("--out", default=None, help="output folder (default results/runs/<agent>/<split>/, or <split>-language-<control>/)")
-    parser.add_argument("--resume", action="store_true", help="keep finished episodes in --out and play the rest")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the finished episodes in --out (every one of this agent, split, seed, robots and "
+                             "language) and play the rest")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="delete the finished episodes in --out and play afresh (without --resume or --overwrite, "
+                             "an --out holding finished episodes is refused)")
     parser.add_argument("--language", default="given", choices=LANGUAGE_CONTROLS,
                         help="what the agent is shown: its direction (given), another direction of the house whose "
                              "goal is elsewhere (swap), or its direction's words shuffled (shuffle); see benchmark.controls")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     from agents.registry import AgentSpecError
+    from envs.splits import UnknownSplitError
 
+    if args.resume and args.overwrite:
+        parser.error("--resume and --overwrite exclude each other: --resume keeps the finished episodes in --out, "
+                     "--overwrite deletes them")
     try:
         report = evaluate(args.agent, args.split, robots=args.robots, episodes=args.episodes, seed=args.seed,
                           out=args.out, resume=args.resume, houses=args.houses, progress=not args.no_progress,
-                          language=args.language)
+                          language=args.language, overwrite=args.overwrite)
     except AgentError as error:
         kept = getattr(error, "kept", 0)
         hint = f" [{kept} finished episodes kept in {error.log}; --resume continues]" if hasattr(error, "log") else ""
         print(f"error: {_one_line(str(error))}{hint}", file=sys.stderr)
         return 2
-    except (AgentSpecError, RecordError) as error:
+    except (AgentSpecError, ControlError, EvaluateArgumentError, RecordError, RunExistsError,
+            UnknownSplitError) as error:
+        # Bad arguments, agent specs and logs: the message is the useful part. Anything else is a bug
+        # and keeps its traceback.
         print(f"error: {_one_line(str(error))}", file=sys.stderr)
-        return 2
-    except (KeyError, ValueError) as error:
-        # Unknown split names and bad arguments: the message is the useful part.
-        message = error.args[0] if isinstance(error, KeyError) and error.args else error
-        print(f"error: {_one_line(str(message))}", file=sys.stderr)
         return 2
     print(report.table())
     return 0

@@ -13,6 +13,13 @@ included), which nDTW compares the robot's path with; and, in runs under a langu
 (:mod:`benchmark.controls`), ``language`` (``"swap"`` or ``"shuffle"``) and ``shown``, the text the
 agent was shown instead of ``text``. A record without ``language`` was played with its own direction.
 
+Two more optional fields are written only when they differ from the usual, so that the logs of
+ordinary runs (the hundreds under ``results/logs/``) stay byte-identical: ``robots``, the number
+of robots that shared a house, only when it is not the split's default (``split.robots``; a
+record without it was played with the split's default), and ``privileged: true`` only for an
+agent that declared ``privileged = True`` and was given the house, its start pose, the waypoints
+and every robot's pose (a record without it was played from the observations alone).
+
 Writing: :func:`append_record` appends one line and fsyncs it, so a crash loses at most the
 episode being written; :func:`write_atomic` and :func:`write_records` write a whole file through a
 temporary file and ``os.replace``, so a reader never sees half a file. Records serialise with a
@@ -43,6 +50,7 @@ __all__ = [
     "make_record",
     "outcome_of",
     "read_records",
+    "robots_of",
     "validate_record",
     "write_atomic",
     "write_records",
@@ -54,7 +62,8 @@ FIELDS: tuple[str, ...] = (
     "steps", "shortest", "bumps", "return", "outcome", "agent", "version", "seed",
 )
 #: Optional fields, written after the required ones when present.
-OPTIONAL_FIELDS: tuple[str, ...] = ("reference", "language", "shown")
+#: ``robots`` and ``privileged`` are written only when not the usual (see the module docstring).
+OPTIONAL_FIELDS: tuple[str, ...] = ("reference", "language", "shown", "robots", "privileged")
 OUTCOMES: tuple[str, ...] = ("full", "partial", "none")
 
 
@@ -115,6 +124,12 @@ def make_record(
     if reference is not None:
         record["reference"] = [[int(v) for v in node[:2]] for node in reference]
     return record
+
+
+def robots_of(record: dict[str, Any], default: int) -> int:
+    """The robots that shared a house in ``record``'s episode: its ``robots`` field, or ``default``
+    (the split's ``robots``) when it has none, as records of a run with the split's default do not."""
+    return int(record.get("robots", default))
 
 
 def _is_int(value: Any) -> bool:
@@ -184,6 +199,10 @@ def validate_record(record: Any, where: str = "record") -> dict[str, Any]:
             raise bad("language", f"one of {', '.join(LANGUAGE_CONTROLS[1:])}")
         if not isinstance(record.get("shown"), str):
             raise RecordError(f"{where}: a record with 'language' needs 'shown', the text the agent was shown")
+    if "robots" in record and not (_is_int(record["robots"]) and record["robots"] >= 1):
+        raise bad("robots", "a positive integer (robots per house, written only when not the split's default)")
+    if "privileged" in record and record["privileged"] is not True:
+        raise bad("privileged", "true (written only for a privileged agent, absent otherwise)")
     return record
 
 

@@ -125,7 +125,8 @@ def _play(results: Path, splits: list[str], family: str, progress: bool, checkpo
         for split in splits:
             start = time.perf_counter()
             report = evaluate(policy, split, seed=seed, out=results / "runs" / f"{name}-s{seed}" /
-                              controlled_out(split, language), progress=progress, language=language)
+                              controlled_out(split, language), progress=progress, language=language,
+                              overwrite=True)  # scratch: a rerun replaces it
             write_records(reference_log(results, language, name, split, seed), report.records)
             yield name, seed, split, report.summary, time.perf_counter() - start
 

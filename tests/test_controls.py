@@ -290,3 +290,36 @@ def test_controls_cli(tmp_path):
     assert "paper-table1-v0" in good.stdout and "no-attention s0 swap" in good.stdout
     log = tmp_path / "logs" / "controls" / "swap" / "no-attention" / "paper-table1-v0" / "s0" / "episodes.jsonl.gz"
     assert {r["language"] for r in read_records(log)} == {"swap"} and len(read_records(log)) == 30
+
+
+class Scribbler(Recorder):
+    """A Recorder that notes how its instruction arrays look, then overwrites them in place."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.looks: set[tuple] = set()
+
+    def act(self, observations):
+        out = super().act(observations)
+        for obs in observations.values():
+            tokens = obs["instruction"]
+            self.looks.add((type(tokens).__name__, tokens.dtype.str, tokens.shape, tokens.flags.writeable,
+                            tokens.flags.c_contiguous, tokens.flags.owndata))
+            tokens[:] = 7  # an agent may edit its observation in place
+        return out
+
+
+def test_instructions_look_the_same_in_every_language(novel, tmp_path):
+    """The shown tokens are copied into the observation's own buffer: an agent cannot tell a control
+    from its flags, and editing the array in place works, and is undone at the next step, in all three."""
+    looks = {}
+    for language in ("given", "swap", "shuffle"):
+        agent = Scribbler()
+        evaluate(agent, novel, out=tmp_path / language, progress=False, language=language, episodes=12)
+        looks[language] = agent.looks
+        control = shown(novel, language)
+        for episode in novel.episodes[:12]:  # every step showed the episode's tokens, not the scribbles
+            assert agent.tokens[episode.index] == {control.tokens(episode).tobytes()}, (language, episode.index)
+    assert len(looks["given"]) == 1 and looks["given"] == looks["swap"] == looks["shuffle"]
+    (kind, dtype, shape, writeable, _, _), = looks["given"]
+    assert (kind, dtype, shape, writeable) == ("ndarray", np.dtype(np.int64).str, (64,), True)

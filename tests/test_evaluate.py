@@ -33,6 +33,8 @@ FLAKY = textwrap.dedent(
         def reset(self, infos):
             for rid, info in infos.items():
                 self.episode[rid], self.count[rid] = info["episode"], 0
+                if self.mode == "reset" and info["episode"] == 4:
+                    raise KeyError("no plan for this episode")
 
         def act(self, observations):
             out = {rid: 1 for rid in observations}
@@ -65,6 +67,11 @@ DRIVER = textwrap.dedent(
     sys.exit(ev.main(sys.argv[1:]))
     """
 )
+
+
+def flaky_line(text):
+    """The line number in flaky.py of the line holding ``text``."""
+    return next(i for i, line in enumerate(FLAKY.splitlines(), start=1) if text in line)
 
 
 @pytest.fixture
@@ -138,8 +145,10 @@ def test_episodes_prefix(tmp_path):
         ("float", ["returned a non-integer, 1.0 (float)", "'h0/robot_0'", "episode 4"]),
         ("missing", ["returned no action for robot 'h0/robot_0' in episode 4"]),
         ("unknown", ["unknown robot 'h9/robot_9'", "returned action 1"]),
-        ("crash", ["raised RuntimeError in act()", "'h0/robot_0'", "episode 4",
-                   "the flaky agent fell over second line"]),
+        ("crash", ["raised RuntimeError in act() at ", "flaky.py:{act} in act while acting for 1 robot "
+                   "(first: robot 'h0/robot_0' in episode 4): the flaky agent fell over second line"]),
+        ("reset", ["raised KeyError in reset() at ", "flaky.py:{reset} in reset while starting 1 episode "
+                   "(first: robot 'h0/robot_0' in episode 4): 'no plan for this episode'"]),
     ],
 )
 def test_bad_agents_give_one_line_and_keep_finished(tmp_path, flaky, mode, expect):
@@ -150,7 +159,8 @@ def test_bad_agents_give_one_line_and_keep_finished(tmp_path, flaky, mode, expec
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
     for fragment in expect:
-        assert fragment in lines[0]
+        fragment = fragment.replace("{act}", str(flaky_line("raise RuntimeError")))
+        assert fragment.replace("{reset}", str(flaky_line("raise KeyError"))) in lines[0]
     assert [r["episode"] for r in read_records(out / "episodes.jsonl")] == [0, 1, 2, 3]
     assert not (out / "summary.json").exists()
 
@@ -233,3 +243,102 @@ def test_package_level_evaluate_is_callable(tmp_path):
 
     report = benchmark.evaluate("forward", fixture_split(), out=tmp_path, episodes=2, progress=False)
     assert isinstance(report, benchmark.Report) and report.summary["episodes"] == 2
+
+
+def test_agent_exceptions_keep_their_traceback(tmp_path, flaky, monkeypatch):
+    monkeypatch.setenv("FLAKY", "crash")
+    with pytest.raises(AgentError) as caught:
+        evaluate(flaky, fixture_split(), robots=3, houses=1, out=tmp_path, progress=False)
+    # Three robots share the house: the message names how many were acted for and which came first,
+    # not one robot as if it were at fault.
+    assert "while acting for 3 robots (first: robot 'h0/robot_0' in episode 3)" in str(caught.value)
+    cause = caught.value.__cause__
+    assert isinstance(cause, RuntimeError) and str(cause).startswith("the flaky agent fell over")
+    frames = __import__("traceback").extract_tb(cause.__traceback__)
+    assert (Path(frames[-1].filename).name, frames[-1].lineno, frames[-1].name) == (
+        "flaky.py", flaky_line("raise RuntimeError"), "act")
+
+
+def test_resume_with_fewer_episodes_keeps_every_record(tmp_path):
+    evaluate("forward", fixture_split(), out=tmp_path, progress=False)
+    log = tmp_path / "episodes.jsonl"
+    whole = log.read_bytes()
+    report = evaluate("forward", fixture_split(), out=tmp_path, resume=True, episodes=2, progress=False)
+    assert log.read_bytes() == whole  # nothing already computed is lost
+    assert [r["episode"] for r in report.records] == [0, 1]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["episodes"] == 2 and summary["episodes_requested"] == 2 and summary == report.summary
+    # and resuming the whole split again plays nothing and gives the uninterrupted run's files
+    again = evaluate("forward", fixture_split(), out=tmp_path, resume=True, progress=False)
+    assert log.read_bytes() == whole and again.summary["episodes"] == 6
+
+
+def test_an_out_with_finished_episodes_needs_resume_or_overwrite(tmp_path):
+    evaluate("forward", fixture_split(), out=tmp_path, progress=False)
+    log = tmp_path / "episodes.jsonl"
+    before = log.read_bytes()
+    with pytest.raises(FileExistsError, match=r"holds 6 finished episodes .*: pass --resume .* or --overwrite"):
+        evaluate("random", fixture_split(), out=tmp_path, progress=False)
+    assert log.read_bytes() == before
+    with pytest.raises(ValueError, match="resume and overwrite exclude each other"):
+        evaluate("random", fixture_split(), out=tmp_path, resume=True, overwrite=True, progress=False)
+    report = evaluate("random", fixture_split(), out=tmp_path, overwrite=True, progress=False)
+    assert {r["agent"] for r in read_records(log)} == {"random"} and report.summary["episodes"] == 6
+    # on the command line: one line naming the flags, then --overwrite replaces the log
+    refused = run_cli(tmp_path, "--agent", "forward", "--out", str(tmp_path))
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr, refused.stderr
+    assert "holds 6 finished episodes" in refused.stderr and "--overwrite" in refused.stderr
+    assert {r["agent"] for r in read_records(log)} == {"random"}
+    replaced = run_cli(tmp_path, "--agent", "forward", "--out", str(tmp_path), "--overwrite")
+    assert replaced.returncode == 0, replaced.stderr
+    assert log.read_bytes() == before
+
+
+def test_robots_are_recorded_only_when_not_the_splits_and_a_resume_must_match(tmp_path):
+    default = evaluate("forward", fixture_split(), out=tmp_path / "three", progress=False)
+    assert all("robots" not in r for r in default.records)  # the split's default: as before
+    one = evaluate("forward", fixture_split(), robots=1, out=tmp_path / "one", progress=False)
+    assert [r["robots"] for r in read_records(tmp_path / "one" / "episodes.jsonl")] == [1] * 6
+    assert one.summary["robots"] == 1
+    log = tmp_path / "one" / "episodes.jsonl"
+    with pytest.raises(ValueError, match=f"{log}:1: cannot resume: the record's robots is 1, this run's is 3"):
+        evaluate("forward", fixture_split(), out=tmp_path / "one", resume=True, progress=False)
+    with pytest.raises(ValueError, match=f"{tmp_path / 'three' / 'episodes.jsonl'}:1: cannot resume: the record's "
+                                         "robots is 3, this run's is 2"):
+        evaluate("forward", fixture_split(), robots=2, out=tmp_path / "three", resume=True, progress=False)
+
+
+def test_privileged_agents_are_marked_in_records_and_summary(tmp_path):
+    from benchmark.records import RecordError, validate_record
+
+    oracle = evaluate("oracle", fixture_split(), out=tmp_path / "oracle", progress=False)
+    assert [r["privileged"] for r in read_records(tmp_path / "oracle" / "episodes.jsonl")] == [True] * 6
+    assert oracle.summary["privileged"] is True
+    forward = evaluate("forward", fixture_split(), out=tmp_path / "forward", progress=False)
+    assert all("privileged" not in r for r in forward.records) and forward.summary["privileged"] is False
+    with pytest.raises(RecordError, match="field 'privileged' should be true"):
+        validate_record(dict(forward.records[0], privileged=False))
+    with pytest.raises(RecordError, match="field 'robots' should be a positive integer"):
+        validate_record(dict(forward.records[0], robots=0))
+
+
+def test_bad_seed_is_named_and_internal_errors_keep_their_traceback(tmp_path, monkeypatch):
+    from benchmark.evaluate import EvaluateArgumentError
+
+    with pytest.raises(EvaluateArgumentError, match=r"seed \(--seed\) must be a non-negative integer.*got -1"):
+        evaluate("forward", fixture_split(), seed=-1, out=tmp_path, progress=False)
+    proc = run_cli(tmp_path, "--agent", "forward", "--seed", "-1", "--out", str(tmp_path / "cli"))
+    assert proc.returncode == 2 and proc.stderr.startswith("error: seed (--seed) must be a non-negative"), proc.stderr
+    assert not (tmp_path / "cli").exists()
+    # A ValueError from inside the evaluator is a bug, not a bad argument: main() lets it through.
+    import benchmark.evaluate
+
+    ev = sys.modules["benchmark.evaluate"]
+    monkeypatch.setattr(ev, "_load_split", lambda name: fixture_split())
+
+    def broken(*args, **kwargs):
+        raise ValueError("an internal bug")
+
+    monkeypatch.setattr(ev, "_record", broken)
+    with pytest.raises(ValueError, match="an internal bug"):
+        ev.main(["--agent", "forward", "--split", "fixture-v0", "--out", str(tmp_path / "bug"), "--no-progress"])

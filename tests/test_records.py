@@ -130,3 +130,20 @@ def test_write_atomic_gives_a_plain_files_permissions_and_keeps_a_files_own(tmp_
         assert (tmp_path / "own.md").stat().st_mode & 0o777 == 0o640 and (tmp_path / "own.md").read_text() == "y"
     finally:
         os.umask(umask)
+
+
+def test_robots_and_privileged_are_optional_and_last():
+    from benchmark.records import robots_of
+
+    plain = record(reference=[[1, 1], [1, 2]])
+    line = dumps_record(plain)
+    assert '"robots"' not in line and '"privileged"' not in line and robots_of(plain, 3) == 3
+    marked = dict(plain, privileged=True, robots=1, language="swap", shown="stop, then go ahead.")
+    text = dumps_record(marked)
+    # written after the other optional fields, in OPTIONAL_FIELDS order, so an ordinary record's bytes do not move
+    assert text.startswith(line[:-1] + ',"language":"swap","shown":"stop, then go ahead.","robots":1,"privileged":true}')
+    assert validate_record(json.loads(text)) and robots_of(marked, 3) == 1
+    for key, value, want in (("robots", 0, "a positive integer"), ("robots", True, "a positive integer"),
+                             ("privileged", False, "true"), ("privileged", 1, "true")):
+        with pytest.raises(RecordError, match=f"field '{key}' should be {want}"):
+            validate_record(dict(plain, **{key: value}), "x.jsonl:3")
