@@ -16,8 +16,10 @@ README.md holds two generated tables, each between a pair of markers::
 Both show full success in percent on :data:`README_SPLITS` and the IQM over all the leaderboard's
 splits, copied cell for cell from ``results/leaderboard.md`` (which ``python -m benchmark tables``
 builds from the logs): a row of one seed shows its value; a row of several seeds the mean and the
-95% t interval across seeds. Only the text between the markers is touched, and the file is
-replaced atomically. The chain logs -> leaderboard.md -> README is checked by the test suite.
+95% t interval across seeds. The leaderboard's marks are kept: an agent shown as ``<agent>
+(privileged)`` there is so here, and a cell of a run that is not the split's standard one (marked †
+in the split's table, left out of the IQM; :mod:`benchmark.tables`) ends in †. Only the text
+between the markers is touched, and the file is replaced atomically. The chain logs -> leaderboard.md -> README is checked by the test suite.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from pathlib import Path
 from typing import Sequence
 
 from benchmark.records import write_atomic
-from benchmark.tables import AGENT_ORDER
+from benchmark.tables import AGENT_ORDER, PRIVILEGED
 
 __all__ = ["README_SPLITS", "TABLES", "Leaderboard", "ReadmeError", "parse_leaderboard", "render", "update_readme"]
 
@@ -60,10 +62,18 @@ class Leaderboard:
     paper: dict[str, dict[str, str]] = field(default_factory=dict)  # agent -> split -> "52.0"
     full: dict[str, dict[str, str]] = field(default_factory=dict)  # agent -> split -> "15.0 [2.3, 27.7]"
     seeds: dict[str, dict[str, int]] = field(default_factory=dict)  # agent -> split -> seeds
+    privileged: set[str] = field(default_factory=set)  # agents shown as "<agent> (privileged)"
 
 
 def _cells(line: str) -> list[str]:
     return [c.strip() for c in line.strip().strip("|").split("|")]
+
+
+def _agent(cell: str) -> tuple[str, bool, bool]:
+    """``(agent, privileged, marked)`` of a leaderboard row's first cell, ``follownet (privileged) †``."""
+    marked = cell.endswith(" †")
+    cell = cell.removesuffix(" †")
+    return cell.removesuffix(PRIVILEGED), cell.endswith(PRIVILEGED), marked
 
 
 def parse_leaderboard(text: str, source: str = "results/leaderboard.md") -> Leaderboard:
@@ -89,11 +99,13 @@ def parse_leaderboard(text: str, source: str = "results/leaderboard.md") -> Lead
         cells = _cells(lines[i])
         if len(cells) != len(columns):
             raise ReadmeError(f"{source}:{i + 1}: {len(cells)} cells, the header has {len(columns)}")
-        agent = cells[0]
+        agent, privileged, _ = _agent(cells[0])
         if agent.startswith("paper: "):
             board.paper[agent.removeprefix("paper: ")] = dict(zip(board.splits, cells[1:-1]))
         else:
             board.iqm[agent] = cells[-1]
+            if privileged:
+                board.privileged.add(agent)
     split, in_table = None, False
     for i, line in enumerate(lines):
         if line.startswith("#"):
@@ -111,8 +123,9 @@ def parse_leaderboard(text: str, source: str = "results/leaderboard.md") -> Lead
                 seeds = int(cells[1])
             except ValueError:
                 raise ReadmeError(f"{source}:{i + 1}: seeds {cells[1]!r} of {cells[0]} on {split} is not a number") from None
-            board.full.setdefault(cells[0], {})[split] = cells[3]
-            board.seeds.setdefault(cells[0], {})[split] = seeds
+            agent, _, marked = _agent(cells[0])
+            board.full.setdefault(agent, {})[split] = cells[3] + (" †" if marked else "")
+            board.seeds.setdefault(agent, {})[split] = seeds
     return board
 
 
@@ -134,12 +147,13 @@ def render(name: str, board: Leaderboard) -> str:
         if agent not in board.iqm:
             continue
         seeds = board.seeds.get(agent, {})
-        label = agent if name == "baselines" else f"{agent} ({_seeds_label(set(seeds.values()))})"
+        shown = agent + (PRIVILEGED if agent in board.privileged else "")
+        label = shown if name == "baselines" else f"{shown} ({_seeds_label(set(seeds.values()))})"
         cells = []
         for split in README_SPLITS:
             cell = board.full.get(agent, {}).get(split, "—")
             if seeds.get(split) == 1:  # one seed: the value alone (its Wilson interval is in leaderboard.md)
-                cell = cell.split(" [")[0]
+                cell = cell.split(" [")[0].removesuffix(" †") + (" †" if cell.endswith(" †") else "")
             cells.append(cell)
         lines.append(f"| {label} | " + " | ".join(cells) + f" | {board.iqm[agent]} |")
     if name == "baselines":

@@ -23,6 +23,16 @@ figures on the paper splits; splits are sorted by name.
 Floats have fixed formats and the bootstrap has a fixed seed, so the same logs always give the
 same bytes.
 
+Marked rows. A (split, agent) whose logs are not the split's standard run, that is, whose seeds do
+not each hold exactly the split's episodes (a run with ``--episodes N``, or one cut short), or
+whose records say another number of robots per house than the split's default (``robots``, see
+:mod:`benchmark.records`), or whose split is not registered, is marked † (its cell in "Full success
+by split", its agent in the split's table), with a footnote saying why, and is left out of the IQM
+across splits (``(n splits)`` counts the standard ones). An agent whose records say ``privileged``
+(it was given the house, the start pose, the waypoints and every robot's pose) is shown as
+``<agent> (privileged)`` in every leaderboard table. ``leaderboard.csv`` says both in its ``notes``
+column. The standard runs are :func:`split_standards` of the registered splits unless given.
+
 One seed: rates carry 95% Wilson intervals, means 95% bootstrap intervals. Several seeds: the
 value is the mean over seeds of the per-seed value and the interval is the 95% t interval across
 seeds.
@@ -34,6 +44,7 @@ import json
 import math
 import sys
 from collections import defaultdict
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
@@ -42,20 +53,25 @@ import numpy as np
 
 from agents.base import REFERENCE_AGENTS
 from benchmark import metrics as M
-from benchmark.records import RecordError, read_records, write_atomic
+from benchmark.records import RecordError, read_records, robots_of, write_atomic
 from benchmark.reference import FAMILIES, reference_name
 
 __all__ = [
     "AGENT_ORDER",
     "METRICS",
+    "PRIVILEGED",
+    "Standard",
     "build_all",
     "build_tables",
     "controls_table",
     "find_logs",
     "group_by_language",
     "group_records",
+    "nonstandard",
     "paper_results",
+    "privileged_agents",
     "seeds_table",
+    "split_standards",
     "split_table",
     "write_tables",
 ]
@@ -81,6 +97,59 @@ _T975 = (
 )
 
 Groups = dict[tuple[str, str], dict[int, list[dict[str, Any]]]]
+#: What follows the name of an agent whose records say ``privileged`` in the leaderboard's tables.
+PRIVILEGED = " (privileged)"
+_MARK = " †"
+_PRIVILEGED_NOTE = ("(privileged): an agent given the house, its start pose, the waypoints and every robot's pose"
+                    " besides its observations (`privileged = True`, see benchmark/evaluate.py); it is not comparable"
+                    " with the agents that act on their observations alone.")
+
+
+@dataclass(frozen=True)
+class Standard:
+    """A split's standard run: the indices of all its episodes and its default robots per house."""
+
+    episodes: frozenset[int]
+    robots: int
+
+
+def split_standards(names: Iterable[str]) -> dict[str, Standard]:
+    """:class:`Standard` of every registered split among ``names`` (unregistered names are left out)."""
+    from envs.splits import list_splits, load_split
+
+    known = set(list_splits())
+    out = {}
+    for name in sorted(set(names) & known):
+        split = load_split(name)
+        out[name] = Standard(frozenset(int(e.index) for e in split.episodes), int(split.robots))
+    return out
+
+
+def nonstandard(split: str, by_seed: Mapping[int, list[dict[str, Any]]],
+                standards: Mapping[str, Standard]) -> str | None:
+    """Why the logs of one (split, agent) are not ``split``'s standard run (a short phrase, no commas),
+    or None when every seed holds exactly the split's episodes with its default robots per house."""
+    standard = standards.get(split)
+    if standard is None:
+        return "split not registered so its episode set is unknown"
+    reasons = []
+    for seed in sorted(by_seed):
+        got = {r["episode"] for r in by_seed[seed]}
+        if got != standard.episodes:
+            extra = len(got - standard.episodes)
+            what = f"{len(got & standard.episodes)} of the split's {len(standard.episodes)} episodes" + (
+                f" and {extra} not in it" if extra else "")
+            reasons.append(what if len(by_seed) == 1 else f"seed {seed}: {what}")
+    robots = sorted({robots_of(r, standard.robots) for recs in by_seed.values() for r in recs})
+    if robots != [standard.robots]:
+        reasons.append(f"{' and '.join(map(str, robots))} robots per house instead of the split's {standard.robots}")
+    return "; ".join(reasons) or None
+
+
+def privileged_agents(groups: Groups) -> set[str]:
+    """Agents with a record that says ``privileged``."""
+    return {agent for (_, agent), by_seed in groups.items()
+            if any(r.get("privileged") for recs in by_seed.values() for r in recs)}
 
 
 def find_logs(root: str | Path, include_runs: bool = False) -> list[Path]:
@@ -232,19 +301,32 @@ def _paper_by_split() -> dict[str, list[dict[str, Any]]]:
     return out
 
 
-def split_table(split: str, scores: Mapping[str, dict[str, Any]], paper: Sequence[dict[str, Any]]) -> list[str]:
-    """Markdown lines of one split's table (agents in leaderboard order, paper rows last)."""
+def split_table(split: str, scores: Mapping[str, dict[str, Any]], paper: Sequence[dict[str, Any]],
+                marked: Mapping[str, str] | None = None, privileged: Iterable[str] = ()) -> list[str]:
+    """Markdown lines of one split's table (agents in leaderboard order, paper rows last).
+
+    ``marked`` maps an agent whose logs are not the split's standard run to why (:func:`nonstandard`):
+    its row is marked † and a footnote after the table gives the reason. Agents in ``privileged`` are
+    shown as ``<agent> (privileged)``, with a footnote saying what that means.
+    """
+    marked, privileged = dict(marked or {}), set(privileged)
     head = "| agent | seeds | episodes | " + " | ".join(title for _, title, _ in METRICS) + " |"
     lines = [head, "|" + "---|" * (3 + len(METRICS))]
-    for agent in sorted(scores, key=agent_sort_key):
+    agents = sorted(scores, key=agent_sort_key)
+    for agent in agents:
         s = scores[agent]
         cells = [_cell(s[key], pct) for key, _, pct in METRICS]
-        lines.append(f"| {agent} | {s['seeds']} | {s['episodes']} | " + " | ".join(cells) + " |")
+        label = agent + (PRIVILEGED if agent in privileged else "") + (_MARK if agent in marked else "")
+        lines.append(f"| {label} | {s['seeds']} | {s['episodes']} | " + " | ".join(cells) + " |")
     for row in paper:
         cells = [_fmt(row[_PAPER_KEYS[key]], pct) if key in _PAPER_KEYS else "—" for key, _, pct in METRICS]
         episodes = row["episodes"] if row["episodes"] is not None else "—"
         lines.append(f"| paper: {row['agent']} | — | {episodes} | " + " | ".join(cells) + " |")
-    return lines
+    notes = [f"† not the split's standard run, so not in the IQM across splits: "
+             + "; ".join(f"{agent} ({marked[agent]})" for agent in agents if agent in marked) + "."] if marked else []
+    if privileged & set(agents):
+        notes.append(_PRIVILEGED_NOTE)
+    return lines + [line for note in notes for line in ("", note)]
 
 
 def _waypoint_lines(split: str, groups: Groups, agents: Sequence[str]) -> list[str]:
@@ -260,22 +342,37 @@ def _waypoint_lines(split: str, groups: Groups, agents: Sequence[str]) -> list[s
     return lines
 
 
-def build_tables(groups: Groups) -> dict[str, str]:
-    """Every table file's text, keyed by its path relative to ``results/``."""
+def build_tables(groups: Groups, standards: Mapping[str, Standard] | None = None) -> dict[str, str]:
+    """Every table file's text, keyed by its path relative to ``results/``.
+
+    ``standards`` (default :func:`split_standards` of the logged splits) says each split's standard
+    run; a (split, agent) that is not one is marked † and left out of the IQM across splits.
+    """
     paper = _paper_by_split()
     splits = sorted({split for split, _ in groups})
     agents = sorted({agent for _, agent in groups}, key=agent_sort_key)
+    standards = split_standards(splits) if standards is None else standards
     scores: dict[str, dict[str, dict[str, Any]]] = {
         split: {a: score(groups[(split, a)]) for a in agents if (split, a) in groups} for split in splits
     }
-    # IQM across splits of full success; strata are (split, seed), resampled within themselves.
+    marked: dict[str, dict[str, str]] = {split: {} for split in splits}  # split -> agent -> why not standard
+    for (split, agent), by_seed in groups.items():
+        if (why := nonstandard(split, by_seed, standards)) is not None:
+            marked[split][agent] = why
+    privileged = privileged_agents(groups)
+    # IQM across splits of full success, over the standard runs; strata are (split, seed), resampled
+    # within themselves.
     aggregate: dict[str, tuple[float, float, float, int]] = {}
     for agent in agents:
         strata = {
             (split, seed): [1.0 if r["outcome"] == "full" else 0.0 for r in recs]
-            for (split, a), by_seed in groups.items() if a == agent for seed, recs in by_seed.items()
+            for (split, a), by_seed in groups.items() if a == agent and agent not in marked[split]
+            for seed, recs in by_seed.items()
         }
-        point, lo, hi = M.iqm_aggregate(strata, np.random.default_rng(M.BOOTSTRAP_SEED), reps=1000)
+        if strata:
+            point, lo, hi = M.iqm_aggregate(strata, np.random.default_rng(M.BOOTSTRAP_SEED), reps=1000)
+        else:
+            point = lo = hi = math.nan
         aggregate[agent] = (point, lo, hi, len({s for s, _ in strata}))
 
     intro = [
@@ -293,9 +390,11 @@ def build_tables(groups: Groups) -> dict[str, str]:
     md.append("| agent | " + " | ".join(splits) + " | IQM across splits |")
     md.append("|" + "---|" * (2 + len(splits)))
     for agent in agents:
-        cells = [_fmt(scores[s][agent]["full_success"][0], True) if agent in scores[s] else "—" for s in splits]
+        cells = [(_fmt(scores[s][agent]["full_success"][0], True) + (_MARK if agent in marked[s] else ""))
+                 if agent in scores[s] else "—" for s in splits]
         point, lo, hi, n = aggregate[agent]
-        md.append(f"| {agent} | " + " | ".join(cells) + f" | {_cell((point, lo, hi), True)} ({n} splits) |")
+        label = agent + (PRIVILEGED if agent in privileged else "")
+        md.append(f"| {label} | " + " | ".join(cells) + f" | {_cell((point, lo, hi), True)} ({n} splits) |")
     published: dict[str, dict[str, float]] = {}  # agent -> split -> full success, one row per agent
     for split in splits:
         for row in paper.get(split, []):
@@ -303,13 +402,26 @@ def build_tables(groups: Groups) -> dict[str, str]:
     for agent, by_split in published.items():
         row_cells = [_fmt(by_split[s], True) if s in by_split else "—" for s in splits]
         md.append(f"| paper: {agent} | " + " | ".join(row_cells) + " | — |")
+    notes = [f"† not the split's standard run, so not in the IQM across splits: "
+             + "; ".join(f"{agent} on {split} ({marked[split][agent]})" for split in splits
+                         for agent in sorted(marked[split], key=agent_sort_key)) + "."
+             ] if any(marked.values()) else []
+    if privileged:
+        notes.append(_PRIVILEGED_NOTE)
+    md += [line for note in notes for line in ("", note)]
     files: dict[str, str] = {}
     csv = [
         "split,agent,source,seeds,episodes,"
-        + ",".join(f"{key},{key}_lo,{key}_hi" for key, _, _ in METRICS)
+        + ",".join(f"{key},{key}_lo,{key}_hi" for key, _, _ in METRICS) + ",notes"
     ]
+
+    def csv_notes(agent: str, split: str | None) -> str:  # no commas: the phrases have none
+        parts = (["privileged"] if agent in privileged else []) + (
+            [f"not standard: {marked[split][agent]}"] if split is not None and agent in marked[split] else [])
+        return "; ".join(parts)
+
     for split in splits:
-        table = split_table(split, scores[split], paper.get(split, []))
+        table = split_table(split, scores[split], paper.get(split, []), marked[split], privileged)
         md += ["", f"## {split}", "", *table]
         present = [a for a in agents if a in scores[split]]
         files[f"tables/{split}.md"] = "\n".join(
@@ -319,16 +431,17 @@ def build_tables(groups: Groups) -> dict[str, str]:
         for agent in present:
             s = scores[split][agent]
             nums = [_csv_num(v) for key, _, _ in METRICS for v in s[key]]
-            csv.append(",".join([split, agent, "measured", str(s["seeds"]), str(s["episodes"]), *nums]))
+            csv.append(",".join([split, agent, "measured", str(s["seeds"]), str(s["episodes"]), *nums,
+                                 csv_notes(agent, split)]))
         for row in paper.get(split, []):
             nums = []
             for key, _, _ in METRICS:
                 nums += [_csv_num(float(row[_PAPER_KEYS[key]])) if key in _PAPER_KEYS else "", "", ""]
-            csv.append(",".join([split, row["agent"], "paper", "", _csv_num(row["episodes"]), *nums]))
+            csv.append(",".join([split, row["agent"], "paper", "", _csv_num(row["episodes"]), *nums, ""]))
     for agent in agents:
         point, lo, hi, n = aggregate[agent]
         nums = [_csv_num(point), _csv_num(lo), _csv_num(hi)] + [""] * (3 * (len(METRICS) - 1))
-        csv.append(",".join([f"IQM({n} splits)", agent, "aggregate", "", "", *nums]))
+        csv.append(",".join([f"IQM({n} splits)", agent, "aggregate", "", "", *nums, csv_notes(agent, None)]))
     files["leaderboard.md"] = "\n".join(md) + "\n"
     files["leaderboard.csv"] = "\n".join(csv) + "\n"
     return files
@@ -369,15 +482,15 @@ def seeds_table(groups: Groups) -> str | None:
     return "\n".join(lines) + "\n"
 
 
-def build_all(by_language: Mapping[str, Groups]) -> dict[str, str]:
+def build_all(by_language: Mapping[str, Groups], standards: Mapping[str, Standard] | None = None) -> dict[str, str]:
     """:func:`build_tables` of the leaderboard's records, :func:`benchmark.coverage.coverage_table`
     as ``tables/route_coverage.md`` when the logs hold training routes and evaluation episodes in
     their houses, :func:`seeds_table` as ``tables/seeds.md`` when some agent has several seeds, and, when there are controlled records, :func:`controls_table` as
-    ``tables/language_controls.md``."""
+    ``tables/language_controls.md``. ``standards`` is :func:`build_tables`'s."""
     from benchmark.coverage import coverage_table
 
     given = by_language.get("given", {})
-    files = build_tables(given)
+    files = build_tables(given, standards)
     if (text := coverage_table(given, agent_sort_key)) is not None:
         files[COVERAGE_TABLE] = text
     if (text := seeds_table(given)) is not None:
@@ -387,8 +500,10 @@ def build_all(by_language: Mapping[str, Groups]) -> dict[str, str]:
     return files
 
 
-def write_tables(results: str | Path = "results", include_runs: bool = False) -> list[Path]:
+def write_tables(results: str | Path = "results", include_runs: bool = False,
+                 standards: Mapping[str, Standard] | None = None) -> list[Path]:
     """Rebuild every table under ``results`` from its logs; returns the files written (sorted).
+    ``standards`` is :func:`build_tables`'s (default: the registered splits').
     A ``tables/language_controls.md``, ``tables/route_coverage.md`` or ``tables/seeds.md`` left from
     logs that are gone is removed."""
     results = Path(results)
@@ -397,7 +512,7 @@ def write_tables(results: str | Path = "results", include_runs: bool = False) ->
     if "given" not in by_language:
         raise FileNotFoundError(f"no episode logs (episodes.jsonl[.gz]) under {results / 'logs'}"
                                 + (" other than runs under a language control" if by_language else ""))
-    files = build_all(by_language)
+    files = build_all(by_language, standards)
     for optional in (CONTROLS_TABLE, COVERAGE_TABLE, SEEDS_TABLE):
         if optional not in files and (results / optional).exists():
             (results / optional).unlink()

@@ -25,17 +25,18 @@ def blocks(baselines: str = "old", reference: str = "old") -> str:
 
 @pytest.fixture
 def board(tmp_path) -> R.Leaderboard:
-    """A leaderboard of every README split: oracle 1 seed, follownet 2 seeds (3/4 and 1/4 full),
-    no-attention 1 seed on one split only."""
+    """A leaderboard of every README split (each of 4 episodes): oracle 1 seed (privileged), follownet
+    2 seeds (3/4 and 1/4 full), no-attention 1 seed on one split only, of 2 of its 4 episodes."""
     logs = tmp_path / "logs"
     for split in R.README_SPLITS:
-        write_records(logs / f"oracle/{split}/episodes.jsonl.gz", [rec(split, "oracle", i, "full") for i in range(4)])
+        write_records(logs / f"oracle/{split}/episodes.jsonl.gz",
+                      [rec(split, "oracle", i, "full", privileged=True) for i in range(4)])
         for seed, outs in ((0, ["full", "full", "full", "none"]), (1, ["full", "none", "none", "none"])):
             write_records(logs / f"follownet/{split}/s{seed}/episodes.jsonl.gz",
                           [rec(split, "follownet", i, o, seed) for i, o in enumerate(outs)])
     write_records(logs / "no-attention/paper-novel-v0/episodes.jsonl.gz",
                   [rec("paper-novel-v0", "no-attention", i, o) for i, o in enumerate(["full", "none"])])
-    T.write_tables(tmp_path)
+    T.write_tables(tmp_path, standards={split: T.Standard(frozenset(range(4)), 2) for split in R.README_SPLITS})
     return R.parse_leaderboard((tmp_path / "leaderboard.md").read_text())
 
 
@@ -45,13 +46,15 @@ def test_rows_are_the_leaderboards_cells(board):
     reference = text.split(R._markers("reference")[0])[1].split(R._markers("reference")[1])[0]
     assert "| agent | paper-novel-v0 | paper-newstart-v0 |" in baselines
     # one seed: the value alone; the IQM cell as the leaderboard gives it
-    assert "| oracle | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 [100.0, 100.0] (7 splits) |" in baselines
+    assert ("| oracle (privileged) | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 | 100.0 [100.0, 100.0]"
+            " (7 splits) |") in baselines
     assert "| paper: follownet | 52.0 | 54.0 | — |" in baselines
     assert "| paper: no-attention | 40.0 | — |" in baselines
     # two seeds: the mean with the t interval (clipped), and the seed count in the label
     assert "| follownet (2 seeds) | 50.0 [0.0, 100.0] | 50.0 [0.0, 100.0] |" in reference
-    # an agent played on one split only: its other cells are dashes
-    assert "| no-attention (1 seed) | 50.0 | — | — | — | — | — | — |" in reference
+    # an agent played on one split only: its other cells are dashes; 2 of the split's 4 episodes are
+    # not its standard run: the cell keeps the leaderboard's †, and the IQM has no split left
+    assert "| no-attention (1 seed) | 50.0 † | — | — | — | — | — | — | — (0 splits) |" in reference
     assert "oracle" not in reference and "follownet" not in baselines.replace("paper: follownet", "")
     assert text.startswith("intro\n\n") and "\n\nbetween\n\n" in text and text.endswith("\n\nend\n")
     assert R.update_readme(text, board) == text  # idempotent

@@ -8,18 +8,23 @@ from benchmark import tables as T
 from benchmark.records import RecordError, make_record, write_records
 
 
-def rec(split, agent, episode, outcome, seed=0):
+def rec(split, agent, episode, outcome, seed=0, **extra):
     reached = {"full": [1, 2], "partial": [1, None], "none": [None, None]}[outcome]
     path = [[0, c, 1] for c in range(3)]
-    return make_record(
+    return dict(make_record(
         split=split, episode=episode, house="h", direction="d", text="turn left, then exit.", start=path[0],
         reached=reached, path=path, shortest=2, bumps=0, return_=0.0, agent=agent, version="0", seed=seed,
         reference=[[0, 0], [0, 1], [0, 2]],
-    )
+    ), **extra)
+
+
+#: The made-up logs' standard runs: paper-novel-v0 of 4 episodes, gen-unseen-v0 of 3.
+STANDARDS = {"paper-novel-v0": T.Standard(frozenset(range(4)), 2), "gen-unseen-v0": T.Standard(frozenset(range(3)), 3)}
 
 
 @pytest.fixture
-def results(tmp_path):
+def results(tmp_path, monkeypatch):
+    monkeypatch.setattr(T, "split_standards", lambda names: {n: STANDARDS[n] for n in names if n in STANDARDS})
     logs = tmp_path / "logs"
     # oracle: 4/4 full; random: 1 full, 1 partial, 2 none; follownet: two seeds, 3/4 and 1/4 full.
     write_records(logs / "oracle/paper-novel-v0/episodes.jsonl.gz",
@@ -145,3 +150,81 @@ def test_committed_tables_are_what_the_committed_logs_give():
     for optional in (T.CONTROLS_TABLE, T.COVERAGE_TABLE, T.SEEDS_TABLE):
         if optional not in built:
             assert not (root / optional).exists(), f"results/{optional} has no logs left"
+
+
+def cells(line):
+    return [c.strip() for c in line.strip().strip("|").split("|")]
+
+
+def test_runs_that_are_not_the_splits_standard_are_marked_and_left_out_of_the_iqm(tmp_path):
+    logs = tmp_path / "logs"
+    # follownet: standard on gen-unseen-v0 (3/3 full); on paper-novel-v0 seed 1 has 2 of the 4 episodes.
+    write_records(logs / "follownet/gen-unseen-v0/episodes.jsonl.gz",
+                  [rec("gen-unseen-v0", "follownet", i, "full") for i in range(3)])
+    write_records(logs / "follownet/paper-novel-v0/s0/episodes.jsonl.gz",
+                  [rec("paper-novel-v0", "follownet", i, "none") for i in range(4)])
+    write_records(logs / "follownet/paper-novel-v0/s1/episodes.jsonl.gz",
+                  [rec("paper-novel-v0", "follownet", i, "none", 1) for i in range(2)])
+    # random: every episode of paper-novel-v0, but one robot per house instead of the split's 2.
+    write_records(logs / "random/paper-novel-v0/episodes.jsonl.gz",
+                  [rec("paper-novel-v0", "random", i, "full", robots=1) for i in range(4)])
+    # turn-at-wall: a standard run (records without robots: the split's default)
+    write_records(logs / "turn-at-wall/paper-novel-v0/episodes.jsonl.gz",
+                  [rec("paper-novel-v0", "turn-at-wall", i, "full" if i else "none") for i in range(4)])
+    T.write_tables(tmp_path, standards=STANDARDS)
+    md = (tmp_path / "leaderboard.md").read_text()
+    lines = md.splitlines()
+    head = lines.index("## Full success by split") + 2
+    end = lines.index("", head)
+    board = {cells(line)[0]: cells(line) for line in lines[head + 2:end]}
+    assert board["follownet"][1:] == ["100.0", "0.0 †", "100.0 [100.0, 100.0] (1 splits)"]  # the IQM is gen-unseen's
+    assert board["random"][1:] == ["—", "100.0 †", "— (0 splits)"]
+    assert board["turn-at-wall"][1:3] == ["—", "75.0"] and board["turn-at-wall"][3].endswith(" (1 splits)")
+    assert ("† not the split's standard run, so not in the IQM across splits: random on paper-novel-v0 (1 robots per"
+            " house instead of the split's 2); follownet on paper-novel-v0 (seed 1: 2 of the split's 4 episodes).") in md
+    table = (tmp_path / "tables/paper-novel-v0.md").read_text()
+    rows = {cells(line)[0]: cells(line) for line in table.splitlines() if line.startswith("| ") and "agent" not in line}
+    assert {"random †", "turn-at-wall", "follownet †"} <= set(rows) and rows["follownet †"][1:3] == ["2", "6"]
+    assert ("† not the split's standard run, so not in the IQM across splits: random (1 robots per house instead of"
+            " the split's 2); follownet (seed 1: 2 of the split's 4 episodes).") in table
+    assert "## paper-novel-v0" in md and "| random † |" in md.split("## paper-novel-v0")[1]
+    assert "| follownet |" in (tmp_path / "tables/gen-unseen-v0.md").read_text()  # standard there: no mark
+    csv = (tmp_path / "leaderboard.csv").read_text().splitlines()
+    assert csv[0].endswith(",notes")
+    assert any(line.startswith("paper-novel-v0,random,measured,1,4,") and
+               line.endswith(",not standard: 1 robots per house instead of the split's 2") for line in csv)
+    assert any(line.startswith("gen-unseen-v0,follownet,measured,") and line.endswith(",") for line in csv)
+    assert all(len(line.split(",")) == len(csv[0].split(",")) for line in csv)
+
+
+def test_privileged_agents_are_named_so_in_every_leaderboard_table(tmp_path):
+    logs = tmp_path / "logs"
+    write_records(logs / "oracle/paper-novel-v0/episodes.jsonl.gz",
+                  [rec("paper-novel-v0", "oracle", i, "full", privileged=True) for i in range(4)])
+    write_records(logs / "random/paper-novel-v0/episodes.jsonl.gz",
+                  [rec("paper-novel-v0", "random", i, "none") for i in range(4)])
+    T.write_tables(tmp_path, standards=STANDARDS)
+    md = (tmp_path / "leaderboard.md").read_text()
+    table = (tmp_path / "tables/paper-novel-v0.md").read_text()
+    assert "| oracle (privileged) | 100.0 | 100.0 [100.0, 100.0] (1 splits) |" in md
+    assert "| oracle (privileged) | 1 | 4 | 100.0 [" in table and "| oracle (privileged) | 1 | 4 |" in md
+    assert "| random | 1 | 4 | 0.0 [" in table and "random (privileged)" not in md
+    note = "(privileged): an agent given the house, its start pose, the waypoints and every robot's pose"
+    assert note in md and note in table and "†" not in md
+    csv = (tmp_path / "leaderboard.csv").read_text()
+    assert "paper-novel-v0,oracle,measured,1,4," in csv and ",privileged\n" in csv
+
+
+def test_standards_default_to_the_registered_splits(tmp_path):
+    logs = tmp_path / "logs"
+    write_records(logs / "forward/paper-table1-v0/episodes.jsonl.gz",
+                  [rec("paper-table1-v0", "forward", i, "none") for i in range(30)])  # the split's 30 episodes
+    write_records(logs / "random/paper-table1-v0/episodes.jsonl.gz",
+                  [rec("paper-table1-v0", "random", i, "none") for i in range(29)])
+    write_records(logs / "random/my-split-v0/episodes.jsonl.gz", [rec("my-split-v0", "random", 0, "none")])
+    T.write_tables(tmp_path)
+    md = (tmp_path / "leaderboard.md").read_text()
+    assert "| forward | — | 0.0 | 0.0 [0.0, 0.0] (1 splits) |" in md
+    assert "| random | 0.0 † | 0.0 † | — (0 splits) |" in md
+    assert ("random on my-split-v0 (split not registered so its episode set is unknown); random on paper-table1-v0"
+            " (29 of the split's 30 episodes)") in md
