@@ -46,7 +46,9 @@ agent). A class whose constructor takes a ``seed`` keyword gets the evaluation's
 
 Privileged agents (the oracle only) set ``privileged = True``; the evaluator then adds the house,
 start pose and waypoints to their infos (``agents.oracle.privileged_info``) and reports every
-robot's pose through ``observe_privileged(poses)`` after each step. Submitted agents must not.
+robot's pose through ``observe_privileged(poses)`` after each step. Such a run is not a
+submission: its records and ``summary.json`` say ``privileged``, and ``benchmark tables`` shows it as
+``<agent> (privileged)``.
 """
 
 from __future__ import annotations

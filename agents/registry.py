@@ -95,16 +95,17 @@ def _library_folders() -> tuple[str, ...]:
                  for key in ("stdlib", "platstdlib", "purelib", "platlib") if paths.get(key))
 
 
-def _user_frame(error: BaseException) -> str:
-    """`` (at file.py:LINE in func)``: where in the user's code ``error`` was raised.
+def where_raised(error: BaseException) -> str:
+    """``file.py:LINE in func``: where in the user's code ``error`` was raised, or ``""``.
 
     The innermost frame of its traceback outside this module, the import machinery
     (``<frozen importlib._bootstrap>``) and installed libraries (the standard library,
-    site-packages), or the innermost frame outside this module when every frame is a library's.
-    A ``SyntaxError`` names its file and line itself. Empty when there is no such frame.
+    site-packages); the innermost frame outside this module when every frame is a library's. The
+    path is relative to the working folder when it lies inside it. A ``SyntaxError`` names its file
+    and line itself (``file.py:LINE``).
     """
     if isinstance(error, SyntaxError) and error.filename:
-        return f" (at {Path(error.filename).name}:{error.lineno})"
+        return f"{_shown_path(error.filename)}:{error.lineno}"
     frames = [frame for frame in traceback.extract_tb(error.__traceback__)
               if frame.filename != __file__ and not frame.filename.startswith("<")]
     libraries = _library_folders()
@@ -114,7 +115,22 @@ def _user_frame(error: BaseException) -> str:
     if not frames:
         return ""
     frame = frames[-1]
-    return f" (at {Path(frame.filename).name}:{frame.lineno} in {frame.name})"
+    return f"{_shown_path(frame.filename)}:{frame.lineno} in {frame.name}"
+
+
+def _shown_path(path: str) -> str:
+    """``path`` relative to the working folder when it lies inside it, else as it is."""
+    try:
+        relative = os.path.relpath(path)
+    except ValueError:  # another drive (Windows)
+        return path
+    return path if relative.startswith("..") else relative
+
+
+def _user_frame(error: BaseException) -> str:
+    """`` (at file.py:LINE in func)`` (:func:`where_raised`), or empty."""
+    where = where_raised(error)
+    return f" (at {where})" if where else ""
 
 
 def _import_file(path: Path, spec: str) -> Any:

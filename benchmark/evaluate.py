@@ -199,23 +199,11 @@ def _episodes(n: int) -> str:
 
 
 def _innermost(error: BaseException) -> str:
-    """``path.py:LINE in func`` of the innermost frame of ``error``'s traceback (where it was raised),
-    the path relative to the working folder when it is inside it."""
-    import os
-    import traceback
+    """``path.py:LINE in func``: where in the agent's code ``error`` was raised
+    (:func:`agents.registry.where_raised`)."""
+    from agents.registry import where_raised
 
-    frames = traceback.extract_tb(error.__traceback__)
-    if not frames:
-        return "(no traceback)"
-    frame = frames[-1]
-    path = frame.filename
-    try:
-        relative = os.path.relpath(path)
-        if not relative.startswith(".."):
-            path = relative
-    except ValueError:  # another drive (Windows)
-        pass
-    return f"{path}:{frame.lineno} in {frame.name}"
+    return where_raised(error) or "(no traceback)"
 
 
 def _check_actions(result: Any, active_ids: Sequence[str], episode_of: Mapping[str, int], agent: str, split: str) -> list[int]:

@@ -113,7 +113,7 @@ def test_a_file_agent_imports_its_sibling_modules_from_any_folder(tmp_path, monk
 def test_an_error_in_the_agent_file_names_its_line_and_keeps_its_traceback(tmp_path):
     bad = tmp_path / "bad_import.py"
     bad.write_text("X = 1\n\n\ndef helper():\n    return {}['missing']\n\n\nhelper()\n")
-    with pytest.raises(AgentSpecError, match=r"importing .*bad_import.py failed \(at bad_import.py:5 in helper\): "
+    with pytest.raises(AgentSpecError, match=r"importing .*bad_import.py failed \(at \S*bad_import.py:5 in helper\): "
                                               r"KeyError: 'missing'") as caught:
         load_agent(f"{bad}:X")
     assert isinstance(caught.value.__cause__, KeyError)  # raised from the user's error, traceback kept
@@ -122,10 +122,10 @@ def test_an_error_in_the_agent_file_names_its_line_and_keeps_its_traceback(tmp_p
     build = tmp_path / "bad_build.py"
     build.write_text("class Agent:\n    def __init__(self):\n        self.size = 1 / 0\n\n"
                      "    def reset(self, infos):\n        pass\n\n    def act(self, obs):\n        return {}\n")
-    with pytest.raises(AgentSpecError, match=r"building it failed \(at bad_build.py:3 in __init__\): "
+    with pytest.raises(AgentSpecError, match=r"building it failed \(at \S*bad_build.py:3 in __init__\): "
                                               r"ZeroDivisionError") as caught:
         load_agent(f"{build}:Agent")
     assert isinstance(caught.value.__cause__, ZeroDivisionError)
-    with pytest.raises(AgentSpecError, match=r"\(at bad_syntax.py:1\): SyntaxError"):
+    with pytest.raises(AgentSpecError, match=r"\(at \S*bad_syntax.py:1\): SyntaxError"):
         (tmp_path / "bad_syntax.py").write_text("def (:\n")
         load_agent(f"{tmp_path / 'bad_syntax.py'}:X")
