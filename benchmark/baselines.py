@@ -23,7 +23,7 @@ def check_arguments(agents: Sequence[str], splits: Sequence[str] | None) -> list
     """The splits to play (``splits``, or every registered split when None), after checking that
     every split is registered and every agent spec loads; raises ``ValueError`` naming the first bad
     one (:class:`agents.registry.AgentSpecError` for an agent) before anything is played."""
-    from agents.registry import load_agent
+    from agents.registry import AgentSpecError, load_agent
     from envs.splits import list_splits
 
     known = list_splits()
@@ -34,7 +34,10 @@ def check_arguments(agents: Sequence[str], splits: Sequence[str] | None) -> list
     if not splits or not agents:
         raise ValueError(f"--{'splits' if not splits else 'agents'}: nothing to evaluate")
     for agent in agents:
-        load_agent(agent)  # AgentSpecError naming the spec, e.g. "unknown agent 'nosuch': use one of ..."
+        try:
+            load_agent(agent)
+        except AgentSpecError as error:  # names the spec, e.g. "unknown agent 'nosuch': use one of ..."
+            raise AgentSpecError(f"--agents: {error}") from error
     return splits
 
 
@@ -45,13 +48,17 @@ def run_baselines(results: str | Path = "results", agents: Sequence[str] = BASEL
     Returns ``(agent, split, summary, seconds)`` per run. The arguments are checked first
     (:func:`check_arguments`), so a bad name overwrites no log.
     """
-    from benchmark.evaluate import evaluate
-    from envs.splits import list_splits
+    return _play(results, agents, check_arguments(agents, splits), seed, progress)
 
-    splits = check_arguments(agents, splits)
+
+def _play(results: str | Path, agents: Sequence[str], splits: Sequence[str], seed: int,
+          progress: bool) -> list[tuple[str, str, dict, float]]:
+    """:func:`run_baselines` on arguments already checked."""
+    from benchmark.evaluate import evaluate
+
     results = Path(results)
     out = []
-    for split in (list_splits() if splits is None else splits):
+    for split in splits:
         for agent in agents:
             start = time.perf_counter()
             report = evaluate(agent, split, seed=seed, out=results / "runs" / agent / split, progress=progress,
@@ -78,11 +85,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     try:  # only the arguments' checks: an error while playing keeps its traceback
-        check_arguments(args.agents, args.splits)
+        splits = check_arguments(args.agents, args.splits)
     except ValueError as error:  # an unknown split, an agent spec that does not load
         print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
         return 2
-    for agent, split, s, seconds in run_baselines(args.results, args.agents, args.splits, args.seed, not args.no_progress):
+    for agent, split, s, seconds in _play(args.results, args.agents, splits, args.seed, not args.no_progress):
         print(summary_row(split, agent, s, seconds), flush=True)
     return 0
 

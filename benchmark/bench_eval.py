@@ -44,8 +44,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     import argparse
 
-    from agents.registry import AgentSpecError, load_agent
-    from envs.splits import list_splits
+    from benchmark.baselines import check_arguments
 
     parser = argparse.ArgumentParser(prog="python -m benchmark bench eval", description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=3,
@@ -57,21 +56,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help=f"agent specs to evaluate (default: {' '.join(AGENTS)})")
     parser.add_argument("--episodes", type=int, default=None, help="only the first N episodes of each split")
     args = parser.parse_args(argv)
-    known = list_splits()
-    problem = next((f"--splits: unknown split {s!r} (known: {', '.join(known)})"
-                    for s in args.splits if s not in known), None)
-    for flag in ("repeats", "episodes"):
-        value = getattr(args, flag)
-        if problem is None and value is not None and value < 1:
-            problem = f"--{flag} must be at least 1, got {value}"
-    for agent in args.agents if problem is None else ():
-        try:
-            load_agent(agent)
-        except AgentSpecError as error:
-            problem = f"--agents: {error}"
-            break
-    if problem is not None:
-        print(f"error: {' '.join(problem.split())}", file=sys.stderr)
+    try:
+        check_arguments(args.agents, args.splits)  # the splits are registered, the agents load
+        for flag in ("repeats", "episodes"):
+            value = getattr(args, flag)
+            if value is not None and value < 1:
+                raise ValueError(f"--{flag} must be at least 1, got {value}")
+    except ValueError as error:
+        print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
         return 2
     print(f"{'split':<18} {'agent':<8} {'episodes':>8} {'median s':>9} {'episodes/s':>11}")
     for split in args.splits:
