@@ -9,9 +9,14 @@ Observation (``Dict``): ``semantic`` uint8 [H, W] class ids (``envs.catalog.SEMA
 ``depth`` float32 [H, W] metres in [0, camera.max_depth], ``instruction`` int64 [64] token ids of the
 shipped vocabulary padded with 0. Nothing privileged. Actions ``Discrete(3)``: 0 turn left,
 1 forward, 2 turn right. Reward +0.05 per intermediate waypoint, +1.0 at the final one (terminates);
-truncated at the split's step limit. ``info`` at reset: ``direction`` (text), ``direction_id``,
-``episode`` (split index), ``house``; at the end of an episode also ``episode_stats`` (return, steps,
-bumps, reached, path, outcome).
+truncated at the split's step limit. ``info`` at reset: ``direction`` (text), ``episode`` (split
+index), ``split`` (the split's name), ``house``, ``direction_id``; at the end of an episode also
+``episode_stats`` (return, steps, bumps, reached, path, outcome).
+
+``benchmark.evaluate`` gives an agent ``direction``, ``episode`` and ``split`` too (the agent
+contract, ``agents/base.py``), but never ``direction_id`` (under its language controls the text
+shown is not that direction's): training code may use ``direction_id``, an agent meant for
+evaluation must not rely on it.
 
 The helpers :func:`resolve_split`, :func:`robot_observation_space` are shared by the other faces.
 """
@@ -144,7 +149,7 @@ class FollowNetEnv(gymnasium.Env):
         self._started = True
         self._episode = episode
         info = {"direction": self.split.directions[episode.direction].text, "direction_id": episode.direction,
-                "episode": episode.index, "house": episode.house}
+                "episode": episode.index, "house": episode.house, "split": self.split.name}
         return self._obs(), info
 
     def step(self, action: Any):

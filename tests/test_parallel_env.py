@@ -113,6 +113,18 @@ def test_agents_leave_when_their_episode_ends_and_spaces_are_cached():
     assert infos["robot_0"]["episode_stats"]["outcome"] == "none"
 
 
+# what benchmark.evaluate gives an agent at reset (agents/base.py); the envs add house and direction_id
+EVALUATOR_KEYS = {"direction", "episode", "split"}
+
+
+def test_reset_infos_hold_the_evaluators_keys_and_the_split_name():
+    env = parallel.parallel_env("paper-novel-v0")
+    _, infos = env.reset(seed=0)
+    assert infos and all(EVALUATOR_KEYS <= set(info) for info in infos.values())
+    assert {info["split"] for info in infos.values()} == {"paper-novel-v0"}
+    assert all(info["house"] == env.split.episodes[info["episode"]].house for info in infos.values())
+
+
 def test_a_finished_robot_stops_blocking():
     # round 0 of the fixture split with 3 robots: episodes 0 (d0 from (1, 0) east), 1 (d1 from (1, 1) north),
     # 2 (d2 from (2, 3) west)

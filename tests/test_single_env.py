@@ -10,10 +10,11 @@ from gymnasium.wrappers import FlattenObservation
 
 import envs  # noqa: F401  (registers the splits)
 from envs.language import Vocabulary
+from envs.parallel import parallel_env
 from envs.single import FollowNetEnv
 
 from conftest import fixture_split
-from test_parallel_env import load_or_skip, split_names
+from test_parallel_env import EVALUATOR_KEYS, load_or_skip, split_names
 
 SPLIT = fixture_split()
 VOCAB = Vocabulary.from_corpus(d.text for d in SPLIT.directions.values())
@@ -41,6 +42,14 @@ def test_gymnasium_make_and_check_env_on_a_paper_and_a_generated_split(name):
 def test_gymnasium_make_and_check_env_on_every_split(name):
     load_or_skip(name)
     check_env(gymnasium.make(f"FollowNet/{name}").unwrapped)
+
+
+def test_reset_info_names_the_split_and_matches_the_pettingzoo_face():
+    _, info = gymnasium.make("FollowNet/paper-novel-v0").reset(seed=0)
+    assert EVALUATOR_KEYS <= set(info) and info["split"] == "paper-novel-v0"
+    _, infos = parallel_env(SPLIT, vocabulary=VOCAB).reset(seed=0)
+    _, info = make().reset(seed=0)
+    assert set(info) == set(infos["robot_0"]) and info["split"] == SPLIT.name
 
 
 def test_reset_is_reproducible_and_the_robot_is_alone():
