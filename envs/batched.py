@@ -111,6 +111,7 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
         self._np_random = self._rng
         self._np_random_seed = seed
         self.robot_ids = np.asarray([f"h{b // N}/robot_{b % N}" for b in range(B)])
+        self._split_names = np.full(B, self.split.name)  # the faces' info["split"], per slot like robot_id
 
         # episodes as arrays (engine indices)
         eps = self.split.episodes
@@ -263,6 +264,7 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
             "episode": np.where(active, e.episode, -1),
             "robot_id": self.robot_ids,
             "direction": self._dir_text[self._slot_dir],
+            "split": self._split_names,
         }
 
     def _final(self, ended: np.ndarray) -> dict[str, Any]:

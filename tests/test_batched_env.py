@@ -33,6 +33,7 @@ def test_contract_shapes_spaces_and_metadata():
     assert set(infos["episode"].tolist()) <= set(range(6))
     texts = {d.text for d in env.split.directions.values()}
     assert all(t in texts for t in infos["direction"])
+    assert infos["split"].tolist() == [env.split.name] * 6  # as the other faces' info["split"]
     # robots of one house start on distinct nodes
     poses = env.engine.pose.reshape(2, 3, 3)
     for k in range(2):
