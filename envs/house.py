@@ -9,12 +9,13 @@ coordinate conventions.
 from __future__ import annotations
 
 import json
+import re
 from collections import deque
 from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Iterator
 
 import numpy as np
 
@@ -472,19 +473,67 @@ def shipped_houses() -> list[str]:
     return sorted(p.name[: -len(".json")] for p in folder.iterdir() if p.name.endswith(".json"))
 
 
+def generated_houses() -> dict[str, str]:
+    """Names of the generated houses the splits play (``gen-train-house0``, ...), each with the first
+    split of the table that holds it (its frozen copy ships inside that split's file)."""
+    from envs.splits import load_split
+
+    found: dict[str, str] = {}
+    for split in _generating_splits():
+        for name in load_split(split).houses:
+            found.setdefault(name, split)
+    return found
+
+
+def _generating_splits() -> Iterator[str]:
+    """The splits, in table order, whose houses are generated for them."""
+    from envs.splits import list_splits, split_row
+
+    for split in list_splits():
+        row = split_row(split)
+        # a row taking another split's directions plays that split's houses, found under its own name
+        if "generate" in row["houses"] and row["directions"].get("source") != "split":
+            yield split
+
+
 def load_house(name: str | Path) -> House:
-    """Load a shipped house by name (``"paper-house1"``) or any house file by path."""
+    """Load a house by name (a shipped one, ``"paper-house1"``, or a generated one as its splits name it,
+    ``"gen-train-house0"``) or any house file by path."""
     path = Path(name)
     if path.suffix == ".json" or path.exists():
         if not path.exists():
             raise FileNotFoundError(f"no house file at {path}")
         return House.from_json(path.read_text(), source=str(path))
     path = house_path(str(name))
-    if not path.exists():
-        import difflib
+    if path.exists():
+        return House.from_json(path.read_text(), source=path.name)
+    from envs.splits import load_split
 
-        known = shipped_houses()
-        close = difflib.get_close_matches(str(name), known, n=3)
-        hint = f"; did you mean {', '.join(close)}?" if close else ""
-        raise KeyError(f"unknown house {name!r}{hint} (shipped: {', '.join(known)})")
-    return House.from_json(path.read_text(), source=path.name)
+    for split in _generating_splits():  # the first split that holds it, loading no more splits than needed
+        house = load_split(split).houses.get(str(name))
+        if house is not None:
+            return house
+    import difflib
+
+    shipped, generated = shipped_houses(), sorted(generated_houses())
+    close = difflib.get_close_matches(str(name), shipped + generated, n=3)
+    hint = f"; did you mean {', '.join(close)}?" if close else ""
+    raise KeyError(f"unknown house {name!r}{hint} (shipped: {', '.join(shipped)}; generated, as the splits name "
+                   f"them: {_name_ranges(generated)}; or a house JSON file)")
+
+
+def _name_ranges(names: Iterable[str]) -> str:
+    """``gen-a0``, ``gen-a1``, ``gen-a2`` as ``gen-a0..2``: names numbered without gaps, grouped by stem."""
+    groups: dict[str, list[tuple[int, str]]] = {}
+    for name in names:
+        stem, digits = re.fullmatch(r"(.*?)(\d*)", name).groups()
+        groups.setdefault(stem, []).append((int(digits) if digits else -1, name))
+    parts = []
+    for members in groups.values():
+        members.sort()
+        numbers = [n for n, _ in members]
+        if len(members) > 1 and numbers[0] >= 0 and numbers == list(range(numbers[0], numbers[-1] + 1)):
+            parts.append(f"{members[0][1]}..{numbers[-1]}")
+        else:
+            parts.extend(name for _, name in members)
+    return ", ".join(parts) or "none"

@@ -4,7 +4,9 @@ The static part (rooms, walls, doors, furniture, labels) is drawn once per (hous
 with matplotlib's Agg canvas and cached; robots, paths and highlighted nodes are drawn on a copy
 with numpy, so a frame for ``render_mode="rgb_array"`` costs little more than a copy.
 
-``python -m envs.topdown HOUSE -o out.png`` writes the picture of a shipped house or a house file.
+``python -m envs.topdown HOUSE -o out.png`` writes the picture of a shipped house (``paper-house1``), a
+generated house of the splits by the name they give it (``gen-train-house0``, see
+:func:`envs.house.generated_houses`) or a house file.
 """
 
 from __future__ import annotations
@@ -224,7 +226,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from envs.house import load_house
 
     parser = argparse.ArgumentParser(prog="python -m envs.topdown", description=__doc__.splitlines()[0])
-    parser.add_argument("house", help="a shipped house name (e.g. paper-house1) or a house JSON file")
+    parser.add_argument("house", help="a shipped house name (e.g. paper-house1), a generated house as the splits "
+                                      "name it (e.g. gen-train-house0) or a house JSON file")
     parser.add_argument("-o", "--output", help="PNG file to write (default: HOUSE.png in the current folder)")
     parser.add_argument("--scale", type=int, default=24, help="pixels per metre (default 24)")
     parser.add_argument("--no-labels", action="store_true", help="leave out room and furniture labels")

@@ -58,3 +58,20 @@ def test_malformed_files_name_the_field(patch, message):
     with pytest.raises(HouseFormatError) as error:
         House.from_json(json.dumps({**TINY, **patch}), source="bad.json")
     assert f"bad.json: {message}" in str(error.value)
+
+
+def test_generated_houses_load_by_the_name_their_splits_give_them():
+    from envs.house import generated_houses, load_house
+    from envs.splits import load_split
+
+    names = generated_houses()
+    unseen = load_split("gen-unseen-v0")  # not the table's first generated split: the lookup goes past it
+    assert {name: names[name] for name in unseen.houses} == {name: "gen-unseen-v0" for name in unseen.houses}
+    assert set(load_split("gen-train-v0").houses) <= set(names)
+    name = sorted(unseen.houses)[-1]
+    assert load_house(name) is unseen.houses[name]  # the split's own frozen copy, not a regenerated one
+    with pytest.raises(KeyError) as error:
+        load_house("gen-unseen-house99")
+    message = str(error.value.args[0])
+    assert "unknown house 'gen-unseen-house99'" in message and "paper-house1, paper-house2" in message
+    assert "gen-train-house0..7" in message and "gen-unseen-house0..3" in message

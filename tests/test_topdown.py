@@ -80,6 +80,28 @@ def test_command_writes_a_png(house, tmp_path, capsys):
         topdown(house, scale=2)
 
 
+def test_command_draws_a_generated_house_by_the_name_its_split_gives_it(tmp_path, capsys):
+    from envs.splits import load_split
+
+    split = load_split("gen-unseen-v0")
+    name = sorted(split.houses)[0]
+    rows, cols = split.houses[name].grid_shape
+    out = tmp_path / "gen.png"
+    assert main([name, "-o", str(out), "--scale", "5", "--no-labels"]) == 0
+    import matplotlib.image
+
+    assert matplotlib.image.imread(str(out)).shape[:2] == (rows * 5, cols * 5)
+    assert name in capsys.readouterr().out
+
+
+def test_command_names_what_is_available_for_an_unknown_house(capsys):
+    with pytest.raises(SystemExit):
+        main(["gen-train-house99"])
+    error = capsys.readouterr().err
+    assert "unknown house 'gen-train-house99'; did you mean" in error
+    assert "shipped: paper-house1, paper-house2" in error and "gen-train-house0..7" in error
+
+
 def test_command_creates_the_output_folders(house, tmp_path, capsys):
     path = tmp_path / "pic.json"
     house.save(path)
