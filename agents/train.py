@@ -41,7 +41,6 @@ import argparse
 import copy
 import csv
 import dataclasses
-import io
 import os
 import sys
 import time
@@ -690,6 +689,25 @@ class Logger:
 
 
 # ------------------------------------------------------------------------------------- checkpoints
+class ResumeRefused(ValueError):
+    """The run saved in ``--out`` is not one this run can continue. :func:`train` raises it before
+    anything in ``--out`` is written, so that :func:`main` can print it as one ``error:`` line."""
+
+
+def load_training_state(path: Path) -> dict[str, Any]:
+    """The training state saved at ``path`` (an ``<out>/state.pt``); :class:`ResumeRefused` naming
+    the file when it cannot be read as one or is not one."""
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # noqa: BLE001  (other bytes fail in many ways: EOFError, struct.error, ...)
+        raise ResumeRefused(f"{path} is not a training state (torch.load cannot read it)") from error
+    if not isinstance(state, dict):
+        raise ResumeRefused(f"{path} is not a training state (it holds a {type(state).__name__})")
+    if state.get("format") != STATE_FORMAT:
+        raise ResumeRefused(f"{path} is not a training state (format {state.get('format')!r})")
+    return state
+
+
 def _rng_state(rng: np.random.Generator) -> dict[str, Any]:
     state = rng.bit_generator.state
     return {"bit_generator": state["bit_generator"], "state": {k: int(v) for k, v in state["state"].items()},
@@ -723,15 +741,17 @@ def resolved_sizes(values: dict[str, Any], split: Any, step_limit: int | None = 
 
 
 def check_resumed_args(saved: dict[str, Any], args: Args, state_path: Path, env_step: int,
-                       split: Any = None, sizes: dict[str, int] | None = None) -> list[str]:
-    """Compare the options a state was written with to this run's.
+                       split: Any = None, sizes: dict[str, int] | None = None) -> str:
+    """Compare the options a state was written with to this run's; returns the note to print about
+    the changed resumable options ("" when none changed).
 
-    An option outside :data:`RESUMABLE_ARGS` with another value is refused (ValueError naming every
-    such option, old and new: use the old values, or another ``--out``). Changed resumable options
-    are printed to stderr, with the epsilon they give at ``env_step`` when the schedule moves, and
-    returned as ``"name: old -> new"``. Options missing from an older state count as their defaults.
-    With ``split`` (the training split), ``--houses``, ``--robots`` and ``--step-limit`` are compared
-    by what they resolve to (:func:`resolved_sizes`), so that 0 and the value 0 stands for agree;
+    An option outside :data:`RESUMABLE_ARGS` with another value is refused (:class:`ResumeRefused`
+    naming every such option, old and new: use the old values, or another ``--out``). The note names
+    each changed resumable option (``name: old -> new``) and the epsilon they give at ``env_step``
+    when the schedule moves; it is returned rather than printed so that a resume refused by a later
+    check prints nothing else. Options missing from an older state count as their defaults. With
+    ``split`` (the training split), ``--houses``, ``--robots`` and ``--step-limit`` are compared by
+    what they resolve to (:func:`resolved_sizes`), so that 0 and the value 0 stands for agree;
     ``sizes`` are this run's, when already resolved.
     """
     defaults = {f.name: f.default for f in fields(Args)}
@@ -752,19 +772,56 @@ def check_resumed_args(saved: dict[str, Any], args: Args, state_path: Path, env_
                f"{_flag(f.name, new_of[f.name])}{shown['new'].get(f.name, '')})"
                for f in fields(Args) if f.name not in RESUMABLE_ARGS and differs[f.name]]
     if refused:
-        raise ValueError(f"{state_path} was trained with {', '.join(refused)}: resuming it with other values would "
-                         "not continue that run; pass its values, or another --out for a new run")
+        raise ResumeRefused(f"{state_path} was trained with {', '.join(refused)}: resuming it with other values "
+                            "would not continue that run; pass its values, or another --out for a new run")
     changed = [f"{f.name}: {old_of[f.name]!r} -> {new_of[f.name]!r}" for f in fields(Args)
                if f.name not in EXECUTION_ARGS and differs[f.name]]
-    if changed:
-        def epsilon(a: Any) -> float:
-            return linear_schedule(a["start_e"], a["end_e"], a["exploration_fraction"] * a["total_steps"], env_step)
+    if not changed:
+        return ""
 
-        before, after = epsilon(old_of), epsilon(new_of)
-        moved = f" (epsilon at this step: {before:.3f} -> {after:.3f})" if abs(before - after) > 1e-9 else ""
-        print(f"resuming {state_path} at env step {env_step} with changed options: {'; '.join(changed)}{moved}",
-              file=sys.stderr)
-    return changed
+    def epsilon(a: Any) -> float:
+        return linear_schedule(a["start_e"], a["end_e"], a["exploration_fraction"] * a["total_steps"], env_step)
+
+    before, after = epsilon(old_of), epsilon(new_of)
+    moved = f" (epsilon at this step: {before:.3f} -> {after:.3f})" if abs(before - after) > 1e-9 else ""
+    return f"resuming {state_path} at env step {env_step} with changed options: {'; '.join(changed)}{moved}"
+
+
+def resumable_state(args: Args, split: Any, sizes: dict[str, int], played: dict[str, str]) -> dict[str, Any] | None:
+    """The state in ``<out>/state.pt`` that this run continues, or None when it starts afresh.
+
+    ``split`` is the training split before any augmentation, ``sizes`` its :func:`resolved_sizes`
+    and ``played`` the name and digest of the split the env will play. Raises
+    :class:`ResumeRefused` naming the file when the state cannot be continued: not a training state
+    (:func:`load_training_state`), trained with options that cannot change
+    (:func:`check_resumed_args`), trained on other episodes than the same options now give, or
+    beside a ``replay.npz`` of another env step (the run was stopped between the two renames of
+    :func:`save_state`). Reads only; once every check has passed, prints the note about changed
+    resumable options to stderr.
+    """
+    out = Path(args.out)
+    state_path, replay_path = out / "state.pt", out / "replay.npz"
+    if not (args.resume and state_path.exists()):
+        return None
+    state = load_training_state(state_path)
+    env_step = int(state["env_step"])
+    note = check_resumed_args(state.get("args", {}), args, state_path, env_step, split, sizes)
+    saved_digest = state.get("train_split_digest", played["train_split_digest"])  # older states lack it
+    if saved_digest != played["train_split_digest"]:
+        raise ResumeRefused(f"{state_path} was trained on {state.get('train_split')!r} with digest {saved_digest[:16]}, "
+                            f"but the same options now give digest {played['train_split_digest'][:16]} (the generator, "
+                            "the vocabulary or the registered splits changed): resuming would train on other episodes")
+    if not replay_path.exists():
+        raise ResumeRefused(f"{state_path} has no {replay_path} beside it: restore the pair, or start afresh")
+    with np.load(replay_path) as data:
+        replay_step = int(data["env_step"]) if "env_step" in data.files else env_step  # older runs lack the field
+    if replay_step != env_step:
+        raise ResumeRefused(f"{replay_path} holds the replay of env step {replay_step} but {state_path} is at env "
+                            f"step {env_step}: the run was stopped while checkpointing; restore a matching pair or "
+                            "start afresh")
+    if note:
+        print(note, file=sys.stderr)
+    return state
 
 
 def save_state(path: Path, payload: dict[str, Any], replay: ReplayBuffer) -> None:
@@ -810,16 +867,15 @@ def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: E
     import envs  # noqa: F401  (registers the splits)
     from envs.batched import batched_env
     from envs.single import resolve_split
-
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     from envs.splits import split_digest
 
+    out = Path(args.out)
     base_split = resolve_split(split if split is not None else args.split)
     train_split = training_split(args, base_split)
     sizes = resolved_sizes(vars(args), base_split, train_split.step_limit)  # its limit is the resolved one
     # What the env plays, so a resumed run can tell if an augmentation would now give other episodes.
     played = {"train_split": train_split.name, "train_split_digest": split_digest(train_split)}
+    state = resumable_state(args, base_split, sizes, played)  # refused before anything is built or written
     held_out = resolve_split(eval_split if eval_split is not None else args.eval_split)
     robots, houses = sizes["robots"], sizes["houses"]
     env = batched_env(train_split, houses=houses, robots=robots, seed=args.seed, mode="train", copy=False)
@@ -847,17 +903,7 @@ def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: E
     env_step = updates = 0
     stats = {"episodes": 0, "return": 0.0, "length": 0, "full": 0, "partial": 0, "loss": 0.0, "q": 0.0, "n_loss": 0}
     csv_len = None
-    state_path = out / "state.pt"
-    if args.resume and state_path.exists():
-        state = torch.load(state_path, map_location="cpu", weights_only=True)
-        if state.get("format") != STATE_FORMAT:
-            raise ValueError(f"{state_path} is not a training state (format {state.get('format')!r})")
-        check_resumed_args(state.get("args", {}), args, state_path, int(state["env_step"]), base_split, sizes)
-        saved_digest = state.get("train_split_digest", played["train_split_digest"])  # older states lack it
-        if saved_digest != played["train_split_digest"]:
-            raise ValueError(f"{state_path} was trained on {state.get('train_split')!r} with digest {saved_digest[:16]}, "
-                             f"but the same options now give digest {played['train_split_digest'][:16]} (the generator, "
-                             "the vocabulary or the registered splits changed): resuming would train on other episodes")
+    if state is not None:
         online.load_state_dict(state["online"])
         target.load_state_dict(state["target"])
         optimizer.load_state_dict(state["optimizer"])
@@ -867,11 +913,8 @@ def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: E
         stats = dict(state["stats"])
         csv_len = int(state["csv_bytes"])
         with np.load(out / "replay.npz") as data:
-            if "env_step" in data.files and int(data["env_step"]) != env_step:  # older runs lack the field
-                raise ValueError(f"{out / 'replay.npz'} holds the replay of env step {int(data['env_step'])} but "
-                                 f"{state_path} is at env step {env_step}: the run was stopped while checkpointing; "
-                                 "restore a matching pair or start afresh")
             replay.load_state(data)
+    out.mkdir(parents=True, exist_ok=True)
     logger = Logger(out, csv_len, args.tensorboard)
 
     def boundary():
@@ -974,15 +1017,15 @@ def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: E
 
 
 def check_cli_args(args: Args) -> None:
-    """Refuse, before anything is written, what :func:`train` would refuse about ``args``.
+    """Refuse, before anything is built or written, what :func:`train` would refuse about ``args``.
 
     Raises ``ValueError`` naming the flag: an unknown ``--split`` or ``--eval-split`` (with the
     registered names), or, when ``--resume`` would continue ``<out>/state.pt``, a state that is not a
-    training state or was trained with options that cannot change (:func:`check_resumed_args`;
-    its note about changed resumable options is left for :func:`train` to print).
+    training state (:func:`load_training_state`) or was trained with options that cannot change
+    (:func:`check_resumed_args`; its note about changed resumable options is left for :func:`train`
+    to print once it has checked the rest). What needs the training split built (its digest) or the replay read is left to
+    :func:`train`, which refuses it with :class:`ResumeRefused` before writing anything.
     """
-    import contextlib
-
     from envs.splits import UnknownSplitError, load_split
 
     for flag, name in (("--split", args.split), ("--eval-split", args.eval_split)):
@@ -993,13 +1036,18 @@ def check_cli_args(args: Args) -> None:
     state_path = Path(args.out) / "state.pt"
     if not (args.resume and state_path.exists()):
         return
-    state = torch.load(state_path, map_location="cpu", weights_only=True)
-    if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
-        found = state.get("format") if isinstance(state, dict) else type(state).__name__
-        raise ValueError(f"--out {args.out}: {state_path} is not a training state (format {found!r}); "
-                         "pass another --out, or --no-resume to start afresh over it")
-    with contextlib.redirect_stderr(io.StringIO()):  # train() prints the changed options itself
-        check_resumed_args(state.get("args", {}), args, state_path, int(state["env_step"]), load_split(args.split))
+    try:
+        state = load_training_state(state_path)
+    except ResumeRefused as error:
+        raise ResumeRefused(f"--out {args.out}: {error}; pass another --out, or --no-resume to start afresh over "
+                            "it") from None
+    check_resumed_args(state.get("args", {}), args, state_path, int(state["env_step"]), load_split(args.split))
+
+
+def _refuse(error: ValueError) -> int:
+    """Print ``error`` as one ``error: ...`` line; the exit code of bad arguments."""
+    print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
+    return 2
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -1013,9 +1061,11 @@ def main(argv: list[str] | None = None) -> int:
         args = parse_args(argv)
         check_cli_args(args)
     except ValueError as error:
-        print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
-        return 2
-    result = train(args)
+        return _refuse(error)
+    try:
+        result = train(args)
+    except ResumeRefused as error:  # found once the training split is built, before --out is written
+        return _refuse(error)
     print(f"trained {args.agent} on {args.split} for {result['env_steps']} env steps ({result['updates']} updates) "
           f"in {result['wall_time'] / 60:.1f} min; held-out full success {result.get('eval/full_success', 0):.3f}; "
           f"model at {Path(args.out) / 'model.pt'}")

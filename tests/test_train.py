@@ -6,6 +6,7 @@ import copy
 import csv
 import dataclasses
 import re
+import shutil
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -605,6 +606,110 @@ def test_train_command_refuses_a_resume_with_other_options_in_one_line(tmp_path,
     torch.save({"format": "something-else"}, out / "state.pt")
     assert trainer.main(["--out", str(out), "--no-progress"]) == 2
     assert "is not a training state (format 'something-else')" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def saved_run(tmp_path_factory):
+    """A tiny run stopped at its checkpoint (state.pt, replay.npz, model.pt, metrics.csv), trained once."""
+    base = tmp_path_factory.mktemp("saved")
+    train(_tiny_args(base, total_steps=600), split=fixture_split(), eval_split=fixture_split())
+    return base / "run"
+
+
+@pytest.fixture
+def fixture_registered(monkeypatch):
+    """The command line finds ``fixture-v0`` as if it were a registered split."""
+    import envs.splits
+
+    split, registered = fixture_split(), envs.splits.load_split
+    monkeypatch.setattr(envs.splits, "load_split", lambda name: split if name == split.name else registered(name))
+
+
+def _tiny_argv(tmp_path, **over):
+    """The flags of ``_tiny_args(tmp_path, **over)``: the same run, as the command line is given it."""
+    args, argv = _tiny_args(tmp_path, **over), []
+    for f in dataclasses.fields(Args):
+        flag, value = "--" + f.name.replace("_", "-"), getattr(args, f.name)
+        argv += [flag if value else "--no-" + flag[2:]] if isinstance(value, bool) else [flag, str(value)]
+    return argv
+
+
+def _files(folder):
+    return {str(p.relative_to(folder)): p.read_bytes() if p.is_file() else None for p in folder.rglob("*")}
+
+
+def _tamper_digest(run):
+    state = torch.load(run / "state.pt", weights_only=True)
+    state["train_split_digest"] = "0" * 64  # as if the generator or the registered splits had changed
+    torch.save(state, run / "state.pt")
+
+
+def _tamper_replay_step(run):
+    with np.load(run / "replay.npz") as data:
+        arrays = {name: data[name] for name in data.files}
+    arrays["env_step"] = np.int64(int(arrays["env_step"]) + 30)  # as if killed between the two renames
+    with open(run / "replay.npz", "wb") as fh:
+        np.savez(fh, **arrays)
+
+
+@pytest.mark.parametrize("tamper, message", [
+    (_tamper_digest, "state.pt was trained on 'fixture-v0' with digest 0000000000000000, but the same options now give"),
+    (_tamper_replay_step, "replay.npz holds the replay of env step 630 but {run}/state.pt is at env step 600"),
+    (lambda run: (run / "replay.npz").unlink(), "state.pt has no {run}/replay.npz beside it"),
+], ids=["digest", "replay-step", "no-replay"])
+def test_train_command_refuses_a_resume_found_wrong_only_by_train_in_one_line_touching_nothing(
+        tamper, message, saved_run, fixture_registered, tmp_path, capsys):
+    """The refusals that need the training split built (its digest) or the replay read come from
+    train(); the command line still prints them as one error line, and nothing in --out changes."""
+    from agents.train import main
+
+    run = tmp_path / "run"
+    shutil.copytree(saved_run, run)
+    tamper(run)
+    before = _files(run)
+    # --total-steps 1200 resumes the 600-step run for longer: its note about the change is not printed either
+    assert main(_tiny_argv(tmp_path)) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert message.format(run=run) in err
+    assert _files(run) == before
+    from agents.train import ResumeRefused
+
+    with pytest.raises(ResumeRefused, match=re.escape(message.format(run=run))):  # from Python: the same refusal
+        train(_tiny_args(tmp_path), split=fixture_split(), eval_split=fixture_split())
+    assert _files(run) == before
+
+
+@pytest.mark.parametrize("content, found", [
+    (b"not a checkpoint", "torch.load cannot read it"),  # UnpicklingError
+    (b"", "torch.load cannot read it"),  # EOFError
+    (b"junk", "torch.load cannot read it"),  # struct.error
+    ([1, 2], "it holds a list"),
+    ({"format": "something-else"}, "format 'something-else'"),
+], ids=["garbage", "empty", "short", "list", "other-format"])
+def test_one_loader_refuses_what_is_not_a_training_state_for_train_and_the_command_line(content, found, tmp_path,
+                                                                                        capsys, monkeypatch):
+    import agents.train as trainer
+
+    run = tmp_path / "run"
+    run.mkdir()
+    if isinstance(content, bytes):
+        (run / "state.pt").write_bytes(content)
+    else:
+        torch.save(content, run / "state.pt")
+    before = _files(run)
+    refusal = f"{run / 'state.pt'} is not a training state ({found})"
+    with pytest.raises(ValueError, match=re.escape(refusal)):  # train() without the command line
+        train(_tiny_args(tmp_path), split=fixture_split(), eval_split=fixture_split())
+    with monkeypatch.context() as patched:
+        patched.setattr(trainer, "train", lambda *a, **k: pytest.fail("trained over a file that is no state"))
+        assert trainer.main(["--out", str(run), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert f"error: --out {run}: {refusal}; pass another --out, or --no-resume to start afresh over it" in err
+    assert _files(run) == before
+    with pytest.raises(trainer.ResumeRefused, match=re.escape(refusal)):  # both come from the one loader
+        trainer.load_training_state(run / "state.pt")
 
 
 def test_train_command_keeps_the_traceback_of_an_error_while_training(tmp_path, monkeypatch):
