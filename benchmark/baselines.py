@@ -82,14 +82,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--results", default="results",
                         help="results folder: logs go to <results>/logs/, scratch runs to <results>/runs/")
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed (given to the env and seeded agents)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
+                        help="show a progress bar on stderr (default: shown; --no-progress hides it)")
     args = parser.parse_args(argv)
     try:  # only the arguments' checks: an error while playing keeps its traceback
         splits = check_arguments(args.agents, args.splits)
     except ValueError as error:  # an unknown split, an agent spec that does not load
         print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
         return 2
-    for agent, split, s, seconds in _play(args.results, args.agents, splits, args.seed, not args.no_progress):
+    for agent, split, s, seconds in _play(args.results, args.agents, splits, args.seed, args.progress):
         print(summary_row(split, agent, s, seconds), flush=True)
     return 0
 

@@ -158,7 +158,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--agents", nargs="+", default=None, choices=tuple(REFERENCE_AGENTS), help="default: both")
     parser.add_argument("--seeds", nargs="+", type=int, default=None, help="training seeds (default: every one shipped)")
     parser.add_argument("--results", default="results")
-    parser.add_argument("--progress", action="store_true")
+    parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=False,
+                        help="show a progress bar on stderr (default: hidden; --progress shows it)")
     args = parser.parse_args(argv)
     try:  # only the arguments' checks: an error while playing keeps its traceback
         rows = run_controls(args.results, args.splits, args.family, args.languages, args.agents, args.seeds,

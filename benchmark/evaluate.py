@@ -528,7 +528,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--language", default="given", choices=LANGUAGE_CONTROLS,
                         help="what the agent is shown: its direction (given), another direction of the house whose "
                              "goal is elsewhere (swap), or its direction's words shuffled (shuffle); see benchmark.controls")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
+                        help="show a progress bar on stderr (default: shown; --no-progress hides it)")
     args = parser.parse_args(argv)
     from agents.registry import AgentSpecError
     from envs.splits import UnknownSplitError
@@ -538,7 +539,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                      "--overwrite deletes them")
     try:
         report = evaluate(args.agent, args.split, robots=args.robots, episodes=args.episodes, seed=args.seed,
-                          out=args.out, resume=args.resume, houses=args.houses, progress=not args.no_progress,
+                          out=args.out, resume=args.resume, houses=args.houses, progress=args.progress,
                           language=args.language, overwrite=args.overwrite)
     except AgentError as error:
         kept = getattr(error, "kept", 0)

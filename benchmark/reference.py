@@ -144,7 +144,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--epsilon", type=float, default=None,
                         help="exploration when acting: 0.05 (default) or 0 (greedy, the paper's protocol, logged as <name>-greedy)")
     parser.add_argument("--results", default="results")
-    parser.add_argument("--progress", action="store_true")
+    parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=False,
+                        help="show a progress bar on stderr (default: hidden; --progress shows it)")
     args = parser.parse_args(argv)
     try:  # only the arguments' checks: an error while playing keeps its traceback
         rows = run_reference(args.results, args.splits, args.family, args.progress, agents=args.agents,

@@ -138,3 +138,39 @@ def test_bench_help_lists_the_benches(capsys):
     assert "world" in capsys.readouterr().err
     assert dispatch.main(["bench", "nosuch"]) == 2
     assert "unknown bench 'nosuch'; choose from world, env, eval, train" in capsys.readouterr().err
+
+
+def _progress_of(module, monkeypatch):
+    """Run ``module``'s main with its player replaced by one that notes the ``progress`` it was given."""
+    import benchmark.evaluate as ev
+    from benchmark import baselines, controls, reference
+
+    seen = []
+    if module == "evaluate":
+        def player(*args, progress, **kwargs):
+            seen.append(progress)
+            raise ev.EvaluateArgumentError("stop here")  # main prints one line and returns 2
+        monkeypatch.setattr(ev, "evaluate", player)
+        return seen, ev.main, ["--agent", "random", "--split", "paper-novel-v0"]
+    if module == "baselines":
+        monkeypatch.setattr(baselines, "_play", lambda results, agents, splits, seed, progress: seen.append(progress) or [])
+        return seen, baselines.main, ["--agents", "random", "--splits", "paper-novel-v0"]
+    if module == "reference":
+        monkeypatch.setattr(reference, "run_reference", lambda *args, **kwargs: seen.append(args[3]) or [])
+        return seen, reference.main, []
+    monkeypatch.setattr(controls, "run_controls", lambda *args, **kwargs: seen.append(args[6]) or [])
+    return seen, controls.main, []
+
+
+@pytest.mark.parametrize("module, default", [("evaluate", True), ("baselines", True), ("reference", False),
+                                             ("controls", False)])
+def test_every_evaluator_takes_progress_and_no_progress(module, default, monkeypatch, capsys):
+    seen, main, argv = _progress_of(module, monkeypatch)
+    for flag in ([], ["--progress"], ["--no-progress"]):
+        main([*argv, *flag])
+    assert seen == [default, True, False]
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    help_text = " ".join(capsys.readouterr().out.split())
+    assert "--progress, --no-progress" in help_text
+    assert f"(default: {'shown' if default else 'hidden'}" in help_text
