@@ -60,7 +60,7 @@ def replay(record: dict[str, Any], out: str | Path, fps: int = 4, house: Any = N
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    from PIL import Image
 
     from envs.catalog import CLASS_COLORS
     from envs.render import Camera, render_views
@@ -75,7 +75,7 @@ def replay(record: dict[str, Any], out: str | Path, fps: int = 4, house: Any = N
     palette = np.asarray(CLASS_COLORS, dtype=np.uint8)
     scale = max(8, min(24, 480 // max(house.grid_shape)))
 
-    fig = plt.figure(figsize=(9, 4.2))
+    fig = plt.figure(figsize=(9, 4.2), dpi=60)
     grid = fig.add_gridspec(2, 3, height_ratios=[5, 1])
     ax_map, ax_sem, ax_dep = (fig.add_subplot(grid[0, i]) for i in range(3))
     ax_text = fig.add_subplot(grid[1, :])
@@ -94,21 +94,27 @@ def replay(record: dict[str, Any], out: str | Path, fps: int = 4, house: Any = N
     ax_dep.set_title("depth", fontsize=8)
     title = fig.suptitle("", fontsize=9)
 
-    def frame(t: int) -> list:
+    def frame(t: int) -> None:
         im_map.set_data(topdown(house, robots=[path[t]], paths=[path[: t + 1]], highlight=regions, scale=scale))
         im_sem.set_data(palette[semantic[t]])
         im_dep.set_data(depth[t])
         done = sum(1 for r in reached if r is not None and r <= t)
         title.set_text(f"{record['agent']} on {record['split']}, episode {record['episode']}: step {t}/{record['steps']}, "
                        f"waypoints {done}/{record['waypoints']} ({record['outcome']} at the end)")
-        return [im_map, im_sem, im_dep, title]
 
     fig.tight_layout()
+    # Each frame drawn once, into the canvas, and the GIF written by Pillow as matplotlib's
+    # PillowWriter writes it (opaque frames as RGB, which quantise better): FuncAnimation.save drew
+    # the whole figure about three times a frame, which made a 120-step episode take about a minute.
+    images = []
+    for t in range(len(path)):
+        frame(t)
+        fig.canvas.draw()
+        images.append(Image.fromarray(np.ascontiguousarray(np.asarray(fig.canvas.buffer_rgba())[..., :3])))
+    plt.close(fig)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    animation = FuncAnimation(fig, frame, frames=len(path), blit=False)
-    animation.save(str(out), writer=PillowWriter(fps=fps), dpi=60)
-    plt.close(fig)
+    images[0].save(out, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
     return out
 
 
@@ -120,8 +126,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("run", help="run folder or episodes.jsonl[.gz]")
     parser.add_argument("episode", type=int, help="episode index")
     parser.add_argument("-o", "--out", default=None, help="GIF path (default RUN/replay-<episode>.gif)")
-    parser.add_argument("--fps", type=int, default=4)
+    parser.add_argument("--fps", type=int, default=4, help="frames (steps) per second of the GIF (default: 4)")
     args = parser.parse_args(argv)
+    if args.fps < 1:
+        parser.error(f"--fps must be >= 1, got {args.fps}")
     try:
         record = find_record(args.run, args.episode)
     except RecordError as error:

@@ -174,3 +174,12 @@ def test_every_evaluator_takes_progress_and_no_progress(module, default, monkeyp
     help_text = " ".join(capsys.readouterr().out.split())
     assert "--progress, --no-progress" in help_text
     assert f"(default: {'shown' if default else 'hidden'}" in help_text
+
+
+def test_replay_fps_has_help_with_its_default(capsys):
+    from benchmark import replay
+
+    with pytest.raises(SystemExit):
+        replay.main(["--help"])
+    help_text = " ".join(capsys.readouterr().out.split())
+    assert "--fps FPS frames (steps) per second of the GIF (default: 4)" in help_text
