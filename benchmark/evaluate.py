@@ -314,6 +314,11 @@ def evaluate(
     if episodes is not None:
         if int(episodes) < 1:
             raise EvaluateArgumentError(f"episodes (--episodes) must be >= 1, the number of the split's first episodes to play, got {episodes}")
+        if int(episodes) > len(split.episodes):
+            # Not clipped: a run asked for more episodes than exist would report fewer without saying so.
+            raise EvaluateArgumentError(f"episodes (--episodes) is {episodes}, but split {split.name} has "
+                                        f"{_episodes(len(split.episodes))}: give at most {len(split.episodes)}, or "
+                                        "leave it out to play them all")
         chosen = dataclasses.replace(split, episodes=split.episodes[: int(episodes)])
     all_rounds = chosen.rounds(robots)
     wanted = {e.index for r in all_rounds for e in r}
@@ -515,7 +520,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--agent", required=True, help="registered name, path/to/file.py:Name or package.module:name")
     parser.add_argument("--split", required=True, help="split name (python -m benchmark splits lists them)")
     parser.add_argument("--robots", type=int, default=None, help="robots per house (default: the split's)")
-    parser.add_argument("--episodes", type=int, default=None, help="play only the split's first N episodes")
+    parser.add_argument("--episodes", type=int, default=None,
+                        help="play only the split's first N episodes, N at most the split's count (default: all)")
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed (given to the env and seeded agents)")
     parser.add_argument("--houses", type=int, default=None, help=f"houses stepped at once (default min(rounds, {MAX_HOUSES}))")
     parser.add_argument("--out", default=None, help="output folder (default results/runs/<agent>/<split>/, or <split>-language-<control>/)")

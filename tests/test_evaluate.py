@@ -342,3 +342,17 @@ def test_bad_seed_is_named_and_internal_errors_keep_their_traceback(tmp_path, mo
     monkeypatch.setattr(ev, "_record", broken)
     with pytest.raises(ValueError, match="an internal bug"):
         ev.main(["--agent", "forward", "--split", "fixture-v0", "--out", str(tmp_path / "bug"), "--no-progress"])
+
+
+def test_more_episodes_than_the_split_holds_is_an_error(tmp_path):
+    from benchmark.evaluate import EvaluateArgumentError
+
+    with pytest.raises(EvaluateArgumentError, match=r"episodes \(--episodes\) is 7, but split fixture-v0 has 6 episodes"):
+        evaluate("forward", fixture_split(), episodes=7, out=tmp_path / "api", progress=False)
+    proc = run_cli(tmp_path, "--agent", "forward", "--episodes", "100000", "--out", str(tmp_path / "cli"))
+    assert proc.returncode == 2 and proc.stdout == "", proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in proc.stderr
+    assert "--episodes" in lines[0] and "100000" in lines[0] and "fixture-v0 has 6 episodes" in lines[0]
+    assert not (tmp_path / "api").exists() and not (tmp_path / "cli").exists()  # nothing written
+    assert evaluate("forward", fixture_split(), episodes=6, out=tmp_path / "all", progress=False).summary["episodes"] == 6
