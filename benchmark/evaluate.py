@@ -482,8 +482,10 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
                     done += 1
                     full += record["outcome"] == "full"
                     if bar is not None:
+                        # A count over the finished episodes, not a rate: successes finish first, so a
+                        # percentage of those done would read high until the last episodes end.
+                        bar.set_postfix_str(f"full {full}/{done} finished", refresh=False)
                         bar.update(1)
-                        bar.set_postfix(full=f"{full / done:.1%}")
             start_episodes(infos)
             if privileged and hasattr(agent, "observe_privileged"):
                 agent.observe_privileged(_robot_poses(env, np.asarray(infos["active"], dtype=bool), ids))

@@ -356,3 +356,10 @@ def test_more_episodes_than_the_split_holds_is_an_error(tmp_path):
     assert "--episodes" in lines[0] and "100000" in lines[0] and "fixture-v0 has 6 episodes" in lines[0]
     assert not (tmp_path / "api").exists() and not (tmp_path / "cli").exists()  # nothing written
     assert evaluate("forward", fixture_split(), episodes=6, out=tmp_path / "all", progress=False).summary["episodes"] == 6
+
+
+def test_the_progress_bar_counts_full_successes_over_the_finished_episodes(tmp_path, capsys):
+    report = evaluate("oracle", fixture_split(), out=tmp_path, progress=True)
+    assert report.summary["full_success"] == 1.0
+    err = capsys.readouterr().err
+    assert "full 6/6 finished" in err and "full=" not in err, err
