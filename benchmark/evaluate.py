@@ -24,6 +24,13 @@ What is written, in ``out`` (default ``results/runs/<agent>/<split>/``):
   the waypoint-fraction histogram and the breakdown by number of waypoints, with the run's
   ``robots``, ``privileged``, ``language`` and ``episodes_requested``.
 
+What an agent is given. At an episode's start its ``reset`` info is ``direction`` (the text shown,
+see the language controls below), ``episode`` (its index in the split), ``house`` (the house's
+name, as the envs give it; a privileged agent gets the house itself there, below) and ``split``
+(the split's name). Unlike the PettingZoo and Gymnasium envs, the evaluator
+gives no ``direction_id``: under a language control the text shown is not that direction's, and
+its id would tell the agent which direction it is really scored on.
+
 An ``out`` that already holds finished episodes is never silently emptied: without ``resume`` or
 ``overwrite`` the call raises :class:`RunExistsError` saying how many it holds. ``overwrite=True``
 (``--overwrite``) deletes them and plays afresh. ``resume=True`` (``--resume``) keeps every valid
@@ -417,7 +424,7 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
             for b in starting:
                 episode = by_index[int(infos["episode"][b])]
                 text = str(infos["direction"][b]) if shown is None else shown.text(episode)
-                info = {"direction": text, "episode": episode.index, "split": split.name}
+                info = {"direction": text, "episode": episode.index, "house": episode.house, "split": split.name}
                 if privileged:
                     from agents.oracle import privileged_info
 

@@ -363,3 +363,31 @@ def test_the_progress_bar_counts_full_successes_over_the_finished_episodes(tmp_p
     assert report.summary["full_success"] == 1.0
     err = capsys.readouterr().err
     assert "full 6/6 finished" in err and "full=" not in err, err
+
+
+class _InfoRecorder:
+    """Forward always; keeps every reset info it was given."""
+
+    name = "info-recorder"
+
+    def __init__(self):
+        self.infos = []
+
+    def reset(self, infos):
+        self.infos.extend(infos.values())
+
+    def act(self, observations):
+        return {robot_id: 1 for robot_id in observations}
+
+
+@pytest.mark.parametrize("language", ["given", "swap"])
+def test_reset_infos_name_the_house_but_not_the_direction(tmp_path, language):
+    split = fixture_split()
+    agent = _InfoRecorder()
+    evaluate(agent, split, out=tmp_path, progress=False, language=language)
+    assert sorted(info["episode"] for info in agent.infos) == [e.index for e in split.episodes]
+    for info in agent.infos:
+        # no direction_id: under a control the text shown is another direction's, an id would say which
+        assert set(info) == {"direction", "episode", "house", "split"}, info
+        assert info["house"] == split.episodes[info["episode"]].house == "fixture-house"
+        assert info["split"] == "fixture-v0"
