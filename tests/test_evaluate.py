@@ -263,11 +263,12 @@ def test_resume_with_fewer_episodes_keeps_every_record(tmp_path):
     evaluate("forward", fixture_split(), out=tmp_path, progress=False)
     log = tmp_path / "episodes.jsonl"
     whole = log.read_bytes()
-    report = evaluate("forward", fixture_split(), out=tmp_path, resume=True, episodes=2, progress=False)
+    # 3: the first of the split's two rounds of 3, so a fresh run of 3 plays the same round
+    report = evaluate("forward", fixture_split(), out=tmp_path, resume=True, episodes=3, progress=False)
     assert log.read_bytes() == whole  # nothing already computed is lost
-    assert [r["episode"] for r in report.records] == [0, 1]
+    assert [r["episode"] for r in report.records] == [0, 1, 2]
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["episodes"] == 2 and summary["episodes_requested"] == 2 and summary == report.summary
+    assert summary["episodes"] == 3 and summary["episodes_requested"] == 3 and summary == report.summary
     # and resuming the whole split again plays nothing and gives the uninterrupted run's files
     again = evaluate("forward", fixture_split(), out=tmp_path, resume=True, progress=False)
     assert log.read_bytes() == whole and again.summary["episodes"] == 6
@@ -391,3 +392,53 @@ def test_reset_infos_name_the_house_but_not_the_direction(tmp_path, language):
         assert set(info) == {"direction", "episode", "house", "split"}, info
         assert info["house"] == split.episodes[info["episode"]].house == "fixture-house"
         assert info["split"] == "fixture-v0"
+
+
+def _records_by_episode(path):
+    return {r["episode"]: r for r in read_records(path)}
+
+
+def test_resume_with_an_episodes_that_cuts_a_round_is_refused_and_loses_nothing(tmp_path):
+    # Rounds of the fixture split: (0, 1, 2) and (3, 4, 5). A run of the first 4 episodes plays
+    # episode 3 alone; turn-at-wall's record of it then differs from the one played beside 4 and 5.
+    from benchmark.records import RecordError
+
+    split, done = fixture_split(), tmp_path / "done"
+    evaluate("turn-at-wall", split, out=done, progress=False)
+    whole = {name: (done / name).read_bytes() for name in ("episodes.jsonl", "summary.json")}
+    fresh = evaluate("turn-at-wall", split, episodes=4, out=tmp_path / "fresh", progress=False)
+    assert fresh.records[3]["round"] == [3] and "round" not in fresh.records[2]
+    alone = {k: v for k, v in fresh.records[3].items() if k != "round"}
+    assert alone != _records_by_episode(done / "episodes.jsonl")[3]  # companions matter: reuse would be wrong
+    with pytest.raises(RecordError, match=r"done/episodes.jsonl:4: cannot resume: episode 3 was played in a round of "
+                                          r"episodes 3, 4, 5, but this run plays it in a round of episode 3 .*"
+                                          r"--episodes 3 or --episodes 6 .*--overwrite"):
+        evaluate("turn-at-wall", split, episodes=4, out=done, resume=True, progress=False)
+    assert {name: (done / name).read_bytes() for name in whole} == whole  # nothing lost, nothing written
+    # the suggested values resume to what fresh runs of them give
+    for n in (3, 6):
+        resumed = evaluate("turn-at-wall", split, episodes=n, out=done, resume=True, progress=False)
+        again = evaluate("turn-at-wall", split, episodes=n, out=tmp_path / f"fresh{n}", progress=False)
+        assert resumed.summary == again.summary and resumed.records == again.records
+        assert (done / "episodes.jsonl").read_bytes() == whole["episodes.jsonl"]
+
+
+def test_a_cut_short_run_resumes_to_itself_and_refuses_a_larger_episodes(tmp_path):
+    from benchmark.records import RecordError
+
+    split, cut, fresh = fixture_split(), tmp_path / "cut", tmp_path / "fresh"
+    evaluate("turn-at-wall", split, episodes=4, out=fresh, progress=False)
+    evaluate("turn-at-wall", split, episodes=4, out=cut, progress=False)
+    # as if stopped before episode 3 (the cut round) finished
+    log = cut / "episodes.jsonl"
+    log.write_text("".join(line for line in log.read_text().splitlines(keepends=True) if '"episode":3,' not in line))
+    (cut / "summary.json").unlink()
+    evaluate("turn-at-wall", split, episodes=4, out=cut, resume=True, progress=False)
+    for name in ("episodes.jsonl", "summary.json"):
+        assert (cut / name).read_bytes() == (fresh / name).read_bytes()
+    # episode 3 was played alone: the whole split plays it beside 4 and 5
+    before = log.read_bytes()
+    with pytest.raises(RecordError, match=r"episode 3 was played in a round of episode 3, but this run plays it in a "
+                                          r"round of episodes 3, 4, 5 .*use --episodes 3 \("):
+        evaluate("turn-at-wall", split, out=cut, resume=True, progress=False)
+    assert log.read_bytes() == before
