@@ -263,11 +263,12 @@ def test_resume_with_fewer_episodes_keeps_every_record(tmp_path):
     evaluate("forward", fixture_split(), out=tmp_path, progress=False)
     log = tmp_path / "episodes.jsonl"
     whole = log.read_bytes()
-    report = evaluate("forward", fixture_split(), out=tmp_path, resume=True, episodes=2, progress=False)
+    # 3: the first of the split's two rounds of 3, so a fresh run of 3 plays the same round
+    report = evaluate("forward", fixture_split(), out=tmp_path, resume=True, episodes=3, progress=False)
     assert log.read_bytes() == whole  # nothing already computed is lost
-    assert [r["episode"] for r in report.records] == [0, 1]
+    assert [r["episode"] for r in report.records] == [0, 1, 2]
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["episodes"] == 2 and summary["episodes_requested"] == 2 and summary == report.summary
+    assert summary["episodes"] == 3 and summary["episodes_requested"] == 3 and summary == report.summary
     # and resuming the whole split again plays nothing and gives the uninterrupted run's files
     again = evaluate("forward", fixture_split(), out=tmp_path, resume=True, progress=False)
     assert log.read_bytes() == whole and again.summary["episodes"] == 6
@@ -342,3 +343,102 @@ def test_bad_seed_is_named_and_internal_errors_keep_their_traceback(tmp_path, mo
     monkeypatch.setattr(ev, "_record", broken)
     with pytest.raises(ValueError, match="an internal bug"):
         ev.main(["--agent", "forward", "--split", "fixture-v0", "--out", str(tmp_path / "bug"), "--no-progress"])
+
+
+def test_more_episodes_than_the_split_holds_is_an_error(tmp_path):
+    from benchmark.evaluate import EvaluateArgumentError
+
+    with pytest.raises(EvaluateArgumentError, match=r"episodes \(--episodes\) is 7, but split fixture-v0 has 6 episodes"):
+        evaluate("forward", fixture_split(), episodes=7, out=tmp_path / "api", progress=False)
+    proc = run_cli(tmp_path, "--agent", "forward", "--episodes", "100000", "--out", str(tmp_path / "cli"))
+    assert proc.returncode == 2 and proc.stdout == "", proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in proc.stderr
+    assert "--episodes" in lines[0] and "100000" in lines[0] and "fixture-v0 has 6 episodes" in lines[0]
+    assert not (tmp_path / "api").exists() and not (tmp_path / "cli").exists()  # nothing written
+    assert evaluate("forward", fixture_split(), episodes=6, out=tmp_path / "all", progress=False).summary["episodes"] == 6
+
+
+def test_the_progress_bar_counts_full_successes_over_the_finished_episodes(tmp_path, capsys):
+    report = evaluate("oracle", fixture_split(), out=tmp_path, progress=True)
+    assert report.summary["full_success"] == 1.0
+    err = capsys.readouterr().err
+    assert "full 6/6 finished" in err and "full=" not in err, err
+
+
+class _InfoRecorder:
+    """Forward always; keeps every reset info it was given."""
+
+    name = "info-recorder"
+
+    def __init__(self):
+        self.infos = []
+
+    def reset(self, infos):
+        self.infos.extend(infos.values())
+
+    def act(self, observations):
+        return {robot_id: 1 for robot_id in observations}
+
+
+@pytest.mark.parametrize("language", ["given", "swap"])
+def test_reset_infos_name_the_house_but_not_the_direction(tmp_path, language):
+    split = fixture_split()
+    agent = _InfoRecorder()
+    evaluate(agent, split, out=tmp_path, progress=False, language=language)
+    assert sorted(info["episode"] for info in agent.infos) == [e.index for e in split.episodes]
+    for info in agent.infos:
+        # no direction_id: under a control the text shown is another direction's, an id would say which
+        assert set(info) == {"direction", "episode", "house", "split"}, info
+        assert info["house"] == split.episodes[info["episode"]].house == "fixture-house"
+        assert info["split"] == "fixture-v0"
+
+
+def _records_by_episode(path):
+    return {r["episode"]: r for r in read_records(path)}
+
+
+def test_resume_with_an_episodes_that_cuts_a_round_is_refused_and_loses_nothing(tmp_path):
+    # Rounds of the fixture split: (0, 1, 2) and (3, 4, 5). A run of the first 4 episodes plays
+    # episode 3 alone; turn-at-wall's record of it then differs from the one played beside 4 and 5.
+    from benchmark.records import RecordError
+
+    split, done = fixture_split(), tmp_path / "done"
+    evaluate("turn-at-wall", split, out=done, progress=False)
+    whole = {name: (done / name).read_bytes() for name in ("episodes.jsonl", "summary.json")}
+    fresh = evaluate("turn-at-wall", split, episodes=4, out=tmp_path / "fresh", progress=False)
+    assert fresh.records[3]["round"] == [3] and "round" not in fresh.records[2]
+    alone = {k: v for k, v in fresh.records[3].items() if k != "round"}
+    assert alone != _records_by_episode(done / "episodes.jsonl")[3]  # companions matter: reuse would be wrong
+    with pytest.raises(RecordError, match=r"done/episodes.jsonl:4: cannot resume: episode 3 was played in a round of "
+                                          r"episodes 3, 4, 5, but this run plays it in a round of episode 3 .*"
+                                          r"--episodes 3 or --episodes 6 .*--overwrite"):
+        evaluate("turn-at-wall", split, episodes=4, out=done, resume=True, progress=False)
+    assert {name: (done / name).read_bytes() for name in whole} == whole  # nothing lost, nothing written
+    # the suggested values resume to what fresh runs of them give
+    for n in (3, 6):
+        resumed = evaluate("turn-at-wall", split, episodes=n, out=done, resume=True, progress=False)
+        again = evaluate("turn-at-wall", split, episodes=n, out=tmp_path / f"fresh{n}", progress=False)
+        assert resumed.summary == again.summary and resumed.records == again.records
+        assert (done / "episodes.jsonl").read_bytes() == whole["episodes.jsonl"]
+
+
+def test_a_cut_short_run_resumes_to_itself_and_refuses_a_larger_episodes(tmp_path):
+    from benchmark.records import RecordError
+
+    split, cut, fresh = fixture_split(), tmp_path / "cut", tmp_path / "fresh"
+    evaluate("turn-at-wall", split, episodes=4, out=fresh, progress=False)
+    evaluate("turn-at-wall", split, episodes=4, out=cut, progress=False)
+    # as if stopped before episode 3 (the cut round) finished
+    log = cut / "episodes.jsonl"
+    log.write_text("".join(line for line in log.read_text().splitlines(keepends=True) if '"episode":3,' not in line))
+    (cut / "summary.json").unlink()
+    evaluate("turn-at-wall", split, episodes=4, out=cut, resume=True, progress=False)
+    for name in ("episodes.jsonl", "summary.json"):
+        assert (cut / name).read_bytes() == (fresh / name).read_bytes()
+    # episode 3 was played alone: the whole split plays it beside 4 and 5
+    before = log.read_bytes()
+    with pytest.raises(RecordError, match=r"episode 3 was played in a round of episode 3, but this run plays it in a "
+                                          r"round of episodes 3, 4, 5 .*use --episodes 3 \("):
+        evaluate("turn-at-wall", split, out=cut, resume=True, progress=False)
+    assert log.read_bytes() == before
