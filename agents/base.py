@@ -12,7 +12,9 @@ many houses are stepped together), so both methods take dictionaries keyed by *r
         def reset(self, infos):
             # Called with {robot_id: info} for the robots whose episode begins now.
             # info["direction"] is the direction's text, info["episode"] its index in the split,
-            # info["split"] the split's name. Nothing privileged: no pose, map or waypoint.
+            # info["house"] the house's name, info["split"] the split's name. Nothing privileged:
+            # no pose, map or waypoint, and no direction id (under a language control the text
+            # shown is another direction's, and an id would give the true one away).
             ...
 
         def act(self, observations):
@@ -44,8 +46,8 @@ Score it with ``python -m benchmark.evaluate --agent path/to/my_agent.py:MyAgent
 paper-novel-v0`` (``MyAgent`` is a class built with no arguments, or a function returning an
 agent). A class whose constructor takes a ``seed`` keyword gets the evaluation's seed.
 
-Privileged agents (the oracle only) set ``privileged = True``; the evaluator then adds the house,
-start pose and waypoints to their infos (``agents.oracle.privileged_info``) and reports every
+Privileged agents (the oracle only) set ``privileged = True``; the evaluator then adds the house
+itself (``house_map``), start pose and waypoints to their infos (``agents.oracle.privileged_info``) and reports every
 robot's pose through ``observe_privileged(poses)`` after each step. Such a run is not a
 submission: its records and ``summary.json`` say ``privileged``, and ``benchmark tables`` shows it as
 ``<agent> (privileged)``.

@@ -225,7 +225,7 @@ def route_lengths(split: Any) -> list[int]:
 def privileged_info(split: Any, episode: Any) -> dict[str, Any]:
     """The extra info keys an evaluator passes to a privileged agent for one episode of a split."""
     return {
-        "house": split.house_of(episode),
+        "house_map": split.house_of(episode),  # "house" stays the house's name, as for every agent
         "start": tuple(int(v) for v in episode.start),
         "waypoints": split.direction_of(episode).waypoints,
     }
@@ -322,7 +322,7 @@ class OracleAgent:
     What the evaluator must pass (and nothing else is read):
 
     * ``privileged = True`` tells the evaluator to add three keys to each robot's info at
-      :meth:`reset` (see :func:`privileged_info`): ``"house"`` (the :class:`envs.house.House`),
+      :meth:`reset` (see :func:`privileged_info`): ``"house_map"`` (the :class:`envs.house.House`),
       ``"start"`` (its start pose ``(row, col, heading)``) and ``"waypoints"`` (the direction's
       waypoint regions, a sequence of iterables of ``(row, col)``, i.e. ``Direction.waypoints``).
       Optionally ``"house_slot"``: robots with the same slot share a house; without it the slot is
@@ -354,14 +354,14 @@ class OracleAgent:
     _counter: int = field(default=0, init=False, repr=False)
 
     def reset(self, infos: Mapping[str, Mapping[str, Any]]) -> None:
-        """Begin episodes for the robots in ``infos`` (each info holds house, start, waypoints)."""
+        """Begin episodes for the robots in ``infos`` (each info holds house_map, start, waypoints)."""
         for robot_id, info in infos.items():
-            missing = [key for key in ("house", "start", "waypoints") if key not in info]
+            missing = [key for key in ("house_map", "start", "waypoints") if key not in info]
             if missing:
                 raise KeyError(f"OracleAgent.reset: info of robot {robot_id!r} lacks privileged keys {missing}; "
                                "the evaluator must add them for agents with privileged = True")
             group = str(info.get("house_slot", robot_id.split("/")[0]))
-            table = value_table(info["house"], info["waypoints"])
+            table = value_table(info["house_map"], info["waypoints"])
             start = tuple(int(v) for v in info["start"])
             self._counter += 1
             self._robots[robot_id] = _Robot(group, table, start, self._counter)  # type: ignore[arg-type]

@@ -28,7 +28,7 @@ What is written, in ``out`` (default ``results/runs/<agent>/<split>/``):
 
 What an agent is given. At an episode's start its ``reset`` info is ``direction`` (the text shown,
 see the language controls below), ``episode`` (its index in the split), ``house`` (the house's
-name, as the envs give it; a privileged agent gets the house itself there, below) and ``split``
+name, as the envs give it) and ``split``
 (the split's name). Unlike the PettingZoo and Gymnasium envs, the evaluator
 gives no ``direction_id``: under a language control the text shown is not that direction's, and
 its id would tell the agent which direction it is really scored on.
@@ -48,8 +48,8 @@ again would leave two different records of one episode, and the call raises a
 nearest ``episodes`` values that fit the log, before anything is written. A torn last line (a crash
 while writing) and duplicate records (the first is kept) are dropped.
 
-Privileged agents. An agent with ``privileged = True`` is given, in its ``reset`` infos, the house,
-its start pose and the waypoints (:func:`agents.oracle.privileged_info`) and, through
+Privileged agents. An agent with ``privileged = True`` is given, in its ``reset`` infos, the house
+itself (``house_map``), its start pose and the waypoints (:func:`agents.oracle.privileged_info`) and, through
 ``observe_privileged``, every robot's pose. Nothing checks that an agent needs this, so its records
 and summary say ``privileged: true`` and the leaderboard marks its rows (:mod:`benchmark.tables`).
 

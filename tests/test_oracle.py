@@ -125,7 +125,7 @@ def test_occupied_nodes_block_forward():
 
 
 def info(house, start, waypoints, slot="h0"):
-    return {"house": house, "start": start, "waypoints": waypoints, "house_slot": slot}
+    return {"house_map": house, "start": start, "waypoints": waypoints, "house_slot": slot}
 
 
 def test_agent_dead_reckons_alone():
