@@ -68,6 +68,7 @@ __all__ = [
     "group_by_language",
     "group_records",
     "nonstandard",
+    "nonstandard_note",
     "paper_results",
     "privileged_agents",
     "seeds_table",
@@ -144,6 +145,20 @@ def nonstandard(split: str, by_seed: Mapping[int, list[dict[str, Any]]],
     if robots != [standard.robots]:
         reasons.append(f"{' and '.join(map(str, robots))} robots per house instead of the split's {standard.robots}")
     return "; ".join(reasons) or None
+
+
+def nonstandard_note(marked: Mapping[tuple[str, str], str], name_splits: bool = False) -> str | None:
+    """The † footnote of a table: every marked ``(split, agent)`` with why it is not the split's
+    standard run (:func:`nonstandard`), by split then in leaderboard order; None when none is marked.
+
+    ``name_splits`` says ``<agent> on <split>``, for the leaderboard's table of every split; a split's
+    own table names the agent alone.
+    """
+    entries = [f"{agent} on {split} ({marked[split, agent]})" if name_splits else f"{agent} ({marked[split, agent]})"
+               for split, agent in sorted(marked, key=lambda key: (key[0], agent_sort_key(key[1])))]
+    if not entries:
+        return None
+    return "† not the split's standard run, so not in the IQM across splits: " + "; ".join(entries) + "."
 
 
 def privileged_agents(groups: Groups) -> set[str]:
@@ -322,8 +337,8 @@ def split_table(split: str, scores: Mapping[str, dict[str, Any]], paper: Sequenc
         cells = [_fmt(row[_PAPER_KEYS[key]], pct) if key in _PAPER_KEYS else "—" for key, _, pct in METRICS]
         episodes = row["episodes"] if row["episodes"] is not None else "—"
         lines.append(f"| paper: {row['agent']} | — | {episodes} | " + " | ".join(cells) + " |")
-    notes = [f"† not the split's standard run, so not in the IQM across splits: "
-             + "; ".join(f"{agent} ({marked[agent]})" for agent in agents if agent in marked) + "."] if marked else []
+    footnote = nonstandard_note({(split, agent): marked[agent] for agent in agents if agent in marked})
+    notes = [footnote] if footnote else []
     if privileged & set(agents):
         notes.append(_PRIVILEGED_NOTE)
     return lines + [line for note in notes for line in ("", note)]
@@ -402,10 +417,9 @@ def build_tables(groups: Groups, standards: Mapping[str, Standard] | None = None
     for agent, by_split in published.items():
         row_cells = [_fmt(by_split[s], True) if s in by_split else "—" for s in splits]
         md.append(f"| paper: {agent} | " + " | ".join(row_cells) + " | — |")
-    notes = [f"† not the split's standard run, so not in the IQM across splits: "
-             + "; ".join(f"{agent} on {split} ({marked[split][agent]})" for split in splits
-                         for agent in sorted(marked[split], key=agent_sort_key)) + "."
-             ] if any(marked.values()) else []
+    footnote = nonstandard_note({(split, agent): why for split in splits for agent, why in marked[split].items()},
+                                name_splits=True)
+    notes = [footnote] if footnote else []
     if privileged:
         notes.append(_PRIVILEGED_NOTE)
     md += [line for note in notes for line in ("", note)]

@@ -228,3 +228,22 @@ def test_standards_default_to_the_registered_splits(tmp_path):
     assert "| random | 0.0 † | 0.0 † | — (0 splits) |" in md
     assert ("random on my-split-v0 (split not registered so its episode set is unknown); random on paper-table1-v0"
             " (29 of the split's 30 episodes)") in md
+
+
+def test_one_function_writes_the_nonstandard_footnote_of_the_leaderboard_and_of_a_split():
+    marked = {("paper-novel-v0", "follownet"): "seed 1: 2 of the split's 4 episodes",
+              ("paper-novel-v0", "random"): "1 robots per house instead of the split's 2",
+              ("gen-unseen-v0", "my-agent"): "2 of the split's 3 episodes"}
+    head = "† not the split's standard run, so not in the IQM across splits: "
+    # by split, then in leaderboard order (random before follownet)
+    assert T.nonstandard_note(marked, name_splits=True) == head + (
+        "my-agent on gen-unseen-v0 (2 of the split's 3 episodes); random on paper-novel-v0 (1 robots per house"
+        " instead of the split's 2); follownet on paper-novel-v0 (seed 1: 2 of the split's 4 episodes).")
+    one_split = {key: why for key, why in marked.items() if key[0] == "paper-novel-v0"}
+    assert T.nonstandard_note(one_split) == head + (
+        "random (1 robots per house instead of the split's 2); follownet (seed 1: 2 of the split's 4 episodes).")
+    assert T.nonstandard_note({}) is None and T.nonstandard_note({}, name_splits=True) is None
+    # split_table's footnote is that function's, of the agents in the table
+    scores = {"random": T.score({0: [rec("paper-novel-v0", "random", 0, "none")]})}
+    lines = T.split_table("paper-novel-v0", scores, [], {"random": "1 of the split's 4 episodes"})
+    assert lines[-2:] == ["", head + "random (1 of the split's 4 episodes)."]
