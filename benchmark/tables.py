@@ -28,7 +28,7 @@ not each hold exactly the split's episodes (a run with ``--episodes N``, or one 
 whose records say another number of robots per house than the split's default (``robots``, see
 :mod:`benchmark.records`), or whose split is not registered, is marked † (its cell in "Full success
 by split", its agent in the split's table), with a footnote saying why, and is left out of the IQM
-across splits (``(n splits)`` counts the standard ones). An agent whose records say ``privileged``
+across splits (``(n splits)``, or ``(1 split)``, counts the standard ones). An agent whose records say ``privileged``
 (it was given the house, the start pose, the waypoints and every robot's pose) is shown as
 ``<agent> (privileged)`` in every leaderboard table. ``leaderboard.csv`` says both in its ``notes``
 column. The standard runs are :func:`split_standards` of the registered splits unless given.
@@ -309,6 +309,11 @@ def _csv_num(value: Any) -> str:
     return f"{value:.6f}" if isinstance(value, float) else str(value)
 
 
+def _splits(n: int) -> str:
+    """``"1 split"``, ``"<n> splits"``: how many splits an IQM across splits is over."""
+    return f"{n} split" if n == 1 else f"{n} splits"
+
+
 def _paper_by_split() -> dict[str, list[dict[str, Any]]]:
     out: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for row in paper_results():
@@ -409,7 +414,7 @@ def build_tables(groups: Groups, standards: Mapping[str, Standard] | None = None
                  if agent in scores[s] else "—" for s in splits]
         point, lo, hi, n = aggregate[agent]
         label = agent + (PRIVILEGED if agent in privileged else "")
-        md.append(f"| {label} | " + " | ".join(cells) + f" | {_cell((point, lo, hi), True)} ({n} splits) |")
+        md.append(f"| {label} | " + " | ".join(cells) + f" | {_cell((point, lo, hi), True)} ({_splits(n)}) |")
     published: dict[str, dict[str, float]] = {}  # agent -> split -> full success, one row per agent
     for split in splits:
         for row in paper.get(split, []):
@@ -455,7 +460,7 @@ def build_tables(groups: Groups, standards: Mapping[str, Standard] | None = None
     for agent in agents:
         point, lo, hi, n = aggregate[agent]
         nums = [_csv_num(point), _csv_num(lo), _csv_num(hi)] + [""] * (3 * (len(METRICS) - 1))
-        csv.append(",".join([f"IQM({n} splits)", agent, "aggregate", "", "", *nums, csv_notes(agent, None)]))
+        csv.append(",".join([f"IQM({_splits(n)})", agent, "aggregate", "", "", *nums, csv_notes(agent, None)]))
     files["leaderboard.md"] = "\n".join(md) + "\n"
     files["leaderboard.csv"] = "\n".join(csv) + "\n"
     return files

@@ -177,9 +177,9 @@ def test_runs_that_are_not_the_splits_standard_are_marked_and_left_out_of_the_iq
     head = lines.index("## Full success by split") + 2
     end = lines.index("", head)
     board = {cells(line)[0]: cells(line) for line in lines[head + 2:end]}
-    assert board["follownet"][1:] == ["100.0", "0.0 †", "100.0 [100.0, 100.0] (1 splits)"]  # the IQM is gen-unseen's
+    assert board["follownet"][1:] == ["100.0", "0.0 †", "100.0 [100.0, 100.0] (1 split)"]  # the IQM is gen-unseen's
     assert board["random"][1:] == ["—", "100.0 †", "— (0 splits)"]
-    assert board["turn-at-wall"][1:3] == ["—", "75.0"] and board["turn-at-wall"][3].endswith(" (1 splits)")
+    assert board["turn-at-wall"][1:3] == ["—", "75.0"] and board["turn-at-wall"][3].endswith(" (1 split)")
     assert ("† not the split's standard run, so not in the IQM across splits: random on paper-novel-v0 (1 robots per"
             " house instead of the split's 2); follownet on paper-novel-v0 (seed 1: 2 of the split's 4 episodes).") in md
     table = (tmp_path / "tables/paper-novel-v0.md").read_text()
@@ -206,13 +206,14 @@ def test_privileged_agents_are_named_so_in_every_leaderboard_table(tmp_path):
     T.write_tables(tmp_path, standards=STANDARDS)
     md = (tmp_path / "leaderboard.md").read_text()
     table = (tmp_path / "tables/paper-novel-v0.md").read_text()
-    assert "| oracle (privileged) | 100.0 | 100.0 [100.0, 100.0] (1 splits) |" in md
+    assert "| oracle (privileged) | 100.0 | 100.0 [100.0, 100.0] (1 split) |" in md
     assert "| oracle (privileged) | 1 | 4 | 100.0 [" in table and "| oracle (privileged) | 1 | 4 |" in md
     assert "| random | 1 | 4 | 0.0 [" in table and "random (privileged)" not in md
     note = "(privileged): an agent given the house, its start pose, the waypoints and every robot's pose"
     assert note in md and note in table and "†" not in md
     csv = (tmp_path / "leaderboard.csv").read_text()
     assert "paper-novel-v0,oracle,measured,1,4," in csv and ",privileged\n" in csv
+    assert "\nIQM(1 split),oracle,aggregate,,,1.000000," in csv and "splits)" not in csv  # one split: singular
 
 
 def test_standards_default_to_the_registered_splits(tmp_path):
@@ -224,7 +225,7 @@ def test_standards_default_to_the_registered_splits(tmp_path):
     write_records(logs / "random/my-split-v0/episodes.jsonl.gz", [rec("my-split-v0", "random", 0, "none")])
     T.write_tables(tmp_path)
     md = (tmp_path / "leaderboard.md").read_text()
-    assert "| forward | — | 0.0 | 0.0 [0.0, 0.0] (1 splits) |" in md
+    assert "| forward | — | 0.0 | 0.0 [0.0, 0.0] (1 split) |" in md
     assert "| random | 0.0 † | 0.0 † | — (0 splits) |" in md
     assert ("random on my-split-v0 (split not registered so its episode set is unknown); random on paper-table1-v0"
             " (29 of the split's 30 episodes)") in md
