@@ -30,7 +30,7 @@ import numpy as np
 
 from agents.base import REFERENCE_AGENTS
 from benchmark.figures import _pyplot, _save
-from benchmark.records import write_atomic
+from benchmark.records import write_or_remove
 from benchmark.reference import FAMILY_LOG_TAGS
 
 #: ``<agent>[<tag>]-<split>-s<seed>.csv``: a reference agent's training log; the tag names a
@@ -266,11 +266,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     logs = read_training_logs(results / "training")
     if logs:
         print(fig4a(logs, results / "figures" / "fig4a_learning_curves.png"))
-    if (text := held_out_table(logs)) is not None:
-        write_atomic(results / HELD_OUT_TABLE, text)
+    if write_or_remove(results / HELD_OUT_TABLE, held_out_table(logs)):  # None: no logs left, the table goes
         print(results / HELD_OUT_TABLE)
-    elif (results / HELD_OUT_TABLE).exists():  # left from training logs that are gone
-        (results / HELD_OUT_TABLE).unlink()
     print(fig5(args.checkpoint, args.split, args.episode, results / "figures" / "fig5_attention.png"))
     return 0
 

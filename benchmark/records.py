@@ -22,7 +22,8 @@ and every robot's pose (a record without it was played from the observations alo
 
 Writing: :func:`append_record` appends one line and fsyncs it, so a crash loses at most the
 episode being written; :func:`write_atomic` and :func:`write_records` write a whole file through a
-temporary file and ``os.replace``, so a reader never sees half a file. Records serialise with a
+temporary file and ``os.replace``, so a reader never sees half a file; :func:`write_or_remove`
+writes a generated file so, or removes it when there is nothing left to generate it from. Records serialise with a
 fixed key order and fixed separators, so the same records always give the same bytes. A ``.gz``
 path is gzip-compressed with a zero timestamp and no file name (byte-identical too).
 
@@ -53,6 +54,7 @@ __all__ = [
     "robots_of",
     "validate_record",
     "write_atomic",
+    "write_or_remove",
     "write_records",
 ]
 
@@ -264,6 +266,16 @@ def write_atomic(path: str | Path, data: str | bytes) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def write_or_remove(path: str | Path, data: str | bytes | None) -> bool:
+    """:func:`write_atomic` of ``data`` to ``path``, or, when ``data`` is None, remove the file at ``path``
+    if there is one (a generated file left from inputs that are gone). Returns whether it wrote."""
+    if data is None:
+        Path(path).unlink(missing_ok=True)
+        return False
+    write_atomic(path, data)
+    return True
 
 
 def write_records(path: str | Path, records: Iterable[dict[str, Any]]) -> None:

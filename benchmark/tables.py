@@ -53,7 +53,7 @@ import numpy as np
 
 from agents.base import REFERENCE_AGENTS
 from benchmark import metrics as M
-from benchmark.records import RecordError, read_records, robots_of, write_atomic
+from benchmark.records import RecordError, read_records, robots_of, write_or_remove
 from benchmark.reference import FAMILIES, reference_name
 
 __all__ = [
@@ -532,13 +532,10 @@ def write_tables(results: str | Path = "results", include_runs: bool = False,
         raise FileNotFoundError(f"no episode logs (episodes.jsonl[.gz]) under {results / 'logs'}"
                                 + (" other than runs under a language control" if by_language else ""))
     files = build_all(by_language, standards)
-    for optional in (CONTROLS_TABLE, COVERAGE_TABLE, SEEDS_TABLE):
-        if optional not in files and (results / optional).exists():
-            (results / optional).unlink()
     written = []
-    for rel, text in sorted(files.items()):
-        write_atomic(results / rel, text)
-        written.append(results / rel)
+    for rel in sorted({*files, CONTROLS_TABLE, COVERAGE_TABLE, SEEDS_TABLE}):
+        if write_or_remove(results / rel, files.get(rel)):  # an optional table not built is removed
+            written.append(results / rel)
     return written
 
 

@@ -15,6 +15,7 @@ from benchmark.records import (
     read_records,
     validate_record,
     write_atomic,
+    write_or_remove,
     write_records,
 )
 
@@ -130,6 +131,25 @@ def test_write_atomic_gives_a_plain_files_permissions_and_keeps_a_files_own(tmp_
         assert (tmp_path / "own.md").stat().st_mode & 0o777 == 0o640 and (tmp_path / "own.md").read_text() == "y"
     finally:
         os.umask(umask)
+
+
+def test_write_or_remove_writes_atomically_or_removes_a_stale_file(tmp_path, monkeypatch):
+    import os
+
+    replaced = []
+
+    def replace(src, dst):
+        replaced.append((os.path.basename(src), os.path.basename(dst)))
+        real_replace(src, dst)
+
+    real_replace = os.replace
+    monkeypatch.setattr(os, "replace", replace)
+    target = tmp_path / "tables" / "seeds.md"
+    assert write_or_remove(target, "# seeds\n") is True
+    assert target.read_text() == "# seeds\n" and [p.name for p in target.parent.iterdir()] == ["seeds.md"]
+    assert len(replaced) == 1 and replaced[0][1] == "seeds.md" and replaced[0][0].endswith(".tmp")  # via a temporary
+    assert write_or_remove(target, None) is False and not target.exists()  # stale: its inputs are gone
+    assert write_or_remove(target, None) is False and list(target.parent.iterdir()) == []  # nothing there: no error
 
 
 def test_robots_and_privileged_are_optional_and_last():

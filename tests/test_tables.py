@@ -62,7 +62,11 @@ def test_seeds_table_lists_each_seed_and_their_mean(results):
     import shutil
 
     shutil.rmtree(results / "logs/follownet/paper-novel-v0/seed1")
-    assert results / T.SEEDS_TABLE not in T.write_tables(results) and not (results / T.SEEDS_TABLE).exists()
+    for stale in (T.CONTROLS_TABLE, T.COVERAGE_TABLE):  # left from logs that are gone too
+        (results / stale).write_text("stale\n")
+    written = T.write_tables(results)
+    for optional in (T.SEEDS_TABLE, T.CONTROLS_TABLE, T.COVERAGE_TABLE):
+        assert results / optional not in written and not (results / optional).exists()
 
 
 def test_numbers_in_the_tables(results):
