@@ -10,11 +10,15 @@ Written to ``results/figures/`` (matplotlib, Agg), records of several seeds pool
 - ``fig7a_steps_successful.png``: steps of the fully successful episodes (box plots);
 - ``fig7b_turning.png``: fraction of turning actions in successful and unsuccessful episodes, by
   number of waypoints;
-- ``fig6_success_per_word.png``: full-success rate per word of the direction.
+- ``fig6_success_per_word.png``: full-success rate per word of the direction, without the privileged
+  agents (:func:`fig6_agents`).
 
 Figure splits: :data:`FIGURE_SPLITS` where logs exist (the paper's hold-out and new-start sets and
 the unseen-houses split). Agents: the baselines, ``follownet``, ``no-attention`` and any other
 agent logged, but not the reference agents' variants (:func:`figure_agents`; ``--agents`` picks).
+Fig. 6 leaves out the privileged agents (the oracle) unless ``--agents`` names them: one that
+finishes every episode has a 100% bar at every word, which says nothing of the words and crowds out
+the bars of the agents that read them.
 """
 
 from __future__ import annotations
@@ -23,16 +27,16 @@ import os
 import sys
 from collections import defaultdict
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Collection, Mapping, Sequence
 
 import numpy as np
 
 from agents.base import REFERENCE_AGENTS
 from benchmark import metrics as M
 from benchmark.records import RecordError
-from benchmark.tables import agent_sort_key, find_logs, group_records, paper_results
+from benchmark.tables import Groups, agent_sort_key, find_logs, group_records, paper_results, privileged_agents
 
-__all__ = ["FIGURE_SPLITS", "draw_figures", "figure_agents", "main", "pooled"]
+__all__ = ["FIGURE_SPLITS", "draw_figures", "fig6_agents", "figure_agents", "main", "pooled"]
 
 FIGURE_SPLITS: tuple[str, ...] = ("paper-novel-v0", "paper-newstart-v0", "gen-unseen-v0")
 _DPI = 72
@@ -194,14 +198,19 @@ def fig7b(data: Mapping[str, Mapping[str, list]], splits: Sequence[str], path: P
     return _save(fig, path)
 
 
-def fig6(data: Mapping[str, Mapping[str, list]], splits: Sequence[str], path: Path, min_count: int = 5) -> Path:
-    """Full success per word of the direction (the paper's Fig. 6), words used by >= ``min_count`` episodes."""
+def fig6(data: Mapping[str, Mapping[str, list]], splits: Sequence[str], path: Path, min_count: int = 5,
+         agents: Collection[str] | None = None) -> Path:
+    """Full success per word of the direction (the paper's Fig. 6), words used by >= ``min_count`` episodes.
+
+    ``agents`` (default: every agent in ``data``) are the agents drawn, :func:`fig6_agents` in
+    :func:`draw_figures`; each keeps the colour it has in the other figures."""
     plt = _pyplot()
-    agents = _agents(data, splits)
-    colors = _colors(agents)
+    logged = _agents(data, splits)
+    colors = _colors(logged)
+    drawn = [a for a in logged if agents is None or a in agents]
     fig, axes = plt.subplots(len(splits), 1, figsize=(11, 2.6 * len(splits)), squeeze=False)
     for ax, split in zip(axes[:, 0], splits):
-        present = [a for a in agents if a in data[split]]
+        present = [a for a in drawn if a in data[split]]
         per = {a: {r["word"]: r for r in M.by_word(data[split][a], min_count=min_count)} for a in present}
         words = sorted({w for rows in per.values() for w in rows})
         width = 0.8 / max(1, len(present))
@@ -226,21 +235,34 @@ def figure_agents(agents: Sequence[str]) -> list[str]:
     return [a for a in agents if a in REFERENCE_AGENTS or trained_on(a) is None]
 
 
+def fig6_agents(agents: Sequence[str], groups: Groups) -> list[str]:
+    """The agents Fig. 6 draws by default: ``agents`` but those whose records say ``privileged``
+    (:func:`benchmark.tables.privileged_agents` of ``groups``). The oracle finishes every episode, so
+    its bar would be 100% at every word: it says nothing of the words and crowds out the learnt agents."""
+    privileged = privileged_agents(groups)
+    return [a for a in agents if a not in privileged]
+
+
 def draw_figures(results: str | Path = "results", splits: Sequence[str] | None = None,
                  include_runs: bool = False, agents: Sequence[str] | None = None) -> list[Path]:
     """Draw every figure from the logs under ``results`` for ``agents`` (default:
-    :func:`figure_agents` of those logged); returns the files written."""
+    :func:`figure_agents` of those logged, and in Fig. 6 :func:`fig6_agents` of them); returns the
+    files written."""
     results = Path(results)
     logs = find_logs(results, include_runs=include_runs)
     if not logs:
         raise FileNotFoundError(f"no episode logs (episodes.jsonl[.gz]) under {results / 'logs'}")
-    data = pooled(group_records(logs))
+    groups = group_records(logs)
+    data = pooled(groups)
     logged = sorted({a for by_agent in data.values() for a in by_agent}, key=agent_sort_key)
     if agents is None:
         agents = figure_agents(logged)
+        word_agents = fig6_agents(agents, groups)
     elif unknown := [a for a in agents if a not in logged]:
         raise FileNotFoundError(f"no episode logs of agent {unknown[0]!r} under {results / 'logs'}; "
                                 f"logged: {', '.join(logged)}")
+    else:
+        word_agents = list(agents)  # asked for by name: drawn in Fig. 6 too, privileged or not
     data = {split: {a: recs for a, recs in by_agent.items() if a in agents} for split, by_agent in data.items()}
     data = {split: by_agent for split, by_agent in data.items() if by_agent}
     if splits is None:
@@ -256,7 +278,7 @@ def draw_figures(results: str | Path = "results", splits: Sequence[str] | None =
         fig7c(data, chosen, out / "fig7c_success_vs_waypoints.png"),
         fig7a(data, chosen, out / "fig7a_steps_successful.png"),
         fig7b(data, chosen, out / "fig7b_turning.png"),
-        fig6(data, chosen, out / "fig6_success_per_word.png"),
+        fig6(data, chosen, out / "fig6_success_per_word.png", agents=word_agents),
     ]
 
 
@@ -269,7 +291,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--splits", nargs="+", default=None, help=f"splits to draw (default {', '.join(FIGURE_SPLITS)})")
     parser.add_argument("--include-runs", action="store_true", help="also read the scratch logs in DIR/runs")
     parser.add_argument("--agents", nargs="+", default=None,
-                        help="agents to draw (default: all but the reference agents' -greedy, -200k and -gen variants)")
+                        help="agents to draw (default: all but the reference agents' -greedy, -200k and -gen variants,"
+                             " and in Fig. 6 but the privileged oracle)")
     args = parser.parse_args(argv)
     try:
         written = draw_figures(args.results, args.splits, args.include_runs, args.agents)

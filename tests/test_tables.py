@@ -252,3 +252,21 @@ def test_one_function_writes_the_nonstandard_footnote_of_the_leaderboard_and_of_
     scores = {"random": T.score({0: [rec("paper-novel-v0", "random", 0, "none")]})}
     lines = T.split_table("paper-novel-v0", scores, [], {"random": "1 of the split's 4 episodes"})
     assert lines[-2:] == ["", head + "random (1 of the split's 4 episodes)."]
+
+
+def test_fig6_leaves_out_privileged_agents_unless_asked(tmp_path):
+    from benchmark.figures import draw_figures, fig6_agents
+
+    oracle = [rec("paper-novel-v0", "oracle", i, "full", privileged=True) for i in range(4)]
+    random = [rec("paper-novel-v0", "random", i, "none") for i in range(4)]
+    groups = {("paper-novel-v0", "oracle"): {0: oracle}, ("paper-novel-v0", "random"): {0: random}}
+    assert fig6_agents(["oracle", "random", "follownet"], groups) == ["random", "follownet"]
+    assert fig6_agents(["oracle", "random"], {("paper-novel-v0", "oracle"): {0: random}}) == ["oracle", "random"]
+    write_records(tmp_path / "logs/oracle/paper-novel-v0/episodes.jsonl.gz", oracle)
+    write_records(tmp_path / "logs/random/paper-novel-v0/episodes.jsonl.gz", random)
+    default = {p.name: p.read_bytes() for p in draw_figures(tmp_path, splits=["paper-novel-v0"])}
+    asked = {p.name: p.read_bytes() for p in draw_figures(tmp_path, splits=["paper-novel-v0"],
+                                                          agents=["oracle", "random"])}
+    # the oracle is in every figure by default but Fig. 6, and in Fig. 6 too when named
+    assert default.keys() == asked.keys()
+    assert [name for name in default if default[name] != asked[name]] == ["fig6_success_per_word.png"]
