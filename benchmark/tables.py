@@ -28,7 +28,7 @@ not each hold exactly the split's episodes (a run with ``--episodes N``, or one 
 whose records say another number of robots per house than the split's default (``robots``, see
 :mod:`benchmark.records`), or whose split is not registered, is marked † (its cell in "Full success
 by split", its agent in the split's table), with a footnote saying why, and is left out of the IQM
-across splits (``(n splits)`` counts the standard ones). An agent whose records say ``privileged``
+across splits (``(n splits)``, or ``(1 split)``, counts the standard ones). An agent whose records say ``privileged``
 (it was given the house, the start pose, the waypoints and every robot's pose) is shown as
 ``<agent> (privileged)`` in every leaderboard table. ``leaderboard.csv`` says both in its ``notes``
 column. The standard runs are :func:`split_standards` of the registered splits unless given.
@@ -53,7 +53,7 @@ import numpy as np
 
 from agents.base import REFERENCE_AGENTS
 from benchmark import metrics as M
-from benchmark.records import RecordError, read_records, robots_of, write_atomic
+from benchmark.records import RecordError, read_records, robots_of, write_or_remove
 from benchmark.reference import FAMILIES, reference_name
 
 __all__ = [
@@ -68,6 +68,7 @@ __all__ = [
     "group_by_language",
     "group_records",
     "nonstandard",
+    "nonstandard_note",
     "paper_results",
     "privileged_agents",
     "seeds_table",
@@ -144,6 +145,20 @@ def nonstandard(split: str, by_seed: Mapping[int, list[dict[str, Any]]],
     if robots != [standard.robots]:
         reasons.append(f"{' and '.join(map(str, robots))} robots per house instead of the split's {standard.robots}")
     return "; ".join(reasons) or None
+
+
+def nonstandard_note(marked: Mapping[tuple[str, str], str], name_splits: bool = False) -> str | None:
+    """The † footnote of a table: every marked ``(split, agent)`` with why it is not the split's
+    standard run (:func:`nonstandard`), by split then in leaderboard order; None when none is marked.
+
+    ``name_splits`` says ``<agent> on <split>``, for the leaderboard's table of every split; a split's
+    own table names the agent alone.
+    """
+    entries = [f"{agent} on {split} ({marked[split, agent]})" if name_splits else f"{agent} ({marked[split, agent]})"
+               for split, agent in sorted(marked, key=lambda key: (key[0], agent_sort_key(key[1])))]
+    if not entries:
+        return None
+    return "† not the split's standard run, so not in the IQM across splits: " + "; ".join(entries) + "."
 
 
 def privileged_agents(groups: Groups) -> set[str]:
@@ -294,6 +309,11 @@ def _csv_num(value: Any) -> str:
     return f"{value:.6f}" if isinstance(value, float) else str(value)
 
 
+def _splits(n: int) -> str:
+    """``"1 split"``, ``"<n> splits"``: how many splits an IQM across splits is over."""
+    return f"{n} split" if n == 1 else f"{n} splits"
+
+
 def _paper_by_split() -> dict[str, list[dict[str, Any]]]:
     out: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for row in paper_results():
@@ -322,8 +342,8 @@ def split_table(split: str, scores: Mapping[str, dict[str, Any]], paper: Sequenc
         cells = [_fmt(row[_PAPER_KEYS[key]], pct) if key in _PAPER_KEYS else "—" for key, _, pct in METRICS]
         episodes = row["episodes"] if row["episodes"] is not None else "—"
         lines.append(f"| paper: {row['agent']} | — | {episodes} | " + " | ".join(cells) + " |")
-    notes = [f"† not the split's standard run, so not in the IQM across splits: "
-             + "; ".join(f"{agent} ({marked[agent]})" for agent in agents if agent in marked) + "."] if marked else []
+    footnote = nonstandard_note({(split, agent): marked[agent] for agent in agents if agent in marked})
+    notes = [footnote] if footnote else []
     if privileged & set(agents):
         notes.append(_PRIVILEGED_NOTE)
     return lines + [line for note in notes for line in ("", note)]
@@ -394,7 +414,7 @@ def build_tables(groups: Groups, standards: Mapping[str, Standard] | None = None
                  if agent in scores[s] else "—" for s in splits]
         point, lo, hi, n = aggregate[agent]
         label = agent + (PRIVILEGED if agent in privileged else "")
-        md.append(f"| {label} | " + " | ".join(cells) + f" | {_cell((point, lo, hi), True)} ({n} splits) |")
+        md.append(f"| {label} | " + " | ".join(cells) + f" | {_cell((point, lo, hi), True)} ({_splits(n)}) |")
     published: dict[str, dict[str, float]] = {}  # agent -> split -> full success, one row per agent
     for split in splits:
         for row in paper.get(split, []):
@@ -402,10 +422,9 @@ def build_tables(groups: Groups, standards: Mapping[str, Standard] | None = None
     for agent, by_split in published.items():
         row_cells = [_fmt(by_split[s], True) if s in by_split else "—" for s in splits]
         md.append(f"| paper: {agent} | " + " | ".join(row_cells) + " | — |")
-    notes = [f"† not the split's standard run, so not in the IQM across splits: "
-             + "; ".join(f"{agent} on {split} ({marked[split][agent]})" for split in splits
-                         for agent in sorted(marked[split], key=agent_sort_key)) + "."
-             ] if any(marked.values()) else []
+    footnote = nonstandard_note({(split, agent): why for split in splits for agent, why in marked[split].items()},
+                                name_splits=True)
+    notes = [footnote] if footnote else []
     if privileged:
         notes.append(_PRIVILEGED_NOTE)
     md += [line for note in notes for line in ("", note)]
@@ -441,7 +460,7 @@ def build_tables(groups: Groups, standards: Mapping[str, Standard] | None = None
     for agent in agents:
         point, lo, hi, n = aggregate[agent]
         nums = [_csv_num(point), _csv_num(lo), _csv_num(hi)] + [""] * (3 * (len(METRICS) - 1))
-        csv.append(",".join([f"IQM({n} splits)", agent, "aggregate", "", "", *nums, csv_notes(agent, None)]))
+        csv.append(",".join([f"IQM({_splits(n)})", agent, "aggregate", "", "", *nums, csv_notes(agent, None)]))
     files["leaderboard.md"] = "\n".join(md) + "\n"
     files["leaderboard.csv"] = "\n".join(csv) + "\n"
     return files
@@ -513,13 +532,10 @@ def write_tables(results: str | Path = "results", include_runs: bool = False,
         raise FileNotFoundError(f"no episode logs (episodes.jsonl[.gz]) under {results / 'logs'}"
                                 + (" other than runs under a language control" if by_language else ""))
     files = build_all(by_language, standards)
-    for optional in (CONTROLS_TABLE, COVERAGE_TABLE, SEEDS_TABLE):
-        if optional not in files and (results / optional).exists():
-            (results / optional).unlink()
     written = []
-    for rel, text in sorted(files.items()):
-        write_atomic(results / rel, text)
-        written.append(results / rel)
+    for rel in sorted({*files, CONTROLS_TABLE, COVERAGE_TABLE, SEEDS_TABLE}):
+        if write_or_remove(results / rel, files.get(rel)):  # an optional table not built is removed
+            written.append(results / rel)
     return written
 
 

@@ -62,7 +62,11 @@ def test_seeds_table_lists_each_seed_and_their_mean(results):
     import shutil
 
     shutil.rmtree(results / "logs/follownet/paper-novel-v0/seed1")
-    assert results / T.SEEDS_TABLE not in T.write_tables(results) and not (results / T.SEEDS_TABLE).exists()
+    for stale in (T.CONTROLS_TABLE, T.COVERAGE_TABLE):  # left from logs that are gone too
+        (results / stale).write_text("stale\n")
+    written = T.write_tables(results)
+    for optional in (T.SEEDS_TABLE, T.CONTROLS_TABLE, T.COVERAGE_TABLE):
+        assert results / optional not in written and not (results / optional).exists()
 
 
 def test_numbers_in_the_tables(results):
@@ -177,9 +181,9 @@ def test_runs_that_are_not_the_splits_standard_are_marked_and_left_out_of_the_iq
     head = lines.index("## Full success by split") + 2
     end = lines.index("", head)
     board = {cells(line)[0]: cells(line) for line in lines[head + 2:end]}
-    assert board["follownet"][1:] == ["100.0", "0.0 †", "100.0 [100.0, 100.0] (1 splits)"]  # the IQM is gen-unseen's
+    assert board["follownet"][1:] == ["100.0", "0.0 †", "100.0 [100.0, 100.0] (1 split)"]  # the IQM is gen-unseen's
     assert board["random"][1:] == ["—", "100.0 †", "— (0 splits)"]
-    assert board["turn-at-wall"][1:3] == ["—", "75.0"] and board["turn-at-wall"][3].endswith(" (1 splits)")
+    assert board["turn-at-wall"][1:3] == ["—", "75.0"] and board["turn-at-wall"][3].endswith(" (1 split)")
     assert ("† not the split's standard run, so not in the IQM across splits: random on paper-novel-v0 (1 robots per"
             " house instead of the split's 2); follownet on paper-novel-v0 (seed 1: 2 of the split's 4 episodes).") in md
     table = (tmp_path / "tables/paper-novel-v0.md").read_text()
@@ -206,13 +210,14 @@ def test_privileged_agents_are_named_so_in_every_leaderboard_table(tmp_path):
     T.write_tables(tmp_path, standards=STANDARDS)
     md = (tmp_path / "leaderboard.md").read_text()
     table = (tmp_path / "tables/paper-novel-v0.md").read_text()
-    assert "| oracle (privileged) | 100.0 | 100.0 [100.0, 100.0] (1 splits) |" in md
+    assert "| oracle (privileged) | 100.0 | 100.0 [100.0, 100.0] (1 split) |" in md
     assert "| oracle (privileged) | 1 | 4 | 100.0 [" in table and "| oracle (privileged) | 1 | 4 |" in md
     assert "| random | 1 | 4 | 0.0 [" in table and "random (privileged)" not in md
     note = "(privileged): an agent given the house, its start pose, the waypoints and every robot's pose"
     assert note in md and note in table and "†" not in md
     csv = (tmp_path / "leaderboard.csv").read_text()
     assert "paper-novel-v0,oracle,measured,1,4," in csv and ",privileged\n" in csv
+    assert "\nIQM(1 split),oracle,aggregate,,,1.000000," in csv and "splits)" not in csv  # one split: singular
 
 
 def test_standards_default_to_the_registered_splits(tmp_path):
@@ -224,7 +229,44 @@ def test_standards_default_to_the_registered_splits(tmp_path):
     write_records(logs / "random/my-split-v0/episodes.jsonl.gz", [rec("my-split-v0", "random", 0, "none")])
     T.write_tables(tmp_path)
     md = (tmp_path / "leaderboard.md").read_text()
-    assert "| forward | — | 0.0 | 0.0 [0.0, 0.0] (1 splits) |" in md
+    assert "| forward | — | 0.0 | 0.0 [0.0, 0.0] (1 split) |" in md
     assert "| random | 0.0 † | 0.0 † | — (0 splits) |" in md
     assert ("random on my-split-v0 (split not registered so its episode set is unknown); random on paper-table1-v0"
             " (29 of the split's 30 episodes)") in md
+
+
+def test_one_function_writes_the_nonstandard_footnote_of_the_leaderboard_and_of_a_split():
+    marked = {("paper-novel-v0", "follownet"): "seed 1: 2 of the split's 4 episodes",
+              ("paper-novel-v0", "random"): "1 robots per house instead of the split's 2",
+              ("gen-unseen-v0", "my-agent"): "2 of the split's 3 episodes"}
+    head = "† not the split's standard run, so not in the IQM across splits: "
+    # by split, then in leaderboard order (random before follownet)
+    assert T.nonstandard_note(marked, name_splits=True) == head + (
+        "my-agent on gen-unseen-v0 (2 of the split's 3 episodes); random on paper-novel-v0 (1 robots per house"
+        " instead of the split's 2); follownet on paper-novel-v0 (seed 1: 2 of the split's 4 episodes).")
+    one_split = {key: why for key, why in marked.items() if key[0] == "paper-novel-v0"}
+    assert T.nonstandard_note(one_split) == head + (
+        "random (1 robots per house instead of the split's 2); follownet (seed 1: 2 of the split's 4 episodes).")
+    assert T.nonstandard_note({}) is None and T.nonstandard_note({}, name_splits=True) is None
+    # split_table's footnote is that function's, of the agents in the table
+    scores = {"random": T.score({0: [rec("paper-novel-v0", "random", 0, "none")]})}
+    lines = T.split_table("paper-novel-v0", scores, [], {"random": "1 of the split's 4 episodes"})
+    assert lines[-2:] == ["", head + "random (1 of the split's 4 episodes)."]
+
+
+def test_fig6_leaves_out_privileged_agents_unless_asked(tmp_path):
+    from benchmark.figures import draw_figures, fig6_agents
+
+    oracle = [rec("paper-novel-v0", "oracle", i, "full", privileged=True) for i in range(4)]
+    random = [rec("paper-novel-v0", "random", i, "none") for i in range(4)]
+    groups = {("paper-novel-v0", "oracle"): {0: oracle}, ("paper-novel-v0", "random"): {0: random}}
+    assert fig6_agents(["oracle", "random", "follownet"], groups) == ["random", "follownet"]
+    assert fig6_agents(["oracle", "random"], {("paper-novel-v0", "oracle"): {0: random}}) == ["oracle", "random"]
+    write_records(tmp_path / "logs/oracle/paper-novel-v0/episodes.jsonl.gz", oracle)
+    write_records(tmp_path / "logs/random/paper-novel-v0/episodes.jsonl.gz", random)
+    default = {p.name: p.read_bytes() for p in draw_figures(tmp_path, splits=["paper-novel-v0"])}
+    asked = {p.name: p.read_bytes() for p in draw_figures(tmp_path, splits=["paper-novel-v0"],
+                                                          agents=["oracle", "random"])}
+    # the oracle is in every figure by default but Fig. 6, and in Fig. 6 too when named
+    assert default.keys() == asked.keys()
+    assert [name for name in default if default[name] != asked[name]] == ["fig6_success_per_word.png"]
