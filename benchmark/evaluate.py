@@ -8,10 +8,11 @@ per house: the split's default unless given); each round is what one house plays
 agent meets the same companions. ``houses`` house slots (default ``min(rounds, 64)``) are stepped
 together by the batched env in eval mode, which plays every round exactly once. With
 ``episodes=N`` only the split's first ``N`` episodes (``split.episodes[:N]``, ``N`` at most the
-split's episode count, else :class:`EvaluateArgumentError`) are played, grouped into rounds by the
-same rule: the whole split's rounds, except that a round holding episodes on both sides of ``N`` is
-cut short (its first episodes play without the later ones, which changes their records; those
-records say so in ``round``, :mod:`benchmark.records`).
+split's episode count, else :class:`EvaluateArgumentError`) are recorded and summarised, but each
+is still played in its round of the whole split: a round holding episodes on both sides of ``N``
+is played whole, and its episodes beyond ``N`` are played as companions and not recorded. An
+episode's companions change its record, so this keeps every record the one the whole split's run
+gives, whatever ``N``.
 
 What is written, in ``out`` (default ``results/runs/<agent>/<split>/``):
 
@@ -39,14 +40,11 @@ An ``out`` that already holds finished episodes is never silently emptied: witho
 record of the same run configuration (agent, split, seed, robots per house, language, privileged;
 a record of another one is a :class:`~benchmark.records.RecordError` naming ``file:line``), also
 those outside the requested episodes: resuming a 100-episode log with ``episodes=10`` plays nothing,
-summarises the first 10 and leaves all 100 records on disk, when no round holds both episode 9 and
-a later one. A resume gives what a fresh run with the same arguments gives, so a kept record must
-have been played in the round this run plays it in: when one was not (a 100-episode log resumed
-with an ``episodes`` that cuts a round, or a cut-short run resumed with a larger one), playing it
-again would leave two different records of one episode, and the call raises a
-:class:`~benchmark.records.RecordError` naming ``file:line``, the episode, both rounds and the
-nearest ``episodes`` values that fit the log, before anything is written. A torn last line (a crash
-while writing) and duplicate records (the first is kept) are dropped.
+summarises the first 10 and leaves all 100 records on disk, and resuming a 10-episode log with the
+whole split plays only the rounds that lack a record (replaying a round's recorded members beside
+the missing ones; the first record of each episode is kept). Since every record is played in its
+whole round, a resume gives what a fresh run with the same arguments gives. A torn last line (a
+crash while writing) and duplicate records (the first is kept) are dropped.
 
 Privileged agents. An agent with ``privileged = True`` is given, in its ``reset`` infos, the house
 itself (``house_map``), its start pose and the waypoints (:func:`agents.oracle.privileged_info`) and, through
@@ -303,8 +301,7 @@ def evaluate(
     An ``out`` holding finished episodes needs ``resume=True`` (keep them, play the rest) or
     ``overwrite=True`` (delete them), else :class:`RunExistsError`; both at once, a negative
     ``seed``, ``robots`` or ``episodes`` below 1 or ``episodes`` above the split's episode count
-    raise :class:`EvaluateArgumentError`, and a resumed log of another configuration, or holding a
-    record played in another round than this run would play it in, a
+    raise :class:`EvaluateArgumentError`, and a resumed log of another configuration a
     :class:`~benchmark.records.RecordError` naming ``file:line``. The returned :class:`Report`'s ``records`` and ``summary`` are those of the
     requested episodes; the log on disk keeps every record of the configuration. Raises
     :class:`AgentError` when the agent misbehaves (finished episodes are kept; call again with
@@ -336,14 +333,12 @@ def evaluate(
                                         f"{_episodes(len(split.episodes))}: give at most {len(split.episodes)}, or "
                                         "leave it out to play them all")
         chosen = dataclasses.replace(split, episodes=split.episodes[: int(episodes)])
-    all_rounds = chosen.rounds(robots)
-    wanted = {e.index for r in all_rounds for e in r}
-    # An episode's companions change its record, so a record is only as good as its round. A run of
-    # the split's first N episodes plays the whole split's rounds, except that a round holding
-    # episodes on both sides of N is cut short: its records say so (``round``) and a resume can tell.
-    whole = _round_of(split.rounds(robots))
-    played_in = _round_of(all_rounds)
-    cut = {index: list(members) for index, members in played_in.items() if members != whole[index]}
+    wanted = {e.index for e in chosen.episodes}
+    # An episode's companions change its record, so every episode is played in its round of the
+    # whole split: a run of the first N plays the whole rounds that hold them, and the companions
+    # beyond N are played but not recorded. So a record is the same whatever --episodes gave it,
+    # and a resume with any --episodes gives what a fresh run gives.
+    all_rounds = [r for r in split.rounds(robots) if any(e.index in wanted for e in r)]
     if out is None:
         out = DEFAULT_RUNS / name / controlled_out(split.name, language)
     out = Path(out)
@@ -351,7 +346,6 @@ def evaluate(
     version = package_version()
 
     kept: dict[int, dict[str, Any]] = {}
-    line_of: dict[int, int] = {}
     if resume and log.exists():
         this_run = {"agent": name, "split": split.name, "seed": int(seed), "robots": robots, "language": language,
                     "privileged": privileged}
@@ -365,8 +359,7 @@ def evaluate(
                 raise RecordError(f"{log}:{i}: cannot resume: the record's {key} is {theirs[key]!r}, this run's is "
                                   f"{this_run[key]!r} (use another --out, or --overwrite to replace the log)")
             if record["episode"] not in kept:  # every valid record stays, also outside this run's episodes
-                kept[record["episode"]], line_of[record["episode"]] = record, i
-        _check_rounds(log, split, robots, kept, line_of, whole, played_in)
+                kept[record["episode"]] = record
         # Rewrite the log with the kept records only (drops a torn last line or duplicates).
         write_records(log, sorted(kept.values(), key=lambda r: r["episode"]))
     elif not resume:
@@ -377,12 +370,12 @@ def evaluate(
         for path in (log, summary_path):
             if path.exists():
                 path.unlink()
-    to_play = [r for r in all_rounds if not all(e.index in kept for e in r)]
+    to_play = [r for r in all_rounds if not all(e.index in kept for e in r if e.index in wanted)]
 
     if to_play:
         try:
             _play(agent, name, split, _fixed_rounds_split(split, to_play), robots, houses, seed, log, kept, version,
-                  progress, language, privileged, cut)
+                  progress, language, privileged, wanted)
         except AgentError as error:
             error.log, error.kept = log, len(kept)  # type: ignore[attr-defined]
             raise
@@ -395,64 +388,6 @@ def evaluate(
     summary = build_summary(records, meta)
     write_atomic(summary_path, json.dumps(summary, indent=1, sort_keys=True, allow_nan=False) + "\n")
     return Report(agent=name, split=split.name, seed=int(seed), out=out, summary=summary, records=records)
-
-
-def _round_of(rounds: Sequence[Sequence[Any]]) -> dict[int, tuple[int, ...]]:
-    """Episode index -> the indices of the episodes of its round (itself included), in round order."""
-    return {e.index: tuple(x.index for x in r) for r in rounds for e in r}
-
-
-def _uncut_episodes(split: Any, robots: int, usable: int) -> list[int]:
-    """The ``episodes`` values ``N`` (``1 <= N <= usable``) for which no round of the whole split
-    holds episodes on both sides of ``N``: a run of the first ``N`` plays whole rounds only."""
-    position = {e.index: p for p, e in enumerate(split.episodes)}
-    last = {}  # position -> the last position of its round
-    for r in split.rounds(robots):
-        end = max(position[e.index] for e in r)
-        last.update((position[e.index], end) for e in r)
-    out, reach = [], -1
-    for n in range(1, min(usable, len(split.episodes)) + 1):
-        reach = max(reach, last[n - 1])
-        if reach < n:
-            out.append(n)
-    return out
-
-
-def _check_rounds(log: Path, split: Any, robots: int, kept: Mapping[int, Mapping[str, Any]],
-                  line_of: Mapping[int, int], whole: Mapping[int, tuple[int, ...]],
-                  played_in: Mapping[int, tuple[int, ...]]) -> None:
-    """Refuse to resume when a kept record of a requested episode was played in another round than
-    this run would play it in.
-
-    Its episode would then have to be played again beside other companions, leaving two different
-    records of it where the log keeps one, and a resume would not give what a fresh run gives. The
-    :class:`~benchmark.records.RecordError` names ``file:line``, the episode, both rounds and the
-    nearest ``--episodes`` values whose rounds the log's records fit.
-    """
-    wrong = [index for index in sorted(played_in) if index in kept
-             and tuple(kept[index].get("round", whole[index])) != played_in[index]]
-    if not wrong:
-        return
-    index = wrong[0]
-    theirs = tuple(kept[index].get("round", whole[index]))
-    # Runs of whole rounds whose records here are all of whole rounds (a record of a cut round,
-    # from an earlier run with a smaller --episodes, fits none beyond it).
-    position = {e.index: p for p, e in enumerate(split.episodes)}
-    marked = [position[i] for i, r in kept.items() if i in whole and tuple(r.get("round", whole[i])) != whole[i]]
-    options = _uncut_episodes(split, robots, min(marked, default=len(split.episodes)))
-    asked = len(played_in)
-    below = [n for n in options if n < asked][-1:]
-    above = [n for n in options if n > asked][:1]
-    hint = " or ".join(f"--episodes {n}" for n in below + above)
-    hint = f"{hint} (the nearest that cut no round and fit the records here), " if hint else ""
-
-    def members(r: tuple[int, ...]) -> str:
-        return "episode " + str(r[0]) if len(r) == 1 else "episodes " + ", ".join(map(str, r))
-
-    raise RecordError(f"{log}:{line_of[index]}: cannot resume: episode {index} was played in a round of {members(theirs)}, "
-                      f"but this run plays it in a round of {members(played_in[index])} ({_robots(robots)} per house): "
-                      f"playing it again would leave two different records of episode {index}; use {hint}--overwrite "
-                      "to replace the log, or another --out")
 
 
 def _robot_poses(env: Any, active: np.ndarray, ids: np.ndarray) -> dict[str, tuple[int, int, int]]:
@@ -469,7 +404,9 @@ def _robot_poses(env: Any, active: np.ndarray, ids: np.ndarray) -> dict[str, tup
 
 def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int | None, seed: int, log: Path,
           kept: dict[int, dict[str, Any]], version: str, progress: bool, language: str, privileged: bool,
-          cut: Mapping[int, list[int]]) -> None:
+          wanted: set[int]) -> None:
+    """Play ``play``'s rounds, appending to ``log`` (and ``kept``) the record of each episode in
+    ``wanted`` not already kept; the other episodes of a round are played as its companions only."""
     from envs.batched import batched_env
 
     rounds = play.rounds(robots)
@@ -486,7 +423,7 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
         if progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=len(by_index), desc=f"{name} on {split.name}", unit="ep", file=sys.stderr,
+            bar = tqdm(total=sum(index in wanted for index in by_index), desc=f"{name} on {split.name}", unit="ep", file=sys.stderr,
                        dynamic_ncols=True, mininterval=0.5)
         done = full = 0
         episode_of: dict[str, int] = {}
@@ -552,6 +489,8 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
                 final, mask = infos["final_info"], np.asarray(infos["_final_info"], dtype=bool)
                 for b in np.flatnonzero(mask):
                     index = int(final["episode"][b])
+                    if index not in wanted:  # a companion from beyond --episodes: played, not recorded
+                        continue
                     episode = by_index[index]
                     record = _record(split, episode, final, b, name, version, seed, oracle)
                     if shown is not None:
@@ -560,8 +499,6 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
                         record["robots"] = robots
                     if privileged:
                         record["privileged"] = True
-                    if index in cut:  # only then: a round of the whole split leaves the records as they were
-                        record["round"] = cut[index]
                     if index not in kept:
                         kept[index] = record
                         append_record(log, record)

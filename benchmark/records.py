@@ -18,11 +18,7 @@ ordinary runs (the hundreds under ``results/logs/``) stay byte-identical: ``robo
 of robots that shared a house, only when it is not the split's default (``split.robots``; a
 record without it was played with the split's default), and ``privileged: true`` only for an
 agent that declared ``privileged = True`` and was given the house, its start pose, the waypoints
-and every robot's pose (a record without it was played from the observations alone). Likewise
-``round``, the indices of the episodes played together in the record's round (itself included), only
-when a run of the split's first N episodes (``--episodes N``) cut that round short, so that its
-companions were not those of the whole split's round (a record without it was played in its round
-of the whole split); a resume keeps a record only for a run that plays it in the same round.
+and every robot's pose (a record without it was played from the observations alone).
 
 Writing: :func:`append_record` appends one line and fsyncs it, so a crash loses at most the
 episode being written; :func:`write_atomic` and :func:`write_records` write a whole file through a
@@ -68,8 +64,8 @@ FIELDS: tuple[str, ...] = (
     "steps", "shortest", "bumps", "return", "outcome", "agent", "version", "seed",
 )
 #: Optional fields, written after the required ones when present.
-#: ``robots``, ``privileged`` and ``round`` are written only when not the usual (see the module docstring).
-OPTIONAL_FIELDS: tuple[str, ...] = ("reference", "language", "shown", "robots", "privileged", "round")
+#: ``robots`` and ``privileged`` are written only when not the usual (see the module docstring).
+OPTIONAL_FIELDS: tuple[str, ...] = ("reference", "language", "shown", "robots", "privileged")
 OUTCOMES: tuple[str, ...] = ("full", "partial", "none")
 
 
@@ -207,10 +203,6 @@ def validate_record(record: Any, where: str = "record") -> dict[str, Any]:
             raise RecordError(f"{where}: a record with 'language' needs 'shown', the text the agent was shown")
     if "robots" in record and not (_is_int(record["robots"]) and record["robots"] >= 1):
         raise bad("robots", "a positive integer (robots per house, written only when not the split's default)")
-    if "round" in record and not (isinstance(record["round"], list) and record["round"]
-                                  and all(_is_int(v) and v >= 0 for v in record["round"])
-                                  and record["episode"] in record["round"]):
-        raise bad("round", "the episode indices of its round, itself included (written only for a round cut short)")
     if "privileged" in record and record["privileged"] is not True:
         raise bad("privileged", "true (written only for a privileged agent, absent otherwise)")
     return record

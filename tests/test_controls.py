@@ -115,8 +115,7 @@ def test_the_oracle_still_solves_every_swapped_episode(novel, tmp_path):
 
 
 def test_resume_refuses_a_log_of_another_control(novel, tmp_path):
-    # 2: the split's first round, so that the whole split can resume it (10 would cut the round of 8 and 11)
-    evaluate(Recorder(), novel, out=tmp_path, progress=False, language="swap", episodes=2)
+    evaluate(Recorder(), novel, out=tmp_path, progress=False, language="swap", episodes=10)
     with pytest.raises(RecordError, match="language is 'swap', this run's is 'given'"):
         evaluate(Recorder(), novel, out=tmp_path, progress=False, resume=True)
     with pytest.raises(RecordError, match="language is 'swap', this run's is 'shuffle'"):

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmark.evaluate import AgentError, evaluate
+from benchmark.evaluate import AgentError, _fixed_rounds_split, evaluate
 from benchmark.records import FIELDS, read_records
 from conftest import fixture_split
 
@@ -134,8 +134,8 @@ def test_episodes_prefix(tmp_path):
     report = evaluate("forward", fixture_split(), episodes=4, out=tmp_path, progress=False)
     assert [r["episode"] for r in report.records] == [0, 1, 2, 3]
     full = evaluate("forward", fixture_split(), out=tmp_path / "all", progress=False)
-    # Episodes 0-2 form the same round either way, so their records are the same.
-    assert report.records[:3] == full.records[:3]
+    # Each episode is played in its round of the whole split, so its record is the same either way.
+    assert report.records == full.records[:4]
 
 
 @pytest.mark.parametrize(
@@ -263,12 +263,11 @@ def test_resume_with_fewer_episodes_keeps_every_record(tmp_path):
     evaluate("forward", fixture_split(), out=tmp_path, progress=False)
     log = tmp_path / "episodes.jsonl"
     whole = log.read_bytes()
-    # 3: the first of the split's two rounds of 3, so a fresh run of 3 plays the same round
-    report = evaluate("forward", fixture_split(), out=tmp_path, resume=True, episodes=3, progress=False)
+    report = evaluate("forward", fixture_split(), out=tmp_path, resume=True, episodes=2, progress=False)
     assert log.read_bytes() == whole  # nothing already computed is lost
-    assert [r["episode"] for r in report.records] == [0, 1, 2]
+    assert [r["episode"] for r in report.records] == [0, 1]
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["episodes"] == 3 and summary["episodes_requested"] == 3 and summary == report.summary
+    assert summary["episodes"] == 2 and summary["episodes_requested"] == 2 and summary == report.summary
     # and resuming the whole split again plays nothing and gives the uninterrupted run's files
     again = evaluate("forward", fixture_split(), out=tmp_path, resume=True, progress=False)
     assert log.read_bytes() == whole and again.summary["episodes"] == 6
@@ -398,47 +397,37 @@ def _records_by_episode(path):
     return {r["episode"]: r for r in read_records(path)}
 
 
-def test_resume_with_an_episodes_that_cuts_a_round_is_refused_and_loses_nothing(tmp_path):
-    # Rounds of the fixture split: (0, 1, 2) and (3, 4, 5). A run of the first 4 episodes plays
-    # episode 3 alone; turn-at-wall's record of it then differs from the one played beside 4 and 5.
-    from benchmark.records import RecordError
-
+def test_episodes_that_straddle_a_round_play_it_whole_so_resumes_give_fresh_runs(tmp_path):
+    # Rounds of the fixture split: (0, 1, 2) and (3, 4, 5). Turn-at-wall's record of episode 3
+    # differs when it plays alone, so a run of the first 4 must play 3 beside 4 and 5 (its round
+    # of the whole split) and record only 0-3.
     split, done = fixture_split(), tmp_path / "done"
-    evaluate("turn-at-wall", split, out=done, progress=False)
-    whole = {name: (done / name).read_bytes() for name in ("episodes.jsonl", "summary.json")}
+    whole = evaluate("turn-at-wall", split, out=done, progress=False)
     fresh = evaluate("turn-at-wall", split, episodes=4, out=tmp_path / "fresh", progress=False)
-    assert fresh.records[3]["round"] == [3] and "round" not in fresh.records[2]
-    alone = {k: v for k, v in fresh.records[3].items() if k != "round"}
-    assert alone != _records_by_episode(done / "episodes.jsonl")[3]  # companions matter: reuse would be wrong
-    with pytest.raises(RecordError, match=r"done/episodes.jsonl:4: cannot resume: episode 3 was played in a round of "
-                                          r"episodes 3, 4, 5, but this run plays it in a round of episode 3 .*"
-                                          r"--episodes 3 or --episodes 6 .*--overwrite"):
-        evaluate("turn-at-wall", split, episodes=4, out=done, resume=True, progress=False)
-    assert {name: (done / name).read_bytes() for name in whole} == whole  # nothing lost, nothing written
-    # the suggested values resume to what fresh runs of them give
-    for n in (3, 6):
-        resumed = evaluate("turn-at-wall", split, episodes=n, out=done, resume=True, progress=False)
-        again = evaluate("turn-at-wall", split, episodes=n, out=tmp_path / f"fresh{n}", progress=False)
-        assert resumed.summary == again.summary and resumed.records == again.records
-        assert (done / "episodes.jsonl").read_bytes() == whole["episodes.jsonl"]
+    assert [r["episode"] for r in read_records(tmp_path / "fresh" / "episodes.jsonl")] == [0, 1, 2, 3]
+    assert fresh.records == whole.records[:4]  # episode 3 as in the whole split's run
+    alone = evaluate("turn-at-wall", _fixed_rounds_split(split, [split.rounds()[0], split.episodes[3:4]]),
+                     out=tmp_path / "alone", progress=False)
+    assert alone.records[3] != whole.records[3]  # companions matter: a round cut short would be wrong
+    # a finished log resumed with 4: nothing played, nothing lost, the fresh run's summary
+    log_bytes = (done / "episodes.jsonl").read_bytes()
+    resumed = evaluate("turn-at-wall", split, episodes=4, out=done, resume=True, progress=False)
+    assert (done / "episodes.jsonl").read_bytes() == log_bytes
+    assert resumed.summary == fresh.summary and resumed.records == fresh.records
+    # and the 4-episode log resumed with the whole split gives the whole run's files, byte for byte
+    evaluate("turn-at-wall", split, out=tmp_path / "fresh", resume=True, progress=False)
+    evaluate("turn-at-wall", split, out=done, overwrite=True, progress=False)
+    for name in ("episodes.jsonl", "summary.json"):
+        assert (tmp_path / "fresh" / name).read_bytes() == (done / name).read_bytes()
 
 
-def test_a_cut_short_run_resumes_to_itself_and_refuses_a_larger_episodes(tmp_path):
-    from benchmark.records import RecordError
-
+def test_an_interrupted_prefix_run_resumes_to_the_fresh_run(tmp_path):
     split, cut, fresh = fixture_split(), tmp_path / "cut", tmp_path / "fresh"
     evaluate("turn-at-wall", split, episodes=4, out=fresh, progress=False)
     evaluate("turn-at-wall", split, episodes=4, out=cut, progress=False)
-    # as if stopped before episode 3 (the cut round) finished
-    log = cut / "episodes.jsonl"
+    log = cut / "episodes.jsonl"  # as if stopped before episode 3 finished
     log.write_text("".join(line for line in log.read_text().splitlines(keepends=True) if '"episode":3,' not in line))
     (cut / "summary.json").unlink()
     evaluate("turn-at-wall", split, episodes=4, out=cut, resume=True, progress=False)
     for name in ("episodes.jsonl", "summary.json"):
         assert (cut / name).read_bytes() == (fresh / name).read_bytes()
-    # episode 3 was played alone: the whole split plays it beside 4 and 5
-    before = log.read_bytes()
-    with pytest.raises(RecordError, match=r"episode 3 was played in a round of episode 3, but this run plays it in a "
-                                          r"round of episodes 3, 4, 5 .*use --episodes 3 \("):
-        evaluate("turn-at-wall", split, out=cut, resume=True, progress=False)
-    assert log.read_bytes() == before
