@@ -19,11 +19,14 @@ AGENTS = ("oracle", "random")
 
 
 def measure(agent: str, split: str, repeats: int = 3, episodes: int | None = None) -> tuple[int, float]:
-    """``(episodes, median seconds)`` of evaluating ``agent`` on ``split``."""
+    """``(episodes, median seconds)`` of evaluating ``agent`` on ``split`` (its first ``episodes``, at
+    most all of them: one count serves splits of different sizes)."""
     from benchmark.evaluate import evaluate
     from envs.splits import load_split
 
     loaded = load_split(split)
+    if episodes is not None:
+        episodes = min(episodes, len(loaded.episodes))
     with tempfile.TemporaryDirectory() as warm:  # warm the caches
         evaluate(agent, loaded, episodes=min(4, len(loaded.episodes)), out=warm, progress=False)
     times, count = [], 0
@@ -54,7 +57,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                              "python -m benchmark splits lists them)")
     parser.add_argument("--agents", nargs="+", default=list(AGENTS),
                         help=f"agent specs to evaluate (default: {' '.join(AGENTS)})")
-    parser.add_argument("--episodes", type=int, default=None, help="only the first N episodes of each split")
+    parser.add_argument("--episodes", type=int, default=None, help="only the first N episodes of each split (all of a smaller split's)")
     args = parser.parse_args(argv)
     try:
         check_arguments(args.agents, args.splits)  # the splits are registered, the agents load

@@ -69,6 +69,17 @@ def test_bench_eval_refuses_bad_names_before_measuring(argv, expected, capsys, m
     _one_error_line(capsys, *expected)
 
 
+def test_bench_eval_plays_at_most_each_splits_episodes(monkeypatch):
+    # one --episodes serves splits of different sizes: a smaller split plays all of its episodes
+    from benchmark import bench_eval
+
+    asked = []
+    monkeypatch.setattr("benchmark.evaluate.evaluate", lambda agent, split, episodes=None, **k: (
+        asked.append((split.name, episodes)), type("R", (), {"summary": {"episodes": episodes}})())[1])
+    assert bench_eval.measure("random", "paper-novel-v0", repeats=1, episodes=150) == (100, pytest.approx(0, abs=60))
+    assert asked[-1] == ("paper-novel-v0", 100)
+
+
 @pytest.mark.parametrize("argv, expected", [
     (["--houses", "nosuch"], ["--houses: unknown house 'nosuch'", "paper-house1", "paper-house2"]),
     (["--houses", "paper-house1", "no/such/house.json"], ["no/such/house.json", "shipped houses: paper-house1"]),
