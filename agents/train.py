@@ -699,13 +699,24 @@ def load_training_state(path: Path) -> dict[str, Any]:
     the file when it cannot be read as one or is not one."""
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
+    except OSError as error:
+        raise ResumeRefused(f"cannot read {path}: {error.strerror or error}") from error
     except Exception as error:  # noqa: BLE001  (other bytes fail in many ways: EOFError, struct.error, ...)
-        raise ResumeRefused(f"{path} is not a training state (torch.load cannot read it)") from error
+        raise ResumeRefused(f"{path} is not a training state (torch.load cannot read it: {_first_line(error)})") from error
     if not isinstance(state, dict):
         raise ResumeRefused(f"{path} is not a training state (it holds a {type(state).__name__})")
     if state.get("format") != STATE_FORMAT:
         raise ResumeRefused(f"{path} is not a training state (format {state.get('format')!r})")
     return state
+
+
+def _first_line(error: BaseException) -> str:
+    """``TypeName: its message's first sentence``, for a one-line refusal (not the advice of torch's
+    weights-only refusal to load the file with ``weights_only=False``)."""
+    kind = type(error).__name__
+    kind = f"{type(error).__module__}.{kind}" if kind == "error" else kind  # struct.error, zlib.error
+    text = str(error).strip().split("\n")[0].split(". ")[0].rstrip(".")
+    return f"{kind}: {text}" if text else kind
 
 
 def _rng_state(rng: np.random.Generator) -> dict[str, Any]:
@@ -813,8 +824,12 @@ def resumable_state(args: Args, split: Any, sizes: dict[str, int], played: dict[
                             "the vocabulary or the registered splits changed): resuming would train on other episodes")
     if not replay_path.exists():
         raise ResumeRefused(f"{state_path} has no {replay_path} beside it: restore the pair, or start afresh")
-    with np.load(replay_path) as data:
-        replay_step = int(data["env_step"]) if "env_step" in data.files else env_step  # older runs lack the field
+    try:
+        with np.load(replay_path) as data:
+            replay_step = int(data["env_step"]) if "env_step" in data.files else env_step  # older runs lack the field
+    except Exception as error:  # noqa: BLE001  (a torn copy fails in many ways: BadZipFile, EOFError, ...)
+        raise ResumeRefused(f"{replay_path} is not a replay buffer (numpy cannot read it: {_first_line(error)}): "
+                            "restore it from the run's last checkpoint, or start afresh") from error
     if replay_step != env_step:
         raise ResumeRefused(f"{replay_path} holds the replay of env step {replay_step} but {state_path} is at env "
                             f"step {env_step}: the run was stopped while checkpointing; restore a matching pair or "

@@ -656,7 +656,9 @@ def _tamper_replay_step(run):
     (_tamper_digest, "state.pt was trained on 'fixture-v0' with digest 0000000000000000, but the same options now give"),
     (_tamper_replay_step, "replay.npz holds the replay of env step 630 but {run}/state.pt is at env step 600"),
     (lambda run: (run / "replay.npz").unlink(), "state.pt has no {run}/replay.npz beside it"),
-], ids=["digest", "replay-step", "no-replay"])
+    (lambda run: (run / "replay.npz").write_bytes((run / "replay.npz").read_bytes()[:100]),  # a torn copy
+     "replay.npz is not a replay buffer (numpy cannot read it: BadZipFile"),
+], ids=["digest", "replay-step", "no-replay", "torn-replay"])
 def test_train_command_refuses_a_resume_found_wrong_only_by_train_in_one_line_touching_nothing(
         tamper, message, saved_run, fixture_registered, tmp_path, capsys):
     """The refusals that need the training split built (its digest) or the replay read come from
@@ -681,11 +683,11 @@ def test_train_command_refuses_a_resume_found_wrong_only_by_train_in_one_line_to
 
 
 @pytest.mark.parametrize("content, found", [
-    (b"not a checkpoint", "torch.load cannot read it"),  # UnpicklingError
-    (b"", "torch.load cannot read it"),  # EOFError
-    (b"junk", "torch.load cannot read it"),  # struct.error
-    ([1, 2], "it holds a list"),
-    ({"format": "something-else"}, "format 'something-else'"),
+    (b"not a checkpoint", "torch.load cannot read it: UnpicklingError: Weights only load failed)"),
+    (b"", "torch.load cannot read it: EOFError)"),
+    (b"junk", "torch.load cannot read it: struct.error: unpack requires a buffer of 4 bytes)"),
+    ([1, 2], "it holds a list)"),
+    ({"format": "something-else"}, "format 'something-else')"),
 ], ids=["garbage", "empty", "short", "list", "other-format"])
 def test_one_loader_refuses_what_is_not_a_training_state_for_train_and_the_command_line(content, found, tmp_path,
                                                                                         capsys, monkeypatch):
@@ -698,7 +700,7 @@ def test_one_loader_refuses_what_is_not_a_training_state_for_train_and_the_comma
     else:
         torch.save(content, run / "state.pt")
     before = _files(run)
-    refusal = f"{run / 'state.pt'} is not a training state ({found})"
+    refusal = f"{run / 'state.pt'} is not a training state ({found}"
     with pytest.raises(ValueError, match=re.escape(refusal)):  # train() without the command line
         train(_tiny_args(tmp_path), split=fixture_split(), eval_split=fixture_split())
     with monkeypatch.context() as patched:
