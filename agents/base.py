@@ -76,7 +76,7 @@ class Agent(Protocol):
     """Anything with ``reset`` and ``act`` as described in this module's docstring."""
 
     def reset(self, infos: Mapping[str, Mapping[str, Any]]) -> None:
-        """Begin episodes for the robots in ``infos`` (robot id -> info: direction, episode, split)."""
+        """Begin episodes for the robots in ``infos`` (robot id -> info: direction, episode, house, split)."""
         ...
 
     def act(self, observations: Mapping[str, Observation]) -> Mapping[str, int]:

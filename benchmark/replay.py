@@ -55,7 +55,10 @@ def _world(record: dict[str, Any]) -> tuple[Any, list]:
 
 
 def replay(record: dict[str, Any], out: str | Path, fps: int = 4, house: Any = None, regions: list | None = None) -> Path:
-    """Write the GIF of one record to ``out``; returns the path."""
+    """Write the GIF of one record to ``out`` at ``fps`` frames (steps) per second; returns the path."""
+    if not 1 <= fps <= 100:
+        raise ValueError(f"fps must be from 1 to 100 (a GIF frame lasts a whole number of "
+                         f"hundredths of a second), got {fps!r}")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -128,8 +131,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("-o", "--out", default=None, help="GIF path (default RUN/replay-<episode>.gif)")
     parser.add_argument("--fps", type=int, default=4, help="frames (steps) per second of the GIF (default: 4)")
     args = parser.parse_args(argv)
-    if args.fps < 1:
-        parser.error(f"--fps must be >= 1, got {args.fps}")
+    if not 1 <= args.fps <= 100:
+        parser.error(f"--fps must be from 1 to 100, got {args.fps}")
     try:
         record = find_record(args.run, args.episode)
     except RecordError as error:

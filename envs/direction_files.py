@@ -198,7 +198,7 @@ def parse_direction_records(data: Any, houses: Mapping[str, House] | Callable[[s
     """Validate a direction-file object and build ``(Direction, metadata)`` pairs, in file order.
 
     ``houses`` maps names to houses (only those are known), or is a function from a name to a House;
-    ``None`` loads shipped houses (or house files) by name with :func:`envs.load_house`. Metadata:
+    ``None`` loads houses by name with :func:`envs.load_house` (shipped, generated, or house files). Metadata:
     ``id, house, task, writer, split_role, table1, why`` (and ``notes`` when given).
     """
     if not isinstance(data, dict):

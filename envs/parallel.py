@@ -57,7 +57,7 @@ info at reset (``info["direction"]``, also ``episode``, its index in the split, 
 split's name, ``house`` and ``direction_id``). When a robot's episode ends its info holds
 ``episode_stats`` (return, steps, bumps, reached, path, outcome).
 
-``benchmark.evaluate`` gives an agent ``direction``, ``episode`` and ``split`` too (the agent
+``benchmark.evaluate`` gives an agent ``direction``, ``episode``, ``house`` and ``split`` too (the agent
 contract, ``agents/base.py``), but never ``direction_id``: under its language controls the text
 shown is not that direction's, so the id would give the true direction away. Training code may use
 ``direction_id``; an agent meant for evaluation must not rely on it.

@@ -13,7 +13,7 @@ truncated at the split's step limit. ``info`` at reset: ``direction`` (text), ``
 index), ``split`` (the split's name), ``house``, ``direction_id``; at the end of an episode also
 ``episode_stats`` (return, steps, bumps, reached, path, outcome).
 
-``benchmark.evaluate`` gives an agent ``direction``, ``episode`` and ``split`` too (the agent
+``benchmark.evaluate`` gives an agent ``direction``, ``episode``, ``house`` and ``split`` too (the agent
 contract, ``agents/base.py``), but never ``direction_id`` (under its language controls the text
 shown is not that direction's): training code may use ``direction_id``, an agent meant for
 evaluation must not rely on it.

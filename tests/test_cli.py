@@ -187,6 +187,15 @@ def test_every_evaluator_takes_progress_and_no_progress(module, default, monkeyp
     assert f"(default: {'shown' if default else 'hidden'}" in help_text
 
 
+@pytest.mark.parametrize("fps", [0, 101])
+def test_replay_refuses_an_fps_a_gif_cannot_hold(fps, tmp_path):
+    from benchmark.replay import replay
+
+    with pytest.raises(ValueError, match=f"fps must be from 1 to 100 .*got {fps}"):
+        replay({"path": [[0, 0, 0]]}, tmp_path / "x.gif", fps=fps)
+    assert not (tmp_path / "x.gif").exists()
+
+
 def test_replay_fps_has_help_with_its_default(capsys):
     from benchmark import replay
 

@@ -113,8 +113,8 @@ def test_agents_leave_when_their_episode_ends_and_spaces_are_cached():
     assert infos["robot_0"]["episode_stats"]["outcome"] == "none"
 
 
-# what benchmark.evaluate gives an agent at reset (agents/base.py); the envs add house and direction_id
-EVALUATOR_KEYS = {"direction", "episode", "split"}
+# what benchmark.evaluate gives an agent at reset (agents/base.py); the envs add direction_id
+EVALUATOR_KEYS = {"direction", "episode", "house", "split"}
 
 
 def test_reset_infos_hold_the_evaluators_keys_and_the_split_name():

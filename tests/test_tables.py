@@ -257,8 +257,12 @@ def test_one_function_writes_the_nonstandard_footnote_of_the_leaderboard_and_of_
 def test_fig6_leaves_out_privileged_agents_unless_asked(tmp_path):
     from benchmark.figures import draw_figures, fig6_agents
 
-    oracle = [rec("paper-novel-v0", "oracle", i, "full", privileged=True) for i in range(4)]
-    random = [rec("paper-novel-v0", "random", i, "none") for i in range(4)]
+    from benchmark import metrics as M
+
+    # 6 episodes of one direction: each of its words is in >= 5 episodes, so Fig. 6 draws bars for them
+    oracle = [rec("paper-novel-v0", "oracle", i, "full", privileged=True) for i in range(6)]
+    random = [rec("paper-novel-v0", "random", i, "none") for i in range(6)]
+    assert M.by_word(oracle, min_count=5) and M.by_word(random, min_count=5)
     groups = {("paper-novel-v0", "oracle"): {0: oracle}, ("paper-novel-v0", "random"): {0: random}}
     assert fig6_agents(["oracle", "random", "follownet"], groups) == ["random", "follownet"]
     assert fig6_agents(["oracle", "random"], {("paper-novel-v0", "oracle"): {0: random}}) == ["oracle", "random"]
