@@ -112,6 +112,8 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
         self._np_random_seed = seed
         self.robot_ids = np.asarray([f"h{b // N}/robot_{b % N}" for b in range(B)])
         self._split_names = np.full(B, self.split.name)  # the faces' info["split"], per slot like robot_id
+        for shared in (self.robot_ids, self._split_names):  # the same arrays in every step's infos: read-only
+            shared.setflags(write=False)
 
         # episodes as arrays (engine indices)
         eps = self.split.episodes

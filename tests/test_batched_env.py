@@ -34,6 +34,8 @@ def test_contract_shapes_spaces_and_metadata():
     texts = {d.text for d in env.split.directions.values()}
     assert all(t in texts for t in infos["direction"])
     assert infos["split"].tolist() == [env.split.name] * 6  # as the other faces' info["split"]
+    # the same arrays at every step, so read-only: a consumer cannot corrupt the next infos through them
+    assert not infos["split"].flags.writeable and not infos["robot_id"].flags.writeable
     # robots of one house start on distinct nodes
     poses = env.engine.pose.reshape(2, 3, 3)
     for k in range(2):
