@@ -143,7 +143,8 @@ def nonstandard(split: str, by_seed: Mapping[int, list[dict[str, Any]]],
             reasons.append(what if len(by_seed) == 1 else f"seed {seed}: {what}")
     robots = sorted({robots_of(r, standard.robots) for recs in by_seed.values() for r in recs})
     if robots != [standard.robots]:
-        reasons.append(f"{' and '.join(map(str, robots))} robots per house instead of the split's {standard.robots}")
+        noun = "robot" if list(robots) == [1] else "robots"
+        reasons.append(f"{' and '.join(map(str, robots))} {noun} per house instead of the split's {standard.robots}")
     return "; ".join(reasons) or None
 
 

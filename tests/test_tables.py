@@ -184,19 +184,19 @@ def test_runs_that_are_not_the_splits_standard_are_marked_and_left_out_of_the_iq
     assert board["follownet"][1:] == ["100.0", "0.0 †", "100.0 [100.0, 100.0] (1 split)"]  # the IQM is gen-unseen's
     assert board["random"][1:] == ["—", "100.0 †", "— (0 splits)"]
     assert board["turn-at-wall"][1:3] == ["—", "75.0"] and board["turn-at-wall"][3].endswith(" (1 split)")
-    assert ("† not the split's standard run, so not in the IQM across splits: random on paper-novel-v0 (1 robots per"
+    assert ("† not the split's standard run, so not in the IQM across splits: random on paper-novel-v0 (1 robot per"
             " house instead of the split's 2); follownet on paper-novel-v0 (seed 1: 2 of the split's 4 episodes).") in md
     table = (tmp_path / "tables/paper-novel-v0.md").read_text()
     rows = {cells(line)[0]: cells(line) for line in table.splitlines() if line.startswith("| ") and "agent" not in line}
     assert {"random †", "turn-at-wall", "follownet †"} <= set(rows) and rows["follownet †"][1:3] == ["2", "6"]
-    assert ("† not the split's standard run, so not in the IQM across splits: random (1 robots per house instead of"
+    assert ("† not the split's standard run, so not in the IQM across splits: random (1 robot per house instead of"
             " the split's 2); follownet (seed 1: 2 of the split's 4 episodes).") in table
     assert "## paper-novel-v0" in md and "| random † |" in md.split("## paper-novel-v0")[1]
     assert "| follownet |" in (tmp_path / "tables/gen-unseen-v0.md").read_text()  # standard there: no mark
     csv = (tmp_path / "leaderboard.csv").read_text().splitlines()
     assert csv[0].endswith(",notes")
     assert any(line.startswith("paper-novel-v0,random,measured,1,4,") and
-               line.endswith(",not standard: 1 robots per house instead of the split's 2") for line in csv)
+               line.endswith(",not standard: 1 robot per house instead of the split's 2") for line in csv)
     assert any(line.startswith("gen-unseen-v0,follownet,measured,") and line.endswith(",") for line in csv)
     assert all(len(line.split(",")) == len(csv[0].split(",")) for line in csv)
 
@@ -237,7 +237,7 @@ def test_standards_default_to_the_registered_splits(tmp_path):
 
 def test_one_function_writes_the_nonstandard_footnote_of_the_leaderboard_and_of_a_split():
     marked = {("paper-novel-v0", "follownet"): "seed 1: 2 of the split's 4 episodes",
-              ("paper-novel-v0", "random"): "1 robots per house instead of the split's 2",
+              ("paper-novel-v0", "random"): "1 robot per house instead of the split's 2",
               ("gen-unseen-v0", "my-agent"): "2 of the split's 3 episodes"}
     head = "† not the split's standard run, so not in the IQM across splits: "
     # by split, then in leaderboard order (random before follownet)
@@ -246,7 +246,7 @@ def test_one_function_writes_the_nonstandard_footnote_of_the_leaderboard_and_of_
         " instead of the split's 2); follownet on paper-novel-v0 (seed 1: 2 of the split's 4 episodes).")
     one_split = {key: why for key, why in marked.items() if key[0] == "paper-novel-v0"}
     assert T.nonstandard_note(one_split) == head + (
-        "random (1 robots per house instead of the split's 2); follownet (seed 1: 2 of the split's 4 episodes).")
+        "random (1 robot per house instead of the split's 2); follownet (seed 1: 2 of the split's 4 episodes).")
     assert T.nonstandard_note({}) is None and T.nonstandard_note({}, name_splits=True) is None
     # split_table's footnote is that function's, of the agents in the table
     scores = {"random": T.score({0: [rec("paper-novel-v0", "random", 0, "none")]})}
