@@ -242,7 +242,7 @@ def test_one_function_writes_the_nonstandard_footnote_of_the_leaderboard_and_of_
     head = "† not the split's standard run, so not in the IQM across splits: "
     # by split, then in leaderboard order (random before follownet)
     assert T.nonstandard_note(marked, name_splits=True) == head + (
-        "my-agent on gen-unseen-v0 (2 of the split's 3 episodes); random on paper-novel-v0 (1 robots per house"
+        "my-agent on gen-unseen-v0 (2 of the split's 3 episodes); random on paper-novel-v0 (1 robot per house"
         " instead of the split's 2); follownet on paper-novel-v0 (seed 1: 2 of the split's 4 episodes).")
     one_split = {key: why for key, why in marked.items() if key[0] == "paper-novel-v0"}
     assert T.nonstandard_note(one_split) == head + (
