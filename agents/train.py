@@ -419,9 +419,18 @@ class ReplayBuffer:
         return out
 
     def load_state(self, data: Any) -> None:
-        """Inverse of :meth:`state` (also reads the older files that stored every record's images)."""
+        """Inverse of :meth:`state` (also reads the older files that stored every record's images).
+
+        Raises ``ValueError`` naming the arrays that are missing, or the first whose shape or
+        indices do not fit this buffer; the buffer is changed only once every array is known to fit."""
+        compact = "views_semantic" in data  # a dict or an npz file
+        needed = [name for name in self.ARRAYS if name not in self.IMAGES] + ["counters", "tokens"]
+        needed += ["views_semantic", "views_depth", *self.VIEW_INDEX] if compact else list(self.IMAGES)
+        missing = [name for name in needed if name not in data]
+        if missing:
+            raise ValueError(f"replay arrays missing: {', '.join(map(repr, missing))}")
         arrays = {name: data[name] for name in self.ARRAYS if name not in self.IMAGES}
-        if "views_semantic" in data:  # a dict or an npz file
+        if compact:
             views_semantic, views_depth = data["views_semantic"], data["views_depth"]
             if views_depth.shape != views_semantic.shape:
                 raise ValueError(f"replay arrays 'views_semantic' {views_semantic.shape} and 'views_depth' "
@@ -436,11 +445,15 @@ class ReplayBuffer:
         else:
             arrays.update({name: data[name] for name in self.IMAGES})
         for name in self.ARRAYS:
-            value = arrays[name]
-            if value.shape != getattr(self, name).shape:
-                raise ValueError(f"replay array {name!r} has shape {value.shape}, expected {getattr(self, name).shape}")
-            getattr(self, name)[...] = value
-        self.pos, self.size, self.f_pos = (int(v) for v in data["counters"])
+            if arrays[name].shape != getattr(self, name).shape:
+                raise ValueError(f"replay array {name!r} has shape {arrays[name].shape}, expected "
+                                 f"{getattr(self, name).shape}")
+        counters = np.asarray(data["counters"])
+        if counters.shape != (3,) or not np.issubdtype(counters.dtype, np.integer):
+            raise ValueError(f"replay array 'counters' must be 3 integers, got {counters.dtype} {counters.shape}")
+        for name in self.ARRAYS:
+            getattr(self, name)[...] = arrays[name]
+        self.pos, self.size, self.f_pos = (int(v) for v in counters)
         self.tokens = [row.copy() for row in data["tokens"]]
         self._token_index = {row.tobytes(): i for i, row in enumerate(self.tokens)}
 
@@ -707,7 +720,19 @@ def load_training_state(path: Path) -> dict[str, Any]:
         raise ResumeRefused(f"{path} is not a training state (it holds a {type(state).__name__})")
     if state.get("format") != STATE_FORMAT:
         raise ResumeRefused(f"{path} is not a training state (format {state.get('format')!r})")
+    wrong = [f"{key!r} ({'missing' if key not in state else type(state[key]).__name__ + ', not ' + kind.__name__})"
+             for key, kind in STATE_KEYS.items()
+             if not isinstance(state.get(key), kind) or (kind is int and isinstance(state[key], bool))]
+    if wrong:
+        raise ResumeRefused(f"{path} is not a whole training state: {', '.join(wrong)}; restore it from the run's "
+                            "last checkpoint, or start afresh")
     return state
+
+
+#: What :func:`_train` restores from every training state, and the type each must have.
+STATE_KEYS: dict[str, type] = {"online": dict, "target": dict, "optimizer": dict, "rng": dict,
+                               "torch_rng": torch.Tensor, "env_step": int, "updates": int, "stats": dict,
+                               "csv_bytes": int}
 
 
 def _first_line(error: BaseException) -> str:
@@ -717,6 +742,14 @@ def _first_line(error: BaseException) -> str:
     kind = f"{type(error).__module__}.{kind}" if kind == "error" else kind  # struct.error, zlib.error
     text = str(error).strip().split("\n")[0].split(". ")[0].rstrip(".")
     return f"{kind}: {text}" if text else kind
+
+
+def _brief(error: BaseException, limit: int = 300) -> str:
+    """``TypeName: message`` on one line, cut to about ``limit`` characters (torch's state-dict errors
+    list every mismatched tensor over many lines)."""
+    text = " ".join(str(error).split())
+    text = text if len(text) <= limit else text[:limit].rsplit(" ", 1)[0] + " ..."
+    return f"{type(error).__name__}: {text}" if text else type(error).__name__
 
 
 def _rng_state(rng: np.random.Generator) -> dict[str, Any]:
@@ -798,8 +831,10 @@ def check_resumed_args(saved: dict[str, Any], args: Args, state_path: Path, env_
     return f"resuming {state_path} at env step {env_step} with changed options: {'; '.join(changed)}{moved}"
 
 
-def resumable_state(args: Args, split: Any, sizes: dict[str, int], played: dict[str, str]) -> dict[str, Any] | None:
-    """The state in ``<out>/state.pt`` that this run continues, or None when it starts afresh.
+def resumable_state(args: Args, split: Any, sizes: dict[str, int],
+                    played: dict[str, str]) -> tuple[dict[str, Any] | None, str]:
+    """The state in ``<out>/state.pt`` that this run continues (None when it starts afresh), and the
+    note to print about its changed resumable options ("" when none changed).
 
     ``split`` is the training split before any augmentation, ``sizes`` its :func:`resolved_sizes`
     and ``played`` the name and digest of the split the env will play. Raises
@@ -807,13 +842,13 @@ def resumable_state(args: Args, split: Any, sizes: dict[str, int], played: dict[
     (:func:`load_training_state`), trained with options that cannot change
     (:func:`check_resumed_args`), trained on other episodes than the same options now give, or
     beside a ``replay.npz`` of another env step (the run was stopped between the two renames of
-    :func:`save_state`). Reads only; once every check has passed, prints the note about changed
-    resumable options to stderr.
+    :func:`save_state`). Reads only and prints nothing: :func:`_train` prints the note once the
+    state and the replay are restored, since either can still be refused then.
     """
     out = Path(args.out)
     state_path, replay_path = out / "state.pt", out / "replay.npz"
     if not (args.resume and state_path.exists()):
-        return None
+        return None, ""
     state = load_training_state(state_path)
     env_step = int(state["env_step"])
     note = check_resumed_args(state.get("args", {}), args, state_path, env_step, split, sizes)
@@ -834,9 +869,7 @@ def resumable_state(args: Args, split: Any, sizes: dict[str, int], played: dict[
         raise ResumeRefused(f"{replay_path} holds the replay of env step {replay_step} but {state_path} is at env "
                             f"step {env_step}: the run was stopped while checkpointing; restore a matching pair or "
                             "start afresh")
-    if note:
-        print(note, file=sys.stderr)
-    return state
+    return state, note
 
 
 def save_state(path: Path, payload: dict[str, Any], replay: ReplayBuffer) -> None:
@@ -890,7 +923,7 @@ def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: E
     sizes = resolved_sizes(vars(args), base_split, train_split.step_limit)  # its limit is the resolved one
     # What the env plays, so a resumed run can tell if an augmentation would now give other episodes.
     played = {"train_split": train_split.name, "train_split_digest": split_digest(train_split)}
-    state = resumable_state(args, base_split, sizes, played)  # refused before anything is built or written
+    state, note = resumable_state(args, base_split, sizes, played)  # refused before anything is built
     held_out = resolve_split(eval_split if eval_split is not None else args.eval_split)
     robots, houses = sizes["robots"], sizes["houses"]
     env = batched_env(train_split, houses=houses, robots=robots, seed=args.seed, mode="train", copy=False)
@@ -918,17 +951,27 @@ def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: E
     env_step = updates = 0
     stats = {"episodes": 0, "return": 0.0, "length": 0, "full": 0, "partial": 0, "loss": 0.0, "q": 0.0, "n_loss": 0}
     csv_len = None
-    if state is not None:
-        online.load_state_dict(state["online"])
-        target.load_state_dict(state["target"])
-        optimizer.load_state_dict(state["optimizer"])
-        rng.bit_generator.state = state["rng"]
-        torch.set_rng_state(state["torch_rng"])
+    if state is not None:  # still refused, naming the file, if its contents do not fit this run
+        try:
+            online.load_state_dict(state["online"])
+            target.load_state_dict(state["target"])
+            optimizer.load_state_dict(state["optimizer"])
+            rng.bit_generator.state = state["rng"]
+            torch.set_rng_state(state["torch_rng"])
+        except (RuntimeError, ValueError, KeyError, TypeError) as error:
+            raise ResumeRefused(f"{out / 'state.pt'} does not fit this run's networks or random state "
+                                f"({_brief(error)}): restore it from the run's last checkpoint, or start afresh") from error
         env_step, updates = int(state["env_step"]), int(state["updates"])
         stats = dict(state["stats"])
         csv_len = int(state["csv_bytes"])
-        with np.load(out / "replay.npz") as data:
-            replay.load_state(data)
+        try:
+            with np.load(out / "replay.npz") as data:
+                replay.load_state(data)
+        except (ValueError, TypeError, KeyError) as error:
+            raise ResumeRefused(f"{out / 'replay.npz'} does not fit this run's replay buffer ({_brief(error)}): "
+                                "restore it from the run's last checkpoint, or start afresh") from error
+        if note:
+            print(note, file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
     logger = Logger(out, csv_len, args.tensorboard)
 

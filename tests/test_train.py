@@ -581,7 +581,9 @@ def _saved_state(out, **over):
 
     args = Args(out=str(out), **over)
     out.mkdir(parents=True)
-    torch.save({"format": STATE_FORMAT, "env_step": 600, "args": dataclasses.asdict(args)}, out / "state.pt")
+    whole = {"online": {}, "target": {}, "optimizer": {}, "rng": {}, "torch_rng": torch.get_rng_state(),
+             "updates": 0, "stats": {}, "csv_bytes": 0}  # the keys the loader asks for; never restored here
+    torch.save({"format": STATE_FORMAT, "env_step": 600, "args": dataclasses.asdict(args), **whole}, out / "state.pt")
     return (out / "state.pt").read_bytes()
 
 
@@ -652,13 +654,47 @@ def _tamper_replay_step(run):
         np.savez(fh, **arrays)
 
 
+def _tamper_state(change):
+    def tamper(run):
+        state = torch.load(run / "state.pt", weights_only=True)
+        change(state)
+        torch.save(state, run / "state.pt")
+    return tamper
+
+
+def _tamper_replay(change):
+    def tamper(run):
+        with np.load(run / "replay.npz") as data:
+            arrays = {name: data[name] for name in data.files}
+        change(arrays)
+        with open(run / "replay.npz", "wb") as fh:
+            np.savez(fh, **arrays)
+    return tamper
+
+
+def _shrink_first_weight(state):
+    name = next(iter(state["online"]))
+    state["online"][name] = state["online"][name][:1]
+
+
 @pytest.mark.parametrize("tamper, message", [
     (_tamper_digest, "state.pt was trained on 'fixture-v0' with digest 0000000000000000, but the same options now give"),
     (_tamper_replay_step, "replay.npz holds the replay of env step 630 but {run}/state.pt is at env step 600"),
     (lambda run: (run / "replay.npz").unlink(), "state.pt has no {run}/replay.npz beside it"),
     (lambda run: (run / "replay.npz").write_bytes((run / "replay.npz").read_bytes()[:100]),  # a torn copy
      "replay.npz is not a replay buffer (numpy cannot read it: BadZipFile"),
-], ids=["digest", "replay-step", "no-replay", "torn-replay"])
+    (_tamper_state(_shrink_first_weight), "state.pt does not fit this run's networks or random state (RuntimeError: "
+     "Error(s) in loading state_dict for FollowNet: size mismatch for"),
+    (_tamper_state(lambda state: state.update(rng={"bit_generator": "MT19937"})),
+     "state.pt does not fit this run's networks or random state (ValueError: state must be for a PCG64 RNG)"),
+    (_tamper_replay(lambda arrays: [arrays.pop("valid"), arrays.pop("counters")]),
+     "replay.npz does not fit this run's replay buffer (ValueError: replay arrays missing: 'valid', 'counters')"),
+    (_tamper_replay(lambda arrays: arrays.update(reward=arrays["reward"][:-1])),
+     "replay.npz does not fit this run's replay buffer (ValueError: replay array 'reward' has shape"),
+    (_tamper_replay(lambda arrays: arrays.update(counters=arrays["counters"][:2])),
+     "replay.npz does not fit this run's replay buffer (ValueError: replay array 'counters' must be 3 integers"),
+], ids=["digest", "replay-step", "no-replay", "torn-replay", "weight-shape", "rng", "replay-arrays-missing",
+        "replay-shape", "replay-counters"])
 def test_train_command_refuses_a_resume_found_wrong_only_by_train_in_one_line_touching_nothing(
         tamper, message, saved_run, fixture_registered, tmp_path, capsys):
     """The refusals that need the training split built (its digest) or the replay read come from
@@ -712,6 +748,27 @@ def test_one_loader_refuses_what_is_not_a_training_state_for_train_and_the_comma
     assert _files(run) == before
     with pytest.raises(trainer.ResumeRefused, match=re.escape(refusal)):  # both come from the one loader
         trainer.load_training_state(run / "state.pt")
+
+
+@pytest.mark.parametrize("change, found", [
+    (lambda state: [state.pop("optimizer"), state.pop("csv_bytes")], "'optimizer' (missing), 'csv_bytes' (missing)"),
+    (lambda state: state.update(env_step="600", updates=True), "'env_step' (str, not int), 'updates' (bool, not int)"),
+], ids=["missing", "wrong-type"])
+def test_a_state_missing_what_train_restores_is_refused_by_the_loader_naming_it(change, found, saved_run, tmp_path,
+                                                                                 capsys):
+    import agents.train as trainer
+
+    run = tmp_path / "run"
+    shutil.copytree(saved_run, run)
+    _tamper_state(change)(run)
+    before = _files(run)
+    refusal = f"{run / 'state.pt'} is not a whole training state: {found}; restore it from the run's last checkpoint"
+    with pytest.raises(trainer.ResumeRefused, match=re.escape(refusal)):
+        train(_tiny_args(tmp_path), split=fixture_split(), eval_split=fixture_split())
+    assert trainer.main(["--out", str(run), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: --out {run}: {refusal}") and len(err.strip().splitlines()) == 1
+    assert _files(run) == before
 
 
 def test_train_command_keeps_the_traceback_of_an_error_while_training(tmp_path, monkeypatch):
