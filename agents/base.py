@@ -55,11 +55,12 @@ submission: its records and ``summary.json`` say ``privileged``, and ``benchmark
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
+from collections.abc import Mapping
 
 import numpy as np
 
-__all__ = ["ACTIONS", "Agent", "FORWARD", "LEFT", "Observation", "REFERENCE_AGENTS", "RIGHT", "episode_rng"]
+__all__ = ["ACTIONS", "FORWARD", "LEFT", "REFERENCE_AGENTS", "RIGHT", "Agent", "Observation", "episode_rng"]
 
 LEFT, FORWARD, RIGHT = 0, 1, 2
 #: Action id -> meaning.

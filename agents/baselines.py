@@ -7,7 +7,8 @@ on which robots were batched with it or on where an interrupted evaluation resum
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from typing import Any
+from collections.abc import Mapping
 
 import numpy as np
 

@@ -27,7 +27,8 @@ import sys
 import sysconfig
 import traceback
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 __all__ = ["REGISTERED", "AgentSpecError", "agent_name", "load_agent"]
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import importlib
 import sys
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 COMMANDS: dict[str, str] = {
     "evaluate": "benchmark.evaluate",

@@ -10,7 +10,7 @@ import statistics
 import sys
 import tempfile
 import time
-from typing import Sequence
+from collections.abc import Sequence
 
 __all__ = ["main", "measure"]
 

@@ -33,12 +33,22 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 
-__all__ = ["CONTROL_SPLITS", "ControlError", "LANGUAGE_CONTROLS", "ShownDirections", "check_control", "controlled_out", "reference_log",
-           "run_controls", "main"]
+__all__ = [
+    "CONTROL_SPLITS",
+    "LANGUAGE_CONTROLS",
+    "ControlError",
+    "ShownDirections",
+    "check_control",
+    "controlled_out",
+    "main",
+    "reference_log",
+    "run_controls",
+]
 
 #: The language an agent is shown; ``given`` is the normal evaluation.
 LANGUAGE_CONTROLS: tuple[str, ...] = ("given", "swap", "shuffle")

@@ -25,7 +25,8 @@ agents', :func:`benchmark.reference.trained_on`).
 from __future__ import annotations
 
 from collections import defaultdict
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any
+from collections.abc import Callable, Iterable, Mapping, Sequence
 
 from envs.splits import training_splits
 

@@ -78,7 +78,8 @@ import sys
 import types
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -87,8 +88,18 @@ from benchmark.controls import LANGUAGE_CONTROLS, ControlError, ShownDirections,
 from benchmark.records import (RecordError, append_record, make_record, read_records, robots_of, write_atomic,
                                write_records)
 
-__all__ = ["AgentError", "DEFAULT_RUNS", "EvaluateArgumentError", "MAX_HOUSES", "Report", "RunExistsError", "evaluate",
-           "main", "package_version", "summary_row"]
+__all__ = [
+    "DEFAULT_RUNS",
+    "MAX_HOUSES",
+    "AgentError",
+    "EvaluateArgumentError",
+    "Report",
+    "RunExistsError",
+    "evaluate",
+    "main",
+    "package_version",
+    "summary_row",
+]
 
 DEFAULT_RUNS = Path("results") / "runs"
 MAX_HOUSES = 64

@@ -27,7 +27,8 @@ import os
 import sys
 from collections import defaultdict
 from pathlib import Path
-from typing import Any, Collection, Mapping, Sequence
+from typing import Any
+from collections.abc import Collection, Mapping, Sequence
 
 import numpy as np
 
@@ -106,7 +107,7 @@ def fig4b(data: Mapping[str, Mapping[str, list]], splits: Sequence[str], path: P
     """Fraction-of-waypoints histograms (the paper's Fig. 4b)."""
     agents = _agents(data, splits)
     colors = _colors(agents)
-    paper = [r for r in paper_results()]
+    paper = list(paper_results())
     fig, axes = _grid(len(splits))
     for ax, split in zip(axes, splits):
         present = [a for a in agents if a in data[split]]

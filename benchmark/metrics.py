@@ -33,7 +33,8 @@ from __future__ import annotations
 import math
 import re
 from collections import defaultdict
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any
+from collections.abc import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -56,8 +57,8 @@ __all__ = [
     "path_length",
     "sdtw",
     "spl",
-    "stratified_bootstrap_interval",
     "steps_of_successful",
+    "stratified_bootstrap_interval",
     "summarize",
     "tokenize",
     "turn_fraction",

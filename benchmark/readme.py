@@ -29,7 +29,7 @@ import difflib
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from collections.abc import Sequence
 
 from benchmark.records import write_atomic
 from benchmark.tables import AGENT_ORDER, PRIVILEGED

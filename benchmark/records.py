@@ -39,7 +39,8 @@ import math
 import os
 import secrets
 from pathlib import Path
-from typing import Any, Iterable, Iterator, Sequence
+from typing import Any
+from collections.abc import Iterable, Iterator, Sequence
 
 __all__ = [
     "FIELDS",

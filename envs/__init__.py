@@ -9,8 +9,17 @@ from __future__ import annotations
 from envs.catalog import NUM_CLASSES, SEMANTIC_CLASSES
 from envs.house import House, HouseFormatError, load_house
 
-__all__ = ["House", "HouseFormatError", "NUM_CLASSES", "SEMANTIC_CLASSES", "batched_env", "generate_house", "load_house",
-           "make", "parallel_env"]
+__all__ = [
+    "NUM_CLASSES",
+    "SEMANTIC_CLASSES",
+    "House",
+    "HouseFormatError",
+    "batched_env",
+    "generate_house",
+    "load_house",
+    "make",
+    "parallel_env",
+]
 
 
 def generate_house(rng, **params) -> House:

@@ -28,7 +28,8 @@ the env's own buffers instead, overwritten by the next step (faster; copy what y
 from __future__ import annotations
 
 import sys
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 import gymnasium
 import numpy as np

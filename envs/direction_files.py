@@ -39,7 +39,8 @@ import json
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any
+from collections.abc import Callable, Mapping
 
 from envs.directions import Direction, Step
 from envs.house import House, load_house

@@ -45,7 +45,8 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -347,7 +348,7 @@ class Engine:
 
     @classmethod
     def from_split(cls, split: Any, slots: int, robots: int, step_limit: int | None = None,
-                   camera: Any = None, vocabulary: Any = None, sprites: Any = "default") -> "Engine":
+                   camera: Any = None, vocabulary: Any = None, sprites: Any = "default") -> Engine:
         """An engine over every house and direction of ``split`` (houses and directions in split order).
 
         ``engine.house_index[name]`` / ``engine.direction_index[id]`` map names to indices.

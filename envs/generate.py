@@ -40,7 +40,7 @@ import math
 import sys
 from collections import deque
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 

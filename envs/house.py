@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
-from typing import Any, Iterable, Iterator
+from typing import Any
+from collections.abc import Iterable, Iterator
 
 import numpy as np
 
@@ -297,7 +298,7 @@ class House:
         return json.dumps(self.to_dict(), indent=indent)
 
     @classmethod
-    def from_json(cls, text: str, source: str = "<string>") -> "House":
+    def from_json(cls, text: str, source: str = "<string>") -> House:
         try:
             data = json.loads(text)
         except json.JSONDecodeError as error:
@@ -305,7 +306,7 @@ class House:
         return cls.from_dict(data, source=source)
 
     @classmethod
-    def from_dict(cls, data: Any, source: str = "<dict>") -> "House":
+    def from_dict(cls, data: Any, source: str = "<dict>") -> House:
         """Build and validate a house; errors name the source, the field and the problem."""
         v = _Validator(source)
         v.check(isinstance(data, dict), "", f"expected a JSON object, got {type(data).__name__}")

@@ -16,7 +16,7 @@ from collections import Counter
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import Iterable, Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 
@@ -60,13 +60,13 @@ class Vocabulary:
         self.unknown: Counter[str] = Counter()
 
     @classmethod
-    def from_corpus(cls, texts: Iterable[str]) -> "Vocabulary":
+    def from_corpus(cls, texts: Iterable[str]) -> Vocabulary:
         """``<pad>``, ``<unk>``, then the sorted distinct tokens of ``texts``."""
         words = {token for text in texts for token in tokenize(text)}
         return cls([PAD, UNK, *sorted(words - {PAD, UNK})])
 
     @classmethod
-    def load(cls, path: str | Path | None = None) -> "Vocabulary":
+    def load(cls, path: str | Path | None = None) -> Vocabulary:
         """Read a vocabulary file (one token per line); the shipped one by default."""
         path = vocab_path() if path is None else Path(path)
         lines = path.read_text(encoding="utf-8").splitlines()

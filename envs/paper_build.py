@@ -20,7 +20,8 @@ import argparse
 import json
 from collections import deque
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
+from collections.abc import Iterable, Sequence
 
 from envs.house import DELTAS, OUTSIDE, House, edge_key, house_path, load_house
 

@@ -41,7 +41,7 @@ import re
 import weakref
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -340,7 +340,7 @@ def openings(house: House, nodes: Sequence[Node], side_heading: int) -> list[lis
 
 
 # ============================================================================ visibility
-_VISIBLE: "weakref.WeakKeyDictionary[House, dict[object, np.ndarray | None]]" = weakref.WeakKeyDictionary()
+_VISIBLE: weakref.WeakKeyDictionary[House, dict[object, np.ndarray | None]] = weakref.WeakKeyDictionary()
 _KIND_INDEX = {kind.name: i for i, kind in enumerate(FURNITURE)}
 
 

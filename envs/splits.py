@@ -49,11 +49,12 @@ import json
 import math
 from collections import Counter
 from dataclasses import replace
-from functools import lru_cache
+from functools import lru_cache, cache
 from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -226,7 +227,7 @@ def training_directions() -> list[Direction]:
     return out
 
 
-@lru_cache(maxsize=None)
+@cache
 def training_texts() -> frozenset[str]:
     return frozenset(d.text for d in training_directions())
 
@@ -234,12 +235,12 @@ def training_texts() -> frozenset[str]:
 # ------------------------------------------------------------------------------------ providers
 # The house generator, the paper direction files and the direction generator belong to other
 # modules; they are imported lazily so this module (and the paper splits) work without them.
-@lru_cache(maxsize=None)
+@cache
 def _shipped_house(name: str) -> House:
     return load_house(name)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _generated_houses(spec_json: str) -> tuple[House, ...]:
     from envs.generate import generate_house
 
@@ -265,7 +266,7 @@ def _houses_of_row(row: Mapping[str, Any], fresh: bool = False) -> dict[str, Hou
                          f"got {spec!r}")
 
 
-@lru_cache(maxsize=None)
+@cache
 def _paper_records() -> tuple[tuple[Direction, Mapping[str, Any]], ...]:
     """(direction, metadata) of every hand-written paper direction, in file order."""
     from envs import direction_files
@@ -289,7 +290,7 @@ def _generate(house: House, rng: np.random.Generator, count: int, steps: tuple[i
 
 
 # ------------------------------------------------------------------------------------ directions
-@lru_cache(maxsize=None)
+@cache
 def _directions_of(name: str, fresh: bool = False) -> dict[str, Direction]:
     """Directions of a registered split; from its shipped file unless ``fresh`` (rebuild from the row)."""
     if not fresh and generated_file(name).exists():
@@ -443,7 +444,7 @@ def _episodes_of(name: str, row: Mapping[str, Any], houses: Mapping[str, House],
 
 
 # ------------------------------------------------------------------------------------------ loading
-@lru_cache(maxsize=None)
+@cache
 def load_split(name: str) -> Split:
     """The registered split ``name`` (cached: loading twice returns the same object)."""
     row = split_row(name)

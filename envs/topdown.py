@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import weakref
 from pathlib import Path
-from typing import Iterable, Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 
@@ -35,7 +35,7 @@ SHORT_NAMES = {
     "exercise_bike": "bike", "toy_box": "toys", "nightstand": "nstand", "bookshelf": "books", "wardrobe": "wardrobe",
 }
 
-_BACKGROUNDS: "weakref.WeakKeyDictionary[House, dict[tuple[int, bool], np.ndarray]]" = weakref.WeakKeyDictionary()
+_BACKGROUNDS: weakref.WeakKeyDictionary[House, dict[tuple[int, bool], np.ndarray]] = weakref.WeakKeyDictionary()
 
 
 def topdown(

@@ -51,7 +51,7 @@ class ViewTable:
 
 # Memo: House (by identity; House is hashable by identity and weak-referenceable) -> {camera: table}.
 # Weak keys let a house and its views be collected together.
-_TABLES: "weakref.WeakKeyDictionary[House, dict[Camera, ViewTable]]" = weakref.WeakKeyDictionary()
+_TABLES: weakref.WeakKeyDictionary[House, dict[Camera, ViewTable]] = weakref.WeakKeyDictionary()
 
 
 def all_poses(house: House) -> np.ndarray:

@@ -54,7 +54,7 @@ def test_bad_specs(spec, message):
 
 
 def test_missing_checkpoint_is_clear(monkeypatch, tmp_path):
-    import agents.follownet as follownet
+    from agents import follownet
 
     monkeypatch.setattr(follownet, "CHECKPOINT_DIR", tmp_path)
     with pytest.raises(AgentSpecError, match="checkpoint .*no-attention-paper-s0.pt is missing"):

@@ -61,7 +61,7 @@ DRIVER = textwrap.dedent(
     import sys
     sys.path.insert(0, {tests!r})
     from conftest import fixture_split
-    import benchmark.evaluate
+    import benchmark.evaluate  # noqa: F401  (puts the module in sys.modules)
     ev = sys.modules["benchmark.evaluate"]  # the name benchmark.evaluate is the function
     ev._load_split = lambda name: fixture_split()
     sys.exit(ev.main(sys.argv[1:]))
@@ -331,7 +331,7 @@ def test_bad_seed_is_named_and_internal_errors_keep_their_traceback(tmp_path, mo
     assert proc.returncode == 2 and proc.stderr.startswith("error: seed (--seed) must be a non-negative"), proc.stderr
     assert not (tmp_path / "cli").exists()
     # A ValueError from inside the evaluator is a bug, not a bad argument: main() lets it through.
-    import benchmark.evaluate
+    import benchmark.evaluate  # noqa: F401  (puts the module in sys.modules)
 
     ev = sys.modules["benchmark.evaluate"]
     monkeypatch.setattr(ev, "_load_split", lambda name: fixture_split())

@@ -75,3 +75,18 @@ def test_generated_houses_load_by_the_name_their_splits_give_them():
     message = str(error.value.args[0])
     assert "unknown house 'gen-unseen-house99'" in message and "paper-house1, paper-house2" in message
     assert "gen-train-house0..7" in message and "gen-unseen-house0..3" in message
+
+
+def test_every_split_that_holds_a_generated_house_by_name_holds_the_same_house():
+    """``load_house(name)`` returns the first split's copy; that is only sound if no two splits of
+    the table give one name to different houses (two generating rows with one name prefix would)."""
+    from envs.house import shipped_houses
+    from envs.splits import list_splits, load_split
+
+    seen: dict[str, tuple[str, str]] = {}
+    for split in list_splits():
+        for name, house in load_split(split).houses.items():
+            text = house.to_json()
+            first = seen.setdefault(name, (split, text))
+            assert first[1] == text, f"{split} and {first[0]} give the name {name!r} to different houses"
+    assert {"gen-train-house0", "gen-unseen-house3"} <= set(seen) and set(shipped_houses()) <= set(seen)

@@ -44,7 +44,7 @@ def load_or_skip(name: str):
     return _load(name)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _load(name: str):
     from envs.splits import load_split
 

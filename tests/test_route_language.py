@@ -17,7 +17,6 @@ from envs.route_language import (
     LEXICON,
     LEXICON_WORDS,
     ORDINALS,
-    Route,
     clause_candidates,
     generate_annotated,
     generate_directions,
@@ -132,7 +131,6 @@ def check_direction(house: House, direction, plans, camera=None) -> set[str]:
         seg = plan.segment
         route.extend(seg if not route else seg[1:])
     _check_segment_is_walkable(house, route)
-    nodes = [p[:2] for p in route]
     # Waypoints: non-empty, walkable, reached in order along the route, never already held.
     prev_end = None
     ends = []

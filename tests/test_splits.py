@@ -437,7 +437,7 @@ def test_with_generated_adds_true_directions_in_the_vocabulary_and_never_an_eval
     def with_evaluation_tasks(house, rng, count, steps, options):
         if house.name == novel.house:
             yield dataclasses.replace(novel, id="copy")
-            words = "go straight down the hall and turn left".split()  # training words in another order
+            words = ["go", "straight", "down", "the", "hall", "and", "turn", "left"]  # training words in another order
             yield dataclasses.replace(novel, id="paraphrase", steps=tuple(
                 dataclasses.replace(step, text=" ".join(words[i:] + words[:i])) for i, step in enumerate(novel.steps)))
         yield from real(house, rng, count, steps, options)

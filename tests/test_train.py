@@ -535,12 +535,12 @@ def test_every_carried_unfinished_run_is_a_consistent_resumable_checkpoint():
     folder = Path(__file__).resolve().parents[1] / "results" / "training" / "unfinished"
     runs = sorted(p for p in folder.glob("*") if p.is_dir())
     table = (folder / "README.md").read_text()
-    listed = re.findall(r"^\| ([\w.-]+-s\d+) \|", table, re.M)
+    listed = re.findall(r"^\| ([\w.-]+-s\d+) \|", table, re.MULTILINE)
     assert sorted(listed) == [run.name for run in runs], "README rows and carried folders differ"
     for run in runs:
         state = torch.load(run / "state.pt", weights_only=True)
         step = int(state["env_step"])
-        row = re.search(rf"^\| {re.escape(run.name)} \| ([\d,]+) of ([\d,]+) \| `(.*)` \|$", table, re.M)
+        row = re.search(rf"^\| {re.escape(run.name)} \| ([\d,]+) of ([\d,]+) \| `(.*)` \|$", table, re.MULTILINE)
         assert row and int(row[1].replace(",", "")) == step, run.name
         args = parse_args(shlex.split(row[3]) + ["--out", str(run)])
         assert int(row[2].replace(",", "")) == args.total_steps
