@@ -11,7 +11,7 @@ many houses are stepped together), so both methods take dictionaries keyed by *r
 
         def reset(self, infos):
             # Called with {robot_id: info} for the robots whose episode begins now.
-            # info["direction"] is the direction's text, info["episode"] its index in the split,
+            # info["direction"] is the direction's text, info["episode_id"] its index in the split,
             # info["house"] the house's name, info["split"] the split's name. Nothing privileged:
             # no pose, map or waypoint, and no direction id (under a language control the text
             # shown is another direction's, and an id would give the true one away).
@@ -40,7 +40,7 @@ Rules and guarantees:
   agent stops it with the agent's own message. Finished episodes are kept and ``--resume``
   continues.
 - To be deterministic (byte-identical logs for one seed), draw randomness from a
-  ``numpy.random.Generator`` you seed yourself (for example per episode from ``info["episode"]``).
+  ``numpy.random.Generator`` you seed yourself (for example per episode from ``info["episode_id"]``).
 
 Score it with ``python -m benchmark.evaluate --agent path/to/my_agent.py:MyAgent --split
 paper-novel-v0`` (``MyAgent`` is a class built with no arguments, or a function returning an
@@ -77,7 +77,7 @@ class Agent(Protocol):
     """Anything with ``reset`` and ``act`` as described in this module's docstring."""
 
     def reset(self, infos: Mapping[str, Mapping[str, Any]]) -> None:
-        """Begin episodes for the robots in ``infos`` (robot id -> info: direction, episode, house, split)."""
+        """Begin episodes for the robots in ``infos`` (robot id -> info: direction, episode_id, house, split)."""
         ...
 
     def act(self, observations: Mapping[str, Observation]) -> Mapping[str, int]:
@@ -86,10 +86,10 @@ class Agent(Protocol):
 
 
 def episode_rng(seed: int, info: Mapping[str, Any], robot_id: str) -> np.random.Generator:
-    """A generator for one episode, seeded by ``(seed, info["episode"])``: the same draws for an
+    """A generator for one episode, seeded by ``(seed, info["episode_id"])``: the same draws for an
     episode however the robots are batched. Without an episode index (outside the evaluator) it is
     seeded by the robot id instead."""
-    episode = info.get("episode")
+    episode = info.get("episode_id")
     if episode is None:
         return np.random.default_rng([int(seed), *robot_id.encode()])
     return np.random.default_rng([int(seed), int(episode)])

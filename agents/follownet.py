@@ -776,7 +776,7 @@ class FollowNetAgent:
         self._row_ids: dict[bytes, int] = {}
 
     def reset(self, infos: dict[str, dict]) -> None:
-        """Seed each starting robot's exploration generator from ``(seed, info["episode"])`` and forget
+        """Seed each starting robot's exploration generator from ``(seed, info["episode_id"])`` and forget
         the cached direction encodings (the policy itself is memoryless: each step sees the whole
         direction). Clearing per round keeps the cache small and right even if the wrapped model's
         weights change between rounds."""

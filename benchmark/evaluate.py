@@ -28,7 +28,7 @@ What is written, in ``out`` (default ``results/runs/<agent>/<split>/``):
   ``robots``, ``privileged``, ``language`` and ``episodes_requested``.
 
 What an agent is given. At an episode's start its ``reset`` info is ``direction`` (the text shown,
-see the language controls below), ``episode`` (its index in the split), ``house`` (the house's
+see the language controls below), ``episode_id`` (its index in the split), ``house`` (the house's
 name, as the envs give it) and ``split``
 (the split's name). Unlike the PettingZoo and Gymnasium envs, the evaluator
 gives no ``direction_id``: under a language control the text shown is not that direction's, and
@@ -447,9 +447,9 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
                 return
             reset_infos = {}
             for b in starting:
-                episode = by_index[int(infos["episode"][b])]
+                episode = by_index[int(infos["episode_id"][b])]
                 text = str(infos["direction"][b]) if shown is None else shown.text(episode)
-                info = {"direction": text, "episode": episode.index, "house": episode.house, "split": split.name}
+                info = {"direction": text, "episode_id": episode.index, "house": episode.house, "split": split.name}
                 if privileged:
                     from agents.oracle import privileged_info
 
@@ -499,7 +499,7 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
             if "_final_info" in infos:
                 final, mask = infos["final_info"], np.asarray(infos["_final_info"], dtype=bool)
                 for b in np.flatnonzero(mask):
-                    index = int(final["episode"][b])
+                    index = int(final["episode_id"][b])
                     if index not in wanted:  # a companion from beyond --episodes: played, not recorded
                         continue
                     episode = by_index[index]

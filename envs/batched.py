@@ -14,6 +14,21 @@ of the slot's next episode (or blank when the slot goes idle) and ``infos["final
 last observation and the episode's record. These four keys are in every step's infos (masks all
 False when no episode ended), so consumers never need a key test.
 
+``infos`` (per-slot arrays): ``active``, ``episode_start``, ``episode_id`` (the split episode index,
+-1 when idle), ``robot_id``, ``direction``, ``split``; ``infos["final_info"]`` holds ``episode_id``,
+``return``, ``steps``, ``bumps``, ``outcome``, ``reached``, ``path``. No key is ``episode``: that is
+the default ``stats_key`` of ``gymnasium.wrappers.vector.RecordEpisodeStatistics``, which adds
+``infos["episode"]`` (``r``, ``l``, ``t``) and refuses infos that already hold it.
+
+Idle slots. A slot is idle (``infos["active"]`` False) when it holds no episode: in eval mode the
+unfilled slots of a short round, a robot whose episode ended before its round's companions (its house
+slot takes the next round only when all its robots are done), and every slot once the rounds run out;
+in train mode a robot waiting for a free start. An idle slot's action is ignored and its step returns
+reward 0, ``terminated`` and ``truncated`` False. A generic episode-statistics wrapper therefore
+counts an idle slot's steps into the slot's next episode: its recorded return (``r``) is still right,
+its length (``l``) and time (``t``) are too large. The true per-episode figures are in
+``infos["final_info"]`` (``steps``, ``return``, ...) at the step the episode ends.
+
 ``mode="train"``: house slot ``k`` holds house ``perm[k % H]`` of the split's ``H`` houses (``perm``
 drawn from the generator at each reset); each robot plays episodes of its house sampled from the
 env's generator, forever, restarting at once from a start node no robot holds (if every start of
@@ -264,7 +279,7 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
         return {
             "active": active,
             "episode_start": self._started.copy(),
-            "episode": np.where(active, e.episode, -1),
+            "episode_id": np.where(active, e.episode, -1),
             "robot_id": self.robot_ids,
             "direction": self._dir_text[self._slot_dir],
             "split": self._split_names,
@@ -298,7 +313,7 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
             reached[b] = [int(x) if x >= 0 else None for x in r]
             outcome[b] = outcome_of(int((r >= 0).sum()), n)
             path[b] = e.path[b, : e.steps[b] + 1].tolist()
-        final_info = {"episode": episode, "return": ret, "steps": steps, "bumps": bumps, "outcome": outcome,
+        final_info = {"episode_id": episode, "return": ret, "steps": steps, "bumps": bumps, "outcome": outcome,
                       "reached": reached, "path": path}
         return {"final_obs": final_obs, "_final_obs": mask, "final_info": final_info, "_final_info": mask.copy()}
 

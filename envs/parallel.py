@@ -53,11 +53,13 @@ First-person, from cached static views with the other robots drawn in (class ``r
 ``semantic`` [H, W] semantic class ids (``envs.catalog.SEMANTIC_CLASSES``), ``depth`` [H, W] z-depth
 in metres, ``instruction`` [64] the direction's tokens (``envs.language``) padded with 0. Nothing
 privileged (pose, house, waypoints) is in an observation; the direction text is in the robot's
-info at reset (``info["direction"]``, also ``episode``, its index in the split, ``split``, the
+info at reset (``info["direction"]``, also ``episode_id``, its index in the split, ``split``, the
 split's name, ``house`` and ``direction_id``). When a robot's episode ends its info holds
-``episode_stats`` (return, steps, bumps, reached, path, outcome).
+``episode_stats`` (return, steps, bumps, reached, path, outcome). The index is ``episode_id``, not
+``episode``, in every face's infos: ``episode`` is where Gymnasium's ``RecordEpisodeStatistics``
+wrappers put their statistics.
 
-``benchmark.evaluate`` gives an agent ``direction``, ``episode``, ``house`` and ``split`` too (the agent
+``benchmark.evaluate`` gives an agent ``direction``, ``episode_id``, ``house`` and ``split`` too (the agent
 contract, ``agents/base.py``), but never ``direction_id``: under its language controls the text
 shown is not that direction's, so the id would give the true direction away. Training code may use
 ``direction_id``; an agent meant for evaluation must not rely on it.
@@ -230,7 +232,7 @@ class FollowNetParallelEnv(ParallelEnv):
         self.agents = self.possible_agents[:n]
         infos = {
             a: {"direction": self.split.directions[ep.direction].text, "direction_id": ep.direction,
-                "episode": ep.index, "house": ep.house, "split": self.split.name}
+                "episode_id": ep.index, "house": ep.house, "split": self.split.name}
             for a, ep in zip(self.agents, rnd)
         }
         if self.render_mode == "human":

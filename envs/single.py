@@ -9,11 +9,13 @@ Observation (``Dict``): ``semantic`` uint8 [H, W] class ids (``envs.catalog.SEMA
 ``depth`` float32 [H, W] metres in [0, camera.max_depth], ``instruction`` int64 [64] token ids of the
 shipped vocabulary padded with 0. Nothing privileged. Actions ``Discrete(3)``: 0 turn left,
 1 forward, 2 turn right. Reward +0.05 per intermediate waypoint, +1.0 at the final one (terminates);
-truncated at the split's step limit. ``info`` at reset: ``direction`` (text), ``episode`` (split
+truncated at the split's step limit. ``info`` at reset: ``direction`` (text), ``episode_id`` (split
 index), ``split`` (the split's name), ``house``, ``direction_id``; at the end of an episode also
-``episode_stats`` (return, steps, bumps, reached, path, outcome).
+``episode_stats`` (return, steps, bumps, reached, path, outcome). No info holds the key
+``episode``: Gymnasium's ``RecordEpisodeStatistics`` wrappers (``stats_key="episode"``) add their
+own there, and refuse an info that already has it.
 
-``benchmark.evaluate`` gives an agent ``direction``, ``episode``, ``house`` and ``split`` too (the agent
+``benchmark.evaluate`` gives an agent ``direction``, ``episode_id``, ``house`` and ``split`` too (the agent
 contract, ``agents/base.py``), but never ``direction_id`` (under its language controls the text
 shown is not that direction's): training code may use ``direction_id``, an agent meant for
 evaluation must not rely on it.
@@ -149,7 +151,7 @@ class FollowNetEnv(gymnasium.Env):
         self._started = True
         self._episode = episode
         info = {"direction": self.split.directions[episode.direction].text, "direction_id": episode.direction,
-                "episode": episode.index, "house": episode.house, "split": self.split.name}
+                "episode_id": episode.index, "house": episode.house, "split": self.split.name}
         return self._obs(), info
 
     def step(self, action: Any):

@@ -29,7 +29,7 @@ def test_registered_names():
 def test_file_and_module_specs():
     agent = load_agent(f"{HERE / 'example_agent.py'}:ExampleAgent")
     assert agent.name == "example"
-    agent.reset({"h0/robot_0": {"direction": "go", "episode": 0}})
+    agent.reset({"h0/robot_0": {"direction": "go", "episode_id": 0}})
     assert agent.act({"h0/robot_0": obs(5.0)}) == {"h0/robot_0": 1}
     assert agent.act({"h0/robot_0": obs(0.5)}) == {"h0/robot_0": 2}
     assert load_agent(f"{HERE / 'example_agent.py'}:make_agent").name == "example"
@@ -64,20 +64,20 @@ def test_missing_checkpoint_is_clear(monkeypatch, tmp_path):
 def test_random_is_per_episode_deterministic():
     ids = ["h0/robot_0", "h1/robot_0"]
     a, b = RandomAgent(seed=3), RandomAgent(seed=3)
-    a.reset({ids[0]: {"episode": 7}, ids[1]: {"episode": 8}})
-    b.reset({ids[1]: {"episode": 7}})  # same episode under another id, alone
+    a.reset({ids[0]: {"episode_id": 7}, ids[1]: {"episode_id": 8}})
+    b.reset({ids[1]: {"episode_id": 7}})  # same episode under another id, alone
     seq_a = [a.act({i: obs() for i in ids})[ids[0]] for _ in range(30)]
     seq_b = [b.act({ids[1]: obs()})[ids[1]] for _ in range(30)]
     assert seq_a == seq_b and set(seq_a) == {0, 1, 2}
     c = RandomAgent(seed=4)
-    c.reset({ids[0]: {"episode": 7}})
+    c.reset({ids[0]: {"episode_id": 7}})
     assert [c.act({ids[0]: obs()})[ids[0]] for _ in range(30)] != seq_a
 
 
 def test_forward_and_turn_at_wall():
     assert ForwardAgent().act({"x": obs(), "y": obs()}) == {"x": 1, "y": 1}
     agent = TurnAtWallAgent(seed=0)
-    agent.reset({"r": {"episode": 0}})
+    agent.reset({"r": {"episode_id": 0}})
     assert agent.act({"r": obs(5.0)}) == {"r": 1}
     # Unchanged view after a forward: a bump, so it turns.
     assert agent.act({"r": obs(5.0)})["r"] in (0, 2)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
+from gymnasium.wrappers.vector import RecordEpisodeStatistics
 
 from envs.batched import batched_env
 from envs.language import Vocabulary
@@ -30,7 +31,7 @@ def test_contract_shapes_spaces_and_metadata():
     assert env.observation_space.contains(obs)
     assert infos["robot_id"].tolist() == ["h0/robot_0", "h0/robot_1", "h0/robot_2", "h1/robot_0", "h1/robot_1", "h1/robot_2"]
     assert infos["active"].all() and infos["episode_start"].all()
-    assert set(infos["episode"].tolist()) <= set(range(6))
+    assert set(infos["episode_id"].tolist()) <= set(range(6))
     texts = {d.text for d in env.split.directions.values()}
     assert all(t in texts for t in infos["direction"])
     assert infos["split"].tolist() == [env.split.name] * 6  # as the other faces' info["split"]
@@ -48,7 +49,7 @@ def test_train_mode_autoresets_same_step_with_final_obs_and_info():
     rng = np.random.default_rng(0)
     ends = 0
     for t in range(40):
-        prev_episode = infos["episode"].copy()
+        prev_episode = infos["episode_id"].copy()
         actions = rng.integers(0, 3, size=env.num_envs)
         obs, reward, term, trunc, infos = env.step(actions)
         assert env.observation_space.contains(obs)
@@ -58,7 +59,7 @@ def test_train_mode_autoresets_same_step_with_final_obs_and_info():
             ends += int(done.sum())
             fi = infos["final_info"]
             for b in np.nonzero(done)[0]:
-                assert fi["episode"][b] == prev_episode[b]
+                assert fi["episode_id"][b] == prev_episode[b]
                 assert fi["steps"][b] <= 6 and len(fi["path"][b]) == fi["steps"][b] + 1
                 assert fi["outcome"][b] in ("full", "partial", "none")
                 assert (fi["outcome"][b] == "full") == bool(term[b])
@@ -107,14 +108,14 @@ def test_eval_mode_plays_every_episode_exactly_once():
         obs, infos = env.reset()
         played = []
         rng = np.random.default_rng(1)
-        started = [int(x) for x in infos["episode"][infos["active"]]]
+        started = [int(x) for x in infos["episode_id"][infos["active"]]]
         for t in range(1000):
             if env.done:
                 break
             obs, reward, term, trunc, infos = env.step(rng.integers(0, 3, size=env.num_envs))
             done = term | trunc
-            played += infos["final_info"]["episode"][done].tolist() if done.any() else []
-            started += infos["episode"][infos["episode_start"]].tolist()
+            played += infos["final_info"]["episode_id"][done].tolist() if done.any() else []
+            started += infos["episode_id"][infos["episode_start"]].tolist()
         assert env.done
         assert sorted(played) == sorted(e.index for e in split.episodes), (houses, robots)
         assert sorted(started) == sorted(played)
@@ -126,7 +127,7 @@ def test_eval_rounds_keep_their_companions():
     env = make(houses=1, robots=3, mode="eval", step_limit=3)
     _, infos = env.reset()
     first = env.split.rounds(3)[0]
-    assert infos["episode"][: len(first)].tolist() == [e.index for e in first]
+    assert infos["episode_id"][: len(first)].tolist() == [e.index for e in first]
 
 
 def test_same_seed_same_run_and_different_seed_differs():
@@ -138,7 +139,7 @@ def test_same_seed_same_run_and_different_seed_differs():
         for _ in range(30):
             obs, r, te, tr, info = env.step(rng.integers(0, 3, size=env.num_envs))
             out.append(obs["semantic"].copy())
-            out.append(info["episode"].copy())
+            out.append(info["episode_id"].copy())
         return out
 
     a, b, c = run(1), run(1), run(2)
@@ -167,7 +168,7 @@ def test_solo_robot_is_identical_alone_or_batched_with_255_houses():
     for t in range(12):
         for key in oa:
             assert (oa[key][0] == oc[key][0]).all()
-        assert ia["episode"][0] == ic["episode"][0]
+        assert ia["episode_id"][0] == ic["episode_id"][0]
         a = rng.integers(0, 3, size=crowd.num_envs)
         oa, ra, ta, ua, ia = alone.step(a[:1])
         oc, rc, tc, uc, ic = crowd.step(a)
@@ -193,6 +194,50 @@ def test_eval_mode_plays_every_episode_of_a_real_split_exactly_once():
     played = []
     while not env.done:
         obs, reward, term, trunc, infos = env.step(rng.integers(0, 3, size=env.num_envs))
-        played += infos["final_info"]["episode"][infos["_final_info"]].tolist()
+        played += infos["final_info"]["episode_id"][infos["_final_info"]].tolist()
         assert env.observation_space.contains(obs)
     assert sorted(played) == sorted(e.index for e in split.episodes)
+
+
+def test_gymnasium_record_episode_statistics_matches_final_info_for_slots_never_idle():
+    """CleanRL-style code wraps the env in Gymnasium's vector ``RecordEpisodeStatistics``, which adds
+    ``infos["episode"]`` and refuses infos that already hold that key (no info key is ``episode``).
+    For a slot that was never idle its ``r`` / ``l`` are the episode's ``final_info`` return / steps."""
+    env = RecordEpisodeStatistics(make(houses=2, robots=3, step_limit=6))
+    _, infos = env.reset(seed=3)
+    idle = ~infos["active"]  # per slot: idle at some step since its last episode ended
+    rng = np.random.default_rng(0)
+    checked = 0
+    for _ in range(60):
+        _, _, term, trunc, infos = env.step(rng.integers(0, 3, size=env.num_envs))
+        done = term | trunc
+        if done.any():
+            stats, final = infos["episode"], infos["final_info"]
+            assert (infos["_episode"] == done).all()
+            for b in np.flatnonzero(done & ~idle):
+                assert stats["r"][b] == pytest.approx(final["return"][b]), b
+                assert stats["l"][b] == final["steps"][b], b
+                checked += 1
+            idle[done] = False
+        idle |= ~infos["active"]
+    assert checked >= 30  # several episode ends of every slot
+
+
+def test_idle_steps_count_into_the_next_episode_of_a_generic_statistics_wrapper():
+    """An idle slot steps with reward 0, neither terminated nor truncated: Gymnasium's wrapper adds its
+    idle steps to the slot's next episode (``l`` too large, ``r`` right); ``final_info`` stays exact."""
+    env = RecordEpisodeStatistics(make(houses=1, robots=3, mode="eval", step_limit=6))
+    env.reset()
+    assert [[e.index for e in r] for r in env.unwrapped.split.rounds(3)] == [[0, 1, 2], [3, 4, 5]]
+    extra = {}  # episode -> the wrapper's length minus the episode's steps
+    while not env.unwrapped.done:
+        _, reward, term, trunc, infos = env.step(np.ones(env.num_envs, dtype=np.int64))
+        idle = ~infos["active"] & ~(term | trunc)
+        assert (reward[idle] == 0).all()
+        for b in np.flatnonzero(term | trunc):
+            final = infos["final_info"]
+            assert infos["episode"]["r"][b] == pytest.approx(final["return"][b])
+            extra[int(final["episode_id"][b])] = int(infos["episode"]["l"][b] - final["steps"][b])
+    # Slot 0: forward x 5 ends episode 0 at step 5; it idles one step until its companions are
+    # truncated at 6, then plays episode 3, whose recorded length counts that idle step.
+    assert extra == {0: 0, 1: 0, 2: 0, 3: 1, 4: 0, 5: 0}, extra

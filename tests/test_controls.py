@@ -34,8 +34,8 @@ class Recorder:
 
     def reset(self, infos):
         for rid, info in infos.items():
-            self.episode[rid] = info["episode"]
-            self.texts[info["episode"]] = info["direction"]
+            self.episode[rid] = info["episode_id"]
+            self.texts[info["episode_id"]] = info["direction"]
 
     def act(self, observations):
         out = {}

@@ -32,8 +32,8 @@ FLAKY = textwrap.dedent(
 
         def reset(self, infos):
             for rid, info in infos.items():
-                self.episode[rid], self.count[rid] = info["episode"], 0
-                if self.mode == "reset" and info["episode"] == 4:
+                self.episode[rid], self.count[rid] = info["episode_id"], 0
+                if self.mode == "reset" and info["episode_id"] == 4:
                     raise KeyError("no plan for this episode")
 
         def act(self, observations):
@@ -385,11 +385,11 @@ def test_reset_infos_name_the_house_but_not_the_direction(tmp_path, language):
     split = fixture_split()
     agent = _InfoRecorder()
     evaluate(agent, split, out=tmp_path, progress=False, language=language)
-    assert sorted(info["episode"] for info in agent.infos) == [e.index for e in split.episodes]
+    assert sorted(info["episode_id"] for info in agent.infos) == [e.index for e in split.episodes]
     for info in agent.infos:
         # no direction_id: under a control the text shown is another direction's, an id would say which
-        assert set(info) == {"direction", "episode", "house", "split"}, info
-        assert info["house"] == split.episodes[info["episode"]].house == "fixture-house"
+        assert set(info) == {"direction", "episode_id", "house", "split"}, info
+        assert info["house"] == split.episodes[info["episode_id"]].house == "fixture-house"
         assert info["split"] == "fixture-v0"
 
 

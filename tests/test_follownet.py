@@ -233,7 +233,7 @@ def test_agent_explores_with_epsilon_from_per_episode_generators(tmp_path):
 
     def play(agent, order, steps=40):
         """Actions per episode over ``steps`` steps, robots presented in ``order`` (robot i plays episode i)."""
-        agent.reset({f"r{i}": {"episode": i} for i in order})
+        agent.reset({f"r{i}": {"episode_id": i} for i in order})
         out = {i: [] for i in order}
         for _ in range(steps):
             acts = agent.act({f"r{i}": obs[i] for i in order})

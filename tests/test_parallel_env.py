@@ -114,7 +114,7 @@ def test_agents_leave_when_their_episode_ends_and_spaces_are_cached():
 
 
 # what benchmark.evaluate gives an agent at reset (agents/base.py); the envs add direction_id
-EVALUATOR_KEYS = {"direction", "episode", "house", "split"}
+EVALUATOR_KEYS = {"direction", "episode_id", "house", "split"}
 
 
 def test_reset_infos_hold_the_evaluators_keys_and_the_split_name():
@@ -122,7 +122,7 @@ def test_reset_infos_hold_the_evaluators_keys_and_the_split_name():
     _, infos = env.reset(seed=0)
     assert infos and all(EVALUATOR_KEYS <= set(info) for info in infos.values())
     assert {info["split"] for info in infos.values()} == {"paper-novel-v0"}
-    assert all(info["house"] == env.split.episodes[info["episode"]].house for info in infos.values())
+    assert all(info["house"] == env.split.episodes[info["episode_id"]].house for info in infos.values())
 
 
 def test_a_finished_robot_stops_blocking():

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import gymnasium
+import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from gymnasium.wrappers import FlattenObservation
+from gymnasium.vector import AutoresetMode
+from gymnasium.wrappers import FlattenObservation, RecordEpisodeStatistics
+from gymnasium.wrappers.vector import RecordEpisodeStatistics as VectorRecordEpisodeStatistics
 
 import envs  # noqa: F401  (registers the splits)
 from envs.language import Vocabulary
@@ -62,7 +65,7 @@ def test_reset_is_reproducible_and_the_robot_is_alone():
 def test_episode_plays_to_termination_with_the_right_return():
     env = make()
     obs, info = env.reset(options={"episode": 0})  # d0 from (1, 0) east: straight to (1, 5)
-    assert info["episode"] == 0 and info["direction_id"] == "d0"
+    assert info["episode_id"] == 0 and info["direction_id"] == "d0"
     rewards = []
     for _ in range(5):
         obs, r, term, trunc, info = env.step(1)
@@ -92,3 +95,50 @@ def test_truncation_at_the_step_limit():
     env.reset(seed=0)
     out = [env.step(0)[3] for _ in range(4)]
     assert out == [False, False, False, True]
+
+
+def test_gymnasium_record_episode_statistics_over_several_episodes():
+    """Gymnasium's ``RecordEpisodeStatistics`` (``stats_key="episode"``) on the registered env: the
+    split index is ``episode_id``, so the wrapper's ``info["episode"]`` is its own and agrees with
+    the env's ``episode_stats``."""
+    env = RecordEpisodeStatistics(gymnasium.make("FollowNet/paper-novel-v0"))
+    _, info = env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        assert isinstance(info["episode_id"], int) and "episode" not in info
+        while True:
+            _, _, term, trunc, info = env.step(int(rng.integers(0, 3)))
+            if term or trunc:
+                break
+        stats = info["episode_stats"]
+        assert info["episode"]["l"] == stats["steps"] and info["episode"]["r"] == pytest.approx(stats["return"])
+        _, info = env.reset()
+    assert env.episode_count == 3
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_sync_vector_env_of_two_envs_under_the_vector_episode_statistics_wrapper(mode):
+    """CleanRL's set-up: ``SyncVectorEnv`` of ``gymnasium.make`` envs in the vector
+    ``RecordEpisodeStatistics``. Step limits 20 and 21 make one env's reset (whose info carries the
+    split index) fall on the other's episode end in both autoreset modes; every end is recorded."""
+    vec = gymnasium.vector.SyncVectorEnv([lambda: gymnasium.make("FollowNet/paper-novel-v0", max_episode_steps=20),
+                                          lambda: gymnasium.make("FollowNet/paper-novel-v0", max_episode_steps=21)],
+                                         autoreset_mode=mode)
+    env = VectorRecordEpisodeStatistics(vec)
+    _, first = env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    length = np.zeros(2, dtype=np.int64)  # steps of each env's current episode
+    resetting = np.zeros(2, dtype=bool)  # NEXT_STEP: this step only resets the env
+    ends = 0
+    for _ in range(100):
+        _, _, term, trunc, infos = env.step(rng.integers(0, 3, size=2))
+        length[~resetting] += 1
+        done = term | trunc
+        if done.any():
+            assert (infos["_episode"] == done).all()
+            assert (infos["episode"]["l"][done] == length[done]).all(), (infos["episode"]["l"], length)
+            ends += int(done.sum())
+        length[done] = 0
+        resetting = done if mode == AutoresetMode.NEXT_STEP else np.zeros(2, dtype=bool)
+    assert ends >= 8 and env.episode_count == ends
+    assert "episode" not in first and first["_episode_id"].all()
