@@ -12,7 +12,15 @@ Slot ``b = k * N + i`` is robot ``i`` of house slot ``k``. Autoreset is ``SAME_S
 of the slot's next episode (or blank when the slot goes idle) and ``infos["final_obs"]`` /
 ``infos["final_info"]`` (valid where ``infos["_final_obs"]`` / ``infos["_final_info"]``) hold the
 last observation and the episode's record. These four keys are in every step's infos (masks all
-False when no episode ended), so consumers never need a key test.
+False when no episode ended), so consumers never need a key test. ``infos["final_obs"]`` is a dict of
+batched arrays laid out as ``obs`` (key first, then slot), not the object array of per-env
+observations that Gymnasium's ``SyncVectorEnv`` gives: slot ``b``'s last view is
+``infos["final_obs"]["depth"][b]`` (``infos["final_obs"][b]`` is a ``KeyError``); ``final_info`` is,
+as in Gymnasium, a dict of arrays (``infos["final_info"]["return"][b]``).
+
+``reset`` takes no options (a key raises ``ValueError``), not even Gymnasium's ``reset_mask``: slots
+restart themselves in the step their episode ends, so a partial reset is not offered. ``step``
+takes an int array [K * N] in slot order (``infos["robot_id"]``), not a PettingZoo dict.
 
 ``mode="train"``: house slot ``k`` holds house ``perm[k % H]`` of the split's ``H`` houses (``perm``
 drawn from the generator at each reset); each robot plays episodes of its house sampled from the
@@ -29,7 +37,7 @@ from __future__ import annotations
 
 import sys
 from typing import Any
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import gymnasium
 import numpy as np
@@ -38,10 +46,16 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from envs.engine import NUM_ACTIONS, Engine, check_action_array, outcome_of
-from envs.single import default_camera, resolve_split, robot_observation_space
+from envs.single import default_camera, reset_options, resolve_split, robot_observation_space
 
 MODES = ("train", "eval")
 _START_TRIES = 16
+RESET_MASK_REFUSAL = (
+    "autoreset is SAME_STEP (metadata['autoreset_mode']): in the step a slot's episode ends, the slot starts "
+    "its next episode (train mode) or goes idle until its house slot takes the next round (eval mode, every "
+    "episode played once), so no slot ever waits to be reset and a partial reset is not offered; "
+    "reset() without options restarts every slot")
+"""Why ``reset(options={"reset_mask": ...})`` is refused (the ``ValueError``'s reason)."""
 
 
 def _refcounts(arrays: dict[str, np.ndarray]) -> list[int]:
@@ -209,7 +223,10 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
 
     # ---------------------------------------------------------------------------- API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        """Start over: train mode samples fresh episodes, eval mode restarts the rounds from the first."""
+        """Start over, every slot: train mode samples fresh episodes, eval mode restarts the rounds from
+        the first. There are no options (``ValueError`` naming any key given), and in particular no
+        partial reset (Gymnasium's ``options["reset_mask"]``): see :data:`RESET_MASK_REFUSAL`."""
+        reset_options("BatchedEnv", options, (), refused={"reset_mask": RESET_MASK_REFUSAL})
         if seed is not None:
             self._rng = np.random.default_rng(seed)
             self._np_random = self._rng
@@ -235,6 +252,11 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
     def step(self, actions: Any):
         if not self._ready:
             raise ValueError("step() before reset(): call reset() first")
+        if isinstance(actions, Mapping):
+            keys = ", ".join(repr(key) for key in list(actions)[:3]) + (", ..." if len(actions) > 3 else "")
+            raise ValueError(f"actions must be an int array [{self.num_envs}] in slot order (slot b is robot "
+                             f"infos['robot_id'][b]: slot 0 is {str(self.robot_ids[0])!r}), not a dict robot id -> "
+                             f"action as the PettingZoo face takes; got a {type(actions).__name__} with keys {keys}")
         e = self.engine
         act = check_action_array(actions, self.num_envs, active=e.active, names=self.robot_ids)
         reward, term, trunc = e.step(act)

@@ -15,7 +15,15 @@ from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 
 from envs.catalog import ROOM_TYPES
 from envs.engine import NUM_ACTIONS, Engine, check_action, stats_dict
-from envs.single import RENDER_MODES, default_camera, render_house, resolve_split, robot_observation_space
+from envs.single import (
+    RENDER_MODES,
+    default_camera,
+    option_index,
+    render_house,
+    reset_options,
+    resolve_split,
+    robot_observation_space,
+)
 
 _DOC = """PettingZoo environment: N robots share one house, each following its own direction.
 
@@ -30,7 +38,7 @@ for the AEC version.
 | Parallel API | Yes |
 | Manual control | No |
 | Agents | ``agents = ["robot_0", ..., "robot_{N-1}"]`` (N = ``robots``, default: the split's) |
-| Agents count | 1 to N (a round of the split may be short) |
+| Agents count | N after ``reset()``; 1 to N after ``reset(options={"round": i})`` (a round may be short) |
 | Action shape | ``()`` |
 | Action values | ``Discrete(3)``: 0 turn left, 1 forward, 2 turn right |
 | Observation shape | ``Dict(semantic: (H, W), depth: (H, W), instruction: (64,))``, H = W = 32 by default |
@@ -39,10 +47,18 @@ for the AEC version.
 
 ## Description
 
-Robots live on a grid of nodes 1 m apart in a house (rooms, thin walls, doors, furniture). Every
-``reset`` draws, from the env's seeded generator, one round of the split (``split.rounds(N)``, up
-to N episodes of one house with distinct start nodes; full rounds are preferred), or plays
-``options={"round": i}``. Each robot follows its own natural-language direction. A robot whose
+Robots live on a grid of nodes 1 m apart in a house (rooms, thin walls, doors, furniture). The
+split's episodes are grouped into rounds (``split.rounds(N)``: up to N episodes of one house with
+distinct start nodes, in split order); ``env.num_rounds`` is how many. ``reset()`` draws, from the
+env's seeded generator, one of the *full* rounds only (N episodes; the longest rounds, should no
+round of the split reach N), so every random reset has the same N agents, which vectorising
+wrappers need (SuperSuit's vector env wants a fixed agent set). The price: an episode that falls in
+a short round is never drawn, e.g. 8 of paper-novel-v0's 100 episodes with 4 robots (2 with its
+default 2). ``reset(options={"round": i})`` plays round ``i``, full or short; ``for i in
+range(env.num_rounds): env.reset(options={"round": i})`` plays every episode exactly once.
+``round`` (an integer) is the only option: any other key (except ``options``, which PettingZoo's
+``api_test`` passes to probe the signature: it is ignored), or a value that is not an integer in
+range, raises ``ValueError``. Each robot follows its own natural-language direction. A robot whose
 episode ends (terminated or truncated) leaves ``agents`` and the house: it no longer blocks anyone
 nor appears in views. ``reset(seed=s)`` is reproducible; an env never seeded starts from the
 split's seed (no clock-based seeds).
@@ -162,6 +178,12 @@ class FollowNetParallelEnv(ParallelEnv):
         self.state_space = spaces.Box(0, self._state_high, self._static_state.shape, dtype=np.uint8)
         self._episode_infos: dict[str, dict[str, Any]] = {}
 
+    @property
+    def num_rounds(self) -> int:
+        """How many rounds the split has for this env's N robots (``len(split.rounds(N))``), full and short:
+        ``reset(options={"round": i})`` for ``i`` in ``range(num_rounds)`` plays every episode once."""
+        return len(self._rounds)
+
     # ------------------------------------------------------------------------ spaces
     def observation_space(self, agent: str) -> spaces.Space:
         return self.observation_spaces[agent]
@@ -211,12 +233,13 @@ class FollowNetParallelEnv(ParallelEnv):
             self._rng = np.random.default_rng(seed)
         elif self._rng is None:
             self._rng = np.random.default_rng(self.split.seed)
-        options = options or {}
+        # PettingZoo's api_test / parallel_api_test probe the signature with options={"options": 1}: that key
+        # alone is ignored, so the env passes PettingZoo's own checks; every other unknown key is an error
+        options = reset_options("FollowNetParallelEnv", options, ("round",), ignored=("options",))
         if "round" in options:
-            index = int(options["round"])
-            if not 0 <= index < len(self._rounds):
-                raise ValueError(f"round {index} is out of range: split {self.split.name!r} has {len(self._rounds)} "
-                                 f"rounds of up to {len(self.possible_agents)} robots")
+            index = option_index("FollowNetParallelEnv", "round", options["round"], len(self._rounds),
+                                 f"split {self.split.name!r} has {len(self._rounds)} rounds of up to "
+                                 f"{len(self.possible_agents)} robots")
         else:
             index = self._full_rounds[int(self._rng.integers(len(self._full_rounds)))]
         rnd = self._rounds[index]

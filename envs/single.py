@@ -3,7 +3,9 @@
 ``gymnasium.make("FollowNet/<split>")`` (after ``import envs``) builds :class:`FollowNetEnv` for a
 split of the table (``envs.splits.list_splits()``). Each ``reset`` draws one of the split's
 episodes from the env's generator (``reset(seed=s)`` is reproducible; an unseeded env starts from
-the split's seed, never from the clock), or plays ``options={"episode": i}``.
+the split's seed, never from the clock), or plays ``options={"episode": i}`` (an integer index into
+``split.episodes``; ``episode`` is the only option: another key raises ``ValueError``). With
+``render_mode="human"`` the window is redrawn at every ``reset`` and ``step``.
 
 Observation (``Dict``): ``semantic`` uint8 [H, W] class ids (``envs.catalog.SEMANTIC_CLASSES``),
 ``depth`` float32 [H, W] metres in [0, camera.max_depth], ``instruction`` int64 [64] token ids of the
@@ -18,11 +20,13 @@ contract, ``agents/base.py``), but never ``direction_id`` (under its language co
 shown is not that direction's): training code may use ``direction_id``, an agent meant for
 evaluation must not rely on it.
 
-The helpers :func:`resolve_split`, :func:`robot_observation_space` are shared by the other faces.
+The helpers :func:`resolve_split`, :func:`robot_observation_space`, :func:`reset_options` and
+:func:`option_index` are shared by the other faces.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium
@@ -44,6 +48,43 @@ def resolve_split(split: Any) -> Any:
     if not hasattr(split, "episodes") or not hasattr(split, "houses"):
         raise TypeError(f"split must be a split name or a Split, got {type(split).__name__} {split!r}")
     return split
+
+
+def reset_options(face: str, options: Any, accepted: tuple[str, ...], refused: Mapping[str, str] | None = None,
+                  ignored: tuple[str, ...] = ()) -> dict[str, Any]:
+    """``options`` of ``face``'s ``reset`` as a dict (``{}`` for None) of the keys of ``accepted`` given.
+
+    ``ValueError`` naming the unknown keys and the accepted ones, or, for a key of ``refused``, that
+    key with its reason: a mistyped option must not silently play something else. Keys of
+    ``ignored`` are dropped without a word (the PettingZoo face's: see its ``reset``).
+    """
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise ValueError(f"{face}.reset(): options must be a dict or None, got {type(options).__name__} {options!r}")
+    for key, reason in (refused or {}).items():
+        if key in options:
+            raise ValueError(f"{face}.reset(): options[{key!r}] is not supported: {reason}")
+    unknown = [key for key in options if key not in accepted and key not in ignored]
+    if unknown:
+        known = ", ".join(repr(key) for key in accepted) if accepted else "none (call reset() without options)"
+        raise ValueError(f"{face}.reset(): unknown option(s) {', '.join(repr(key) for key in unknown)}; "
+                         f"accepted: {known}")
+    return {key: value for key, value in options.items() if key in accepted}
+
+
+def option_index(face: str, key: str, value: Any, count: int, holds: str) -> int:
+    """``options[key]`` of ``face``'s ``reset`` as an index in [0, ``count``); ``ValueError`` naming the
+    key and the value for a non-integer (bools, floats, strings, ...) or an index out of range
+    (``holds`` says what there is, e.g. "split 'x' has 5 episodes")."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{face}.reset(): options[{key!r}] must be an integer in [0, {count}), "
+                         f"got {type(value).__name__} {value!r}")
+    index = int(value)
+    if not 0 <= index < count:
+        raise ValueError(f"{face}.reset(): options[{key!r}] = {index} is out of range: {holds} "
+                         f"(valid: 0 to {count - 1})")
+    return index
 
 
 def default_camera(camera: Any = None) -> Any:
@@ -134,11 +175,10 @@ class FollowNetEnv(gymnasium.Env):
         if seed is None and self._np_random is None:
             seed = int(self.split.seed)  # reproducible without a seed, never clock-based
         super().reset(seed=seed)
-        options = options or {}
+        options = reset_options("FollowNetEnv", options, ("episode",))
         if "episode" in options:
-            index = int(options["episode"])
-            if not 0 <= index < len(self.split.episodes):
-                raise ValueError(f"episode {index} is out of range: split {self.split.name!r} has {len(self.split.episodes)}")
+            index = option_index("FollowNetEnv", "episode", options["episode"], len(self.split.episodes),
+                                 f"split {self.split.name!r} has {len(self.split.episodes)} episodes")
         else:
             index = int(self.np_random.integers(len(self.split.episodes)))
         episode = self.split.episodes[index]
@@ -147,6 +187,8 @@ class FollowNetEnv(gymnasium.Env):
         engine.set_house(0, engine.house_index[episode.house])
         engine.start(self._robots, [engine.direction_index[episode.direction]], [episode.start], [episode.index])
         self._started = True
+        if self.render_mode == "human":
+            self.render()
         self._episode = episode
         info = {"direction": self.split.directions[episode.direction].text, "direction_id": episode.direction,
                 "episode": episode.index, "house": episode.house, "split": self.split.name}

@@ -196,3 +196,27 @@ def test_eval_mode_plays_every_episode_of_a_real_split_exactly_once():
         played += infos["final_info"]["episode"][infos["_final_info"]].tolist()
         assert env.observation_space.contains(obs)
     assert sorted(played) == sorted(e.index for e in split.episodes)
+
+
+def test_reset_takes_no_options_and_refuses_a_reset_mask():
+    env = make()
+    _, infos = env.reset(seed=0)
+    episodes = infos["episode"].copy()
+    mask = np.zeros(env.num_envs, dtype=bool)
+    mask[0] = True
+    with pytest.raises(ValueError, match=r"options\['reset_mask'\] is not supported: autoreset is SAME_STEP.*"
+                                         r"partial reset is not offered"):
+        env.reset(options={"reset_mask": mask})
+    with pytest.raises(ValueError, match=r"unknown option\(s\) 'episode'; accepted: none"):
+        env.reset(options={"episode": 0})
+    assert (env._infos()["episode"] == episodes).all()  # a refused reset changed nothing
+    env.reset(options={})  # no options at all is fine
+
+
+def test_dict_actions_are_refused_with_the_slot_order():
+    env = make()
+    env.reset()
+    with pytest.raises(ValueError, match=r"actions must be an int array \[6\] in slot order "
+                                         r"\(slot b is robot infos\['robot_id'\]\[b\]: slot 0 is 'h0/robot_0'\).*"
+                                         r"keys 'h0/robot_0'"):
+        env.step({"h0/robot_0": 1})

@@ -239,3 +239,43 @@ def test_human_render_draws_a_figure():
         assert env.render() is None
         assert env._figure is not None
         env.close()
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"episode": 5}, r"unknown option\(s\) 'episode'; accepted: 'round'"),
+    ({"round": "x"}, r"options\['round'\] must be an integer .*got str 'x'"),
+    ({"round": 0.0}, r"options\['round'\] must be an integer .*got float 0\.0"),
+    ({"round": 99}, r"options\['round'\] = 99 is out of range: split '.*' has \d+ rounds of up to 3 robots"),
+    ("round", r"options must be a dict or None, got str 'round'"),
+])
+def test_reset_refuses_unknown_options_and_bad_rounds(options, message):
+    with pytest.raises(ValueError, match=message):
+        make().reset(seed=0, options=options)
+
+
+def test_reset_ignores_only_pettingzoos_signature_probe():
+    env = make()
+    env.reset(seed=0, options={"options": 1})  # what api_test / parallel_api_test pass
+    assert env.agents
+    with pytest.raises(ValueError, match=r"unknown option\(s\) 'rounds'"):
+        env.reset(seed=0, options={"options": 1, "rounds": 2})
+
+
+def test_random_resets_draw_full_rounds_and_num_rounds_reaches_every_episode():
+    env = parallel.parallel_env("paper-novel-v0", robots=4)
+    rounds = env.split.rounds(4)
+    assert env.num_rounds == len(rounds)
+    short = [e.index for r in rounds if len(r) < 4 for e in r]
+    # the figure the docstring states: episodes only a {"round": i} reset plays
+    assert len(short) == 8 and len(env.split.episodes) == 100
+    assert "8 of paper-novel-v0's 100 episodes with 4 robots" in " ".join(parallel.__doc__.split())
+    for seed in range(40):
+        _, infos = env.reset(seed=seed)
+        assert len(env.agents) == 4 and not {info["episode"] for info in infos.values()} & set(short)
+    played = []
+    for i in range(env.num_rounds):
+        _, infos = env.reset(options={"round": np.int64(i)})
+        played += [info["episode"] for info in infos.values()]
+    assert sorted(played) == sorted(e.index for e in env.split.episodes)
+    with pytest.raises(AttributeError):
+        env.num_rounds = 3  # read-only

@@ -92,3 +92,38 @@ def test_truncation_at_the_step_limit():
     env.reset(seed=0)
     out = [env.step(0)[3] for _ in range(4)]
     assert out == [False, False, False, True]
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"episod": 3}, r"unknown option\(s\) 'episod'; accepted: 'episode'"),
+    ({"episode": 0, "round": 1}, r"unknown option\(s\) 'round'; accepted: 'episode'"),
+    ({"episode": "x"}, r"options\['episode'\] must be an integer .*got str 'x'"),
+    ({"episode": 1.0}, r"options\['episode'\] must be an integer .*got float 1\.0"),
+    ({"episode": True}, r"options\['episode'\] must be an integer .*got bool True"),
+    ({"episode": 99}, r"options\['episode'\] = 99 is out of range: split '.*' has \d+ episodes"),
+    ([("episode", 0)], r"options must be a dict or None, got list"),
+])
+def test_reset_refuses_unknown_options_and_bad_indices(options, message):
+    with pytest.raises(ValueError, match=message):
+        make().reset(options=options)
+
+
+def test_reset_takes_numpy_integer_episode_indices():
+    import numpy as np
+
+    assert make().reset(options={"episode": np.int64(2)})[1]["episode"] == SPLIT.episodes[2].index
+
+
+def test_human_mode_renders_at_reset_and_at_every_step(monkeypatch):
+    calls = []
+    monkeypatch.setattr(FollowNetEnv, "render", lambda self: calls.append(self.render_mode))
+    env = make(render_mode="human")
+    env.reset(seed=0)
+    assert calls == ["human"]
+    env.step(0)
+    env.step(1)
+    assert calls == ["human"] * 3
+    quiet = make(render_mode="rgb_array")  # rgb_array renders only when asked
+    quiet.reset(seed=0)
+    quiet.step(0)
+    assert calls == ["human"] * 3
