@@ -241,3 +241,27 @@ def test_idle_steps_count_into_the_next_episode_of_a_generic_statistics_wrapper(
     # Slot 0: forward x 5 ends episode 0 at step 5; it idles one step until its companions are
     # truncated at 6, then plays episode 3, whose recorded length counts that idle step.
     assert extra == {0: 0, 1: 0, 2: 0, 3: 1, 4: 0, 5: 0}, extra
+
+
+def test_reset_takes_no_options_and_refuses_a_reset_mask():
+    env = make()
+    _, infos = env.reset(seed=0)
+    episodes = infos["episode_id"].copy()
+    mask = np.zeros(env.num_envs, dtype=bool)
+    mask[0] = True
+    with pytest.raises(ValueError, match=r"options\['reset_mask'\] is not supported: autoreset is SAME_STEP.*"
+                                         r"partial reset is not offered"):
+        env.reset(options={"reset_mask": mask})
+    with pytest.raises(ValueError, match=r"unknown option\(s\) 'episode'; accepted: none"):
+        env.reset(options={"episode": 0})
+    assert (env._infos()["episode_id"] == episodes).all()  # a refused reset changed nothing
+    env.reset(options={})  # no options at all is fine
+
+
+def test_dict_actions_are_refused_with_the_slot_order():
+    env = make()
+    env.reset()
+    with pytest.raises(ValueError, match=r"actions must be an int array \[6\] in slot order "
+                                         r"\(slot b is robot infos\['robot_id'\]\[b\]: slot 0 is 'h0/robot_0'\).*"
+                                         r"keys 'h0/robot_0'"):
+        env.step({"h0/robot_0": 1})

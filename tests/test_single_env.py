@@ -142,3 +142,38 @@ def test_sync_vector_env_of_two_envs_under_the_vector_episode_statistics_wrapper
         resetting = done if mode == AutoresetMode.NEXT_STEP else np.zeros(2, dtype=bool)
     assert ends >= 8 and env.episode_count == ends
     assert "episode" not in first and first["_episode_id"].all()
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"episod": 3}, r"unknown option\(s\) 'episod'; accepted: 'episode'"),
+    ({"episode": 0, "round": 1}, r"unknown option\(s\) 'round'; accepted: 'episode'"),
+    ({"episode": "x"}, r"options\['episode'\] must be an integer .*got str 'x'"),
+    ({"episode": 1.0}, r"options\['episode'\] must be an integer .*got float 1\.0"),
+    ({"episode": True}, r"options\['episode'\] must be an integer .*got bool True"),
+    ({"episode": 99}, r"options\['episode'\] = 99 is out of range: split '.*' has \d+ episodes"),
+    ([("episode", 0)], r"options must be a dict or None, got list"),
+])
+def test_reset_refuses_unknown_options_and_bad_indices(options, message):
+    with pytest.raises(ValueError, match=message):
+        make().reset(options=options)
+
+
+def test_reset_takes_numpy_integer_episode_indices():
+    import numpy as np
+
+    assert make().reset(options={"episode": np.int64(2)})[1]["episode_id"] == SPLIT.episodes[2].index
+
+
+def test_human_mode_renders_at_reset_and_at_every_step(monkeypatch):
+    calls = []
+    monkeypatch.setattr(FollowNetEnv, "render", lambda self: calls.append(self.render_mode))
+    env = make(render_mode="human")
+    env.reset(seed=0)
+    assert calls == ["human"]
+    env.step(0)
+    env.step(1)
+    assert calls == ["human"] * 3
+    quiet = make(render_mode="rgb_array")  # rgb_array renders only when asked
+    quiet.reset(seed=0)
+    quiet.step(0)
+    assert calls == ["human"] * 3
