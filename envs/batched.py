@@ -23,6 +23,11 @@ True when all rounds are finished.
 
 Observations are fresh arrays at every call (safe to keep); pass ``copy=False`` to get views of
 the env's own buffers instead, overwritten by the next step (faster; copy what you keep).
+
+Randomness: one generator, seeded with ``seed`` (``seed=None``: the split's seed, never the clock) and
+reseeded by ``reset(seed=s)``; ``env.np_random_seed`` is the seed in use. Assigning ``env.np_random =
+rng`` replaces it for every later draw (train mode's house permutation and episode sampling; eval
+mode draws nothing) and sets ``np_random_seed`` to -1, as Gymnasium does.
 """
 
 from __future__ import annotations
@@ -108,9 +113,10 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, B)
         self.action_space = spaces.MultiDiscrete(np.full(B, NUM_ACTIONS))
         self._seed = seed
-        self._rng = np.random.default_rng(self.split.seed if seed is None else seed)
+        used = int(self.split.seed) if seed is None else seed  # seed=None: the split's seed, never the clock
+        self._rng = np.random.default_rng(used)
         self._np_random = self._rng
-        self._np_random_seed = seed
+        self._np_random_seed = used
         self.robot_ids = np.asarray([f"h{b // N}/robot_{b % N}" for b in range(B)])
         self._split_names = np.full(B, self.split.name)  # the faces' info["split"], per slot like robot_id
         for shared in (self.robot_ids, self._split_names):  # the same arrays in every step's infos: read-only
@@ -158,7 +164,24 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
 
     @property
     def np_random(self) -> np.random.Generator:
+        """The generator of every draw: train mode's house permutation at each reset and the episode (and
+        start) of every robot at reset and autoreset. Eval mode draws nothing from it (rounds are in order)."""
         return self._rng
+
+    @np_random.setter
+    def np_random(self, value: np.random.Generator) -> None:
+        """Replace the generator: every later draw (see the getter) comes from ``value``, including the next
+        reset's unless it passes a seed. ``np_random_seed`` becomes -1 (unknown), as in Gymnasium."""
+        if not isinstance(value, np.random.Generator):
+            raise TypeError(f"BatchedEnv.np_random must be a numpy.random.Generator, got {type(value).__name__} {value!r}")
+        self._rng = self._np_random = value
+        self._np_random_seed = -1
+
+    @property
+    def np_random_seed(self) -> int:
+        """The seed of ``np_random``: the constructor's ``seed`` (the split's seed for ``seed=None``), the
+        last ``reset(seed=s)``, or -1 once a generator was assigned to ``np_random``."""
+        return self._np_random_seed
 
     # ---------------------------------------------------------------------------- episodes
     def _start(self, robots: np.ndarray, episodes: np.ndarray) -> None:

@@ -2,13 +2,15 @@
 
 After ``import envs``:
 
-- ``gymnasium.make("FollowNet/<split>")``: one robot alone in a house (:class:`envs.single.FollowNetEnv`);
+- ``gymnasium.make("FollowNet/<split>")``: one robot alone in a house (:class:`envs.single.FollowNetEnv`),
+  registered with ``max_episode_steps`` = the split's step limit (what the env truncates at; pass
+  ``step_limit=n`` for a shorter limit inside the env, see :mod:`envs.single`);
 - ``pettingzoo.make("parallel", "FollowNet/<split>", robots=N)``: the ParallelEnv of
   :mod:`envs.parallel`; ``pettingzoo.make("aec", "FollowNet/<split>")``: its AEC version with
   PettingZoo's standard wrappers. ``envs.make(...)`` is the same call.
 
-Registration is cheap: it reads only the split table's names (``envs.splits.list_splits``); a split's
-houses, directions and views are loaded when an environment is made.
+Registration is cheap: it reads only the split table's rows (``envs.splits.list_splits``, ``split_row``:
+names and step limits); a split's houses, directions and views are loaded when an environment is made.
 """
 
 from __future__ import annotations
@@ -26,9 +28,10 @@ def register_all() -> list[str]:
     import gymnasium
 
     try:
-        from envs.splits import list_splits
+        from envs.splits import list_splits, split_row
 
         names = list_splits()
+        step_limits = {name: int(split_row(name)["step_limit"]) for name in names}
     except (ImportError, FileNotFoundError):  # the split table is not there (partial checkout)
         return []
     try:
@@ -40,7 +43,7 @@ def register_all() -> list[str]:
         gid = env_id(name)
         if gid not in gymnasium.registry:
             gymnasium.register(id=gid, entry_point="envs.single:FollowNetEnv", kwargs={"split": name},
-                               disable_env_checker=False)
+                               max_episode_steps=step_limits[name], disable_env_checker=False)
         if pz_register is not None:
             if gid not in parallel_registry:
                 pz_register("parallel", gid, entry_point="envs.parallel:parallel_env", kwargs={"split": name})

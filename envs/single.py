@@ -18,6 +18,16 @@ contract, ``agents/base.py``), but never ``direction_id`` (under its language co
 shown is not that direction's): training code may use ``direction_id``, an agent meant for
 evaluation must not rely on it.
 
+Step limit: the split fixes it, and each id is registered with it (``gymnasium.make(id).spec.max_episode_steps``
+is the split's ``step_limit``). ``gymnasium.make(id, step_limit=n)`` truncates inside the env after
+``min(n, split.step_limit)`` steps, with ``episode_stats``. ``gymnasium.make(id, max_episode_steps=n)``
+is Gymnasium's own :class:`gymnasium.wrappers.TimeLimit` (``make`` consumes the argument, the env never
+sees it): a smaller ``n`` truncates from outside the env, without ``episode_stats``; a larger ``n``
+changes nothing, the env still truncates at the split's step limit.
+
+Seeding: the generator is seeded with the split's seed when the env is built, so reading ``np_random``
+or ``np_random_seed`` before the first reset never seeds it from OS entropy; ``reset(seed=s)`` reseeds it.
+
 The helpers :func:`resolve_split`, :func:`robot_observation_space` are shared by the other faces.
 """
 
@@ -28,6 +38,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 from gymnasium import spaces
+from gymnasium.utils import seeding
 
 from envs.catalog import NUM_CLASSES
 from envs.engine import NUM_ACTIONS, Engine, check_action, stats_dict
@@ -107,17 +118,24 @@ def render_house(engine: Engine, slot: int, robots: np.ndarray, mode: str | None
 
 
 class FollowNetEnv(gymnasium.Env):
-    """One robot alone in a house of ``split`` (a name or a Split); see the module docstring."""
+    """One robot alone in a house of ``split`` (a name or a Split); see the module docstring.
+
+    ``step_limit``: truncate episodes after this many steps (default and maximum: the split's step
+    limit). The generator starts seeded with ``split.seed`` (``np_random_seed`` is that seed) until
+    ``reset(seed=s)`` reseeds it.
+    """
 
     metadata = {"render_modes": RENDER_MODES, "render_fps": 4}
 
     def __init__(self, split: Any, render_mode: str | None = None, camera: Any = None,
-                 vocabulary: Any = None, max_episode_steps: int | None = None) -> None:
+                 vocabulary: Any = None, step_limit: int | None = None) -> None:
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be one of {RENDER_MODES} or None, got {render_mode!r}")
         self.split = resolve_split(split)
         self.camera = default_camera(camera)
-        limit = self.split.step_limit if max_episode_steps is None else min(self.split.step_limit, int(max_episode_steps))
+        limit = self.split.step_limit if step_limit is None else min(self.split.step_limit, int(step_limit))
+        if limit < 1:
+            raise ValueError(f"step_limit must be at least 1, got {step_limit!r}")
         self.engine = Engine.from_split(self.split, 1, 1, step_limit=limit, camera=self.camera, vocabulary=vocabulary)
         self.render_mode = render_mode
         self.observation_space = robot_observation_space(self.camera, len(self.engine.vocabulary), self.engine.max_tokens)
@@ -125,14 +143,14 @@ class FollowNetEnv(gymnasium.Env):
         self._started = False
         self._figure = None
         self._robots = np.zeros(1, dtype=np.int64)
+        # seeded now, not at the first reset: reading np_random(_seed) first must not seed it from OS entropy
+        self._np_random, self._np_random_seed = seeding.np_random(int(self.split.seed))
 
     def _obs(self) -> dict[str, np.ndarray]:
         out = self.engine.observe(self._robots, include_inactive=True)
         return {key: value[0] for key, value in out.items()}
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        if seed is None and self._np_random is None:
-            seed = int(self.split.seed)  # reproducible without a seed, never clock-based
         super().reset(seed=seed)
         options = options or {}
         if "episode" in options:

@@ -196,3 +196,31 @@ def test_eval_mode_plays_every_episode_of_a_real_split_exactly_once():
         played += infos["final_info"]["episode"][infos["_final_info"]].tolist()
         assert env.observation_space.contains(obs)
     assert sorted(played) == sorted(e.index for e in split.episodes)
+
+
+def _episodes(env, resets=3, steps=20):
+    out = [env.reset()[1]["episode"].tolist()]
+    for _ in range(resets):
+        for _ in range(steps):
+            out.append(env.step(np.zeros(env.num_envs, dtype=np.int64))[4]["episode"].tolist())
+        out.append(env.reset()[1]["episode"].tolist())
+    return out
+
+
+def test_unseeded_envs_state_the_seed_they_use():
+    a, b = make(seed=None), make(seed=None)
+    assert a.np_random_seed == b.np_random_seed == a.split.seed  # the split's seed, not one Gymnasium invents
+    assert _episodes(a) == _episodes(b) == _episodes(make(seed=a.split.seed))
+    assert make(seed=4).np_random_seed == 4
+    a.reset(seed=9)
+    assert a.np_random_seed == 9
+
+
+def test_assigning_np_random_replaces_the_generator_drawn_from():
+    env = make(seed=0, step_limit=4)
+    rng = np.random.default_rng(123)
+    env.np_random = rng
+    assert env.np_random is rng and env.np_random_seed == -1
+    assert _episodes(env) == _episodes(make(seed=123, step_limit=4)) != _episodes(make(seed=0, step_limit=4))
+    with pytest.raises(TypeError, match="np_random must be a numpy.random.Generator, got int 5"):
+        env.np_random = 5

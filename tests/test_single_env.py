@@ -88,7 +88,53 @@ def test_flatten_observation_wrapper():
 
 
 def test_truncation_at_the_step_limit():
-    env = make(max_episode_steps=4)
+    env = make(step_limit=4)
     env.reset(seed=0)
     out = [env.step(0)[3] for _ in range(4)]
     assert out == [False, False, False, True]
+
+
+
+def _draws(env, first_seed=None, n=8):
+    return [env.reset(seed=first_seed if i == 0 else None)[1]["episode"] for i in range(n)]
+
+
+@pytest.mark.parametrize("read", ["np_random_seed", "np_random", None])
+def test_an_unseeded_env_draws_the_split_seeded_episodes_whatever_is_read_first(read):
+    want = _draws(make(), first_seed=SPLIT.seed)
+    env = make()
+    if read is not None:
+        getattr(env.unwrapped, read)  # Gymnasium would seed a generator still None here from OS entropy
+    assert _draws(env) == want
+    assert env.np_random_seed == SPLIT.seed
+
+
+def test_reset_with_a_seed_still_reseeds():
+    env = make()
+    assert env.np_random_seed == SPLIT.seed
+    assert _draws(env, first_seed=11) == _draws(make(), first_seed=11) and env.np_random_seed == 11
+
+
+def test_gymnasium_make_spec_states_the_split_step_limit():
+    split = load_or_skip("paper-novel-v0")
+    assert gymnasium.spec("FollowNet/paper-novel-v0").max_episode_steps == split.step_limit
+    env = gymnasium.make("FollowNet/paper-novel-v0")
+    assert env.spec.max_episode_steps == split.step_limit
+    env.reset(seed=0)
+    for t in range(1, split.step_limit + 1):  # turning in place never terminates
+        _, _, term, trunc, info = env.step(0)
+        assert not term and trunc == (t == split.step_limit)
+    assert info["episode_stats"]["steps"] == split.step_limit  # the env truncated, not only the TimeLimit
+
+
+def test_gymnasium_make_step_limit_truncates_inside_the_env_with_episode_stats():
+    env = gymnasium.make("FollowNet/paper-novel-v0", step_limit=5)
+    env.reset(seed=0)
+    out = [env.step(0) for _ in range(5)]
+    assert [o[3] for o in out] == [False] * 4 + [True]
+    assert out[-1][4]["episode_stats"]["steps"] == 5
+
+
+def test_a_step_limit_below_one_is_refused():
+    with pytest.raises(ValueError, match="step_limit must be at least 1, got 0"):
+        make(step_limit=0)
