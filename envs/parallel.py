@@ -231,18 +231,19 @@ class FollowNetParallelEnv(ParallelEnv):
 
     # ------------------------------------------------------------------------ API
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
-        elif self._rng is None:
-            self._rng = np.random.default_rng(self.split.seed)
         # PettingZoo's api_test / parallel_api_test probe the signature with options={"options": 1}: that key
-        # alone is ignored, so the env passes PettingZoo's own checks; every other unknown key is an error
+        # alone is ignored, so the env passes PettingZoo's own checks; every other unknown key is an error,
+        # raised before the generator is reseeded
         options = reset_options("FollowNetParallelEnv", options, ("round",), ignored=("options",))
         if "round" in options:
             index = option_index("FollowNetParallelEnv", "round", options["round"], len(self._rounds),
                                  f"split {self.split.name!r} has {len(self._rounds)} rounds of up to "
                                  f"{len(self.possible_agents)} robots")
-        else:
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        elif self._rng is None:
+            self._rng = np.random.default_rng(self.split.seed)
+        if "round" not in options:
             index = self._full_rounds[int(self._rng.integers(len(self._full_rounds)))]
         rnd = self._rounds[index]
         e = self.engine

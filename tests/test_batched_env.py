@@ -265,3 +265,31 @@ def test_dict_actions_are_refused_with_the_slot_order():
                                          r"\(slot b is robot infos\['robot_id'\]\[b\]: slot 0 is 'h0/robot_0'\).*"
                                          r"keys 'h0/robot_0'"):
         env.step({"h0/robot_0": 1})
+
+
+def _episodes(env, resets=3, steps=20):
+    out = [env.reset()[1]["episode_id"].tolist()]
+    for _ in range(resets):
+        for _ in range(steps):
+            out.append(env.step(np.zeros(env.num_envs, dtype=np.int64))[4]["episode_id"].tolist())
+        out.append(env.reset()[1]["episode_id"].tolist())
+    return out
+
+
+def test_unseeded_envs_state_the_seed_they_use():
+    a, b = make(seed=None), make(seed=None)
+    assert a.np_random_seed == b.np_random_seed == a.split.seed  # the split's seed, not one Gymnasium invents
+    assert _episodes(a) == _episodes(b) == _episodes(make(seed=a.split.seed))
+    assert make(seed=4).np_random_seed == 4
+    a.reset(seed=9)
+    assert a.np_random_seed == 9
+
+
+def test_assigning_np_random_replaces_the_generator_drawn_from():
+    env = make(seed=0, step_limit=4)
+    rng = np.random.default_rng(123)
+    env.np_random = rng
+    assert env.np_random is rng and env.np_random_seed == -1
+    assert _episodes(env) == _episodes(make(seed=123, step_limit=4)) != _episodes(make(seed=0, step_limit=4))
+    with pytest.raises(TypeError, match="np_random must be a numpy.random.Generator, got int 5"):
+        env.np_random = 5

@@ -279,3 +279,16 @@ def test_random_resets_draw_full_rounds_and_num_rounds_reaches_every_episode():
     assert sorted(played) == sorted(e.index for e in env.split.episodes)
     with pytest.raises(AttributeError):
         env.num_rounds = 3  # read-only
+
+
+def test_a_refused_reset_leaves_the_generator_as_it_was():
+    """Bad options are refused before ``reset(seed=...)`` reseeds the round generator."""
+    def draws(refuse: bool) -> list[int]:
+        env = make()
+        env.reset(seed=0)
+        if refuse:
+            with pytest.raises(ValueError, match="unknown option"):
+                env.reset(seed=99, options={"episode": 1})
+        return [env.reset()[1] and env.round for _ in range(5)]
+
+    assert draws(refuse=True) == draws(refuse=False)
