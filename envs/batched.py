@@ -141,10 +141,8 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
         self.single_action_space = spaces.Discrete(NUM_ACTIONS)
         self.observation_space = batch_space(self.single_observation_space, B)
         self.action_space = spaces.MultiDiscrete(np.full(B, NUM_ACTIONS))
-        self._seed = seed
         used = int(self.split.seed) if seed is None else seed  # seed=None: the split's seed, never the clock
-        self._rng = np.random.default_rng(used)
-        self._np_random = self._rng
+        self._np_random = np.random.default_rng(used)  # Gymnasium's VectorEnv attribute names
         self._np_random_seed = used
         self.robot_ids = np.asarray([f"h{b // N}/robot_{b % N}" for b in range(B)])
         self._split_names = np.full(B, self.split.name)  # the faces' info["split"], per slot like robot_id
@@ -195,7 +193,7 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
     def np_random(self) -> np.random.Generator:
         """The generator of every draw: train mode's house permutation at each reset and the episode (and
         start) of every robot at reset and autoreset. Eval mode draws nothing from it (rounds are in order)."""
-        return self._rng
+        return self._np_random
 
     @np_random.setter
     def np_random(self, value: np.random.Generator) -> None:
@@ -203,7 +201,7 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
         reset's unless it passes a seed. ``np_random_seed`` becomes -1 (unknown), as in Gymnasium."""
         if not isinstance(value, np.random.Generator):
             raise TypeError(f"BatchedEnv.np_random must be a numpy.random.Generator, got {type(value).__name__} {value!r}")
-        self._rng = self._np_random = value
+        self._np_random = value
         self._np_random_seed = -1
 
     @property
@@ -229,7 +227,7 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
             if todo.size == 0:
                 break
             h = e.slot_house[todo // self.robots]
-            pick = self._rng.integers(0, self._eph_count[h])
+            pick = self._np_random.integers(0, self._eph_count[h])
             ep = self._eph_flat[self._eph_first[h] + pick]
             keys, free = e.start_keys(todo, self._ep_start[ep, :2])
             # one robot per key among those starting now: the first in slot order
@@ -266,8 +264,7 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
         partial reset (Gymnasium's ``options["reset_mask"]``): see :data:`RESET_MASK_REFUSAL`."""
         reset_options("BatchedEnv", options, (), refused={"reset_mask": RESET_MASK_REFUSAL})
         if seed is not None:
-            self._rng = np.random.default_rng(seed)
-            self._np_random = self._rng
+            self._np_random = np.random.default_rng(seed)
             self._np_random_seed = seed
         e = self.engine
         e.stop(np.arange(self.num_envs))
@@ -275,7 +272,7 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
         self._started = np.zeros(self.num_envs, dtype=bool)
         self._pending[:] = False
         if self.mode == "train":
-            perm = self._rng.permutation(self._train_houses)
+            perm = self._np_random.permutation(self._train_houses)
             for k in range(self.houses):
                 e.set_house(k, int(perm[k % perm.size]))
             self._sample_starts(np.arange(self.num_envs))

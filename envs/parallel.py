@@ -235,6 +235,7 @@ class FollowNetParallelEnv(ParallelEnv):
         # alone is ignored, so the env passes PettingZoo's own checks; every other unknown key is an error,
         # raised before the generator is reseeded
         options = reset_options("FollowNetParallelEnv", options, ("round",), ignored=("options",))
+        index = None
         if "round" in options:
             index = option_index("FollowNetParallelEnv", "round", options["round"], len(self._rounds),
                                  f"split {self.split.name!r} has {len(self._rounds)} rounds of up to "
@@ -243,7 +244,7 @@ class FollowNetParallelEnv(ParallelEnv):
             self._rng = np.random.default_rng(seed)
         elif self._rng is None:
             self._rng = np.random.default_rng(self.split.seed)
-        if "round" not in options:
+        if index is None:
             index = self._full_rounds[int(self._rng.integers(len(self._full_rounds)))]
         rnd = self._rounds[index]
         e = self.engine
