@@ -6,11 +6,12 @@
   success of the training episodes, against env steps, the mean over seeds with the range across
   them. The 200,000-step runs of benchmark.reference's ``paper-200k`` family are logged as
   ``<agent>-200k-<split>-s<seed>.csv`` and drawn dashed, in the agent's colour. The figure draws
-  the runs of one training split, ``paper-train-v0``; the logs of the other (the 150,000-step
-  ``gen-150k`` runs, ``<agent>-150k-gen-train-v0-s<seed>.csv``) are read with
-  ``read_training_logs(folder, "gen-train-v0")``.
+  the runs of one training split, ``paper-train-v0``; ``fig4a_learning_curves_gen.png`` those of
+  ``gen-train-v0`` (the full-budget runs, and dashed the 150,000-step ``gen-150k`` runs,
+  ``<agent>-150k-gen-train-v0-s<seed>.csv``), held out on ``gen-novel-v0`` (:data:`FIG4A_FILES`).
 - ``tables/held_out.md``: each run's mean held-out full success over the quarters of its run after
-  the first 200,000 steps (:func:`held_out_table`), the figures README quotes for "no trend".
+  the first 200,000 steps (:func:`held_out_table`), the figures README quotes for "no trend", for
+  the runs of both training splits.
 - ``fig5_attention.png`` plays one episode of a split with a checkpoint (the shipped
   FollowNet, ``follownet-paper-s0.pt``, unless ``--checkpoint`` names one; the only figure that
   runs an environment, because attention weights are not in the episode logs) and draws the
@@ -25,7 +26,7 @@ import re
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -121,7 +122,7 @@ def fig4a(logs: dict[str, dict[int, dict[str, list]]], path: Path, title: str = 
                 ax.set_title(f"trained on {title}", fontsize=9)
             else:
                 ax.set_xlim(0, zoom * 1.02)
-                ax.set_title(f"trained on {title}: the first {zoom / 1000:g}k steps", fontsize=9)
+                ax.set_title(f"trained on {title}: the first {zoom / 1000:.0f}k steps", fontsize=9)
             ax.legend(fontsize=7)
     fig.tight_layout()
     return _save(fig, path)
@@ -190,44 +191,50 @@ QUARTERS_FROM = 200_000
 HELD_OUT_TABLE = "tables/held_out.md"
 
 
-def held_out_table(logs: dict[str, dict[int, dict[str, list]]], start: int = QUARTERS_FROM,
-                   key: str = "eval/full_success", split: str = "paper-train-v0") -> str | None:
+def held_out_table(runs: Mapping[str, dict[str, dict[int, dict[str, list]]]], start: int = QUARTERS_FROM,
+                   key: str = "eval/full_success") -> str | None:
     """``tables/held_out.md``: for every run longer than ``start`` env steps, the mean of its held-out
     ``key`` over each quarter of the rest of it (evaluations at ``a < step <= b``), and over all of
     the rest; None when no run is that long. A curve that still climbs rises from quarter to quarter.
-    ``logs`` are runs trained on ``split`` (``read_training_logs(folder, split)``); ``split`` names
-    them and their held-out split in the text."""
-    rows = []
-    for agent in sorted(logs):
-        for seed, series in sorted(logs[agent].items()):
-            points = series.get(key, [])
-            end = max((step for step, _ in points), default=0)
-            if end <= start:
-                continue
-            edges = np.linspace(start, end, 5)
-            cells = []
-            for a, b in [*itertools.pairwise(edges), (start, end)]:
-                values = [v for step, v in points if a < step <= b]
-                cells.append(f"{100 * np.mean(values):.1f}" if values else "—")
-            rows.append(f"| {agent} | {seed} | {start:,}-{end:,} | " + " | ".join(cells) + " |")
-    if not rows:
-        return None
+    ``runs`` maps a training split to its runs (``read_training_logs(folder, split)``); each row names
+    the split a run was trained on and the held-out split it was evaluated on."""
     from agents.train import HELD_OUT
 
+    rows = []
+    for split in sorted(runs, key=lambda name: (not name.startswith("paper"), name)):  # the paper's first
+        logs = runs[split]
+        for agent in sorted(logs):
+            for seed, series in sorted(logs[agent].items()):
+                points = series.get(key, [])
+                end = max((step for step, _ in points), default=0)
+                if end <= start:
+                    continue
+                edges = np.linspace(start, end, 5)
+                cells = []
+                for a, b in [*itertools.pairwise(edges), (start, end)]:
+                    values = [v for step, v in points if a < step <= b]
+                    cells.append(f"{100 * np.mean(values):.1f}" if values else "—")
+                rows.append(f"| {split} | {HELD_OUT.get(split, split)} | {agent} | {seed} | {start:,}-{end:,} | "
+                            + " | ".join(cells) + " |")
+    if not rows:
+        return None
     return "\n".join([
         "# Held-out success over training",
         "",
         "<!-- Generated by `python -m benchmark learning` from results/training/; do not edit by hand. -->",
         "",
         (f"Mean held-out full success in percent (`{key}`: the greedy evaluation on 100 fixed episodes of the"
-         f" held-out split, `{HELD_OUT.get(split, split)}`, every 10,000 env steps; Fig. 4a's middle panel) of each"
-         f" run trained on `{split}`, over each quarter of the run after its first {start:,} env steps, and over"
-         " all of them."),
+         " run's held-out split every 10,000 env steps; Fig. 4a's middle panel) of each run, over each quarter"
+         f" of the run after its first {start:,} env steps, and over all of them."),
         "",
-        "| agent | seed | env steps | quarter 1 | quarter 2 | quarter 3 | quarter 4 | all |",
-        "|---|---|---|---|---|---|---|---|",
+        "| trained on | held out | agent | seed | env steps | quarter 1 | quarter 2 | quarter 3 | quarter 4 | all |",
+        "|---|---|---|---|---|---|---|---|---|---|",
         *rows,
     ]) + "\n"
+
+
+#: Training splits whose runs ``python -m benchmark learning`` draws, each with its Fig. 4a file.
+FIG4A_FILES = {"paper-train-v0": "fig4a_learning_curves.png", "gen-train-v0": "fig4a_learning_curves_gen.png"}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -264,10 +271,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {' '.join(problem.split())}", file=sys.stderr)
         return 2
     results = Path(args.results)
-    logs = read_training_logs(results / "training")
-    if logs:
-        print(fig4a(logs, results / "figures" / "fig4a_learning_curves.png"))
-    if write_or_remove(results / HELD_OUT_TABLE, held_out_table(logs)):  # None: no logs left, the table goes
+    runs = {split: read_training_logs(results / "training", split) for split in FIG4A_FILES}
+    for split, logs in runs.items():
+        if logs:
+            print(fig4a(logs, results / "figures" / FIG4A_FILES[split], title=split))
+    if write_or_remove(results / HELD_OUT_TABLE, held_out_table(runs)):  # None: no logs left, the table goes
         print(results / HELD_OUT_TABLE)
     print(fig5(args.checkpoint, args.split, args.episode, results / "figures" / "fig5_attention.png"))
     return 0

@@ -73,21 +73,24 @@ def test_held_out_table_means_each_quarter_after_the_first_200k_steps():
         return {"eval/full_success": points}
 
     logs = {"follownet": {0: run(1_000_000)}, "follownet-200k": {0: run(200_000)}}
-    text = held_out_table(logs)
+    text = held_out_table({"gen-train-v0": {"no-attention": {3: run(600_000)}}, "paper-train-v0": logs})
     # quarters of (200k, 1M]: evaluations at 300k+400k, 500k+600k, 700k+800k, 900k+1M (values 0.1 ... 0.8)
-    assert "| follownet | 0 | 200,000-1,000,000 | 15.0 | 35.0 | 55.0 | 75.0 | 45.0 |" in text
+    paper = "| paper-train-v0 | paper-novel-v0 | follownet | 0 | 200,000-1,000,000 | 15.0 | 35.0 | 55.0 | 75.0 | 45.0 |"
+    # quarters of (200k, 600k]: one evaluation each, at 300k, 400k, 500k, 600k
+    gen = "| gen-train-v0 | gen-novel-v0 | no-attention | 3 | 200,000-600,000 | 10.0 | 20.0 | 30.0 | 40.0 | 25.0 |"
+    assert paper in text and gen in text and text.index(paper) < text.index(gen)  # the paper's runs first
     assert "follownet-200k" not in text  # no steps after the first 200k
-    assert held_out_table({"follownet-200k": {0: run(200_000)}}) is None
+    assert held_out_table({"paper-train-v0": {"follownet-200k": {0: run(200_000)}}}) is None
 
 
 def test_committed_held_out_table_is_what_the_committed_training_logs_give():
     from pathlib import Path
 
-    from benchmark.learning import HELD_OUT_TABLE, held_out_table
+    from benchmark.learning import FIG4A_FILES, HELD_OUT_TABLE, held_out_table
 
     results = Path(__file__).resolve().parents[1] / "results"
-    text = held_out_table(read_training_logs(results / "training"))
-    assert text is not None and "| no-attention | 2 |" in text
+    text = held_out_table({split: read_training_logs(results / "training", split) for split in FIG4A_FILES})
+    assert text is not None and "| paper-train-v0 | paper-novel-v0 | no-attention | 2 |" in text
     assert (results / HELD_OUT_TABLE).read_text() == text, "results/tables/held_out.md is stale: run python -m benchmark learning"
 
 
