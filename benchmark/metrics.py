@@ -212,15 +212,22 @@ def dtw(reference: Sequence[Sequence[float]], query: Sequence[Sequence[float]]) 
     q = np.asarray(query, dtype=float).reshape(-1, 2)
     if len(r) == 0 or len(q) == 0:
         raise ValueError(f"dtw needs non-empty paths, got {len(r)} and {len(q)} points")
-    cost = np.sqrt(((r[:, None, :] - q[None, :, :]) ** 2).sum(-1))
-    acc = np.full((len(r) + 1, len(q) + 1), np.inf)
-    acc[0, 0] = 0.0
-    for i in range(1, len(r) + 1):
-        row_prev, row = acc[i - 1], acc[i]
-        c = cost[i - 1]
-        for j in range(1, len(q) + 1):
-            row[j] = c[j - 1] + min(row_prev[j], row[j - 1], row_prev[j - 1])
-    return float(acc[-1, -1])
+    cost = np.sqrt(((r[:, None, :] - q[None, :, :]) ** 2).sum(-1)).tolist()
+    # acc[i][j] = cost[i-1][j-1] + min(acc[i-1][j], acc[i][j-1], acc[i-1][j-1]), row by row over
+    # Python floats (the same IEEE arithmetic as numpy's float64, several times faster than
+    # indexing an array cell by cell; the costs are finite, so the comparisons are min's).
+    prev = [0.0] + [math.inf] * len(q)
+    for c in cost:
+        row = [math.inf]
+        left = math.inf
+        for here, up, diagonal in zip(c, prev[1:], prev):
+            best = up if up < diagonal else diagonal
+            if left < best:
+                best = left
+            left = here + best
+            row.append(left)
+        prev = row
+    return prev[-1]
 
 
 def ndtw(record: Record, threshold: float = DTW_THRESHOLD) -> float | None:

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import gzip
 import io
+import itertools
 import json
 import math
 import os
@@ -140,8 +141,18 @@ def _is_int(value: Any) -> bool:
 
 
 def _check_pose_list(value: Any, width: int) -> bool:
-    return isinstance(value, list) and all(
-        isinstance(p, list) and len(p) == width and all(_is_int(v) for v in p) for p in value
+    """``value`` is a list of lists of ``width`` integers (bools excluded)."""
+    # Each check first collects the types (or lengths) at C speed, and only if one is not the plain
+    # one looks element by element (a subclass of list or int passes, a bool does not): reading the
+    # shipped logs spent most of its time here.
+    if not isinstance(value, list):
+        return False
+    if not (set(map(type, value)) <= {list} or all(isinstance(p, list) for p in value)):
+        return False
+    if not set(map(len, value)) <= {width}:
+        return False
+    return set(map(type, itertools.chain.from_iterable(value))) <= {int} or all(
+        _is_int(v) for p in value for v in p
     )
 
 
