@@ -35,6 +35,25 @@ def test_spl_by_hand():
     assert M.summarize([full_long, full_short, partial])["spl"] == pytest.approx(0.6)
 
 
+def test_dtw_is_the_textbook_recurrence_to_the_bit():
+    """DTW against the full table filled cell by cell in numpy (the definition), on random grid
+    paths of the lengths logs hold: the same float, not merely close, so tables do not move."""
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        r = rng.integers(0, 20, size=(int(rng.integers(1, 30)), 2))
+        q = rng.integers(0, 20, size=(int(rng.integers(1, 120)), 2))
+        cost = np.sqrt(((r[:, None, :].astype(float) - q[None, :, :]) ** 2).sum(-1))
+        acc = np.full((len(r) + 1, len(q) + 1), np.inf)
+        acc[0, 0] = 0.0
+        for i in range(1, len(r) + 1):
+            for j in range(1, len(q) + 1):
+                acc[i, j] = cost[i - 1, j - 1] + min(acc[i - 1, j], acc[i, j - 1], acc[i - 1, j - 1])
+        got = M.dtw(r.tolist(), q.tolist())
+        assert type(got) is float and got == acc[-1, -1], (r.tolist(), q.tolist())
+    with pytest.raises(ValueError, match="non-empty paths, got 0 and 1"):
+        M.dtw([], [(0, 0)])
+
+
 def test_dtw_and_ndtw_by_hand():
     # R = (0,0),(0,1); Q = (0,0),(1,0),(1,1): best alignment costs 0 + 1 + 1 = 2 (worked by hand).
     assert M.dtw([(0, 0), (0, 1)], [(0, 0), (1, 0), (1, 1)]) == pytest.approx(2.0)

@@ -62,6 +62,39 @@ def test_validate_names_the_field(change, message):
         validate_record(r, "where")
 
 
+@pytest.mark.parametrize(
+    "path, ok",
+    [
+        ([[1, 1, 0], [1, 1, 1], [1, 2, 1]], True),
+        ([[1, 1, 0], [1, 1, True], [1, 2, 1]], False),  # a bool is not a heading
+        ([[1, 1, 0], [1, 1, 1.0], [1, 2, 1]], False),
+        ([[1, 1, 0], [1, 1], [1, 2, 1]], False),
+        ([[1, 1, 0], (1, 1, 1), [1, 2, 1]], False),  # JSON gives lists; a tuple is not one
+        ([[1, 1, 0], [1, 1, 1], [1, 2, 1, 0]], False),
+        ([[1, 1, 0], [1, 1, 1], "1 2 1"], False),
+    ],
+)
+def test_path_poses_are_lists_of_three_integers(path, ok):
+    r = record()
+    r["path"] = path
+    if ok:
+        assert validate_record(r, "x.jsonl:1") is r
+    else:
+        with pytest.raises(RecordError, match=r"x.jsonl:1: field 'path' should be a non-empty list of \[row, col, heading\]"):
+            validate_record(r, "x.jsonl:1")
+
+
+def test_an_int_subclass_is_an_integer_in_a_pose():
+    import enum
+
+    class Heading(enum.IntEnum):
+        EAST = 1
+
+    r = record()
+    r["path"] = [[1, 1, 0], [1, 1, Heading.EAST], [1, 2, Heading.EAST]]
+    assert validate_record(r) is r
+
+
 def test_missing_field():
     r = record()
     del r["seed"]
