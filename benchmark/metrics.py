@@ -215,14 +215,15 @@ def dtw(reference: Sequence[Sequence[float]], query: Sequence[Sequence[float]]) 
     cost = np.sqrt(((r[:, None, :] - q[None, :, :]) ** 2).sum(-1)).tolist()
     # acc[i][j] = cost[i-1][j-1] + min(acc[i-1][j], acc[i][j-1], acc[i-1][j-1]), row by row over
     # Python floats (the same IEEE arithmetic as numpy's float64, several times faster than
-    # indexing an array cell by cell; the costs are finite, so the comparisons are min's).
+    # indexing an array cell by cell). The costs are finite, so the two comparisons are min's;
+    # they take 2.5 times less than a call of min() of three.
     prev = [0.0] + [math.inf] * len(q)
     for c in cost:
         row = [math.inf]
         left = math.inf
         for here, up, diagonal in zip(c, prev[1:], prev):
-            best = up if up < diagonal else diagonal
-            if left < best:
+            best = up if up < diagonal else diagonal  # noqa: FURB136
+            if left < best:  # noqa: PLR1730
                 best = left
             left = here + best
             row.append(left)
