@@ -54,7 +54,7 @@ def test_train_mode_autoresets_same_step_with_final_obs_and_info():
         obs, reward, term, trunc, infos = env.step(actions)
         assert env.observation_space.contains(obs)
         done = term | trunc
-        assert (infos["_final_obs"] == done).all() and (infos.get("_final_info", done) == done).all()
+        assert (infos["_final_obs"] == done).all() and (infos["_final_info"] == done).all()
         if done.any():
             ends += int(done.sum())
             fi = infos["final_info"]
@@ -75,14 +75,22 @@ def test_train_mode_autoresets_same_step_with_final_obs_and_info():
 
 
 def test_inactive_slots_get_blank_obs_and_ignore_actions():
-    env = make(houses=1, robots=3, mode="eval")
-    # with 3 robots the fixture split has rounds of up to 3 episodes: check a short one exists or not
+    env = make(houses=1, robots=3, mode="eval", step_limit=6)
     obs, infos = env.reset()
+    assert infos["active"].all()  # the fixture's 6 episodes fill two rounds of 3
+    rng = np.random.default_rng(0)
+    for _ in range(100):  # play until a slot goes idle: an early finisher, or every slot once the rounds run out
+        obs, reward, term, trunc, infos = env.step(rng.integers(0, 3, size=env.num_envs))
+        if not infos["active"].all():
+            break
     idle = ~infos["active"]
-    assert (obs["semantic"][idle] == 0).all()
-    bad = np.full(env.num_envs, 7)
-    bad[infos["active"]] = 1
-    env.step(bad)  # inactive entries are not checked
+    assert idle.any()
+    assert not obs["semantic"][idle].any() and not obs["depth"][idle].any() and not obs["instruction"][idle].any()
+    assert (infos["episode_id"][idle] == -1).all()
+    poses = env.engine.pose.copy()
+    obs, reward, term, trunc, infos = env.step(np.where(idle, 7, 1))  # an idle slot's action is not even checked
+    assert (reward[idle] == 0).all() and not (term | trunc)[idle].any()
+    assert (env.engine.pose[idle] == poses[idle]).all()
 
 
 def test_bad_actions_name_the_robot():

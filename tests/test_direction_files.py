@@ -247,7 +247,10 @@ def test_a_good_file_loads_and_round_trips(tmp_path):
     assert [d.id for d in directions] == ["ok", "h1-t3-w2-fwd"]
     assert directions[0].text == "Exit the room, turn left." and directions[0].house == "paper-house1"
     assert directions[1].steps[0].region == {(15, 9)}
-    assert len(directions[1].start_region) == 4 * len(directions[1].start_region) // 4
+    # headings "any": every start node of the bathroom with each of the 4 headings
+    nodes = {pose[:2] for pose in directions[1].start_region}
+    assert len(nodes) > 1 and len(directions[1].start_region) == 4 * len(nodes)
+    assert {pose[2] for pose in directions[1].start_region} == {0, 1, 2, 3}
     again = json.loads(dump_directions(GOOD))
     assert again == GOOD
     assert load_direction_records(path)[1][1] == {"id": "h1-t3-w2-fwd", "house": "paper-house1", "task": "t3",

@@ -164,10 +164,17 @@ def test_action_after_episode_end_is_an_error():
 
 
 def test_integral_float_actions_are_accepted():
-    env = make(robots=1)
+    env, twin = make(robots=1), make(robots=1)
     env.reset(seed=0)
-    env.step({"robot_0": 2.0})
-    env.step({"robot_0": np.int8(1)})
+    twin.reset(seed=0)
+    heading = int(env.engine.pose[0, 2])
+    env.step({"robot_0": 2.0})  # an integral float is the action it equals: a right turn
+    twin.step({"robot_0": 2})
+    assert int(env.engine.pose[0, 2]) == (heading + 1) % 4
+    for action in (np.int8(1), np.float32(0.0), 1.0):
+        env.step({"robot_0": action})
+        twin.step({"robot_0": int(action)})
+        assert (env.engine.pose == twin.engine.pose).all(), action
 
 
 def test_state_shows_robots_and_privileged_waypoints():

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import gymnasium
 import numpy as np
 import pytest
@@ -80,7 +82,7 @@ def test_episode_plays_to_termination_with_the_right_return():
 def test_bad_actions(value):
     env = make()
     env.reset(seed=0)
-    with pytest.raises(ValueError, match="robot_0"):
+    with pytest.raises(ValueError, match=rf"action of robot_0 must be .*, got {re.escape(repr(value))}$"):
         env.step(value)
 
 
@@ -198,6 +200,7 @@ def test_reset_with_a_seed_still_reseeds():
     env = make()
     assert env.np_random_seed == SPLIT.seed
     assert _draws(env, first_seed=11) == _draws(make(), first_seed=11) and env.np_random_seed == 11
+    assert _draws(make(), first_seed=11) != _draws(make(), first_seed=SPLIT.seed)  # the seed is not ignored
 
 
 def test_gymnasium_make_spec_states_the_split_step_limit():

@@ -89,7 +89,7 @@ def test_shipped_table_lists_the_required_splits_and_keeps_seeds_apart():
 def test_unknown_split_suggests_the_closest_name():
     with pytest.raises(UnknownSplitError, match=r"unknown split 'paper-novl-v0'; did you mean paper-novel-v0"):
         load_split("paper-novl-v0")
-    with pytest.raises(KeyError):
+    with pytest.raises(UnknownSplitError, match=r"unknown split '_paper'; did you mean"):
         load_split("_paper")  # abstract rows are not splits
 
 
@@ -394,7 +394,7 @@ def test_with_prefixes_adds_each_directions_first_steps_from_the_same_starts():
         assert sum(e.direction == source.direction for e in mine) == (4 if source.direction == "d1" else 2)
     for episode in aug.episodes:  # every prefix episode is feasible
         table = value_table(aug.house_of(episode), aug.direction_of(episode).waypoints)
-        assert table.distance(episode.start, 0) < 100, episode
+        assert 0 < table.distance(episode.start, 0) < 100, episode  # -1 is unreachable
     assert with_prefixes(split) == aug  # a pure function of the split
 
 

@@ -47,9 +47,10 @@ def test_training_step_limit_is_twice_the_longest_route_within_the_split_limit()
     split = fixture_split()
     longest = max(value_table(split.house_of(e), split.direction_of(e).waypoints).distance(e.start)
                   for e in split.episodes)
-    assert training_step_limit(split) == min(split.step_limit, 2 * longest)
+    assert longest == 8  # the fixture's longest shortest route
+    assert training_step_limit(dataclasses.replace(split, step_limit=40)) == 16  # twice it, under the split's 40
+    assert training_step_limit(split) == split.step_limit == 12  # the split's own limit caps it
     assert training_step_limit(split, 7) == 7
-    assert training_step_limit(dataclasses.replace(split, step_limit=longest)) == longest
 
 
 def test_linear_schedule():
@@ -248,6 +249,21 @@ def _online_target_twin(seed, attention):
             torch.optim.Adam(twin.parameters(), lr=1e-3))
 
 
+def test_td_target_by_hand():
+    """The TD target both updates share, on numbers worked by hand: a terminal transition keeps only
+    its reward, Double DQN evaluates the target net's Q at the online net's argmax, and the n-step
+    batch's own ``discount`` (gamma ** n, 0 past a terminal) replaces gamma."""
+    from agents.train import _td_target
+
+    batch = {"reward": torch.tensor([1.0, 0.5]), "terminated": torch.tensor([1.0, 0.0])}
+    q_next = torch.tensor([[1.0, 3.0, 2.0], [4.0, 0.0, 5.0]])
+    chooser = torch.tensor([[0.0, 0.0, 9.0], [9.0, 0.0, 0.0]])  # the online net prefers actions 2 and 0
+    torch.testing.assert_close(_td_target(batch, q_next, 0.9, None), torch.tensor([1.0, 0.5 + 0.9 * 5.0]))
+    torch.testing.assert_close(_td_target(batch, q_next, 0.9, chooser), torch.tensor([1.0, 0.5 + 0.9 * 4.0]))
+    n_step = dict(batch, discount=torch.tensor([0.81, 0.0]))
+    torch.testing.assert_close(_td_target(n_step, q_next, 0.9, None), torch.tensor([1.0 + 0.81 * 3.0, 0.5]))
+
+
 @pytest.mark.parametrize("attention,double_q,compiled", [(True, False, True), (False, False, True), (True, True, True),
                                                           (True, True, False)])
 def test_fast_update_equals_naive_update(attention, double_q, compiled):
@@ -295,7 +311,8 @@ def test_two_branch_update_reports_an_error_of_either_branch_and_stays_usable():
         with pytest.raises(RuntimeError, match="indices"):  # the side branch's embedding lookup
             td_update(online, target, opt, bad_tokens, 0.99, 10.0, side=side)
         bad_depth = dict(_random_batch(seed=0), depth=torch.rand(8, 31, 32))
-        with pytest.raises(RuntimeError):  # this thread's depth tower: its flattened size is wrong
+        # this thread's depth tower: its flattened size is wrong
+        with pytest.raises(RuntimeError, match="mat1 and mat2 shapes cannot be multiplied"):
             td_update(online, target, opt, bad_depth, 0.99, 10.0, side=side)
         loss, _ = td_update(online, target, opt, _random_batch(seed=1), 0.99, 10.0, side=side)
         assert np.isfinite(loss)
