@@ -147,6 +147,25 @@ def test_four_right_turns_give_back_the_view_and_a_symmetric_room_looks_the_same
     assert not np.array_equal(views[0][0], sem0)  # the intermediate headings do differ
 
 
+def test_each_heading_faces_its_own_wall_at_its_distance_and_the_couch_only_east():
+    # Robot at node (0, 1) of a 4 x 6 room: (x, y) = (1.5, 0.5). The walls are 0.5 m north (y = 0),
+    # 4.5 m east (x = 6), 3.5 m south (y = 4) and 1.5 m west (x = 0). A couch (x 4.0-5.0, y 0-1,
+    # height 0.8) stands on the line of sight east, its west face 2.5 m away.
+    couch = {"kind": "couch", "footprint": [4.0, 0.0, 5.0, 1.0], "height": 0.8}
+    house = room(4, 6, [couch])
+    semantic, depth = render_views(house, np.array([[0, 1, h] for h in range(4)]))
+    for h, distance in enumerate((0.5, 4.5, 3.5, 1.5)):
+        centre = semantic[h, :, MID]
+        walls = centre == WALL
+        assert walls.any() and np.all(depth[h, walls, MID] == np.float32(distance)), h
+        up = V > 0  # above the camera: nothing of the 0.8 m couch, the wall behind it
+        assert centre[up].tolist() == expected_structure(distance)[up].tolist(), h
+    sofa = CLASS_ID["couch"]
+    east = semantic[1, :, MID]
+    assert (east == sofa).any() and np.all(depth[1, east == sofa, MID] == np.float32(2.5))
+    assert not (semantic[[0, 2, 3]] == sofa).any()  # north, south and west never see it
+
+
 def test_robot_box_is_renderable_and_depth_is_clipped():
     house = room(6, 3)
     walls, lintels = house.wall_segments, house.lintel_segments
