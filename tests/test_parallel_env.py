@@ -189,11 +189,22 @@ def test_state_shows_robots_and_privileged_waypoints():
     assert s[0, 3, 2] & 2  # a wall east of (0, 3)
 
 
-def test_rgb_render_is_a_picture():
+def test_rgb_render_is_the_house_from_above_with_each_robot_on_its_node():
+    from envs.topdown import ROBOT_COLOR, background, topdown
+
     env = make(render_mode="rgb_array")
     env.reset(seed=0)
+    env.step({agent: 1 for agent in env.agents})
     image = env.render()
-    assert image.ndim == 3 and image.shape[2] == 3 and image.dtype == np.uint8
+    house = env.engine.houses[int(env.engine.slot_house[0])]
+    rows, cols = house.grid_shape
+    assert image.shape == (rows * 24, cols * 24, 3) and image.dtype == np.uint8
+    poses = env.engine.pose[: env.engine.robots].tolist()
+    paths = [env.engine.path[b, : env.engine.steps[b] + 1].tolist() for b in range(env.engine.robots)]
+    assert np.array_equal(image, topdown(house, robots=poses, paths=paths))
+    assert not np.array_equal(image, background(house))
+    for r, c, _ in poses:  # each robot's triangle is drawn inside its own node
+        assert (image[r * 24:(r + 1) * 24, c * 24:(c + 1) * 24] == ROBOT_COLOR).all(-1).any(), (r, c)
 
 
 def test_flatten_wrapper_and_supersuit_vector_env():
