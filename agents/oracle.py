@@ -17,7 +17,7 @@ sweeps over the layered state space, which is a breadth-first search run backwar
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from typing import Any
 from collections.abc import Iterable, Mapping, Sequence
 
@@ -55,14 +55,17 @@ class ValueTable:
     def n(self) -> int:
         return len(self.waypoints)
 
+    @cached_property
+    def _shape(self) -> tuple[int, int]:
+        return self.house.grid_shape
+
     def state(self, pose: Sequence[int], k: int) -> int:
         """Flat index of state ``(k, pose)``."""
-        rows, cols = self.house.grid_shape
-        r, c, h = (int(v) for v in pose)
-        return ((k * rows + r) * cols + c) * 4 + h
+        rows, cols = self._shape
+        return ((k * rows + int(pose[0])) * cols + int(pose[1])) * 4 + int(pose[2])
 
     def decode(self, state: int) -> tuple[int, Pose]:
-        rows, cols = self.house.grid_shape
+        rows, cols = self._shape
         state, h = divmod(int(state), 4)
         state, c = divmod(state, cols)
         k, r = divmod(state, rows)
@@ -247,33 +250,49 @@ def space_time_plan(table: ValueTable, pose: Sequence[int], k: int, reserved: Se
     start = table.state(pose, k)
     layers: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (states, parent states, actions)
     frontier = np.array([start], dtype=np.int64)
-    node_of = lambda states: (states % plane) // 4  # noqa: E731  (r * cols + c)
+    node_of = _node_of_state(rows, cols, n)  # state -> r * cols + c
+    taken = np.zeros(rows * cols, dtype=bool)  # the nodes reserved at t + 1, as a lookup table
     for t in range(horizon):
         nxt_parts, par_parts, act_parts = [], [], []
         res = reserved[t + 1] if t + 1 < len(reserved) else frozenset()
-        res_keys = np.array([r * cols + c for r, c in res], dtype=np.int64)
+        res_keys = [r * cols + c for r, c in res]
+        taken[res_keys] = True
         bad = forbidden[t] if t < len(forbidden) else frozenset()
-        bad_keys = np.array([(a[0] * cols + a[1]) * plane + b[0] * cols + b[1] for a, b in bad], dtype=np.int64)
         for action in (FORWARD, LEFT, RIGHT):
             nxt = table.successor[action, frontier]
-            ok = np.ones(nxt.size, dtype=bool)
-            if res_keys.size:
-                ok &= ~np.isin(node_of(nxt), res_keys)
-            if bad_keys.size and action == FORWARD:
-                ok &= ~np.isin(node_of(frontier) * plane + node_of(nxt), bad_keys)
-            nxt_parts.append(nxt[ok])
-            par_parts.append(frontier[ok])
-            act_parts.append(np.full(int(ok.sum()), action, dtype=np.int8))
+            ok = None
+            if res_keys:
+                ok = ~taken[node_of[nxt]]
+            if bad and action == FORWARD:  # a handful of moves: compared one by one
+                here, there = node_of[frontier], node_of[nxt]
+                ok = np.ones(nxt.size, dtype=bool) if ok is None else ok
+                for a, b in bad:
+                    ok &= (here != a[0] * cols + a[1]) | (there != b[0] * cols + b[1])
+            if ok is None:
+                nxt_parts.append(nxt)
+                par_parts.append(frontier)
+                act_parts.append(np.full(nxt.size, action, dtype=np.int8))
+            else:
+                nxt_parts.append(nxt[ok])
+                par_parts.append(frontier[ok])
+                act_parts.append(np.full(int(np.count_nonzero(ok)), action, dtype=np.int8))
+        taken[res_keys] = False
         nxt = np.concatenate(nxt_parts)
         if nxt.size == 0:
             return None
-        states, first = np.unique(nxt, return_index=True)
+        # np.unique(nxt, return_index=True) without its overhead: sorted states, each with the index
+        # of its first occurrence (a stable sort keeps equal states in their order).
+        order = np.argsort(nxt, kind="stable")
+        ordered = nxt[order]
+        keep = np.empty(ordered.size, dtype=bool)
+        keep[0] = True
+        np.not_equal(ordered[1:], ordered[:-1], out=keep[1:])
+        states, first = ordered[keep], order[keep]
         parents = np.concatenate(par_parts)[first]
         actions = np.concatenate(act_parts)[first]
         layers.append((states, parents, actions))
-        done = states[states // plane == n]
-        if done.size:
-            state = int(done[0])
+        if states[-1] >= n * plane:  # sorted, and the goal layer k = n holds the largest states
+            state = int(states[np.searchsorted(states, n * plane)])
             out: list[int] = []
             for states_t, parents_t, actions_t in reversed(layers):
                 i = int(np.searchsorted(states_t, state))
@@ -282,6 +301,14 @@ def space_time_plan(table: ValueTable, pose: Sequence[int], k: int, reserved: Se
             return out[::-1]
         frontier = states
     return None
+
+
+@lru_cache(maxsize=64)
+def _node_of_state(rows: int, cols: int, n: int) -> np.ndarray:
+    """``(state % plane) // 4`` for every flat state of a table with ``n`` waypoints: its node's index."""
+    nodes = (np.arange((n + 1) * rows * cols * 4, dtype=np.int64) % (rows * cols * 4)) // 4
+    nodes.flags.writeable = False
+    return nodes
 
 
 def rollout(table: ValueTable, pose: Pose, k: int, actions: Sequence[int]) -> list[Node]:

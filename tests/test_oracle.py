@@ -296,3 +296,72 @@ def test_oracles_sharing_a_house_complete_every_split(name):
     outcomes, extra = play_split(split, split.robots)
     assert [o for o in outcomes if o[1] != "full"] == [], name
     assert len(outcomes) == len(split.episodes) and min(extra) >= 0
+
+
+def _plan_by_definition(table, pose, k, reserved, forbidden, horizon):
+    """space_time_plan's contract, one state at a time: breadth-first over time, each layer the
+    states reachable at that time (waiting by turning, so a state may come back), moves into a
+    node reserved at the next time or the reverse of another robot's move refused. A state's parent
+    is the first way found to it, trying forward, then left, then right, each over the previous
+    layer's states in increasing order; the plan ends at the smallest goal state of the first layer
+    that holds one."""
+    rows, cols = table.house.grid_shape
+    plane = rows * cols * 4
+    layers, frontier = [], [table.state(pose, k)]
+    for t in range(horizon):
+        res = reserved[t + 1] if t + 1 < len(reserved) else frozenset()
+        bad = forbidden[t] if t < len(forbidden) else frozenset()
+        found = {}
+        for action in (1, 0, 2):
+            for parent in frontier:
+                child = int(table.successor[action, parent])
+                a, b = table.decode(parent)[1][:2], table.decode(child)[1][:2]
+                if b in res or (action == 1 and (a, b) in bad):
+                    continue
+                found.setdefault(child, (parent, action))
+        if not found:
+            return None
+        layers.append(found)
+        goals = sorted(s for s in found if s // plane == table.n)
+        if goals:
+            plan, state = [], goals[0]
+            for layer in reversed(layers):
+                state, action = layer[state]
+                plan.append(action)
+            return plan[::-1]
+        frontier = sorted(found)
+    return None
+
+
+def test_space_time_plan_is_the_breadth_first_search_it_states():
+    from agents.oracle import rollout, space_time_plan, value_table
+    from envs.house import load_house
+    from envs.splits import load_split
+
+    split = load_split("paper-train-v0")
+    rng = np.random.default_rng(0)
+    outcomes = {"plan": 0, "none": 0, "detour": 0}
+    for i in range(60):
+        episode = split.episodes[int(rng.integers(len(split.episodes)))]
+        house = load_house(episode.house)
+        table = value_table(house, split.direction_of(episode).waypoints)
+        pose, k = tuple(int(v) for v in episode.start), 0
+        free_path = rollout(table, pose, k, table.actions(pose, k))  # its nodes, alone in the house
+        # Other robots: some nodes of the free route taken at random times, and some of its moves
+        # made the other way (swaps), so the plan must wait, detour or give up.
+        horizon = len(free_path) - 1 + int(rng.integers(0, 12))
+        reserved = [frozenset(free_path[j] for j in range(1, len(free_path)) if rng.random() < 0.15)
+                    for _ in range(int(rng.integers(1, horizon + 3)))]
+        forbidden = [frozenset((free_path[j + 1], free_path[j]) for j in range(len(free_path) - 1)
+                               if rng.random() < 0.2) for _ in range(int(rng.integers(0, horizon + 2)))]
+        if i % 10 == 0:  # nothing in the way: the plan is an optimal free route
+            reserved, forbidden = [frozenset()], []
+        got = space_time_plan(table, pose, k, reserved, forbidden, horizon)
+        assert got == _plan_by_definition(table, pose, k, reserved, forbidden, horizon), i
+        if got is None:
+            outcomes["none"] += 1
+        else:
+            outcomes["plan" if len(got) == len(free_path) - 1 else "detour"] += 1
+            if not reserved[0] and len(reserved) == 1 and not forbidden:
+                assert len(got) == table.distance(pose, 0)
+    assert min(outcomes.values()) >= 5, outcomes  # every kind of answer was compared
