@@ -394,9 +394,9 @@ def test_training_on_one_step_directions_beats_random(tmp_path):
     split = _one_step_split()
     # Test-sized DQN: every env step trains, a larger step size and a shorter horizon, so that a few
     # thousand steps suffice (the paper's settings need far more).
-    args = _tiny_args(tmp_path, split=split.name, eval_split=split.name, total_steps=5000, houses=4, robots=3,
+    args = _tiny_args(tmp_path, split=split.name, eval_split=split.name, total_steps=2500, houses=4, robots=3,
                       buffer_size=20_000, learning_starts=1000, train_frequency=1, learning_rate=1e-3, gamma=0.9,
-                      target_network_frequency=200, eval_every=5000, eval_episodes=60, eval_houses=4,
+                      target_network_frequency=200, eval_every=2500, eval_episodes=60, eval_houses=4,
                       checkpoint_every=10**9, exploration_fraction=0.5, batch_size=32, threads=1)
     result = train(args, split=split, eval_split=split)
 
@@ -412,9 +412,10 @@ def test_training_on_one_step_directions_beats_random(tmp_path):
 
     env = batched_env(eval_subset(split, 60, seed=0), houses=4, robots=split.robots, seed=0, mode="eval")
     random_success = evaluate(Random(), env)["eval/full_success"]
-    # Random play succeeds on about a fifth of these episodes; the trained greedy policy on about twice as many.
+    # The 28 episodes (7 start nodes x 4 headings): random play finishes 6, the greedy policy trained
+    # for 2,500 steps (1,500 updates) 26, as after 5,000 steps (measured 2026-12-18).
     trained = result["eval/full_success"]
-    assert trained >= random_success + 0.15 and trained >= 1.8 * random_success, (trained, random_success)
+    assert trained >= random_success + 0.3 and trained >= 2.5 * random_success, (trained, random_success)
 
 
 @pytest.mark.slow
