@@ -42,34 +42,54 @@ def check_arguments(agents: Sequence[str], splits: Sequence[str] | None) -> list
 
 
 def run_baselines(results: str | Path = "results", agents: Sequence[str] = BASELINES,
-                  splits: Sequence[str] | None = None, seed: int = 0, progress: bool = True) -> list[tuple[str, str, dict, float]]:
+                  splits: Sequence[str] | None = None, seed: int = 0, progress: bool = True,
+                  jobs: int = 1) -> list[tuple[str, str, dict, float]]:
     """Evaluate ``agents`` on ``splits`` (default: every split) and store their compressed logs.
 
-    Returns ``(agent, split, summary, seconds)`` per run. The arguments are checked first
-    (:func:`check_arguments`), so a bad name overwrites no log.
+    Returns ``(agent, split, summary, seconds)`` per run, split by split in the order asked. The
+    arguments are checked first (:func:`check_arguments`), so a bad name overwrites no log. With
+    ``jobs`` > 1 the runs are played in that many worker processes (without progress bars): each
+    run is seeded on its own, so its log is byte for byte the one ``jobs=1`` writes.
     """
-    return _play(results, agents, check_arguments(agents, splits), seed, progress)
+    if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
+        raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
+    return _play(results, agents, check_arguments(agents, splits), seed, progress, jobs)
 
 
-def _play(results: str | Path, agents: Sequence[str], splits: Sequence[str], seed: int,
-          progress: bool) -> list[tuple[str, str, dict, float]]:
-    """:func:`run_baselines` on arguments already checked."""
+def _play_one(results: str | Path, agent: str, split: str, seed: int, progress: bool) -> tuple[str, str, dict, float]:
+    """Evaluate one agent on one split into ``<results>/runs/`` and store its compressed log."""
     from benchmark.evaluate import evaluate
 
     results = Path(results)
-    out = []
-    for split in splits:
-        for agent in agents:
-            start = time.perf_counter()
-            report = evaluate(agent, split, seed=seed, out=results / "runs" / agent / split, progress=progress,
-                              overwrite=True)
-            write_records(results / "logs" / agent / split / "episodes.jsonl.gz", report.records)
-            out.append((agent, split, report.summary, time.perf_counter() - start))
-    return out
+    start = time.perf_counter()
+    report = evaluate(agent, split, seed=seed, out=results / "runs" / agent / split, progress=progress,
+                      overwrite=True)
+    write_records(results / "logs" / agent / split / "episodes.jsonl.gz", report.records)
+    return agent, split, report.summary, time.perf_counter() - start
+
+
+def _play(results: str | Path, agents: Sequence[str], splits: Sequence[str], seed: int,
+          progress: bool, jobs: int = 1) -> list[tuple[str, str, dict, float]]:
+    """:func:`run_baselines` on arguments already checked."""
+    runs = [(agent, split) for split in splits for agent in agents]
+    if jobs == 1 or len(runs) == 1:
+        return [_play_one(results, agent, split, seed, progress) for agent, split in runs]
+    import multiprocessing
+    from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+
+    # spawn, not fork: a forked copy of a parent that has started torch's threads can hang.
+    with ProcessPoolExecutor(min(jobs, len(runs)), mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = [pool.submit(_play_one, results, agent, split, seed, False) for agent, split in runs]
+        wait(futures, return_when=FIRST_EXCEPTION)
+        failed = [f for f in futures if f.done() and not f.cancelled() and f.exception() is not None]
+        if failed:  # the first run to fail stops the others: those not started are dropped
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise failed[0].exception()
+        return [future.result() for future in futures]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """The command line (``--agents``, ``--splits``, ``--results``, ``--seed``)."""
+    """The command line (``--agents``, ``--splits``, ``--results``, ``--seed``, ``--progress``, ``--jobs``)."""
     import argparse
 
     from benchmark.evaluate import summary_row
@@ -84,13 +104,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed (given to the env and seeded agents)")
     parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                         help="show a progress bar on stderr (default: shown; --no-progress hides it)")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="play the (agent, split) runs in this many processes, without progress bars; "
+                             "the logs are the same as with 1 (default: 1)")
     args = parser.parse_args(argv)
     try:  # only the arguments' checks: an error while playing keeps its traceback
+        if args.jobs < 1:
+            raise ValueError(f"--jobs must be a positive integer, got {args.jobs}")
         splits = check_arguments(args.agents, args.splits)
     except ValueError as error:  # an unknown split, an agent spec that does not load
         print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
         return 2
-    for agent, split, s, seconds in _play(args.results, args.agents, splits, args.seed, args.progress):
+    for agent, split, s, seconds in _play(args.results, args.agents, splits, args.seed, args.progress, args.jobs):
         print(summary_row(split, agent, s, seconds), flush=True)
     return 0
 

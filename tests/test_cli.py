@@ -56,6 +56,46 @@ def test_run_baselines_checks_the_names_when_called(tmp_path, no_evaluation):
     assert not any(tmp_path.iterdir())
 
 
+def test_baselines_in_worker_processes_write_the_same_logs(tmp_path):
+    from benchmark.baselines import run_baselines
+
+    serial = run_baselines(tmp_path / "one", agents=["random", "turn-at-wall"],
+                           splits=["paper-table1-v0", "paper-novel-v0"], progress=False)
+    parallel = run_baselines(tmp_path / "two", agents=["random", "turn-at-wall"],
+                             splits=["paper-table1-v0", "paper-novel-v0"], jobs=2)
+    # the runs come back split by split in the order asked, with the same summaries
+    assert [(a, s) for a, s, _, _ in parallel] == [(a, s) for a, s, _, _ in serial] == [
+        ("random", "paper-table1-v0"), ("turn-at-wall", "paper-table1-v0"),
+        ("random", "paper-novel-v0"), ("turn-at-wall", "paper-novel-v0")]
+    assert [summary for _, _, summary, _ in parallel] == [summary for _, _, summary, _ in serial]
+    logs = sorted(p.relative_to(tmp_path / "one") for p in (tmp_path / "one" / "logs").rglob("*.gz"))
+    assert len(logs) == 4
+    for log in logs:
+        assert (tmp_path / "two" / log).read_bytes() == (tmp_path / "one" / log).read_bytes(), log
+
+
+def test_baselines_in_worker_processes_stop_at_an_agents_error(tmp_path):
+    from benchmark.baselines import run_baselines
+    from benchmark.evaluate import AgentError
+
+    bad = tmp_path / "bad.py"
+    bad.write_text("class Bad:\n    def reset(self, infos): pass\n    def act(self, observations):\n"
+                   "        return {rid: 7 for rid in observations}\n")
+    refused = r"an action outside \{0, 1, 2\}, 7 \(int\), for robot 'h0/robot_0' in episode \d+ \(split paper-table1"
+    with pytest.raises(AgentError, match=refused):
+        run_baselines(tmp_path, agents=[f"{bad}:Bad", "forward"], splits=["paper-table1-v0"], jobs=2)
+    for jobs in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match="jobs must be a positive integer"):
+            run_baselines(tmp_path, splits=["paper-table1-v0"], jobs=jobs)
+
+
+def test_baselines_refuses_a_jobs_below_one(capsys, no_evaluation):
+    from benchmark.baselines import main
+
+    assert main(["--jobs", "0", "--splits", "paper-novel-v0"]) == 2
+    _one_error_line(capsys, "--jobs must be a positive integer, got 0")
+
+
 @pytest.mark.parametrize("argv, expected", [
     (["--splits", "paper-novel-v0", "nosuch"], ["--splits: unknown split 'nosuch'"]),
     (["--agents", "nosuch"], ["--agents: unknown agent 'nosuch'"]),
@@ -164,7 +204,8 @@ def _progress_of(module, monkeypatch):
         monkeypatch.setattr(ev, "evaluate", player)
         return seen, ev.main, ["--agent", "random", "--split", "paper-novel-v0"]
     if module == "baselines":
-        monkeypatch.setattr(baselines, "_play", lambda results, agents, splits, seed, progress: seen.append(progress) or [])
+        monkeypatch.setattr(baselines, "_play",
+                            lambda results, agents, splits, seed, progress, jobs: seen.append(progress) or [])
         return seen, baselines.main, ["--agents", "random", "--splits", "paper-novel-v0"]
     if module == "reference":
         monkeypatch.setattr(reference, "run_reference", lambda *args, **kwargs: seen.append(args[3]) or [])
