@@ -19,13 +19,16 @@ __all__ = ["BASELINES", "check_arguments", "main", "run_baselines"]
 BASELINES: tuple[str, ...] = ("oracle", "random", "forward", "turn-at-wall")
 
 
-def check_arguments(agents: Sequence[str], splits: Sequence[str] | None) -> list[str]:
+def check_arguments(agents: Sequence[str], splits: Sequence[str] | None, jobs: int = 1) -> list[str]:
     """The splits to play (``splits``, or every registered split when None), after checking that
-    every split is registered and every agent spec loads; raises ``ValueError`` naming the first bad
-    one (:class:`agents.registry.AgentSpecError` for an agent) before anything is played."""
+    ``jobs`` is a positive integer, every split is registered and every agent spec loads; raises
+    ``ValueError`` naming the first bad one (:class:`agents.registry.AgentSpecError` for an agent)
+    before anything is played."""
     from agents.registry import AgentSpecError, load_agent
     from envs.splits import list_splits
 
+    if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
+        raise ValueError(f"--jobs must be a positive integer, got {jobs!r}")
     known = list_splits()
     splits = known if splits is None else list(splits)
     unknown = [s for s in splits if s not in known]
@@ -51,9 +54,7 @@ def run_baselines(results: str | Path = "results", agents: Sequence[str] = BASEL
     ``jobs`` > 1 the runs are played in that many worker processes (without progress bars): each
     run is seeded on its own, so its log is byte for byte the one ``jobs=1`` writes.
     """
-    if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
-        raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
-    return _play(results, agents, check_arguments(agents, splits), seed, progress, jobs)
+    return _play(results, agents, check_arguments(agents, splits, jobs), seed, progress, jobs)
 
 
 def _play_one(results: str | Path, agent: str, split: str, seed: int, progress: bool) -> tuple[str, str, dict, float]:
@@ -109,10 +110,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                              "the logs are the same as with 1 (default: 1)")
     args = parser.parse_args(argv)
     try:  # only the arguments' checks: an error while playing keeps its traceback
-        if args.jobs < 1:
-            raise ValueError(f"--jobs must be a positive integer, got {args.jobs}")
-        splits = check_arguments(args.agents, args.splits)
-    except ValueError as error:  # an unknown split, an agent spec that does not load
+        splits = check_arguments(args.agents, args.splits, args.jobs)
+    except ValueError as error:  # a bad --jobs, an unknown split, an agent spec that does not load
         print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
         return 2
     for agent, split, s, seconds in _play(args.results, args.agents, splits, args.seed, args.progress, args.jobs):

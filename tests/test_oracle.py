@@ -335,7 +335,6 @@ def _plan_by_definition(table, pose, k, reserved, forbidden, horizon):
 
 def test_space_time_plan_is_the_breadth_first_search_it_states():
     from agents.oracle import rollout, space_time_plan, value_table
-    from envs.house import load_house
     from envs.splits import load_split
 
     split = load_split("paper-train-v0")
@@ -343,8 +342,7 @@ def test_space_time_plan_is_the_breadth_first_search_it_states():
     outcomes = {"plan": 0, "none": 0, "detour": 0}
     for i in range(60):
         episode = split.episodes[int(rng.integers(len(split.episodes)))]
-        house = load_house(episode.house)
-        table = value_table(house, split.direction_of(episode).waypoints)
+        table = value_table(split.house_of(episode), split.direction_of(episode).waypoints)
         pose, k = tuple(int(v) for v in episode.start), 0
         free_path = rollout(table, pose, k, table.actions(pose, k))  # its nodes, alone in the house
         # Other robots: some nodes of the free route taken at random times, and some of its moves
