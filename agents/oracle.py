@@ -16,10 +16,10 @@ sweeps over the layered state space, which is a breadth-first search run backwar
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 from typing import Any
-from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 

@@ -57,11 +57,6 @@ def split_names() -> list[str]:
     return list_splits()
 
 
-@pytest.mark.parametrize("name, robots", [("paper-train-v0", 3), ("gen-train-v0", 1)])
-def test_pettingzoo_battery_on_a_paper_and_a_generated_split(name, robots):
-    battery(load_or_skip(name), robots, cycles=60)
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("robots", [1, 3])
 @pytest.mark.parametrize("name", split_names())

@@ -32,20 +32,14 @@ def test_check_env_on_the_fixture_split():
     check_env(make(render_mode="rgb_array"), skip_render_check=False)
 
 
-@pytest.mark.parametrize("name", ["paper-train-v0", "gen-train-v0"])
-def test_gymnasium_make_and_check_env_on_a_paper_and_a_generated_split(name):
-    load_or_skip(name)
-    env = gymnasium.make(f"FollowNet/{name}")
-    check_env(env.unwrapped)
-    obs, info = env.reset(seed=3)
-    assert env.observation_space.contains(obs) and isinstance(info["direction"], str)
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("name", split_names())
 def test_gymnasium_make_and_check_env_on_every_split(name):
     load_or_skip(name)
-    check_env(gymnasium.make(f"FollowNet/{name}").unwrapped)
+    env = gymnasium.make(f"FollowNet/{name}")
+    check_env(env.unwrapped)
+    obs, info = env.reset(seed=3)  # through make's wrappers too
+    assert env.observation_space.contains(obs) and isinstance(info["direction"], str)
 
 
 def test_reset_info_names_the_split_and_matches_the_pettingzoo_face():

@@ -268,6 +268,7 @@ def test_td_target_by_hand():
                                                           (True, True, False)])
 def test_fast_update_equals_naive_update(attention, double_q, compiled):
     online, target, twin, opt_a, opt_b = _online_target_twin(0, attention)
+    before, target_before = copy.deepcopy(online.state_dict()), copy.deepcopy(target.state_dict())
     cache = LanguageCache()
     for step in range(3):
         batch = _random_batch(seed=step)
@@ -277,7 +278,11 @@ def test_fast_update_equals_naive_update(attention, double_q, compiled):
         assert q_a == pytest.approx(q_b, rel=1e-5, abs=1e-7)
     for (name, a), b in zip(online.state_dict().items(), twin.state_dict().values()):
         torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-6, msg=name)
-    assert any(not torch.equal(a, b) for a, b in zip(online.parameters(), target.parameters()))
+    # Both learners moved (the agreement is not that of two no-ops) and the target net did not.
+    for name in ("q_net.4.weight", "gru.weight_hh_l0", "sem_conv2.weight", "depth_conv1.weight"):
+        assert not torch.equal(online.state_dict()[name], before[name]), name
+    for name, value in target.state_dict().items():
+        assert torch.equal(value, target_before[name]), name
 
 
 @pytest.mark.parametrize("attention", [True, False])
