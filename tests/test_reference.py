@@ -98,8 +98,7 @@ def test_shipped_checkpoints_were_trained_with_the_documented_recipe():
     assert set(recipes) == set(FAMILIES)
     for family, changes in recipes.items():
         found = reference_checkpoints(family=family)
-        if family != "gen":  # the full-budget gen-train-v0 runs are still training (results/training/unfinished/)
-            assert {agent for agent, _, _ in found} == {"follownet", "no-attention"}, family
+        assert {agent for agent, _, _ in found} == {"follownet", "no-attention"}, family
         for agent, seed, path in found:
             _, data = load_checkpoint(path)
             meta = data["metadata"]
