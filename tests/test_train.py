@@ -249,6 +249,14 @@ def _online_target_twin(seed, attention):
             torch.optim.Adam(twin.parameters(), lr=1e-3))
 
 
+def _assert_every_tower_learnt(model, before):
+    """A weight of each tower (language both ways, both image towers, the Q heads) differs from ``before``."""
+    state = model.state_dict()
+    for name in ("gru.weight_hh_l0", "gru.weight_ih_l0_reverse", "embedding.weight", "sem_conv2.weight",
+                 "depth_conv1.weight", "q_net.0.weight", "q_net.4.weight"):
+        assert not torch.equal(state[name], before[name]), name
+
+
 def test_td_target_by_hand():
     """The TD target both updates share, on numbers worked by hand: a terminal transition keeps only
     its reward, Double DQN evaluates the target net's Q at the online net's argmax, and the n-step
@@ -279,8 +287,7 @@ def test_fast_update_equals_naive_update(attention, double_q, compiled):
     for (name, a), b in zip(online.state_dict().items(), twin.state_dict().values()):
         torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-6, msg=name)
     # Both learners moved (the agreement is not that of two no-ops) and the target net did not.
-    for name in ("q_net.4.weight", "gru.weight_hh_l0", "sem_conv2.weight", "depth_conv1.weight"):
-        assert not torch.equal(online.state_dict()[name], before[name]), name
+    _assert_every_tower_learnt(online, before)
     for name, value in target.state_dict().items():
         assert torch.equal(value, target_before[name]), name
 
@@ -302,9 +309,7 @@ def test_two_branch_update_gives_the_serial_numbers_bit_for_bit(attention, doubl
     for (name, a), b in zip(online.state_dict().items(), twin.state_dict().values()):
         assert torch.equal(a, b), name
     # Every tower learnt, the side thread's (language) as much as this one's (images).
-    for name in ("gru.weight_hh_l0", "gru.weight_ih_l0_reverse", "embedding.weight", "sem_conv2.weight",
-                 "depth_conv1.weight", "q_net.0.weight"):
-        assert not torch.equal(twin.state_dict()[name], before[name]), name
+    _assert_every_tower_learnt(twin, before)
 
 
 def test_two_branch_update_reports_an_error_of_either_branch_and_stays_usable():
