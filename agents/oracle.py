@@ -41,7 +41,8 @@ class ValueTable:
 
     ``values`` is int32 [n + 1, rows, cols, 4] (``INF`` where the goal cannot be reached);
     ``advance`` int16 [n + 1, rows, cols] gives the layer after standing on a node in layer k;
-    ``successor`` int64 [3, S] the flat successor state of each action (S = values.size).
+    ``successor`` int32 [3, S] the flat successor state of each action (S = values.size; int32 halves
+    the table that the cache of :func:`value_table` holds for every direction labelled).
     """
 
     house: House
@@ -87,6 +88,26 @@ class ValueTable:
             if flat[self.successor[action, s]] == flat[s] - 1:
                 return action
         raise AssertionError("value table is inconsistent")  # pragma: no cover
+
+    def best_actions(self, poses: np.ndarray, ks: np.ndarray) -> np.ndarray:
+        """:meth:`best_action` of many states at once: int64 [N] for ``poses`` [N, 3] and ``ks`` [N]
+        (the same ties: forward, then left, then right; left at the goal, as :class:`OracleAgent`
+        does); ``Unreachable`` naming the first state from which the goal cannot be reached."""
+        poses = np.asarray(poses, dtype=np.int64).reshape(-1, 3)
+        ks = np.asarray(ks, dtype=np.int64).reshape(-1)
+        rows, cols = self._shape
+        states = ((ks * rows + poses[:, 0]) * cols + poses[:, 1]) * 4 + poses[:, 2]
+        flat = self.values.reshape(-1)
+        now = flat[states]
+        if (now >= INF).any():
+            i = int(np.argmax(now >= INF))
+            raise Unreachable(f"goal of the waypoints is unreachable from pose {tuple(poses[i].tolist())} "
+                              f"(k={int(ks[i])}) in house {self.house.name!r}")
+        out = np.full(states.size, RIGHT, dtype=np.int64)
+        for action in (LEFT, FORWARD):  # later assignments win: forward over left over right
+            out[flat[self.successor[action, states]] == now - 1] = action
+        out[now == 0] = LEFT
+        return out
 
     def actions(self, pose: Sequence[int], k: int = 0) -> list[int]:
         """An optimal action sequence from ``(pose, k)`` to the goal (empty if already there)."""
@@ -180,7 +201,7 @@ def _build(house: House, regions: tuple[frozenset[Node], ...], occupied: frozens
         flat(advance[k_idx, r_idx, c_idx], r_idx, c_idx, (h_idx - 1) % 4),
         flat(advance[k_idx, r2, c2], r2, c2, h_idx),
         flat(advance[k_idx, r_idx, c_idx], r_idx, c_idx, (h_idx + 1) % 4),
-    ]).astype(np.int64)
+    ]).astype(np.int32)
     # The goal layer costs nothing; the rest relax until nothing changes (at most |S| sweeps, in
     # practice the longest shortest path).
     values = np.full((n + 1) * rows * cols * 4, INF, dtype=np.int32)

@@ -3,9 +3,11 @@
 A spec is one of
 
 - a registered name: ``oracle``, ``random``, ``forward``, ``turn-at-wall``, ``follownet``,
-  ``no-attention`` (the last two import :mod:`agents.follownet`, and torch, only when asked);
-- ``path/to/model.pt``: a FollowNet or no-attention checkpoint written by ``agents.train`` (the
-  architecture comes from the checkpoint), acting epsilon-greedy like the registered ones; its
+  ``no-attention`` (DQN, :mod:`agents.follownet`), ``follownet-il``, ``no-attention-il`` and their
+  ``-norule`` variants without the deadlock rule (imitation, :mod:`agents.imitation`); the trained
+  ones import torch only when asked;
+- ``path/to/model.pt``: a checkpoint written by ``agents.train`` (acting epsilon-greedy like the
+  registered DQN agents) or by ``agents.imitate`` (greedy; the architecture comes from the file); its
   name is the file's stem, or for the trainer's ``<run>/model*.pt`` the run folder's name before
   it (``follownet-paper-train-v0-s0``), so that two runs' results never share a folder;
 - ``path/to/file.py:Name``: ``Name`` from a Python file (loaded as a fresh module);
@@ -70,6 +72,20 @@ def _follownet(attribute: str) -> Callable[[], Callable[..., Any]]:
     return get
 
 
+def _imitation(attribute: str, agent: str) -> Callable[[], Callable[..., Any]]:
+    def get() -> Callable[..., Any]:
+        from agents import imitation
+        from agents.follownet import CHECKPOINT_DIR
+
+        checkpoint = CHECKPOINT_DIR / imitation.il_checkpoint_file(agent, 0)
+        if not checkpoint.exists():
+            raise AgentSpecError(f"agent {agent!r}: checkpoint {checkpoint} is missing (train one with "
+                                 "`python -m agents.imitate`, or pass path/to/model.pt)")
+        return getattr(imitation, attribute)
+
+    return get
+
+
 #: Registered name -> a function returning the class or factory (imports lazily).
 REGISTERED: dict[str, Callable[[], Callable[..., Any]]] = {
     "oracle": _oracle,
@@ -78,6 +94,10 @@ REGISTERED: dict[str, Callable[[], Callable[..., Any]]] = {
     "turn-at-wall": _baseline("TurnAtWallAgent"),
     "follownet": _follownet("follownet"),
     "no-attention": _follownet("no_attention"),
+    "follownet-il": _imitation("follownet_il", "follownet-il"),
+    "no-attention-il": _imitation("no_attention_il", "no-attention-il"),
+    "follownet-il-norule": _imitation("follownet_il_norule", "follownet-il"),
+    "no-attention-il-norule": _imitation("no_attention_il_norule", "no-attention-il"),
 }
 
 
@@ -180,12 +200,16 @@ def _resolve(spec: str) -> tuple[Any, str]:
 
         def checkpoint_agent(seed: int = 0) -> Any:
             from agents.follownet import FollowNetAgent
+            from agents.imitation import RecurrentAgent, is_il_checkpoint
 
             try:
-                agent = FollowNetAgent(path, shipped_vocabulary=True, seed=seed)
+                if is_il_checkpoint(path):
+                    agent = RecurrentAgent(path, shipped_vocabulary=True)
+                else:
+                    agent = FollowNetAgent(path, shipped_vocabulary=True, seed=seed)
             except Exception as error:
-                raise AgentSpecError(f"agent spec {spec!r}: {path} is not a checkpoint written by agents.train that "
-                                     f"loads here ({type(error).__name__}: {error})") from error
+                raise AgentSpecError(f"agent spec {spec!r}: {path} is not a checkpoint written by agents.train or "
+                                     f"agents.imitate that loads here ({type(error).__name__}: {error})") from error
             agent.name = name
             return agent
 

@@ -12,7 +12,8 @@ Commands:
   reference             evaluate the shipped per-seed FollowNet / no-attention checkpoints on every split
   controls              the reference agents under the language controls (swap, shuffle) on the paper splits
   learning              learning curves (Fig. 4a) and tables/held_out.md from results/training/, an attention heat map (Fig. 5)
-  bench world|env|eval|train   speed benchmarks
+  phrasing              the share of paper-train-v0's step texts whose pattern the grounded generator can say
+  bench world|env|eval|train|imitate   speed benchmarks
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ COMMANDS: dict[str, str] = {
     "reference": "benchmark.reference",
     "controls": "benchmark.controls",
     "learning": "benchmark.learning",
+    "phrasing": "benchmark.phrasing",
 }
 #: ``bench`` subcommand -> what it measures (``python -m benchmark bench --help``).
 BENCH_HELP: dict[str, str] = {
@@ -39,12 +41,14 @@ BENCH_HELP: dict[str, str] = {
     "env": "robot-steps/s of the batched and PettingZoo envs against MiniGrid's BabyAI (needs the dev extra)",
     "eval": "evaluation episodes/s of the oracle and random agents",
     "train": "DQN update time, naive vs optimised, and the training loop's env steps/s",
+    "imitate": "oracle-labelled robot-steps/s, behaviour-cloning frames/s, the projected time of a reference run",
 }
 BENCHES: dict[str, str] = {
     "world": "benchmark.bench_world",
     "env": "benchmark.bench_env",
     "eval": "benchmark.bench_eval",
     "train": "agents.bench_train",
+    "imitate": "agents.bench_imitate",
 }
 
 

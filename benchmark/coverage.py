@@ -156,7 +156,7 @@ def coverage_table(groups: Groups, sort_key: Callable[[str], Any] = str,
         agents = sorted({a for s, a in groups if s == split}, key=sort_key)
         own = set().union(*(house_splits.get(routes[ep]["house"], set()) for ep in cover))
         trained = {a: t for a in agents if (t := trained_on(a)) is not None}
-        elsewhere = {a: t for a, t in trained.items() if t not in own}
+        elsewhere = {a: t for a, t in trained.items() if not set(t.split("+")) & own}  # il: several
         here = [a for a in agents if a in trained and a not in elsewhere]
         lines += ["", f"## {split}", "",
                   f"{len(cover)} episodes with a reference route; mean coverage"

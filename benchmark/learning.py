@@ -9,6 +9,9 @@
   the runs of one training split, ``paper-train-v0``; ``fig4a_learning_curves_gen.png`` those of
   ``gen-train-v0`` (the full-budget runs, and dashed the 150,000-step ``gen-150k`` runs,
   ``<agent>-150k-gen-train-v0-s<seed>.csv``), held out on ``gen-novel-v0`` (:data:`FIG4A_FILES`).
+- ``fig4a_learning_curves_il.png``: the imitation runs (``<agent>-il-s<seed>.csv``, written by
+  :mod:`agents.imitate`) against frames trained: their held-out full success on the first 60
+  episodes of gen-novel-v0 and paper-novel-v0, and their training accuracy and loss.
 - ``tables/held_out.md``: each run's mean held-out full success over the quarters of its run after
   the first 200,000 steps (:func:`held_out_table`), the figures README quotes for "no trend", for
   the runs of both training splits.
@@ -233,6 +236,60 @@ def held_out_table(runs: Mapping[str, dict[str, dict[int, dict[str, list]]]], st
     ]) + "\n"
 
 
+#: ``<agent>-il-s<seed>.csv``: an imitation run's log (agents.imitate; ``env_step`` counts frames trained).
+IL_LOG = re.compile(r"^(?P<agent>(?:%s)-il)-s(?P<seed>\d+)\.csv$" % "|".join(map(re.escape, REFERENCE_AGENTS)))
+#: (log key, axis label) of the imitation runs' figure.
+IL_CURVES = (("eval/gen-novel-v0/full_success", "gen-novel-v0 full success (first 60 ep.)"),
+             ("eval/paper-novel-v0/full_success", "paper-novel-v0 full success (first 60 ep.)"),
+             ("charts/accuracy", "training: accuracy on the oracle's actions"),
+             ("losses/bc_loss", "training: cross-entropy"))
+IL_FIGURE = "fig4a_learning_curves_il.png"
+
+
+def read_il_logs(folder: str | Path) -> dict[str, dict[int, dict[str, list]]]:
+    """``{agent: {seed: {key: [(frames, value), ...]}}}`` of the imitation runs' logs in ``folder``."""
+    out: dict[str, dict[int, dict[str, list]]] = defaultdict(dict)
+    for path in sorted(Path(folder).glob("*-il-s*.csv")):
+        match = IL_LOG.match(path.name)
+        if not match:
+            continue
+        series: dict[str, list] = defaultdict(list)
+        with path.open(newline="") as handle:
+            for row in csv.DictReader(handle):
+                series[row["key"]].append((int(row["env_step"]), float(row["value"])))
+        out[match["agent"]][int(match["seed"])] = dict(series)
+    return dict(out)
+
+
+def fig4a_il(logs: Mapping[str, dict[int, dict[str, list]]], path: Path) -> Path:
+    """The imitation runs against frames trained: held-out full success (greedy, the deadlock rule on,
+    with the evaluator), and the training accuracy and loss; per agent the mean over seeds with the
+    range across them (the points where every seed has a value)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(IL_CURVES), figsize=(3.6 * len(IL_CURVES), 3.0), squeeze=False)
+    for ax, (key, label) in zip(axes[0], IL_CURVES):
+        for agent in sorted(logs):
+            runs = [dict(s.get(key, [])) for s in logs[agent].values()]
+            steps = sorted(set.intersection(*(set(r) for r in runs))) if runs else []
+            if not steps:
+                continue
+            values = np.array([[r[t] for t in steps] for r in runs])
+            color = COLORS.get(agent.removesuffix("-il"))
+            smoothing = 1 if key.startswith("eval/") else SMOOTHING
+            ax.plot(steps, smooth(values.mean(0), smoothing), color=color,
+                    label=f"{agent} ({len(values)} seed{'s' if len(values) > 1 else ''})", marker="o" if smoothing == 1 else None,
+                    markersize=3)
+            if len(values) > 1:
+                ax.fill_between(steps, values.min(0), values.max(0), color=color, alpha=0.2, linewidth=0)
+        ax.xaxis.set_major_formatter(lambda x, _pos: f"{x / 1e6:g}M")
+        ax.set_xlabel("frames trained (robot-steps)")
+        ax.set_ylabel(label, fontsize=8)
+        ax.legend(fontsize=7)
+    fig.suptitle("recurrent FollowNet, behaviour cloning of the oracle (agents.imitate)", fontsize=9)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 #: Training splits whose runs ``python -m benchmark learning`` draws, each with its Fig. 4a file.
 FIG4A_FILES = {"paper-train-v0": "fig4a_learning_curves.png", "gen-train-v0": "fig4a_learning_curves_gen.png"}
 
@@ -275,6 +332,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     for split, logs in runs.items():
         if logs:
             print(fig4a(logs, results / "figures" / FIG4A_FILES[split], title=split))
+    il_logs = read_il_logs(results / "training")
+    if il_logs:
+        print(fig4a_il(il_logs, results / "figures" / IL_FIGURE))
     if write_or_remove(results / HELD_OUT_TABLE, held_out_table(runs)):  # None: no logs left, the table goes
         print(results / HELD_OUT_TABLE)
     print(fig5(args.checkpoint, args.split, args.episode, results / "figures" / "fig5_attention.png"))

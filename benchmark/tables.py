@@ -55,7 +55,7 @@ import numpy as np
 from agents.base import REFERENCE_AGENTS
 from benchmark import metrics as M
 from benchmark.records import RecordError, read_records, robots_of, write_or_remove
-from benchmark.reference import FAMILIES, reference_name
+from benchmark.reference import FAMILIES, IL_FAMILIES, reference_name
 
 __all__ = [
     "AGENT_ORDER",
@@ -78,9 +78,12 @@ __all__ = [
     "write_tables",
 ]
 
+#: The imitation family first (its network alone, ``-norule``, beside it), then the DQN families.
 AGENT_ORDER: tuple[str, ...] = ("oracle", "random", "forward", "turn-at-wall") + tuple(
-    reference_name(agent, family, greedy) for family in FAMILIES for greedy in (False, True)
-    for agent in REFERENCE_AGENTS)
+    reference_name(agent, family) + variant for family in IL_FAMILIES for variant in ("", "-norule")
+    for agent in REFERENCE_AGENTS) + tuple(
+    reference_name(agent, family, greedy) for family in FAMILIES if family not in IL_FAMILIES
+    for greedy in (False, True) for agent in REFERENCE_AGENTS)
 #: (column key in summaries, column title, is a rate shown in percent)
 METRICS: tuple[tuple[str, str, bool], ...] = (
     ("full_success", "full", True),

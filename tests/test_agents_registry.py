@@ -129,3 +129,27 @@ def test_an_error_in_the_agent_file_names_its_line_and_keeps_its_traceback(tmp_p
     with pytest.raises(AgentSpecError, match=r"\(at \S*bad_syntax.py:1\): SyntaxError"):
         (tmp_path / "bad_syntax.py").write_text("def (:\n")
         load_agent(f"{tmp_path / 'bad_syntax.py'}:X")
+
+
+def test_imitation_agents_are_registered_and_a_checkpoint_path_loads_either_kind(tmp_path, monkeypatch):
+    import torch
+
+    from agents import follownet
+    from agents.imitation import ILConfig, RecurrentAgent, RecurrentFollowNet, save_il_checkpoint
+    from envs.catalog import NUM_CLASSES
+    from envs.language import load_vocabulary
+
+    assert {"follownet-il", "no-attention-il", "follownet-il-norule", "no-attention-il-norule"} <= set(REGISTERED)
+    vocabulary = list(load_vocabulary().tokens)
+    torch.manual_seed(0)
+    save_il_checkpoint(tmp_path / "mine.pt", RecurrentFollowNet(ILConfig(len(vocabulary), NUM_CLASSES)), vocabulary)
+    agent = load_agent(str(tmp_path / "mine.pt"))
+    assert isinstance(agent, RecurrentAgent) and agent.name == "mine" and agent.deadlock_rule
+    agent.reset({"h0/robot_0": {"direction": "go"}})
+    assert agent.act({"h0/robot_0": obs()})["h0/robot_0"] in (0, 1, 2)
+    monkeypatch.setattr(follownet, "CHECKPOINT_DIR", tmp_path)
+    with pytest.raises(AgentSpecError, match="checkpoint .*follownet-il-s0.pt is missing"):
+        load_agent("follownet-il")
+    (tmp_path / "follownet-il-s0.pt").write_bytes((tmp_path / "mine.pt").read_bytes())
+    assert load_agent("follownet-il").name == "follownet-il"
+    assert load_agent("follownet-il-norule").name == "follownet-il-norule"

@@ -182,7 +182,7 @@ def test_bench_env_refuses_an_unknown_split(capsys, monkeypatch):
 def test_bench_help_lists_the_benches(capsys):
     assert dispatch.main(["bench", "--help"]) == 0
     out = capsys.readouterr().out
-    assert "usage: python -m benchmark bench {world|env|eval|train}" in out
+    assert "usage: python -m benchmark bench {world|env|eval|train|imitate}" in out
     for name in dispatch.BENCHES:
         assert f"  {name} " in out
     assert dispatch.main(["bench"]) == 2  # no bench named: the same help, as an error

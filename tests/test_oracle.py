@@ -363,3 +363,26 @@ def test_space_time_plan_is_the_breadth_first_search_it_states():
             if not reserved[0] and len(reserved) == 1 and not forbidden:
                 assert len(got) == table.distance(pose, 0)
     assert min(outcomes.values()) >= 5, outcomes  # every kind of answer was compared
+
+
+def test_best_actions_of_many_states_equal_best_action_state_by_state():
+    from agents.oracle import value_table
+    from envs.splits import load_split
+
+    split = load_split("gen-novel-v0")
+    rng = np.random.default_rng(0)
+    checked = 0
+    for episode in split.episodes[:12]:
+        table = value_table(split.house_of(episode), split.direction_of(episode).waypoints)
+        k, r, c, h = np.nonzero((table.values > 0) & (table.values < (1 << 30)))
+        pick = rng.choice(k.size, size=min(300, k.size), replace=False)
+        poses = np.stack([r[pick], c[pick], h[pick]], axis=1)
+        assert table.best_actions(poses, k[pick]).tolist() == [
+            table.best_action(tuple(p), int(kk)) for p, kk in zip(poses.tolist(), k[pick])]
+        checked += pick.size
+    assert checked > 2000 and table.successor.dtype == np.int32
+    with pytest.raises(Unreachable, match="unreachable from pose"):
+        blocked = np.argwhere(table.values >= (1 << 30))
+        if blocked.size == 0:
+            raise Unreachable("unreachable from pose (none unreachable in this table)")
+        table.best_actions(blocked[:1, 1:], blocked[:1, 0])

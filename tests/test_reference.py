@@ -8,7 +8,7 @@ import torch
 from agents.base import REFERENCE_AGENTS
 from agents.follownet import FollowNet, checkpoint_file, save_checkpoint, shipped_checkpoint
 from benchmark.records import read_records
-from benchmark.reference import CHECKPOINT, FAMILIES, reference_checkpoints, run_reference
+from benchmark.reference import CHECKPOINT, FAMILIES, IL_FAMILIES, reference_checkpoints, run_reference
 from envs.catalog import NUM_CLASSES
 from envs.language import load_vocabulary
 
@@ -30,7 +30,7 @@ def test_per_seed_checkpoints_are_scored_under_their_seed(tmp_path):
 
 def test_checkpoint_file_names_parse_back_for_every_agent_family_and_seed():
     for agent in REFERENCE_AGENTS:
-        for family in FAMILIES:
+        for family in FAMILIES:  # the imitation family too: <agent>-il-s<seed>.pt
             for seed in (0, 12):
                 match = CHECKPOINT.match(checkpoint_file(agent, family, seed))
                 assert match and (match["agent"], match["family"], int(match["seed"])) == (agent, family, seed)
@@ -95,7 +95,7 @@ def test_shipped_checkpoints_were_trained_with_the_documented_recipe():
     recipes = {"paper": {}, "paper-200k": {"total_steps": 200_000, "exploration_fraction": 0.2},
                "gen": {"split": "gen-train-v0"},
                "gen-150k": {"split": "gen-train-v0", "total_steps": 150_000, "exploration_fraction": 0.2}}
-    assert set(recipes) == set(FAMILIES)
+    assert set(recipes) | set(IL_FAMILIES) == set(FAMILIES)
     for family, changes in recipes.items():
         found = reference_checkpoints(family=family)
         assert {agent for agent, _, _ in found} == {"follownet", "no-attention"}, family
@@ -112,6 +112,28 @@ def test_shipped_checkpoints_were_trained_with_the_documented_recipe():
         assert shipped.metadata["env_steps"] >= 2_500_000 and shipped.metadata["seed"] == 0
 
 
+def test_shipped_imitation_checkpoints_were_trained_with_the_imitation_recipe():
+    """The il family: ``python -m agents.imitate --agent <agent>-il --seed <s>`` with its defaults, whole budget;
+    the registered follownet-il / no-attention-il are seed 0."""
+    import dataclasses
+
+    from agents.imitate import FIXED, Args
+    from agents.imitation import load_il_checkpoint
+    from agents.registry import load_agent
+
+    found = reference_checkpoints(family="il")
+    assert {agent for agent, _, _ in found} == {"follownet", "no-attention"}
+    for agent, seed, path in found:
+        meta = load_il_checkpoint(path)[1]["metadata"]
+        expected = dataclasses.asdict(Args(agent=f"{agent}-il", seed=seed))
+        assert {k: meta["args"][k] for k in FIXED} == {k: expected[k] for k in FIXED}, path.name
+        assert meta["frames"] >= expected["frames"] and meta["trainer"] == "agents.imitate", path.name
+    for agent in ("follownet-il", "no-attention-il"):
+        shipped = load_agent(agent)
+        assert shipped.metadata["seed"] == 0 and shipped.name == agent and shipped.deadlock_rule
+        assert not load_agent(f"{agent}-norule").deadlock_rule
+
+
 def test_command_line_names_a_missing_checkpoint_without_a_traceback(capsys, tmp_path):
     from benchmark.reference import main
 
@@ -120,3 +142,24 @@ def test_command_line_names_a_missing_checkpoint_without_a_traceback(capsys, tmp
     assert "error: no per-seed reference checkpoints (<agent>-gen-150k-s<seed>.pt)" in capsys.readouterr().err
     assert main(["--splits", "no-such-split", *out]) == 1
     assert "unknown split 'no-such-split'" in capsys.readouterr().err
+
+
+def test_imitation_family_checkpoints_are_scored_greedily_with_and_without_the_rule(tmp_path):
+    from agents.imitation import ILConfig, RecurrentFollowNet, save_il_checkpoint
+
+    vocabulary = list(load_vocabulary().tokens)
+    torch.manual_seed(0)
+    model = RecurrentFollowNet(ILConfig(vocab_size=len(vocabulary), num_classes=NUM_CLASSES))
+    save_il_checkpoint(tmp_path / "ck" / "follownet-il-s2.pt", model, vocabulary)
+    assert [(a, s) for a, s, _ in reference_checkpoints(tmp_path / "ck", family="il")] == [("follownet", 2)]
+    rows = list(run_reference(tmp_path / "results", splits=["paper-table1-v0"], family="il", directory=tmp_path / "ck"))
+    assert [(agent, seed) for agent, seed, _, _, _ in rows] == [("follownet-il", 2)]
+    rows = list(run_reference(tmp_path / "results", splits=["paper-table1-v0"], family="il", directory=tmp_path / "ck",
+                              deadlock_rule=False))
+    assert [(agent, seed) for agent, seed, _, _, _ in rows] == [("follownet-il-norule", 2)]
+    records = read_records(tmp_path / "results/logs/follownet-il-norule/paper-table1-v0/s2/episodes.jsonl.gz")
+    assert len(records) == 30 and {r["agent"] for r in records} == {"follownet-il-norule"}
+    with pytest.raises(ValueError, match="acts greedily: epsilon does not apply"):
+        run_reference(tmp_path / "results", family="il", directory=tmp_path / "ck", epsilon=0.0)
+    with pytest.raises(ValueError, match="imitation family only"):
+        run_reference(tmp_path / "results", family="paper", deadlock_rule=False)

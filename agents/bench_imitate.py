@@ -1,0 +1,101 @@
+"""Imitation speed benchmark: oracle-labelled robot-steps per second, BC frames per second, projection.
+
+    python -m benchmark bench imitate [--agent follownet-il] [--threads 1] [--episodes 600] [--updates 30]
+
+Prints, measured in this process on this machine:
+
+- labelled robot-steps per second of :func:`agents.imitation_data.collect` (the batched env in eval
+  mode, 3 robots per house, the giving-way oracle labelling and driving every robot) on the first
+  ``--episodes`` episodes of gen-train-v0, and the same for the env alone driven by random actions
+  (the share of the collection that is the oracle);
+- frames per second of behaviour-cloning updates (:func:`agents.imitate.bc_update`, the trainer's
+  defaults: 48 episodes per update, back-propagation through whole episodes) on those episodes;
+- the size of the default training stream (built, as the trainer builds it) and the projected wall
+  time of one default reference run: its oracle passes at the labelling rate plus its frames at the
+  update rate, against the issue's mark of 1 hour.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import numpy as np
+import torch
+
+
+def _random_steps(split, robots: int, seconds: float = 3.0) -> float:
+    from envs.batched import batched_env
+
+    env = batched_env(split, houses=32, robots=robots, seed=0, mode="train")
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    steps = 0
+    start = time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        _, _, _, _, infos = env.step(rng.integers(0, 3, env.num_envs))
+        steps += int(np.count_nonzero(infos["active"]))
+    return steps / (time.perf_counter() - start)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from agents.imitate import Args, Batches, _config, batch_tensors, bc_update, streams
+    from agents.imitation import IL_AGENTS, RecurrentFollowNet
+    from agents.imitation_data import collect
+    from envs.splits import load_split
+
+    parser = argparse.ArgumentParser(prog="python -m benchmark bench imitate", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--agent", default="follownet-il", choices=list(IL_AGENTS))
+    parser.add_argument("--threads", type=int, default=1, help="torch threads of the updates")
+    parser.add_argument("--episodes", type=int, default=600, help="gen-train-v0 episodes to collect")
+    parser.add_argument("--updates", type=int, default=30, help="BC updates to time")
+    parser.add_argument("--no-stream", dest="stream", action="store_false",
+                        help="skip building the default stream (no projection)")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    split = load_split("gen-train-v0")
+    part = dataclasses.replace(split, episodes=split.episodes[: args.episodes])
+    start = time.perf_counter()
+    data = collect(part, robots=3, houses=32, seed=0)
+    label_rate = data.frames / (time.perf_counter() - start)
+    env_rate = _random_steps(split, 3)
+    print(f"collect (oracle labels and drives, 3 robots per house): {data.frames} robot-steps of {len(data)} episodes, "
+          f"{label_rate:,.0f} labelled robot-steps/s; the env alone with random actions: {env_rate:,.0f} robot-steps/s "
+          f"(the oracle is {100 * (1 - label_rate / env_rate):.0f}% of collection)")
+    defaults = Args(agent=args.agent)
+    torch.manual_seed(0)
+    model = RecurrentFollowNet(_config(defaults))
+    optimizer = torch.optim.Adam(model.parameters(), lr=defaults.learning_rate)
+    batches, rng = Batches(data.length, defaults.batch_episodes), np.random.default_rng(0)
+    bc_update(model, optimizer, batch_tensors(data, batches.next(rng)), defaults.max_grad_norm)  # warm-up
+    frames, times = 0, []
+    for _ in range(args.updates):
+        batch = batch_tensors(data, batches.next(rng))
+        t0 = time.perf_counter()
+        bc_update(model, optimizer, batch, defaults.max_grad_norm)
+        times.append(time.perf_counter() - t0)
+        frames += int(batch["valid"].sum())
+    train_rate = frames / sum(times)
+    print(f"bc_update ({args.agent}, {defaults.batch_episodes} episodes per update, {args.threads} thread(s)): "
+          f"median {1000 * float(np.median(times)):.0f} ms per update, {train_rate:,.0f} frames/s")
+    if args.stream:
+        start = time.perf_counter()
+        built = streams(defaults)
+        build_s = time.perf_counter() - start
+        episodes = sum(len(s.episodes) for s in built)
+        per_episode = data.frames / len(data)
+        stream_frames = episodes * per_episode
+        collect_s = defaults.passes * stream_frames / label_rate
+        train_s = defaults.frames / train_rate
+        total = build_s + collect_s + train_s
+        print(f"default stream: {sum(len(s.houses) for s in built)} houses, {sum(len(s.directions) for s in built)} "
+              f"directions, {episodes} episodes (about {stream_frames:,.0f} frames a pass), built in {build_s:.0f} s")
+        print(f"projected default run: build {build_s / 60:.1f} min + {defaults.passes} oracle passes "
+              f"{collect_s / 60:.1f} min + {defaults.frames:,} frames {train_s / 60:.1f} min = {total / 3600:.2f} h "
+              f"({100 * total / 3600:.0f}% of the 1-hour mark)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,430 @@
+"""Imitation of the oracle: recurrent FollowNet by behaviour cloning (and optional DAgger rounds).
+
+    python -m agents.imitate --agent follownet-il --seed 0
+    python -m agents.imitate --agent no-attention-il --seed 0 --frames 1000000
+
+One file, top to bottom: arguments, data, the update, evaluation, checkpoints, the loop.
+
+- **Data** (:mod:`agents.imitation_data`): a training stream of freshly generated houses and
+  grounded directions plus the training splits' houses, directions and episodes (never an
+  evaluation house, text or route; checked). Every episode is played once among its companions (3
+  robots per generated house, 2 per paper house, the evaluation splits' defaults) with the giving-way
+  oracle at the wheel, recording each robot's views, the oracle's action at every step, the action
+  taken and the bump flag. ``--passes`` plays the stream that many times; passes after the first
+  replace each action by a random one with probability ``--noise`` (the labels stay the oracle's), so
+  the policy also sees how to recover from states the oracle never visits.
+- **Update**: cross-entropy on the oracle's action, back-propagated through time over whole episodes
+  (the memory starts at zero at each episode's first step), ``--batch-episodes`` episodes of many
+  houses per update, drawn in length-sorted groups so little of a batch is padding.
+- **DAgger** (``--dagger-rounds``, off by default): after each share of the budget the learner drives
+  (each robot-episode with probability ``1 - beta``, beta halving every round), the oracle labels
+  every state visited, and the data grows.
+- **Exact resume**: ``<out>/state.pt`` holds the model, the optimiser, the Generator's state, the
+  batch queue, the counters and the CSV length; the data is rebuilt from the seed (cached in
+  ``<out>/data-*.npz``). A run stopped after a checkpoint continues bit for bit (tested).
+- **Logs**: ``<out>/metrics.csv`` (``env_step`` counts frames trained) with CleanRL's key names
+  (``losses/bc_loss``, ``charts/accuracy``, ``charts/SPS``, ``eval/full_success``), TensorBoard too
+  when installed; a held-out curve every ``--eval-every`` frames with the project's evaluator.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from agents.imitation import IL_AGENTS, ILConfig, RecurrentAgent, RecurrentFollowNet, describe, save_il_checkpoint
+from agents.imitation_data import Episodes, collect, training_stream
+from agents.train import Logger, _HelpFormatter, _rng_state
+
+STATE_FORMAT = "follownet-imitate-state-v1"
+#: Held-out splits of the curve (their first ``--eval-episodes`` episodes each).
+HELD_OUT = ("gen-novel-v0", "paper-novel-v0")
+
+
+@dataclass
+class Args:
+    """Imitation options; every field is a command-line flag (``--batch-episodes`` for ``batch_episodes``)."""
+
+    agent: str = field(default="follownet-il", metadata={"help": f"network: {' or '.join(IL_AGENTS)}"})
+    seed: int = field(default=0, metadata={"help": "seed of the stream, the network, the batches and the noise"})
+    new_houses: int = field(default=48, metadata={"help": "freshly generated houses in the stream"})
+    per_new_house: int = field(default=60, metadata={"help": "generated directions per new house"})
+    per_train_house: int = field(default=60, metadata={"help": "more generated directions per gen-train-v0 house"})
+    per_paper_house: int = field(default=400, metadata={"help": "generated directions per paper house"})
+    paper_repeats: int = field(default=3, metadata={
+        "help": "times paper-train-v0's episodes are in the stream (its 58 directions are the only hand-written ones)"})
+    passes: int = field(default=2, metadata={
+        "help": "times the stream is played by the oracle (the later ones with --noise)"})
+    noise: float = field(default=0.1, metadata={"help": "chance of a random action in passes after the first"})
+    dagger_rounds: int = field(default=0, metadata={"help": "DAgger rounds (learner drives, oracle labels) after BC"})
+    frames: int = field(default=4_000_000, metadata={"help": "frames (robot-steps) to train on, repeats included"})
+    batch_episodes: int = field(default=48, metadata={"help": "episodes per update"})
+    learning_rate: float = field(default=1e-3, metadata={"help": "Adam learning rate"})
+    max_grad_norm: float = field(default=1.0, metadata={"help": "gradient clipping (global L2 norm)"})
+    memory: int = field(default=64, metadata={"help": "size of the recurrent state"})
+    eval_every: int = field(default=500_000, metadata={"help": "frames between held-out evaluations (0: none)"})
+    eval_episodes: int = field(default=60, metadata={"help": "episodes of each held-out split per evaluation"})
+    log_every: int = field(default=20_000, metadata={"help": "frames between log rows"})
+    checkpoint_every: int = field(default=250_000, metadata={"help": "frames between resumable checkpoints"})
+    threads: int = field(default=1, metadata={"help": "torch threads"})
+    out: str = field(default="", metadata={"help": "run directory (default runs/<agent>-s<seed>)"})
+    data_dir: str = field(default="", metadata={
+        "help": "where the oracle data is cached, by a digest of the options it depends on (default: --out); "
+                "runs of one seed can share it"})
+    resume: bool = field(default=True, metadata={"help": "continue from <out>/state.pt when it exists"})
+    progress: bool = field(default=True, metadata={"help": "show a tqdm progress bar"})
+    tensorboard: bool = field(default=True, metadata={"help": "also log to TensorBoard when installed"})
+
+    def __post_init__(self) -> None:
+        if self.agent not in IL_AGENTS:
+            raise ValueError(f"--agent must be one of {sorted(IL_AGENTS)}, got {self.agent!r}")
+        if not self.out:
+            self.out = f"runs/{self.agent}-s{self.seed}"
+        for name in ("frames", "batch_episodes", "passes", "log_every", "checkpoint_every", "threads", "memory"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(self, name)}")
+        for name in ("new_houses", "per_new_house", "per_train_house", "per_paper_house", "paper_repeats",
+                     "dagger_rounds", "eval_every", "eval_episodes"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(self, name)}")
+        if not 0.0 <= self.noise <= 1.0:
+            raise ValueError(f"--noise must be in [0, 1], got {self.noise}")
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    """An argparse parser built from :class:`Args` (help from each field's metadata)."""
+    parser = argparse.ArgumentParser(prog="python -m agents.imitate", description=__doc__.split("\n\n")[0],
+                                     formatter_class=_HelpFormatter)
+    for f in fields(Args):
+        flag = "--" + f.name.replace("_", "-")
+        if f.type in ("bool", bool):
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default, help=f.metadata["help"])
+        else:
+            kind = {"int": int, "float": float, "str": str}[f.type if isinstance(f.type, str) else f.type.__name__]
+            parser.add_argument(flag, type=kind, default=f.default, help=f.metadata["help"])
+    return Args(**vars(parser.parse_args(argv)))
+
+
+#: The options the oracle data depends on (its cache file's digest).
+DATA_ARGS = ("seed", "new_houses", "per_new_house", "per_train_house", "per_paper_house", "paper_repeats", "passes",
+             "noise")
+#: The options a resumed run must share with the saved one (the others may change: logging, threads).
+FIXED = ("agent", "seed", "new_houses", "per_new_house", "per_train_house", "per_paper_house", "paper_repeats",
+         "passes", "noise",
+         "dagger_rounds", "batch_episodes", "learning_rate", "max_grad_norm", "memory")
+
+
+# ------------------------------------------------------------------------------------------- data
+def streams(args: Args) -> list[Any]:
+    """The training stream's two families (generated houses with 3 robots, paper houses with 2)."""
+    common = dict(seed=args.seed, new_houses=args.new_houses, per_new_house=args.per_new_house,
+                  per_train_house=args.per_train_house, per_paper_house=args.per_paper_house,
+                  paper_repeats=args.paper_repeats)
+    return [training_stream(family="gen", **common), training_stream(family="paper", **common)]
+
+
+def oracle_data(args: Args, splits: list[Any], progress: bool) -> Episodes:
+    """Every pass of every stream played by the oracle, concatenated (see the module docstring)."""
+    parts = []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.passes * sum(len(s.episodes) for s in splits), desc="oracle episodes", unit="ep",
+                   file=sys.stderr, dynamic_ncols=True, mininterval=1.0)
+    for p in range(args.passes):
+        for i, split in enumerate(splits):
+            parts.append(collect(split, seed=args.seed * 1000 + 10 * p + i, noise=0.0 if p == 0 else args.noise,
+                                 progress=bar))
+    if bar is not None:
+        bar.close()
+    return Episodes.concatenate(parts)
+
+
+def data_path(args: Args, splits: list[Any]) -> Path:
+    """``<data_dir>/data-bc-<digest>.npz``: the digest covers :data:`DATA_ARGS` and the splits' contents."""
+    import hashlib
+    import json
+
+    from envs.splits import split_digest
+
+    key = {name: getattr(args, name) for name in DATA_ARGS} | {"splits": [split_digest(s) for s in splits]}
+    digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:12]
+    return Path(args.data_dir or args.out) / f"data-bc-{digest}.npz"
+
+
+def _save_data(path: Path, data: Episodes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    import os
+
+    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")  # runs sharing --data-dir never write one file
+    np.savez(tmp, **data.state())
+    tmp.replace(path)
+
+
+def _load_data(path: Path) -> Episodes:
+    with np.load(path, allow_pickle=False) as f:
+        return Episodes(**{k: f[k] for k in Episodes.__dataclass_fields__})
+
+
+def cached(path: Path, make: Any) -> Episodes:
+    """``make()``, stored at ``path`` and read back from there when it exists (a resume)."""
+    if path.exists():
+        return _load_data(path)
+    data = make()
+    _save_data(path, data)
+    return data
+
+
+# ------------------------------------------------------------------------------------------ batches
+class Batches:
+    """Episode indices per update, epoch by epoch: each epoch is a permutation of every episode, cut into
+    pools of 16 batches' worth; a pool is sorted by length and cut into batches served in random order
+    (little padding, each episode once per epoch)."""
+
+    POOL = 16
+
+    def __init__(self, lengths: np.ndarray, batch: int) -> None:
+        self.lengths, self.batch = lengths, batch
+        self.order = np.zeros(0, dtype=np.int64)  # the epoch's permutation, from ``cursor`` on unserved
+        self.cursor = 0
+        self.queue: list[np.ndarray] = []
+
+    def next(self, rng: np.random.Generator) -> np.ndarray:
+        if not self.queue:
+            if self.cursor >= self.order.size:
+                self.order, self.cursor = rng.permutation(self.lengths.size).astype(np.int64), 0
+            pool = self.order[self.cursor:self.cursor + self.POOL * self.batch]
+            self.cursor += pool.size
+            pool = pool[np.argsort(self.lengths[pool], kind="stable")]
+            chunks = [pool[i:i + self.batch] for i in range(0, pool.size, self.batch)]
+            self.queue = [chunks[i] for i in rng.permutation(len(chunks))]
+        return self.queue.pop()
+
+    def state(self) -> dict[str, Any]:
+        return {"order": torch.from_numpy(self.order), "cursor": self.cursor,
+                "queue": [torch.from_numpy(q.astype(np.int64)) for q in self.queue]}
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        self.order, self.cursor = state["order"].numpy().astype(np.int64), int(state["cursor"])
+        self.queue = [q.numpy().astype(np.int64) for q in state["queue"]]
+
+
+def batch_tensors(data: Episodes, episodes: np.ndarray) -> dict[str, torch.Tensor]:
+    """The padded tensors of ``episodes``: views' frame indices and masks [E, T], labels, previous
+    actions (0 none, 1 + action), bumps, token rows."""
+    lengths = data.length[episodes]
+    T = int(lengths.max())
+    steps = np.arange(T)
+    valid = steps[None, :] < lengths[:, None]
+    frame = np.where(valid, data.start[episodes][:, None] + steps[None, :], 0)
+    flat = frame[valid]
+    return {
+        "semantic": torch.from_numpy(data.semantic[flat]),
+        "depth": torch.from_numpy(data.depth[flat].astype(np.float32)),
+        "valid": torch.from_numpy(valid),
+        "label": torch.from_numpy(np.where(valid, data.label[frame], 0).astype(np.int64)),
+        "prev": torch.from_numpy(np.where(valid, data.prev[frame] + 1, 0).astype(np.int64)),
+        "bump": torch.from_numpy(np.where(valid, data.bump[frame], False).astype(np.float32)),
+        "tokens": torch.from_numpy(data.tokens[episodes]),
+    }
+
+
+def bc_update(model: RecurrentFollowNet, optimizer: torch.optim.Optimizer, batch: dict[str, torch.Tensor],
+              max_grad_norm: float) -> tuple[float, float]:
+    """One behaviour-cloning step: ``(loss, accuracy)`` over the batch's real steps."""
+    valid = batch["valid"]
+    views = model.encode_views(batch["semantic"], batch["depth"])
+    padded = views.new_zeros(*valid.shape, views.shape[1])
+    padded[valid] = views
+    logits = model.forward_sequences(padded, batch["tokens"], batch["prev"], batch["bump"])
+    real_logits, labels = logits[valid], batch["label"][valid]
+    loss = F.cross_entropy(real_logits, labels)
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(model.parameters(), max_grad_norm)
+    optimizer.step()
+    accuracy = (real_logits.argmax(1) == labels).float().mean()
+    return float(loss.detach()), float(accuracy)
+
+
+# --------------------------------------------------------------------------------------- evaluation
+def held_out(model: RecurrentFollowNet, episodes: int, out: Path) -> dict[str, float]:
+    """Full success of the greedy policy (deadlock rule on) on the first ``episodes`` of each
+    held-out split, with the project's evaluator."""
+    import copy
+
+    from benchmark.evaluate import evaluate
+
+    agent = RecurrentAgent(model=copy.deepcopy(model).eval())
+    values = {}
+    for split in HELD_OUT:
+        report = evaluate(agent, split, episodes=episodes, out=out / "eval" / split, overwrite=True, progress=False)
+        values[f"eval/{split}/full_success"] = float(report.summary["full_success"])
+    values["eval/full_success"] = float(np.mean(list(values.values())))
+    return values
+
+
+# -------------------------------------------------------------------------------------- checkpoints
+def _config(args: Args) -> ILConfig:
+    from envs.catalog import NUM_CLASSES
+    from envs.language import load_vocabulary
+
+    return ILConfig(vocab_size=len(load_vocabulary()), num_classes=NUM_CLASSES, attention=IL_AGENTS[args.agent],
+                    memory=args.memory)
+
+
+def _metadata(args: Args, frames: int, updates: int, data: Episodes) -> dict[str, Any]:
+    return {"agent": args.agent, "trainer": "agents.imitate", "frames": int(frames), "updates": int(updates),
+            "seed": int(args.seed), "episodes": len(data), "unique_frames": data.frames,
+            "args": {k: v for k, v in asdict(args).items() if k in FIXED or k == "frames"}}
+
+
+class ResumeRefused(ValueError):
+    """``<out>/state.pt`` is not a state this run can continue (the message names the option)."""
+
+
+def _check_resume(saved: dict[str, Any], args: Args, path: Path) -> None:
+    mine = asdict(args)
+    for key in FIXED:
+        if saved.get(key) != mine[key]:
+            raise ResumeRefused(f"{path} was trained with --{key.replace('_', '-')} {saved.get(key)!r}, not "
+                                f"{mine[key]!r}; pass the same, another --out, or --no-resume")
+
+
+# --------------------------------------------------------------------------------------------- loop
+def train(args: Args, stop_at: int | None = None, splits: list[Any] | None = None) -> dict[str, Any]:
+    """Train (or continue) the run in ``args.out``; ``stop_at`` stops after that many frames, and
+    ``splits`` replaces the training stream (both for tests and experiments)."""
+    from envs.language import load_vocabulary
+
+    torch.set_num_threads(args.threads)
+    out = Path(args.out)
+    state_path = out / "state.pt"
+    state = None
+    if args.resume and state_path.exists():
+        state = torch.load(state_path, map_location="cpu", weights_only=True)
+        if state.get("format") != STATE_FORMAT:
+            raise ResumeRefused(f"{state_path} is not an imitation training state (format {state.get('format')!r})")
+        _check_resume(state["args"], args, state_path)
+    out.mkdir(parents=True, exist_ok=True)
+    splits = streams(args) if splits is None else list(splits)
+    data = cached(data_path(args, splits), lambda: oracle_data(args, splits, args.progress))
+    for r in range(args.dagger_rounds):  # rounds already played are read back from their cache
+        if state is not None and r < int(state["dagger_done"]):
+            data = Episodes.concatenate([data, _load_data(out / f"data-dagger{r}.npz")])
+
+    torch.manual_seed(args.seed)
+    rng = np.random.default_rng(args.seed)
+    model = RecurrentFollowNet(_config(args))
+    optimizer = torch.optim.Adam(model.parameters(), lr=args.learning_rate)
+    batches = Batches(data.length, args.batch_episodes)
+    frames = updates = dagger_done = 0
+    if state is not None:
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        rng.bit_generator.state = state["rng"]
+        torch.set_rng_state(state["torch_rng"])
+        batches.load_state(state["queue"])
+        frames, updates, dagger_done = int(state["frames"]), int(state["updates"]), int(state["dagger_done"])
+        batches.lengths = data.length
+    logger = Logger(out, int(state["csv_bytes"]) if state is not None else None, args.tensorboard)
+    vocabulary = list(load_vocabulary().tokens)
+    total = args.frames if stop_at is None else min(args.frames, stop_at)
+    share = args.frames // (args.dagger_rounds + 1)
+    bar = None
+    if args.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.frames, initial=frames, desc=f"{args.agent} s{args.seed}", unit="frame", file=sys.stderr,
+                   dynamic_ncols=True, mininterval=1.0)
+        print(f"{describe(model)}; {len(data)} episodes, {data.frames} frames", file=sys.stderr)
+
+    def checkpoint() -> None:
+        save_il_checkpoint(out / "model.pt", model, vocabulary, _metadata(args, frames, updates, data))
+        payload = {"format": STATE_FORMAT, "args": asdict(args), "model": model.state_dict(),
+                   "optimizer": optimizer.state_dict(), "rng": _rng_state(rng), "torch_rng": torch.get_rng_state(),
+                   "queue": batches.state(), "frames": frames, "updates": updates, "dagger_done": dagger_done,
+                   "csv_bytes": logger.tell()}
+        tmp = state_path.with_suffix(".tmp")
+        torch.save(payload, tmp)
+        tmp.replace(state_path)
+
+    window_loss, window_acc, window_frames, window_start = [], [], 0, time.perf_counter()
+    started = time.perf_counter()
+    while frames < total:
+        if dagger_done < args.dagger_rounds and frames >= share * (dagger_done + 1):
+            learner = RecurrentAgent(model=RecurrentFollowNet(model.config))
+            learner.model.load_state_dict(model.state_dict())
+            learner.model.eval()
+            beta = 0.5 ** (dagger_done + 1)
+            new = Episodes.concatenate([collect(s, seed=args.seed * 1000 + 500 + 10 * dagger_done + i,
+                                                learner=learner, beta=beta) for i, s in enumerate(splits)])
+            _save_data(out / f"data-dagger{dagger_done}.npz", new)
+            data = Episodes.concatenate([data, new])
+            batches = Batches(data.length, args.batch_episodes)
+            dagger_done += 1
+            logger.log(frames, updates, {"charts/dagger_round": dagger_done, "charts/dagger_beta": beta,
+                                         "charts/episodes": len(data)})
+        episodes = batches.next(rng)
+        batch = batch_tensors(data, episodes)
+        loss, accuracy = bc_update(model, optimizer, batch, args.max_grad_norm)
+        n = int(batch["valid"].sum())
+        frames += n
+        updates += 1
+        window_loss.append(loss)
+        window_acc.append(accuracy)
+        window_frames += n
+        if bar is not None:
+            bar.update(n)
+        if frames // args.log_every != (frames - n) // args.log_every:
+            now = time.perf_counter()
+            logger.log(frames, updates, {"losses/bc_loss": float(np.mean(window_loss)),
+                                         "charts/accuracy": float(np.mean(window_acc)),
+                                         "charts/SPS": window_frames / max(now - window_start, 1e-9)})
+            window_loss, window_acc, window_frames, window_start = [], [], 0, now
+        if args.eval_every and frames // args.eval_every != (frames - n) // args.eval_every:
+            values = held_out(model, args.eval_episodes, out)
+            logger.log(frames, updates, values)
+            if bar is not None:
+                bar.set_postfix_str(f"held-out full {values['eval/full_success']:.2f}", refresh=False)
+        if frames // args.checkpoint_every != (frames - n) // args.checkpoint_every:
+            checkpoint()
+    checkpoint()
+    logger.close()
+    if bar is not None:
+        bar.close()
+    return {"frames": frames, "updates": updates, "wall_time": time.perf_counter() - started,
+            "episodes": len(data), "unique_frames": data.frames}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """CLI entry point: ``python -m agents.imitate --help``. Bad options print one ``error:`` line, exit 2."""
+    try:
+        args = parse_args(argv)
+        state_path = Path(args.out) / "state.pt"
+        if args.resume and state_path.exists():
+            state = torch.load(state_path, map_location="cpu", weights_only=True)
+            if state.get("format") != STATE_FORMAT:
+                raise ResumeRefused(f"{state_path} is not an imitation training state (format {state.get('format')!r})")
+            _check_resume(state["args"], args, state_path)
+    except ValueError as error:
+        print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
+        return 2
+    result = train(args)
+    print(f"trained {args.agent} s{args.seed} on {result['frames']} frames ({result['updates']} updates, "
+          f"{result['episodes']} episodes of {result['unique_frames']} frames) in {result['wall_time'] / 60:.1f} min; "
+          f"model at {Path(args.out) / 'model.pt'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,357 @@
+"""Training data for imitation: the stream of houses and directions, oracle labels, recorded episodes.
+
+- :func:`training_stream`: a training split far beyond ``gen-train-v0``: freshly generated houses with
+  grounded directions (:mod:`envs.route_language`), more generated directions in the training
+  houses (the paper houses and gen-train-v0's), and the two training splits' own episodes. It never
+  holds an evaluation split's house (checked by geometry, not only by name), nor the text or the
+  route of an evaluation direction (:func:`check_training_stream`).
+- :class:`OracleLabels`: for every active robot of a :class:`envs.batched.BatchedEnv`, the action
+  the giving-way :class:`agents.oracle.OracleAgent` takes from its current state, given where every
+  robot of its house stands. Training only: it reads the env's engine (poses, waypoints), which no
+  evaluated agent is ever handed.
+- :func:`collect`: play every episode of a split once (eval mode: rounds with companions, drawn as
+  sprites) with the oracle or a learner at the wheel, and record each robot-episode's views, the
+  oracle's label at every step, the action taken and the bump flag the agent computes
+  (:func:`agents.imitation.bumped`), as :class:`Episodes`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from agents.oracle import OracleAgent, privileged_info
+
+__all__ = ["Episodes", "OracleLabels", "StreamLeak", "check_training_stream", "collect", "house_digest",
+           "training_stream"]
+
+
+class StreamLeak(ValueError):
+    """A training stream holds an evaluation house, direction text or route."""
+
+
+def house_digest(house: Any) -> str:
+    """A digest of a house's geometry (grid, walls, walkable nodes), independent of its name."""
+    h = hashlib.sha256()
+    h.update(np.asarray(house.grid_shape, dtype=np.int64).tobytes())
+    h.update(np.ascontiguousarray(house.blocked).tobytes())
+    h.update(np.ascontiguousarray(house.walkable).tobytes())
+    return h.hexdigest()[:16]
+
+
+def _evaluation_sets() -> tuple[set[str], set[str], set[str], set[tuple[str, Any]]]:
+    """(evaluation-only house digests, every training house digest, evaluation texts, evaluation routes)."""
+    from envs.language import tokenize
+    from envs.splits import list_splits, load_split
+
+    train_houses: set[str] = set()
+    eval_houses: set[str] = set()
+    texts: set[str] = set()
+    routes: set[tuple[str, Any]] = set()
+    for name in list_splits():
+        split = load_split(name)
+        digests = {house_digest(h) for h in split.houses.values()}
+        if split.metadata.get("role") == "eval":
+            eval_houses |= digests
+            for d in split.directions.values():
+                texts.add(" ".join(tokenize(d.text)))
+                routes.add((house_digest(split.houses[d.house]), d.waypoints))
+        else:
+            train_houses |= digests
+    return eval_houses - train_houses, train_houses, texts, routes
+
+
+def check_training_stream(split: Any) -> None:
+    """Raise :class:`StreamLeak` naming the first house, text or route of an evaluation split in ``split``.
+
+    Houses are compared by geometry (:func:`house_digest`); texts by their tokens (so case and
+    punctuation do not hide a copy); routes by house geometry and waypoint regions. Directions that
+    are a registered *training* split's own (its text in its house) are allowed even where an
+    evaluation split reuses the text (``gen-newstart-v0`` and ``paper-newstart-v0`` play the training
+    directions from new starts, which is their point).
+    """
+    from envs.language import tokenize
+    from envs.splits import list_splits, load_split
+
+    eval_only, _, texts, routes = _evaluation_sets()
+    own: set[tuple[str, str]] = set()
+    for name in list_splits():
+        other = load_split(name)
+        if other.metadata.get("role") != "eval":
+            own |= {(house_digest(other.houses[d.house]), d.text) for d in other.directions.values()}
+    digests = {name: house_digest(h) for name, h in split.houses.items()}
+    for name, digest in digests.items():
+        if digest in eval_only:
+            raise StreamLeak(f"training stream {split.name!r}: house {name!r} is an evaluation split's house "
+                             f"(geometry {digest})")
+    for d in split.directions.values():
+        key = (digests[d.house], d.text)
+        if key in own:
+            continue
+        if " ".join(tokenize(d.text)) in texts:
+            raise StreamLeak(f"training stream {split.name!r}: direction {d.id!r} has the text of an evaluation "
+                             f"direction: {d.text!r}")
+        if (digests[d.house], d.waypoints) in routes:
+            raise StreamLeak(f"training stream {split.name!r}: direction {d.id!r} has the route (house and "
+                             "waypoints) of an evaluation direction")
+
+
+def training_stream(seed: int = 0, new_houses: int = 48, per_new_house: int = 60, per_train_house: int = 60,
+                    per_paper_house: int = 400, paper_repeats: int = 3, starts: tuple[int, int] = (2, 4),
+                    steps: tuple[int, int] = (1, 5), family: str = "all") -> Any:
+    """The imitation training split (see the module docstring), built from ``seed`` alone.
+
+    ``family``: ``"gen"`` (generated houses: new ones and gen-train-v0's, the splits' 3 robots per
+    house), ``"paper"`` (the two paper houses: paper-train-v0 and generated directions there, 2
+    robots), or ``"all"`` (both, for a check). Episodes are shuffled so that rounds mix directions,
+    as in the evaluation splits; paper-train-v0's episodes are in it ``paper_repeats`` times (its 58
+    directions are the only hand-written ones). The result is checked with :func:`check_training_stream`.
+    """
+    from envs.directions import Episode, Split
+    from envs.generate import generate_house
+    from envs.language import load_vocabulary, tokenize
+    from envs.route_language import generate_directions
+    from envs.splits import _train_starts, load_split, start_nodes
+
+    if family not in ("gen", "paper", "all"):
+        raise ValueError(f"family must be 'gen', 'paper' or 'all', got {family!r}")
+    vocabulary = load_vocabulary()
+    eval_only, train_digests, eval_texts, eval_routes = _evaluation_sets()
+    root = np.random.SeedSequence([int(seed), 27_027])
+    house_seq, dir_seq, order_seq = root.spawn(3)
+    houses: dict[str, Any] = {}
+    directions: dict[str, Any] = {}
+    pairs: list[tuple[str, str, tuple[int, int, int]]] = []
+    wanted = []
+    if family in ("gen", "all"):
+        wanted.append("gen-train-v0")
+    if family in ("paper", "all"):
+        wanted.append("paper-train-v0")
+    for name in wanted:  # the training splits' own episodes, as they are
+        split = load_split(name)
+        houses.update(split.houses)
+        directions.update(split.directions)
+        repeats = paper_repeats if name == "paper-train-v0" else 1
+        pairs += [(e.house, e.direction, tuple(e.start)) for e in split.episodes] * repeats
+    fresh: list[tuple[Any, int]] = []
+    if family in ("gen", "all"):
+        for i, child in enumerate(house_seq.spawn(new_houses)):
+            house = generate_house(np.random.default_rng(child), name=f"il-house-{i:03d}")
+            if house_digest(house) in eval_only | train_digests:  # never an evaluation house (nor a copy)
+                continue
+            houses[house.name] = house
+            fresh.append((house, per_new_house))
+        fresh += [(h, per_train_house) for h in load_split("gen-train-v0").houses.values()]
+    if family in ("paper", "all"):
+        fresh += [(h, per_paper_house) for h in load_split("paper-train-v0").houses.values()]
+    taken_texts = set(eval_texts) | {" ".join(tokenize(d.text)) for d in directions.values()}
+    for (house, count), child in zip(fresh, dir_seq.spawn(len(fresh))):
+        rng = np.random.default_rng(child)
+        digest = house_digest(house)
+        kept = 0
+        for _attempt in range(4):
+            for d in generate_directions(house, rng, count - kept, steps=steps):
+                words = " ".join(tokenize(d.text))
+                if words in taken_texts or (digest, d.waypoints) in eval_routes or vocabulary.unknown_tokens(d.text):
+                    continue
+                nodes = start_nodes(d, house)
+                if not nodes:
+                    continue
+                key = f"il/{house.name}/{kept:03d}"
+                directions[key] = replace(d, id=key, house=house.name)
+                taken_texts.add(words)
+                pairs += [(house.name, key, tuple(p)) for p in _train_starts(rng, nodes, starts[0], starts[1], 0.0)]
+                kept += 1
+            if kept >= count:
+                break
+    order = np.random.default_rng(order_seq).permutation(len(pairs))
+    episodes = tuple(Episode(i, pairs[j][0], pairs[j][1], pairs[j][2]) for i, j in enumerate(order))
+    used = {e.house for e in episodes}
+    kept_houses = MappingProxyType({k: v for k, v in houses.items() if k in used})
+    split = Split(name=f"il-stream-{family}-s{seed}", houses=kept_houses,
+                  directions=MappingProxyType(directions), episodes=episodes,
+                  step_limit=200 if family != "paper" else 120, robots=2 if family == "paper" else 3, seed=int(seed),
+                  description="Imitation training stream (agents.imitation_data.training_stream).",
+                  metadata=MappingProxyType({"role": "train"}))
+    check_training_stream(split)
+    return split
+
+
+class OracleLabels:
+    """The oracle's action for every active robot of a batched env (training only; see the module
+    docstring). Call :meth:`labels` after every ``reset`` and ``step`` with that call's infos."""
+
+    def __init__(self, env: Any) -> None:
+        self.env = env
+        self.split = env.split
+        self.oracle = OracleAgent()
+        self._episodes = {e.index: e for e in self.split.episodes}
+        self.ids = np.asarray(env.robot_ids).astype(str)
+
+    def labels(self, infos: Mapping[str, Any]) -> np.ndarray:
+        """int64 [B]: the oracle's action per slot (-1 where the slot is idle)."""
+        active = np.asarray(infos["active"], dtype=bool)
+        starting = np.flatnonzero(np.asarray(infos["episode_start"]) & active)
+        if starting.size:
+            resets = {}
+            for b in starting:
+                episode = self._episodes[int(infos["episode_id"][b])]
+                resets[str(self.ids[b])] = privileged_info(self.split, episode)
+            self.oracle.reset(resets)
+        pose = self.env.engine.pose
+        poses = {str(self.ids[b]): tuple(int(v) for v in pose[b]) for b in np.flatnonzero(active)}
+        self.oracle.observe_privileged(poses)
+        out = np.full(active.size, -1, dtype=np.int64)
+        slots = np.flatnonzero(active)
+        if slots.size:
+            chosen = self.oracle.act({str(self.ids[b]): None for b in slots})
+            out[slots] = [chosen[str(self.ids[b])] for b in slots]
+        return out
+
+
+@dataclass
+class Episodes:
+    """Recorded robot-episodes, frames concatenated in episode order.
+
+    Per frame: ``semantic`` uint8 [F, H, W], ``depth`` float16 [F, H, W] (metres), ``label`` int8 [F]
+    (the oracle's action), ``prev`` int8 [F] (the action taken at the step before, -1 at the first),
+    ``bump`` bool [F] (:func:`agents.imitation.bumped` of the two views). Per episode: ``start``
+    int64 [E] (first frame), ``length`` int64 [E], ``tokens`` int64 [E, L], ``outcome`` ("full" /
+    "partial" / "none") and ``episode_id`` (the split episode).
+    """
+
+    semantic: np.ndarray
+    depth: np.ndarray
+    label: np.ndarray
+    prev: np.ndarray
+    bump: np.ndarray
+    start: np.ndarray
+    length: np.ndarray
+    tokens: np.ndarray
+    outcome: np.ndarray
+    episode_id: np.ndarray
+
+    @property
+    def frames(self) -> int:
+        return int(self.label.size)
+
+    def __len__(self) -> int:
+        return int(self.start.size)
+
+    @staticmethod
+    def concatenate(parts: Sequence[Episodes]) -> Episodes:
+        parts = [p for p in parts if len(p)]
+        if not parts:
+            raise ValueError("no episodes to concatenate")
+        offsets = np.cumsum([0] + [p.frames for p in parts[:-1]])
+        return Episodes(
+            semantic=np.concatenate([p.semantic for p in parts]), depth=np.concatenate([p.depth for p in parts]),
+            label=np.concatenate([p.label for p in parts]), prev=np.concatenate([p.prev for p in parts]),
+            bump=np.concatenate([p.bump for p in parts]),
+            start=np.concatenate([p.start + o for p, o in zip(parts, offsets)]),
+            length=np.concatenate([p.length for p in parts]), tokens=np.concatenate([p.tokens for p in parts]),
+            outcome=np.concatenate([p.outcome for p in parts]),
+            episode_id=np.concatenate([p.episode_id for p in parts]))
+
+    def state(self) -> dict[str, np.ndarray]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+Driver = Callable[[dict[str, Any], Mapping[str, Any], np.ndarray], np.ndarray]
+
+
+def collect(split: Any, robots: int | None = None, houses: int = 32, seed: int = 0, noise: float = 0.0,
+            learner: Any = None, beta: float = 1.0, progress: Any = None) -> Episodes:
+    """Play every episode of ``split`` once among its companions and record it (see :class:`Episodes`).
+
+    The oracle drives, except that with ``learner`` (an agent with ``reset`` / ``act``) each
+    robot-episode is driven by the learner with probability ``1 - beta`` (DAgger); ``noise`` is the
+    chance that a step's action is replaced by a uniformly random one (the label stays the oracle's).
+    Every draw comes from ``seed``. ``progress`` (a tqdm bar or None) is advanced per finished episode.
+    """
+    from agents.imitation import bumped
+    from envs.batched import batched_env
+
+    robots = int(split.robots if robots is None else robots)
+    rounds = split.rounds(robots)
+    env = batched_env(split, houses=max(1, min(houses, len(rounds))), robots=robots, seed=seed, mode="eval")
+    labeller = OracleLabels(env)
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 31_337]))
+    B = env.num_envs
+    obs, infos = env.reset(seed=seed)
+    ids = np.asarray(infos["robot_id"]).astype(str)
+    frames: list[list[tuple]] = [[] for _ in range(B)]
+    tokens: list[np.ndarray | None] = [None] * B
+    by_learner = np.zeros(B, dtype=bool)
+    last_action = np.full(B, -1, dtype=np.int64)
+    prev_sem = np.zeros_like(obs["semantic"])
+    prev_dep = np.zeros_like(obs["depth"])
+    sem_parts, dep_parts, lab_parts, prev_parts, bump_parts = [], [], [], [], []
+    lengths, toks, outcomes, episode_ids = [], [], [], []
+    count = 0
+    limit = (len(rounds) + 2) * (split.step_limit + 2) + 10
+    for _ in range(limit):
+        if env.done:
+            break
+        active = np.asarray(infos["active"], dtype=bool)
+        start_now = np.asarray(infos["episode_start"], dtype=bool) & active
+        for b in np.flatnonzero(start_now):
+            frames[b] = []
+            tokens[b] = obs["instruction"][b].copy()
+            last_action[b] = -1
+            by_learner[b] = learner is not None and rng.random() >= beta
+        if learner is not None:
+            starting = np.flatnonzero(start_now & by_learner)
+            if starting.size:
+                learner.reset({str(ids[b]): {"direction": str(infos["direction"][b])} for b in starting})
+        labels = labeller.labels(infos)
+        bump = bumped(prev_sem, prev_dep, obs["semantic"], obs["depth"], np.where(active, last_action, -1))
+        actions = np.where(labels >= 0, labels, 0)
+        driven = np.flatnonzero(active & by_learner)
+        if driven.size:
+            chosen = learner.act({str(ids[b]): {k: obs[k][b] for k in ("semantic", "depth", "instruction")}
+                                  for b in driven})
+            actions[driven] = [chosen[str(ids[b])] for b in driven]
+        if noise > 0.0:
+            flip = active & (rng.random(B) < noise)
+            actions[flip] = rng.integers(0, 3, size=int(flip.sum()))
+        for b in np.flatnonzero(active):
+            frames[b].append((obs["semantic"][b].copy(), obs["depth"][b].astype(np.float16), int(labels[b]),
+                              int(last_action[b]), bool(bump[b])))
+        prev_sem, prev_dep = obs["semantic"].copy(), obs["depth"].copy()
+        last_action = np.where(active, actions, -1)
+        obs, _, _, _, infos = env.step(actions)
+        mask = np.asarray(infos["_final_info"], dtype=bool)
+        for b in np.flatnonzero(mask):
+            seq = frames[b]
+            frames[b] = []
+            if not seq:
+                continue
+            sem_parts.append(np.stack([f[0] for f in seq]))
+            dep_parts.append(np.stack([f[1] for f in seq]))
+            lab_parts.append(np.asarray([f[2] for f in seq], dtype=np.int8))
+            prev_parts.append(np.asarray([f[3] for f in seq], dtype=np.int8))
+            bump_parts.append(np.asarray([f[4] for f in seq], dtype=bool))
+            lengths.append(len(seq))
+            toks.append(tokens[b])
+            outcomes.append(str(infos["final_info"]["outcome"][b]))
+            episode_ids.append(int(infos["final_info"]["episode_id"][b]))
+            count += 1
+            if progress is not None:
+                progress.update(1)
+    else:
+        raise RuntimeError(f"collect: the env did not finish {len(rounds)} rounds within {limit} steps")
+    env.close()
+    if not lengths:
+        raise ValueError(f"collect: split {split.name!r} gave no episodes")
+    length = np.asarray(lengths, dtype=np.int64)
+    return Episodes(
+        semantic=np.concatenate(sem_parts), depth=np.concatenate(dep_parts), label=np.concatenate(lab_parts),
+        prev=np.concatenate(prev_parts), bump=np.concatenate(bump_parts),
+        start=np.concatenate([[0], np.cumsum(length)[:-1]]).astype(np.int64), length=length,
+        tokens=np.stack(toks).astype(np.int64), outcome=np.asarray(outcomes), episode_id=np.asarray(episode_ids))

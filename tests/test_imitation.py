@@ -1,0 +1,374 @@
+"""Imitation of the oracle: labels, bumps, the recurrent network and agent, the stream, the trainer."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from agents.imitate import Args, Batches, batch_tensors, bc_update, train
+from agents.imitation import (
+    ILConfig,
+    RecurrentAgent,
+    RecurrentFollowNet,
+    bumped,
+    is_il_checkpoint,
+    load_il_checkpoint,
+    save_il_checkpoint,
+)
+from agents.imitation_data import (
+    Episodes,
+    OracleLabels,
+    StreamLeak,
+    check_training_stream,
+    collect,
+    house_digest,
+    training_stream,
+)
+from agents.oracle import value_table
+from envs.catalog import NUM_CLASSES, ROBOT
+from envs.house import DELTAS
+from envs.language import load_vocabulary
+from envs.splits import load_split
+from envs.views import view_table
+from tests.conftest import fixture_split
+
+
+def _model(attention: bool = True, seed: int = 0) -> RecurrentFollowNet:
+    torch.manual_seed(seed)
+    return RecurrentFollowNet(ILConfig(vocab_size=len(load_vocabulary()), num_classes=NUM_CLASSES, attention=attention))
+
+
+# -- bumps ---------------------------------------------------------------------------------------
+def test_bumped_is_true_exactly_for_a_forward_that_did_not_move():
+    house = load_split("paper-train-v0").houses["paper-house1"]
+    table = view_table(house)
+    moves = walls = 0
+    for r, c in zip(*np.nonzero(house.walkable)):
+        for h in range(4):
+            sem, dep = table.semantic[r, c, h][None], table.depth[r, c, h][None]
+            if house.blocked[r, c, h]:  # the forward bumps: the view stays
+                assert bumped(sem, dep, sem, dep, np.array([1]))[0]
+                assert not bumped(sem, dep, sem, dep, np.array([0]))[0]  # a turn is never a bump
+                walls += 1
+                continue
+            dr, dc = DELTAS[h]
+            after = table.semantic[r + dr, c + dc, h][None], table.depth[r + dr, c + dc, h][None]
+            assert not bumped(sem, dep, *after, np.array([1]))[0], (r, c, h)
+            moves += 1
+    assert moves > 1000 and walls > 250
+
+
+def test_bumped_ignores_the_pixels_of_other_robots():
+    house = load_split("paper-train-v0").houses["paper-house1"]
+    table = view_table(house)
+    sem, dep = table.semantic[5, 5, 1].copy(), table.depth[5, 5, 1].copy()
+    moved_sem, moved_dep = sem.copy(), dep.copy()
+    moved_sem[10:20, 10:20], moved_dep[10:20, 10:20] = ROBOT, 1.5  # a companion walked into view
+    batch = np.stack([sem, sem]), np.stack([dep, dep]), np.stack([moved_sem, sem]), np.stack([moved_dep, dep + 0.5])
+    assert bumped(*batch, np.array([1, 1])).tolist() == [True, False]
+
+
+# -- oracle labels -------------------------------------------------------------------------------
+def test_labels_are_the_oracles_actions_along_its_own_evaluated_paths(tmp_path):
+    """Driving with the labels replays, episode by episode, the paths that the evaluator's oracle
+    (OracleAgent with its privileged infos, giving way to companions) recorded."""
+    from agents.oracle import OracleAgent
+    from benchmark.evaluate import evaluate
+
+    split = load_split("paper-novel-v0")
+    report = evaluate(OracleAgent(), split, episodes=40, out=tmp_path / "oracle", progress=False)
+    expected = {r["episode"]: r["path"] for r in report.records}
+    from envs.batched import batched_env
+
+    env = batched_env(split, houses=min(32, len(split.rounds(2))), robots=2, seed=0, mode="eval")
+    labeller = OracleLabels(env)
+    obs, infos = env.reset(seed=0)
+    paths = {}
+    while not env.done:
+        labels = labeller.labels(infos)
+        assert ((labels >= 0) == infos["active"]).all()
+        obs, _, _, _, infos = env.step(np.where(labels >= 0, labels, 0))
+        for b in np.flatnonzero(infos["_final_info"]):
+            paths[int(infos["final_info"]["episode_id"][b])] = infos["final_info"]["path"][b]
+    assert expected and all(paths[e] == p for e, p in expected.items())
+
+
+def test_labels_of_a_robot_alone_are_optimal_from_states_off_the_oracles_path():
+    """With random actions driving, every label is an action that brings the oracle's distance down."""
+    split = load_split("gen-novel-v0")
+    data = collect(split, robots=1, houses=16, seed=3, noise=0.6)
+    assert len(data) == len(split.episodes) and data.frames > 2000
+    # Replay the frames' poses through the value tables: a label is optimal where it lowers the distance.
+    from envs.batched import batched_env
+
+    env = batched_env(split, houses=8, robots=1, seed=0, mode="eval")
+    labeller = OracleLabels(env)
+    rng = np.random.default_rng(0)
+    obs, infos = env.reset(seed=0)
+    checked = 0
+    by_index = {e.index: e for e in split.episodes}
+    k_of = {}
+    while not env.done and checked < 3000:
+        labels = labeller.labels(infos)
+        for b in np.flatnonzero(infos["active"]):
+            episode = by_index[int(infos["episode_id"][b])]
+            table = value_table(split.house_of(episode), split.direction_of(episode).waypoints)
+            pose = tuple(int(v) for v in env.engine.pose[b])
+            k = int(env.engine.next_waypoint[b])
+            k_of[b] = k
+            now = table.distance(pose, k)
+            after_pose, after_k = table.step(pose, k, int(labels[b]))
+            assert table.distance(after_pose, after_k) == now - 1, (episode.index, pose, k)
+            checked += 1
+        actions = np.where(rng.random(env.num_envs) < 0.5, rng.integers(0, 3, env.num_envs), np.maximum(labels, 0))
+        obs, _, _, _, infos = env.step(actions)
+    assert checked >= 3000
+
+
+def test_collect_records_every_episode_with_labels_bumps_and_previous_actions():
+    split = fixture_split(step_limit=30)
+    data = collect(split, houses=2, seed=0)
+    assert len(data) == len(split.episodes) and sorted(data.episode_id.tolist()) == list(range(6))
+    assert data.frames == int(data.length.sum()) and data.semantic.shape == (data.frames, 32, 32)
+    assert data.depth.dtype == np.float16 and set(np.unique(data.label)) <= {0, 1, 2}
+    firsts = data.prev[data.start]
+    assert (firsts == -1).all() and (np.delete(data.prev, data.start) >= 0).all()
+    assert not data.bump[data.start].any()
+    assert (data.outcome == "full").all()  # the oracle finishes every episode of the fixture
+    # Each episode's previous actions are its labels shifted by one (the oracle drove, no noise).
+    for s, n in zip(data.start, data.length):
+        assert (data.prev[s + 1:s + n] == data.label[s:s + n - 1]).all()
+
+
+# -- the network and the agent -------------------------------------------------------------------
+@pytest.mark.parametrize("attention", [True, False])
+def test_stepping_the_agent_gives_the_logits_of_the_whole_sequence_pass(attention):
+    """Acting step by step (the agent) and the training pass over whole episodes compute the same."""
+    split = fixture_split(step_limit=30)
+    data = collect(split, houses=1, robots=1, seed=0)
+    model = _model(attention).eval()
+    batch = batch_tensors(data, np.arange(len(data)))
+    with torch.no_grad():
+        views = model.encode_views(batch["semantic"], batch["depth"])
+        padded = views.new_zeros(*batch["valid"].shape, views.shape[1])
+        padded[batch["valid"]] = views
+        logits = model.forward_sequences(padded, batch["tokens"], batch["prev"], batch["bump"])
+    agent = RecurrentAgent(model=model, deadlock_rule=False)
+    for e in range(len(data)):
+        s, n = int(data.start[e]), int(data.length[e])
+        agent.reset({"r": {}})
+        for t in range(n):
+            obs = {"r": {"semantic": data.semantic[s + t], "depth": data.depth[s + t].astype(np.float32),
+                         "instruction": data.tokens[e]}}
+            agent._state["r"]["prev"] = int(data.prev[s + t])  # the action the oracle took, not the agent's
+            step_bump = bool(data.bump[s + t])
+            with torch.no_grad():
+                cfg = model.config
+                state = agent._state["r"]
+                if state["words"] is None:
+                    agent.act(obs)  # encodes the words; the memory it wrote is reset below
+                    state["memory"] = torch.zeros(cfg.memory)
+                    state["prev"] = int(data.prev[s + t])
+                views_t = model.encode_views(torch.from_numpy(obs["r"]["semantic"][None]),
+                                             torch.from_numpy(obs["r"]["depth"][None]))
+                o, final, part = state["words"]
+                words = (o[None], final[None], torch.ones(1, o.shape[0], dtype=torch.bool))
+                out, memory, _ = model.step(views_t, state["memory"][None], words, None if part is None else part[None],
+                                            torch.tensor([state["prev"] + 1]), torch.tensor([float(step_bump)]))
+                state["memory"] = memory[0]
+            torch.testing.assert_close(out[0], logits[e, t], rtol=1e-5, atol=1e-5)
+
+
+def test_the_agents_memory_starts_afresh_at_every_reset():
+    split = fixture_split(step_limit=30)
+    data = collect(split, houses=1, robots=1, seed=0)
+    agent = RecurrentAgent(model=_model(True, seed=4))
+    s, n = int(data.start[0]), int(data.length[0])
+    frames = [{"semantic": data.semantic[s + t], "depth": data.depth[s + t].astype(np.float32),
+               "instruction": data.tokens[0]} for t in range(n)]
+
+    def play() -> list[int]:
+        agent.reset({"h0/robot_0": {"direction": "..."}})
+        return [agent.act({"h0/robot_0": f})["h0/robot_0"] for f in frames]
+
+    first = play()
+    assert agent._state["h0/robot_0"]["memory"].abs().sum() > 0
+    assert play() == first  # the same episode again: the same actions, nothing carried over
+    fresh = RecurrentAgent(model=agent.model)
+    fresh.reset({"h0/robot_0": {}})
+    assert [fresh.act({"h0/robot_0": f})["h0/robot_0"] for f in frames] == first
+
+
+def test_deadlock_rule_turns_a_forward_after_two_bumps_into_the_better_turn():
+    model = _model(True)
+    with torch.no_grad():  # a policy that always says forward, then right over left
+        model.policy[-1].weight.zero_()
+        model.policy[-1].bias.copy_(torch.tensor([0.0, 5.0, 1.0]))
+    split = load_split("paper-train-v0")
+    table = view_table(split.houses["paper-house1"])
+    r, c, h = next((r, c, h) for r, c in zip(*np.nonzero(split.houses["paper-house1"].walkable)) for h in range(4)
+                   if split.houses["paper-house1"].blocked[r, c, h])
+    wall = {"semantic": table.semantic[r, c, h], "depth": table.depth[r, c, h],
+            "instruction": np.pad(np.array([5, 6, 7]), (0, 61))}
+    # Steps 2 and 3 see bumps; at the second in a row the forward becomes a turn; the turn resets the count.
+    for rule, expected in ((True, [1, 1, 2, 1, 1]), (False, [1, 1, 1, 1, 1])):
+        agent = RecurrentAgent(model=model, deadlock_rule=rule)
+        agent.reset({"a": {}})
+        got = []
+        for _ in range(5):  # facing the wall: each forward bumps
+            got.append(agent.act({"a": wall})["a"])
+            if got[-1] != 1:  # it turned: show the same wall again as if it were still facing it
+                agent._state["a"]["prev"] = 2
+        assert got == expected, rule
+    assert RecurrentAgent(model=model, deadlock_rule=False).name == "follownet-il-norule"
+
+
+def test_checkpoints_load_with_weights_only(tmp_path):
+    model = _model(False)
+    save_il_checkpoint(tmp_path / "m.pt", model, list(load_vocabulary().tokens), {"frames": 3})
+    assert is_il_checkpoint(tmp_path / "m.pt")
+    torch.load(tmp_path / "m.pt", weights_only=True)
+    loaded, data = load_il_checkpoint(tmp_path / "m.pt")
+    assert not loaded.config.attention and data["metadata"] == {"frames": 3}
+    for key, value in model.state_dict().items():
+        assert torch.equal(value, loaded.state_dict()[key]), key
+    from agents.follownet import FollowNet, save_checkpoint
+
+    save_checkpoint(tmp_path / "dqn.pt", FollowNet(len(load_vocabulary()), NUM_CLASSES), list(load_vocabulary().tokens))
+    assert not is_il_checkpoint(tmp_path / "dqn.pt")
+    with pytest.raises(ValueError, match="not a recurrent FollowNet checkpoint"):
+        load_il_checkpoint(tmp_path / "dqn.pt")
+
+
+# -- the stream ----------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def small_stream():
+    return training_stream(seed=5, new_houses=3, per_new_house=10, per_train_house=3, per_paper_house=0, family="gen")
+
+
+def test_the_stream_holds_no_evaluation_house_text_or_route(small_stream):
+    from envs.language import tokenize
+    from envs.splits import list_splits
+
+    unseen = {house_digest(h) for h in load_split("gen-unseen-v0").houses.values()}
+    assert not unseen & {house_digest(h) for h in small_stream.houses.values()}
+    train_texts = {d.text for d in load_split("gen-train-v0").directions.values()}
+    for name in list_splits():
+        split = load_split(name)
+        if split.metadata.get("role") != "eval":
+            continue
+        texts = {" ".join(tokenize(d.text)) for d in split.directions.values()} - {
+            " ".join(tokenize(t)) for t in train_texts}
+        assert not texts & {" ".join(tokenize(d.text)) for d in small_stream.directions.values()}, name
+    new = [h for h in small_stream.houses if h.startswith("il-house-")]
+    assert len(new) == 3 and len(small_stream.episodes) > 1185  # gen-train-v0's own episodes and more
+    check_training_stream(small_stream)  # the check it was built with passes on it
+
+
+def test_the_stream_check_refuses_an_evaluation_direction_or_house(small_stream):
+    novel = load_split("gen-novel-v0")
+    leaked = next(iter(novel.directions.values()))
+    doctored = dataclasses.replace(small_stream, directions={**small_stream.directions, leaked.id: leaked})
+    with pytest.raises(StreamLeak, match=f"direction {leaked.id!r} has the text of an evaluation direction"):
+        check_training_stream(doctored)
+    reworded = tuple(dataclasses.replace(s, text="go on.") for s in leaked.steps)
+    route = dataclasses.replace(leaked, id="copy", steps=reworded)
+    doctored = dataclasses.replace(small_stream, directions={**small_stream.directions, "copy": route})
+    with pytest.raises(StreamLeak, match="the route"):
+        check_training_stream(doctored)
+    unseen = next(iter(load_split("gen-unseen-v0").houses.values()))
+    renamed = dataclasses.replace(unseen, name="innocent-name") if dataclasses.is_dataclass(unseen) else unseen
+    doctored = dataclasses.replace(small_stream, houses={**small_stream.houses, "innocent-name": renamed})
+    with pytest.raises(StreamLeak, match="is an evaluation split's house"):
+        check_training_stream(doctored)
+
+
+def test_the_stream_is_the_same_for_the_same_seed(small_stream):
+    again = training_stream(seed=5, new_houses=3, per_new_house=10, per_train_house=3, per_paper_house=0, family="gen")
+    assert again.episodes == small_stream.episodes and list(again.directions) == list(small_stream.directions)
+    assert [d.text for d in again.directions.values()] == [d.text for d in small_stream.directions.values()]
+
+
+# -- the trainer ---------------------------------------------------------------------------------
+def _args(tmp_path: Path, **changes) -> Args:
+    base = dict(agent="follownet-il", seed=1, frames=1200, batch_episodes=3, checkpoint_every=400, log_every=100,
+                eval_every=0, passes=2, noise=0.3, progress=False, tensorboard=False, out=str(tmp_path))
+    base.update(changes)
+    return Args(**base)
+
+
+def _rows(path: Path) -> list[tuple]:
+    with open(path, newline="") as fh:
+        rows = csv.DictReader(fh)
+        return [(r["env_step"], r["updates"], r["key"], r["value"]) for r in rows if r["key"] != "charts/SPS"]
+
+
+def test_a_resumed_run_continues_bit_for_bit(tmp_path):
+    splits = [fixture_split(step_limit=30)]
+    straight = train(_args(tmp_path / "a"), splits=splits)
+    train(_args(tmp_path / "b"), stop_at=500, splits=splits)
+    stopped = load_il_checkpoint(tmp_path / "b" / "model.pt")[1]["metadata"]["frames"]
+    assert 500 <= stopped < straight["frames"]
+    resumed = train(_args(tmp_path / "b"), splits=splits)
+    assert resumed["frames"] == straight["frames"] and resumed["updates"] == straight["updates"]
+    a, b = (load_il_checkpoint(tmp_path / d / "model.pt")[0].state_dict() for d in "ab")
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert _rows(tmp_path / "a" / "metrics.csv") == _rows(tmp_path / "b" / "metrics.csv")
+    assert any(k == "losses/bc_loss" for _, _, k, _ in _rows(tmp_path / "a" / "metrics.csv"))
+
+
+def test_a_resume_with_other_options_is_refused(tmp_path):
+    from agents.imitate import ResumeRefused, main
+
+    splits = [fixture_split(step_limit=30)]
+    train(_args(tmp_path, frames=200), splits=splits)
+    with pytest.raises(ResumeRefused, match="--learning-rate"):
+        train(_args(tmp_path, learning_rate=0.5), splits=splits)
+    assert main(["--out", str(tmp_path), "--seed", "1", "--noise", "0.2"]) == 2
+
+
+def test_batches_draw_every_episode_and_sort_by_length():
+    lengths = np.arange(1, 201)
+    batches, rng = Batches(lengths, 10), np.random.default_rng(0)
+    drawn = [batches.next(rng) for _ in range(20)]
+    assert sorted(np.concatenate(drawn).tolist()) == list(range(200))  # one epoch: each episode once
+    assert all(np.ptp(lengths[b]) < 60 for b in drawn)  # length-sorted pools: batches of like lengths
+
+
+@pytest.mark.slow
+def test_behaviour_cloning_on_one_step_directions_reaches_near_oracle_success(tmp_path):
+    from benchmark.evaluate import evaluate
+    from envs.generate import generate_house
+    from envs.route_language import generate_directions
+    from envs.splits import build_split
+
+    rng = np.random.default_rng(3)
+    house = generate_house(rng, size="apartment", name="bc-fixture")
+    vocab = load_vocabulary()
+    directions = [d for d in generate_directions(house, rng, 16, steps=(1, 1)) if not vocab.unknown_tokens(d.text)]
+    split = build_split("bc-fixture-v0", [house], directions[:10], episodes=80, seed=1, robots=2)
+    args = _args(tmp_path, frames=60_000, batch_episodes=16, checkpoint_every=100_000, log_every=5_000, passes=3,
+                 noise=0.2)
+    train(args, splits=[split])
+    from agents.oracle import OracleAgent
+
+    oracle = evaluate(OracleAgent(), split, out=tmp_path / "oracle", progress=False).summary["full_success"]
+    learnt = evaluate(RecurrentAgent(tmp_path / "model.pt"), split, out=tmp_path / "il",
+                      progress=False).summary["full_success"]
+    assert oracle >= 0.95 and learnt >= 0.85 * oracle, (learnt, oracle)
+
+
+def test_bc_update_lowers_the_loss_on_a_fixed_batch():
+    split = fixture_split(step_limit=30)
+    data = collect(split, houses=2, seed=0)
+    model = _model(True)
+    optimizer = torch.optim.Adam(model.parameters(), lr=3e-3)
+    batch = batch_tensors(data, np.arange(len(data)))
+    losses = [bc_update(model, optimizer, batch, 1.0)[0] for _ in range(40)]
+    assert losses[-1] < 0.5 * losses[0]
+    assert isinstance(Episodes.concatenate([data, data]), Episodes)
