@@ -12,6 +12,7 @@ Commands:
   reference             evaluate the shipped per-seed FollowNet / no-attention checkpoints on every split
   controls              the reference agents under the language controls (swap, shuffle) on the paper splits
   learning              learning curves (Fig. 4a) and tables/held_out.md from results/training/, an attention heat map (Fig. 5)
+  failures --agents A   how the failed episodes of the agents' logs end (robots, walls, turning, wandering)
   phrasing              the share of paper-train-v0's step texts whose pattern the grounded generator can say
   bench world|env|eval|train|imitate   speed benchmarks
 """
@@ -34,6 +35,7 @@ COMMANDS: dict[str, str] = {
     "controls": "benchmark.controls",
     "learning": "benchmark.learning",
     "phrasing": "benchmark.phrasing",
+    "failures": "benchmark.failures",
 }
 #: ``bench`` subcommand -> what it measures (``python -m benchmark bench --help``).
 BENCH_HELP: dict[str, str] = {
