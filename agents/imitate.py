@@ -257,18 +257,47 @@ def bc_update(model: RecurrentFollowNet, optimizer: torch.optim.Optimizer, batch
 
 
 # --------------------------------------------------------------------------------------- evaluation
-def held_out(model: RecurrentFollowNet, episodes: int, out: Path) -> dict[str, float]:
+def play(agent: Any, split: Any, houses: int = 32) -> list[str]:
+    """The outcome of every episode of ``split`` played once by ``agent`` (the agent contract, in
+    eval mode with the split's robots per house and rounds, as :func:`benchmark.evaluate` plays
+    them), in episode order."""
+    from envs.batched import batched_env
+
+    env = batched_env(split, houses=max(1, min(houses, len(split.rounds()))), seed=0, mode="eval", copy=False)
+    obs, infos = env.reset(seed=0)
+    ids = np.asarray(infos["robot_id"]).astype(str)
+    outcomes: dict[int, str] = {}
+    while not env.done:
+        starting = np.flatnonzero(np.asarray(infos["episode_start"]) & np.asarray(infos["active"]))
+        if starting.size:
+            agent.reset({ids[b]: {"direction": str(infos["direction"][b])} for b in starting})
+        active = np.flatnonzero(infos["active"])
+        chosen = agent.act({ids[b]: {k: obs[k][b] for k in ("semantic", "depth", "instruction")} for b in active})
+        actions = np.zeros(env.num_envs, dtype=np.int64)
+        actions[active] = [chosen[ids[b]] for b in active]
+        obs, _, _, _, infos = env.step(actions)
+        for b in np.flatnonzero(infos["_final_info"]):
+            outcomes[int(infos["final_info"]["episode_id"][b])] = str(infos["final_info"]["outcome"][b])
+    return [outcomes[e.index] for e in split.episodes]
+
+
+def held_out(model: RecurrentFollowNet, episodes: int, out: Path | None = None) -> dict[str, float]:
     """Full success of the greedy policy (deadlock rule on) on the first ``episodes`` of each
-    held-out split, with the project's evaluator."""
+    held-out split, each played in its round of the whole split as the evaluator plays it."""
     import copy
 
-    from benchmark.evaluate import evaluate
+    from envs.directions import fixed_rounds
+    from envs.splits import load_split
 
     agent = RecurrentAgent(model=copy.deepcopy(model).eval())
     values = {}
-    for split in HELD_OUT:
-        report = evaluate(agent, split, episodes=episodes, out=out / "eval" / split, overwrite=True, progress=False)
-        values[f"eval/{split}/full_success"] = float(report.summary["full_success"])
+    for name in HELD_OUT:
+        split = load_split(name)
+        wanted = {e.index for e in split.episodes[:episodes]}
+        # The rounds that hold the wanted episodes, whole (their companions too), as --episodes plays them.
+        part = fixed_rounds(split, [r for r in split.rounds() if any(e.index in wanted for e in r)])
+        outcome = dict(zip([e.index for e in part.episodes], play(agent, part)))
+        values[f"eval/{name}/full_success"] = float(np.mean([outcome[i] == "full" for i in sorted(wanted)]))
     values["eval/full_success"] = float(np.mean(list(values.values())))
     return values
 

@@ -87,6 +87,7 @@ from benchmark import metrics as M
 from benchmark.controls import LANGUAGE_CONTROLS, ControlError, ShownDirections, check_control, controlled_out
 from benchmark.records import (RecordError, append_record, make_record, read_records, robots_of, write_atomic,
                                write_records)
+from envs.directions import fixed_rounds
 
 __all__ = [
     "DEFAULT_RUNS",
@@ -164,26 +165,6 @@ class Report:
                 text = f"{value:7.2f}  [{lo:.2f}, {hi:.2f}]"
             lines.append(f"  {title:<20}{text}")
         return "\n".join(lines)
-
-
-def _fixed_rounds_split(split: Any, rounds: Sequence[tuple[Any, ...]]) -> Any:
-    """A copy of ``split`` holding only the episodes of ``rounds``, whose ``rounds()`` returns them.
-
-    Regrouping a subset of episodes with the split's rule could merge rounds differently, so the
-    copy answers ``rounds(robots)`` with exactly the given rounds.
-    """
-    base = type(split)
-    fixed = tuple(tuple(r) for r in rounds)
-
-    class _FixedRounds(base):  # type: ignore[misc, valid-type]
-        def rounds(self, robots: int | None = None) -> list[tuple[Any, ...]]:
-            return list(fixed)
-
-    _FixedRounds.__name__ = _FixedRounds.__qualname__ = f"Fixed{base.__name__}"
-    episodes = tuple(e for r in fixed for e in r)
-    values = {f.name: getattr(split, f.name) for f in dataclasses.fields(split)}
-    values["episodes"] = episodes
-    return _FixedRounds(**values)
 
 
 class _Oracle:
@@ -385,7 +366,7 @@ def evaluate(
 
     if to_play:
         try:
-            _play(agent, name, split, _fixed_rounds_split(split, to_play), robots, houses, seed, log, kept, version,
+            _play(agent, name, split, fixed_rounds(split, to_play), robots, houses, seed, log, kept, version,
                   progress, language, privileged, wanted)
         except AgentError as error:
             error.log, error.kept = log, len(kept)  # type: ignore[attr-defined]

@@ -6,9 +6,10 @@ A direction step knows two things, how to say itself (``text``) and where it is 
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 from envs.house import House
 
@@ -114,3 +115,23 @@ class Split:
             current.append(episode)
         closed.extend(tuple(r) for r in open_rounds.values() if r)
         return closed
+
+
+def fixed_rounds(split: Split, rounds: Sequence[Sequence[Episode]]) -> Split:
+    """A copy of ``split`` holding only the episodes of ``rounds``, whose ``rounds()`` returns them.
+
+    Regrouping a subset of episodes with the split's rule could merge rounds differently, so the
+    copy answers ``rounds(robots)`` with exactly the given rounds (what ``--episodes`` and a resume
+    play, and the imitation trainer's held-out curve).
+    """
+    base = type(split)
+    fixed = tuple(tuple(r) for r in rounds)
+
+    class _FixedRounds(base):  # type: ignore[misc, valid-type]
+        def rounds(self, robots: int | None = None) -> list[tuple[Episode, ...]]:
+            return list(fixed)
+
+    _FixedRounds.__name__ = _FixedRounds.__qualname__ = f"Fixed{base.__name__}"
+    values = {f.name: getattr(split, f.name) for f in dataclasses.fields(split)}
+    values["episodes"] = tuple(e for r in fixed for e in r)
+    return _FixedRounds(**values)

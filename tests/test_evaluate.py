@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from benchmark.evaluate import AgentError, _fixed_rounds_split, evaluate
+from benchmark.evaluate import AgentError, evaluate
+from envs.directions import fixed_rounds
 from benchmark.records import FIELDS, read_records
 from conftest import fixture_split
 
@@ -406,7 +407,7 @@ def test_episodes_that_straddle_a_round_play_it_whole_so_resumes_give_fresh_runs
     fresh = evaluate("turn-at-wall", split, episodes=4, out=tmp_path / "fresh", progress=False)
     assert [r["episode"] for r in read_records(tmp_path / "fresh" / "episodes.jsonl")] == [0, 1, 2, 3]
     assert fresh.records == whole.records[:4]  # episode 3 as in the whole split's run
-    alone = evaluate("turn-at-wall", _fixed_rounds_split(split, [split.rounds()[0], split.episodes[3:4]]),
+    alone = evaluate("turn-at-wall", fixed_rounds(split, [split.rounds()[0], split.episodes[3:4]]),
                      out=tmp_path / "alone", progress=False)
     assert alone.records[3] != whole.records[3]  # companions matter: a round cut short would be wrong
     # a finished log resumed with 4: nothing played, nothing lost, the fresh run's summary

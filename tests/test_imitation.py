@@ -352,7 +352,7 @@ def test_behaviour_cloning_on_one_step_directions_reaches_near_oracle_success(tm
     vocab = load_vocabulary()
     directions = [d for d in generate_directions(house, rng, 16, steps=(1, 1)) if not vocab.unknown_tokens(d.text)]
     split = build_split("bc-fixture-v0", [house], directions[:10], episodes=80, seed=1, robots=2)
-    args = _args(tmp_path, frames=60_000, batch_episodes=16, checkpoint_every=100_000, log_every=5_000, passes=3,
+    args = _args(tmp_path, frames=120_000, batch_episodes=16, checkpoint_every=200_000, log_every=5_000, passes=3,
                  noise=0.2)
     train(args, splits=[split])
     from agents.oracle import OracleAgent
@@ -372,3 +372,29 @@ def test_bc_update_lowers_the_loss_on_a_fixed_batch():
     losses = [bc_update(model, optimizer, batch, 1.0)[0] for _ in range(40)]
     assert losses[-1] < 0.5 * losses[0]
     assert isinstance(Episodes.concatenate([data, data]), Episodes)
+
+
+def test_bench_imitate_prints_the_labelling_and_update_rates(capsys):
+    from agents.bench_imitate import main
+
+    assert main(["--episodes", "30", "--updates", "2", "--no-stream"]) == 0
+    out = capsys.readouterr().out
+    assert "labelled robot-steps/s" in out and "frames/s" in out and "projected" not in out
+
+
+def test_the_trainers_held_out_play_gives_the_evaluators_outcomes(tmp_path):
+    """agents.imitate.play (no benchmark import) and benchmark.evaluate agree episode by episode."""
+    from agents.imitate import play
+    from benchmark.evaluate import evaluate
+    from envs.directions import fixed_rounds
+
+    from agents.follownet import CHECKPOINT_DIR
+
+    split = load_split("gen-steps2-v0")
+    model = load_il_checkpoint(CHECKPOINT_DIR / "follownet-il-s0.pt")[0]  # the shipped one: it succeeds and fails
+    rounds = split.rounds()[:8]
+    outcomes = play(RecurrentAgent(model=model), fixed_rounds(split, rounds))
+    report = evaluate(RecurrentAgent(model=model), split, episodes=len(split.episodes), out=tmp_path, progress=False)
+    by_index = {r["episode"]: r["outcome"] for r in report.records}
+    assert outcomes == [by_index[e.index] for r in rounds for e in r]
+    assert len(set(outcomes)) > 1
