@@ -229,11 +229,12 @@ def fig6(data: Mapping[str, Mapping[str, list]], splits: Sequence[str], path: Pa
 
 def figure_agents(agents: Sequence[str]) -> list[str]:
     """The agents the figures draw by default: all but the reference agents' variants (``-greedy``,
-    ``-200k``, ``-gen``, ...), which the leaderboard compares; ``follownet`` and ``no-attention``,
-    the baselines and any other agent stay."""
-    from benchmark.reference import trained_on
+    ``-200k``, ``-gen``, ``-il-norule``, ...), which the leaderboard compares; ``follownet``,
+    ``no-attention``, ``follownet-il``, ``no-attention-il``, the baselines and any other agent stay."""
+    from benchmark.reference import IL_FAMILIES, reference_name, trained_on
 
-    return [a for a in agents if a in REFERENCE_AGENTS or trained_on(a) is None]
+    headline = set(REFERENCE_AGENTS) | {reference_name(a, f) for f in IL_FAMILIES for a in REFERENCE_AGENTS}
+    return [a for a in agents if a in headline or trained_on(a) is None]
 
 
 def fig6_agents(agents: Sequence[str], groups: Groups) -> list[str]:

@@ -18,7 +18,8 @@
 - ``fig5_attention.png`` plays one episode of a split with a checkpoint (the shipped
   FollowNet, ``follownet-paper-s0.pt``, unless ``--checkpoint`` names one; the only figure that
   runs an environment, because attention weights are not in the episode logs) and draws the
-  attention over the direction's tokens at every step.
+  attention over the direction's tokens at every step; ``fig5_attention_il.png`` the same for the
+  shipped ``follownet-il``.
 """
 
 from __future__ import annotations
@@ -156,16 +157,19 @@ def attention_episode(checkpoint: str | Path | None, split: str, episode: int, a
     return tokens, np.array(rows), outcome
 
 
-def fig5(checkpoint: str | Path | None, split: str, episode: int | None, path: Path, search: int | None = None) -> Path:
+def fig5(checkpoint: str | Path | None, split: str, episode: int | None, path: Path, search: int | None = None,
+         agent: Any = None) -> Path:
     """Heat map of the attention over the direction's tokens (rows) at every step (columns).
 
     ``episode=None`` shows the first fully successful episode among the split's first ``search``
     (default: all of them; the paper shows a successful one), or episode 0 when there is none.
+    ``agent`` replaces the FollowNet checkpoint's agent by any agent with ``last_attention`` (the
+    recurrent ``follownet-il``, whose attention moves along the direction as it goes).
     """
     from agents.follownet import FollowNetAgent
     from envs.single import FollowNetEnv
 
-    agent = FollowNetAgent(checkpoint, attention=True)
+    agent = FollowNetAgent(checkpoint, attention=True) if agent is None else agent
     env = FollowNetEnv(split)
     candidates = [episode] if episode is not None else range(len(env.split.episodes) if search is None else search)
     first = None
@@ -184,7 +188,8 @@ def fig5(checkpoint: str | Path | None, split: str, episode: int | None, path: P
     ax.set_yticks(range(len(tokens)))
     ax.set_yticklabels(tokens, fontsize=7)
     ax.set_xlabel("time step")
-    ax.set_title(f"FollowNet attention (epsilon {agent.epsilon:g}), {split} episode {candidate} ({outcome})", fontsize=8)
+    how = f"epsilon {agent.epsilon:g}" if hasattr(agent, "epsilon") else "greedy"
+    ax.set_title(f"{agent.name} attention ({how}), {split} episode {candidate} ({outcome})", fontsize=8)
     fig.tight_layout()
     return _save(fig, path)
 
@@ -338,6 +343,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if write_or_remove(results / HELD_OUT_TABLE, held_out_table(runs)):  # None: no logs left, the table goes
         print(results / HELD_OUT_TABLE)
     print(fig5(args.checkpoint, args.split, args.episode, results / "figures" / "fig5_attention.png"))
+    from agents.follownet import CHECKPOINT_DIR
+
+    if (CHECKPOINT_DIR / "follownet-il-s0.pt").exists():  # the recurrent agent's attention moves with the steps
+        from agents.imitation import follownet_il
+
+        print(fig5(None, args.split, args.episode, results / "figures" / "fig5_attention_il.png", agent=follownet_il()))
     return 0
 
 

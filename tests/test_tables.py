@@ -123,8 +123,9 @@ def test_figures_leave_out_the_reference_variants_unless_asked(results):
     from benchmark.figures import draw_figures, figure_agents
 
     assert figure_agents(["oracle", "follownet", "follownet-greedy", "no-attention-200k", "my-agent",
-                          "no-attention-gen-150k-greedy", "no-attention", "follownet-gen"]) == [
-        "oracle", "follownet", "my-agent", "no-attention"]
+                          "no-attention-gen-150k-greedy", "no-attention", "follownet-gen", "follownet-il",
+                          "follownet-il-norule", "no-attention-il"]) == [
+        "oracle", "follownet", "my-agent", "no-attention", "follownet-il", "no-attention-il"]
     write_records(results / "logs/follownet-greedy/paper-novel-v0/episodes.jsonl.gz",
                   [rec("paper-novel-v0", "follownet-greedy", i, "none") for i in range(4)])
     import matplotlib.image
