@@ -61,6 +61,8 @@ class Args:
     per_paper_house: int = field(default=400, metadata={"help": "generated directions per paper house"})
     paper_repeats: int = field(default=3, metadata={
         "help": "times paper-train-v0's episodes are in the stream (its 58 directions are the only hand-written ones)"})
+    phrasing: str = field(default="v1", metadata={
+        "help": "the grounded generator's lexicon for the stream's directions: v1 (the registered splits') or wide"})
     passes: int = field(default=2, metadata={
         "help": "times the stream is played by the oracle (the later ones with --noise)"})
     noise: float = field(default=0.1, metadata={"help": "chance of a random action in passes after the first"})
@@ -95,6 +97,8 @@ class Args:
                      "dagger_rounds", "eval_every", "eval_episodes"):
             if getattr(self, name) < 0:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(self, name)}")
+        if self.phrasing not in ("v1", "wide"):
+            raise ValueError(f"--phrasing must be v1 or wide, got {self.phrasing!r}")
         if not 0.0 <= self.noise <= 1.0:
             raise ValueError(f"--noise must be in [0, 1], got {self.noise}")
 
@@ -115,10 +119,10 @@ def parse_args(argv: list[str] | None = None) -> Args:
 
 #: The options the oracle data depends on (its cache file's digest).
 DATA_ARGS = ("seed", "new_houses", "per_new_house", "per_train_house", "per_paper_house", "paper_repeats", "passes",
-             "noise")
+             "noise", "phrasing")
 #: The options a resumed run must share with the saved one (the others may change: logging, threads).
 FIXED = ("agent", "seed", "new_houses", "per_new_house", "per_train_house", "per_paper_house", "paper_repeats",
-         "passes", "noise",
+         "phrasing", "passes", "noise",
          "dagger_rounds", "batch_episodes", "learning_rate", "max_grad_norm", "memory")
 
 
@@ -127,7 +131,7 @@ def streams(args: Args) -> list[Any]:
     """The training stream's two families (generated houses with 3 robots, paper houses with 2)."""
     common = dict(seed=args.seed, new_houses=args.new_houses, per_new_house=args.per_new_house,
                   per_train_house=args.per_train_house, per_paper_house=args.per_paper_house,
-                  paper_repeats=args.paper_repeats)
+                  paper_repeats=args.paper_repeats, phrasing=args.phrasing)
     return [training_stream(family="gen", **common), training_stream(family="paper", **common)]
 
 
@@ -323,8 +327,9 @@ class ResumeRefused(ValueError):
 
 def _check_resume(saved: dict[str, Any], args: Args, path: Path) -> None:
     mine = asdict(args)
+    defaults = {f.name: f.default for f in fields(Args)}  # options newer than the saved run: their default
     for key in FIXED:
-        if saved.get(key) != mine[key]:
+        if saved.get(key, defaults[key]) != mine[key]:
             raise ResumeRefused(f"{path} was trained with --{key.replace('_', '-')} {saved.get(key)!r}, not "
                                 f"{mine[key]!r}; pass the same, another --out, or --no-resume")
 

@@ -327,14 +327,23 @@ class RecurrentAgent:
         for i, (robot_id, s) in enumerate(zip(ids, states)):
             s["bumps"] = s["bumps"] + 1 if bump[i] else 0
             action = int(actions[i])
-            if self.deadlock_rule and action == FORWARD and s["bumps"] >= 2:
-                action = LEFT if logits_np[i, LEFT] >= logits_np[i, RIGHT] else RIGHT
+            if self.deadlock_rule:
+                action = self.rule(s, logits_np[i], action)
             s["memory"] = memory[i].clone()
             s["prev"] = action
             s["view"] = (semantic[i].copy(), depth[i].copy())
             out[robot_id] = action
         self.last_attention = {} if alpha is None else {r: alpha[i].numpy().copy() for i, r in enumerate(ids)}
         return out
+
+
+    @staticmethod
+    def rule(state: dict[str, Any], logits: np.ndarray, action: int) -> int:
+        """The deadlock rule: after two bumps in a row (``state["bumps"]``), a forward becomes the turn
+        with the larger logit."""
+        if action == FORWARD and state["bumps"] >= 2:
+            return LEFT if logits[LEFT] >= logits[RIGHT] else RIGHT
+        return action
 
 
 def _shipped(agent: str, seed: int) -> Path:

@@ -103,14 +103,16 @@ def check_training_stream(split: Any) -> None:
 
 def training_stream(seed: int = 0, new_houses: int = 48, per_new_house: int = 60, per_train_house: int = 60,
                     per_paper_house: int = 400, paper_repeats: int = 3, starts: tuple[int, int] = (2, 4),
-                    steps: tuple[int, int] = (1, 5), family: str = "all") -> Any:
+                    steps: tuple[int, int] = (1, 5), family: str = "all", phrasing: str = "v1") -> Any:
     """The imitation training split (see the module docstring), built from ``seed`` alone.
 
     ``family``: ``"gen"`` (generated houses: new ones and gen-train-v0's, the splits' 3 robots per
     house), ``"paper"`` (the two paper houses: paper-train-v0 and generated directions there, 2
     robots), or ``"all"`` (both, for a check). Episodes are shuffled so that rounds mix directions,
     as in the evaluation splits; paper-train-v0's episodes are in it ``paper_repeats`` times (its 58
-    directions are the only hand-written ones). The result is checked with :func:`check_training_stream`.
+    directions are the only hand-written ones). ``phrasing`` names the generator's lexicon
+    (:data:`envs.route_language.LEXICONS`: ``"v1"``, the registered splits', or ``"wide"``). The result
+    is checked with :func:`check_training_stream`.
     """
     from envs.directions import Episode, Split
     from envs.generate import generate_house
@@ -118,8 +120,13 @@ def training_stream(seed: int = 0, new_houses: int = 48, per_new_house: int = 60
     from envs.route_language import generate_directions
     from envs.splits import _train_starts, load_split, start_nodes
 
+    from envs.route_language import LEXICONS
+
     if family not in ("gen", "paper", "all"):
         raise ValueError(f"family must be 'gen', 'paper' or 'all', got {family!r}")
+    if phrasing not in LEXICONS:
+        raise ValueError(f"phrasing must be one of {sorted(LEXICONS)}, got {phrasing!r}")
+    lexicon = LEXICONS[phrasing]
     vocabulary = load_vocabulary()
     eval_only, train_digests, eval_texts, eval_routes = _evaluation_sets()
     root = np.random.SeedSequence([int(seed), 27_027])
@@ -155,7 +162,7 @@ def training_stream(seed: int = 0, new_houses: int = 48, per_new_house: int = 60
         digest = house_digest(house)
         kept = 0
         for _attempt in range(4):
-            for d in generate_directions(house, rng, count - kept, steps=steps):
+            for d in generate_directions(house, rng, count - kept, steps=steps, lexicon=lexicon):
                 words = " ".join(tokenize(d.text))
                 if words in taken_texts or (digest, d.waypoints) in eval_routes or vocabulary.unknown_tokens(d.text):
                     continue

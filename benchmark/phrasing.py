@@ -27,9 +27,11 @@ def normalise(text: str) -> str:
 
 
 @cache
-def _pattern() -> re.Pattern[str]:
+def _pattern(lexicon: str = "v1") -> re.Pattern[str]:
     from envs.catalog import FURNITURE, ROOM_TYPES
-    from envs.route_language import GO_WORDS, LEXICON, ORDINALS, SIDE_WORDS, room_word, thing_word
+    from envs.route_language import GO_WORDS, LEXICONS, ORDINALS, SIDE_WORDS, room_word, thing_word
+
+    LEXICON = LEXICONS[lexicon]
 
     def alternatives(words: Iterable[str]) -> str:
         return "(?:" + "|".join(sorted({re.escape(normalise(w)) for w in words}, key=len, reverse=True)) + ")"
@@ -55,15 +57,16 @@ def _pattern() -> re.Pattern[str]:
     return re.compile(rf"(?:(?:then|and) )?{clause}(?: (?:(?:then|and) )?{clause})*")
 
 
-def in_reach(text: str) -> bool:
-    """Whether the step text's pattern is one the generator can say (see the module docstring)."""
-    return _pattern().fullmatch(normalise(text)) is not None
+def in_reach(text: str, lexicon: str = "v1") -> bool:
+    """Whether the step text's pattern is one the generator can say with ``lexicon`` (``"v1"``, the
+    registered splits' :data:`~envs.route_language.LEXICON`, or ``"wide"``; see the module docstring)."""
+    return _pattern(lexicon).fullmatch(normalise(text)) is not None
 
 
-def phrasing_share(texts: Sequence[str]) -> tuple[float, float, list[str]]:
+def phrasing_share(texts: Sequence[str], lexicon: str = "v1") -> tuple[float, float, list[str]]:
     """(share of distinct texts in reach, share of all texts in reach, the distinct texts out of reach)."""
     distinct = sorted(set(texts))
-    missing = [t for t in distinct if not in_reach(t)]
+    missing = [t for t in distinct if not in_reach(t, lexicon)]
     out = set(missing)
     return (1 - len(missing) / len(distinct), sum(t not in out for t in texts) / len(texts), missing)
 
@@ -73,12 +76,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(prog="python -m benchmark phrasing", description=__doc__.split("\n\n")[0])
     parser.add_argument("--split", default="paper-train-v0", help="split whose step texts are measured")
+    parser.add_argument("--lexicon", default="v1", choices=("v1", "wide"),
+                        help="v1: the registered splits' templates; wide: envs.route_language.WIDE_LEXICON")
     parser.add_argument("--missing", action="store_true", help="list the step texts out of the generator's reach")
     args = parser.parse_args(argv)
     split = load_split(args.split)
     texts = [step.text for d in split.directions.values() for step in d.steps]
-    distinct, occurrences, missing = phrasing_share(texts)
-    print(f"{args.split}: {100 * distinct:.1f}% of its {len(set(texts))} distinct step texts and "
+    distinct, occurrences, missing = phrasing_share(texts, args.lexicon)
+    print(f"{args.split} ({args.lexicon} lexicon): {100 * distinct:.1f}% of its {len(set(texts))} distinct step texts and "
           f"{100 * occurrences:.1f}% of its {len(texts)} steps have a pattern the grounded generator can say")
     if args.missing:
         print("\n".join(f"  {t}" for t in missing))

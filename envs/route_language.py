@@ -100,6 +100,27 @@ LEXICON: dict[str, tuple[str, ...]] = {
     "see": ("you should see the {thing}", "you will see the {thing}"),
     "turn_prefix": ("turn {side} and",),
 }
+#: The wider phrasing (``generate_annotated(..., lexicon=WIDE_LEXICON)``): LEXICON and, for some kinds,
+#: more templates with the same truth condition, in the words people use in the paper's hand-written
+#: directions ("leave the bathroom", "take the first door on the left", "go straight through the
+#: doorway in front of you"). A template with {room} in "exit" names the start room; an "ordinal"
+#: template that says "door" is used only when every opening counted on that side is a door. The
+#: registered generated splits are built with LEXICON, so they stay as they are.
+WIDE_LEXICON: dict[str, tuple[str, ...]] = {**LEXICON, **{
+    "exit": LEXICON["exit"] + ("leave the {room}", "exit the {room}", "go out the {room} door",
+                               "go out of the {room}", "walk out of the {room}"),
+    "through_door": LEXICON["through_door"] + ("{go} straight through the door in front of you",
+                                               "{go} straight through the doorway in front of you",
+                                               "{go} straight ahead and through the door",
+                                               "{go} straight ahead and through the doorway in front of you",
+                                               "{go} straight through the door ahead of you"),
+    "ordinal": LEXICON["ordinal"] + ("take the {ordinal} door on the {side}", "take the {ordinal} door on your {side}",
+                                     "{go} through the {ordinal} door on the {side}",
+                                     "take the {ordinal} doorway on the {side}"),
+}}
+#: The lexicons by name (the ``phrasing`` option of the imitation stream).
+LEXICONS: dict[str, dict[str, tuple[str, ...]]] = {"v1": LEXICON, "wide": WIDE_LEXICON}
+
 # Kinds whose phrase says its own turn (no "turn left and" prefix is added to them).
 _OWN_TURN = frozenset({"turn", "turn_again"})
 # Kinds that can only be said with no turn at their start.
@@ -122,9 +143,9 @@ def _words(text: str) -> list[str]:
     return re.findall(r"[a-z]+", text.lower())
 
 
-def _lexicon_words() -> tuple[str, ...]:
+def _lexicon_words(lexicon: dict[str, tuple[str, ...]] | None = None) -> tuple[str, ...]:
     words: set[str] = set(GO_WORDS) | set(ORDINALS) | set(SIDE_WORDS.values()) | set(CONNECTORS)
-    for templates in LEXICON.values():
+    for templates in (LEXICON if lexicon is None else lexicon).values():
         for template in templates:
             words.update(_words(re.sub(r"\{[a-z0-9]+\}", " ", template)))
     for rtype in ROOM_TYPES:
@@ -135,6 +156,7 @@ def _lexicon_words() -> tuple[str, ...]:
 
 
 LEXICON_WORDS: tuple[str, ...] = _lexicon_words()
+WIDE_LEXICON_WORDS: tuple[str, ...] = _lexicon_words(WIDE_LEXICON)
 LEXICON_PUNCTUATION: tuple[str, ...] = (",", ".")
 
 
@@ -674,7 +696,10 @@ def clause_candidates(ctx: _Context, i: int, history: Sequence[_Draft]) -> list[
             if k_turn is not None and k_turn < len(ORDINALS):
                 region = frozenset(_add(line[m], hs) for m in runs[k_turn]
                                    if not house.blocked[line[m][0], line[m][1], hs])
-                add("ordinal", r + 1, region, end_turn=sigma, ordinal=k_turn + 1)
+                # "the second door on the left" counts doors: every opening counted is one door.
+                doors = all(len(run) == 1 and _door_kind(house, line[run[0]], _add(line[run[0]], hs)) == "door"
+                            for run in runs[:k_turn + 1])
+                add("ordinal", r + 1, region, end_turn=sigma, ordinal=k_turn + 1, door_ok=doors)
         # The wall on that side runs from the node after the start up to the turn, and ends there.
         walled = r > i + 1 and all(not _side_open(house, n, hs) for n in nodes[i + 1:r])
         if walled and _side_open(house, nodes[r], hs) and _door_kind(house, nodes[r], _add(nodes[r], hs)) is None:
@@ -722,8 +747,11 @@ def _cover(ctx: _Context, first: _Draft, rng: np.random.Generator, mode: str, bu
 
 
 # ============================================================================ wording
-def _say(kind: str, rng: np.random.Generator, door_ok: bool = True, **slots) -> str:
-    templates = [t for t in LEXICON[kind] if door_ok or not re.search(r"\bdoor(way)?\b", t)]
+def _say(kind: str, rng: np.random.Generator, door_ok: bool = True, lexicon: dict | None = None, **slots) -> str:
+    source = (LEXICON if lexicon is None else lexicon)[kind]
+    templates = [t for t in source if door_ok or not re.search(r"\bdoor(way)?\b", t)]
+    if "room" not in slots:  # a template naming a room is used only where the draft knows its room
+        templates = [t for t in templates if "{room}" not in t]
     if not templates:
         raise ValueError(f"no template of kind {kind!r} fits (door_ok={door_ok})")
     template = templates[int(rng.integers(len(templates)))]
@@ -731,7 +759,7 @@ def _say(kind: str, rng: np.random.Generator, door_ok: bool = True, **slots) -> 
     return template.format(**slots)
 
 
-def _phrase(draft: _Draft, rng: np.random.Generator) -> str:
+def _phrase(draft: _Draft, rng: np.random.Generator, lexicon: dict | None = None) -> str:
     slots = dict(draft.slots)
     side = draft.end_turn or draft.turn
     if side:
@@ -742,9 +770,9 @@ def _phrase(draft: _Draft, rng: np.random.Generator) -> str:
         slots["thing"] = thing_word(draft.thing)
     if draft.room:
         slots["room"] = room_word(draft.room)
-    text = _say(draft.kind, rng, door_ok=draft.door_ok, **slots)
+    text = _say(draft.kind, rng, door_ok=draft.door_ok, lexicon=lexicon, **slots)
     if draft.turn and draft.kind not in _OWN_TURN:
-        text = _say("turn_prefix", rng, side=SIDE_WORDS[draft.turn]) + " " + text
+        text = _say("turn_prefix", rng, lexicon=lexicon, side=SIDE_WORDS[draft.turn]) + " " + text
     return text
 
 
@@ -801,7 +829,10 @@ def _first_clause(ctx: _Context, start: Start, rng: np.random.Generator) -> _Dra
     region = beyond(house, start.door[1])
     kind = _door_kind(house, *start.door)
     if start.kind in ("exit", "landmark"):
-        return _Draft("exit", 0, region, door=start.door, door_ok=kind == "door")
+        # The start room's type, for the wide lexicon's "leave the bathroom"; LEXICON's "exit"
+        # templates name no room, so its texts and draws are unchanged by it.
+        return _Draft("exit", 0, region, door=start.door, door_ok=kind == "door",
+                      slots={"room": room_word(_room_type(house, start.door[0]))})
     room = _room_type(house, start.door[1])
     chosen = "through_door" if kind == "door" and rng.random() < 0.6 else "enter"
     return _Draft(chosen, 0, region, turn=start.turn, room=room if chosen == "enter" else "",
@@ -823,7 +854,8 @@ def _parse_steps(steps: tuple[int, int] | int) -> tuple[int, int]:
 
 
 def _try_direction(house: House, start: Start, goal: Goal, k: int, rng: np.random.Generator,
-                   visible: np.ndarray | None, max_tokens: int) -> tuple[list[StepPlan], Route] | None:
+                   visible: np.ndarray | None, max_tokens: int, lexicon: dict | None = None
+                   ) -> tuple[list[StepPlan], Route] | None:
     planned = plan_direction_route(house, start, goal)
     if planned is None:
         return None
@@ -851,7 +883,7 @@ def _try_direction(house: House, start: Start, goal: Goal, k: int, rng: np.rando
         # A later waypoint must not already hold the node where the previous one is reached.
         if any(route.nodes[g[-1].end] in nxt[-1].region for g, nxt in zip(groups, groups[1:])):
             continue
-        phrases = [[_phrase(d, rng) for d in g] for g in groups]
+        phrases = [[_phrase(d, rng, lexicon) for d in g] for g in groups]
         sees = [""] * k
         if visible is not None:
             for s, g in enumerate(groups):
@@ -864,7 +896,7 @@ def _try_direction(house: House, start: Start, goal: Goal, k: int, rng: np.rando
                     thing = final_thing if final_thing in kinds else kinds[int(rng.integers(len(kinds)))]
                     if g[-1].kind != "to_thing" and g[-1].thing != thing:
                         sees[s] = thing
-                        phrases[s][-1] += " and " + _say("see", rng, thing=thing_word(thing))
+                        phrases[s][-1] += " and " + _say("see", rng, lexicon=lexicon, thing=thing_word(thing))
         texts = _assemble(phrases, rng)
         if count_tokens(" ".join(texts)) > max_tokens:
             continue
@@ -886,12 +918,15 @@ def _try_direction(house: House, start: Start, goal: Goal, k: int, rng: np.rando
 
 def generate_annotated(house: House, rng: np.random.Generator, count: int, steps: tuple[int, int] | int = (1, 5),
                        camera=None, id_prefix: str = "", max_tokens: int = MAX_TOKENS,
-                       attempts: int = 300, min_start_nodes: int = 1) -> list[tuple[Direction, tuple[StepPlan, ...]]]:
+                       attempts: int = 300, min_start_nodes: int = 1, lexicon: dict | None = None
+                       ) -> list[tuple[Direction, tuple[StepPlan, ...]]]:
     """``count`` generated directions with their annotations, drawn from ``rng`` alone.
 
     ``steps``: exact number of steps, or an inclusive ``(min, max)`` range drawn per direction.
     Each direction is tried up to ``attempts`` times (random start, goal, phrasing); a ``ValueError``
     names the house and the step count when none succeeds. Distinct texts are preferred.
+    ``lexicon``: :data:`LEXICON` (default) or :data:`WIDE_LEXICON`, the templates the phrases are
+    worded from (the same truth conditions either way).
     ``min_start_nodes`` drops starts whose region has fewer distinct nodes (a "facing" start can be
     a single pose; splits that hold start nodes out need several).
     """
@@ -921,7 +956,7 @@ def generate_annotated(house: House, rng: np.random.Generator, count: int, steps
                 if not options:
                     continue
                 goal = options[int(rng.integers(len(options)))]
-                got = _try_direction(house, start, goal, k, rng, visible, max_tokens)
+                got = _try_direction(house, start, goal, k, rng, visible, max_tokens, lexicon)
                 if got is None:
                     continue
                 plans, route = got
@@ -951,7 +986,8 @@ def generate_annotated(house: House, rng: np.random.Generator, count: int, steps
 
 
 def generate_directions(house: House, rng: np.random.Generator, count: int, steps: tuple[int, int] | int = (1, 5),
-                        camera=None, id_prefix: str = "", min_start_nodes: int = 1) -> list[Direction]:
+                        camera=None, id_prefix: str = "", min_start_nodes: int = 1,
+                        lexicon: dict | None = None) -> list[Direction]:
     """``count`` directions true of ``house``, each with 1-5 steps (see :func:`generate_annotated`)."""
     return [d for d, _ in generate_annotated(house, rng, count, steps, camera, id_prefix,
-                                             min_start_nodes=min_start_nodes)]
+                                             min_start_nodes=min_start_nodes, lexicon=lexicon)]

@@ -398,3 +398,15 @@ def test_the_trainers_held_out_play_gives_the_evaluators_outcomes(tmp_path):
     by_index = {r["episode"]: r["outcome"] for r in report.records}
     assert outcomes == [by_index[e.index] for r in rounds for e in r]
     assert len(set(outcomes)) > 1
+
+
+def test_the_wide_phrasing_stream_says_what_the_v1_stream_cannot():
+    from benchmark.phrasing import in_reach
+
+    wide = training_stream(seed=5, new_houses=2, per_new_house=15, per_train_house=0, per_paper_house=0,
+                           family="gen", phrasing="wide")
+    texts = [s.text for d in wide.directions.values() if d.id.startswith("il/il-house") for s in d.steps]
+    assert texts and all(in_reach(t, "wide") for t in texts)
+    assert any(not in_reach(t) for t in texts)  # some step only the wide lexicon can say
+    with pytest.raises(ValueError, match="phrasing must be one of"):
+        training_stream(seed=5, new_houses=1, family="gen", phrasing="poetic")

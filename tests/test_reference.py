@@ -126,7 +126,8 @@ def test_shipped_imitation_checkpoints_were_trained_with_the_imitation_recipe():
     for agent, seed, path in found:
         meta = load_il_checkpoint(path)[1]["metadata"]
         expected = dataclasses.asdict(Args(agent=f"{agent}-il", seed=seed))
-        assert {k: meta["args"][k] for k in FIXED} == {k: expected[k] for k in FIXED}, path.name
+        defaults = {f.name: f.default for f in dataclasses.fields(Args)}  # options newer than the run
+        assert {k: meta["args"].get(k, defaults[k]) for k in FIXED} == {k: expected[k] for k in FIXED}, path.name
         assert meta["frames"] >= expected["frames"] and meta["trainer"] == "agents.imitate", path.name
     for agent in ("follownet-il", "no-attention-il"):
         shipped = load_agent(agent)

@@ -230,6 +230,12 @@ def _check_clause(house: House, clause, route, views, camera) -> None:
             ordinal_seen = passed + (1 if starts_new else 0)
             assert opened[-1] and ordinal_seen == clause.ordinal, f"{text!r}: turn is at opening {ordinal_seen}"
             assert ORDINALS[clause.ordinal - 1] in text.split()
+            if re.search(r"\bdoor(way)?\b", text):  # "the second door on the left" counts doors only
+                for a in range(1, len(run)):
+                    if opened[a]:
+                        door = _door(house, run[a], _add(run[a], side))
+                        assert door is not None and door.kind == "door", f"{text!r}: an opening that is no door"
+                        assert a == 1 or not opened[a - 1], f"{text!r}: an opening wider than one door"
         if kind == "corner_turn":
             assert all(not _side_open(house, n, side) for n in run[1:-1]) and len(run) >= 3
             assert _side_open(house, turn_node, side) and _door(house, turn_node, _add(turn_node, side)) is None
@@ -293,9 +299,9 @@ def _check_clause(house: House, clause, route, views, camera) -> None:
         assert "corner" in text.split()
 
 
-def _run_all(house, n, seed, steps=(1, 5)):
+def _run_all(house, n, seed, steps=(1, 5), lexicon=None):
     rng = np.random.default_rng(seed)
-    out = generate_annotated(house, rng, n, steps=steps)
+    out = generate_annotated(house, rng, n, steps=steps, lexicon=lexicon)
     kinds = set()
     for direction, plans in out:
         kinds |= check_direction(house, direction, plans)
@@ -481,3 +487,33 @@ def test_speed_per_direction():
     generate_directions(house, np.random.default_rng(1), 20)
     per = (time.perf_counter() - t0) / 20
     assert per < 0.1, f"{per * 1000:.0f} ms per direction"
+
+
+def test_every_phrase_of_the_wide_lexicon_is_true_and_names_the_start_room():
+    from envs.route_language import WIDE_LEXICON, WIDE_LEXICON_WORDS
+
+    envs = pytest.importorskip("envs")
+    texts, kinds = [], set()
+    for seed in range(6):
+        house = envs.generate_house(np.random.default_rng(seed))
+        out, got = _run_all(house, 25, seed=seed, lexicon=WIDE_LEXICON)
+        kinds |= got
+        for direction, plans in out:
+            texts.append(direction.text)
+            first = plans[0].clauses[0]
+            said = re.fullmatch(r"(?:leave|exit|go out of|walk out of|go out) the ([a-z ]+?)(?: door)?", first.text)
+            if first.kind == "exit" and said and not said.group(1).startswith(("room", "door")):
+                room = house.rooms[house.room_of(first.door[0])].type.replace("_", " ")
+                assert said.group(1) == room, f"{first.text!r}: the start room is the {room}"
+    words = {w for t in texts for w in re.findall(r"[a-z]+", t.lower())}
+    assert words <= set(WIDE_LEXICON_WORDS)
+    lowered = " ".join(texts).lower()
+    assert re.search(r"(leave|exit) the (bathroom|bedroom|kitchen|study|kids bedroom|laundry|gym)", lowered)
+    assert re.search(r"take the (first|second|third) door on (the|your) (left|right)", lowered)
+    assert "straight through the door" in lowered
+
+
+def test_the_default_lexicon_still_builds_the_shipped_generated_splits():
+    from envs.splits import stale_generated_files
+
+    assert stale_generated_files() == []
