@@ -38,7 +38,9 @@ An ``out`` that already holds finished episodes is never silently emptied: witho
 ``overwrite`` the call raises :class:`RunExistsError` saying how many it holds. ``overwrite=True``
 (``--overwrite``) deletes them and plays afresh. ``resume=True`` (``--resume``) keeps every valid
 record of the same run configuration (agent, split, seed, robots per house, language, privileged;
-a record of another one is a :class:`~benchmark.records.RecordError` naming ``file:line``), also
+a record of another one is a :class:`~benchmark.records.RecordError` naming ``file:line``, and so
+is a record that is not a true episode of the split, checked by replaying its path:
+:func:`benchmark.verify.verify_record`), also
 those outside the requested episodes: resuming a 100-episode log with ``episodes=10`` plays nothing,
 summarises the first 10 and leaves all 100 records on disk, and resuming a 10-episode log with the
 whole split plays only the rounds that lack a record (replaying a round's recorded members beside
@@ -87,6 +89,7 @@ from benchmark import metrics as M
 from benchmark.controls import LANGUAGE_CONTROLS, ControlError, ShownDirections, check_control, controlled_out
 from benchmark.records import (RecordError, append_record, make_record, read_records, robots_of, write_atomic,
                                write_records)
+from benchmark.verify import verify_record
 from envs.directions import fixed_rounds
 
 __all__ = [
@@ -350,6 +353,9 @@ def evaluate(
                 key = mismatch[0]
                 raise RecordError(f"{log}:{i}: cannot resume: the record's {key} is {theirs[key]!r}, this run's is "
                                   f"{this_run[key]!r} (use another --out, or --overwrite to replace the log)")
+            # What the record claims is what its path did in this split's episode (benchmark.verify):
+            # a forged outcome, a foreign episode or an illegal move is refused, naming the line.
+            verify_record(record, split, f"{log}:{i}")
             if record["episode"] not in kept:  # every valid record stays, also outside this run's episodes
                 kept[record["episode"]] = record
         # Rewrite the log with the kept records only (drops a torn last line or duplicates).
