@@ -20,11 +20,13 @@ One file, top to bottom: arguments, data, the update, evaluation, checkpoints, t
   (each robot-episode with probability ``1 - beta``, beta halving every round), the oracle labels
   every state visited, and the data grows.
 - **Exact resume**: ``<out>/state.pt`` holds the model, the optimiser, the Generator's state, the
-  batch queue, the counters and the CSV length; the data is rebuilt from the seed (cached in
-  ``<out>/data-*.npz``). A run stopped after a checkpoint continues bit for bit (tested).
+  batch queue, the counters, the open log window and the CSV length; the data is rebuilt from the
+  seed (cached in ``<data_dir>/data-bc-*.npz``). A run stopped after a checkpoint continues bit for
+  bit, weights and log rows (tested; the rows' wall time and ``charts/SPS`` are timings).
 - **Logs**: ``<out>/metrics.csv`` (``env_step`` counts frames trained) with CleanRL's key names
   (``losses/bc_loss``, ``charts/accuracy``, ``charts/SPS``, ``eval/full_success``), TensorBoard too
-  when installed; a held-out curve every ``--eval-every`` frames with the project's evaluator.
+  when installed; a held-out curve every ``--eval-every`` frames (:func:`play`: the evaluator's
+  rounds and companions, without importing :mod:`benchmark`).
 """
 
 from __future__ import annotations
@@ -387,12 +389,21 @@ def train(args: Args, stop_at: int | None = None, splits: list[Any] | None = Non
         payload = {"format": STATE_FORMAT, "args": asdict(args), "model": model.state_dict(),
                    "optimizer": optimizer.state_dict(), "rng": _rng_state(rng), "torch_rng": torch.get_rng_state(),
                    "queue": batches.state(), "frames": frames, "updates": updates, "dagger_done": dagger_done,
-                   "csv_bytes": logger.tell()}
+                   "csv_bytes": logger.tell(),
+                   # the log window so far, so that the next row is the one a straight run writes
+                   "window": {"loss": torch.tensor(window_loss, dtype=torch.float64),
+                              "accuracy": torch.tensor(window_acc, dtype=torch.float64), "frames": window_frames}}
         tmp = state_path.with_suffix(".tmp")
         torch.save(payload, tmp)
         tmp.replace(state_path)
 
-    window_loss, window_acc, window_frames, window_start = [], [], 0, time.perf_counter()
+    window_loss: list[float] = []
+    window_acc: list[float] = []
+    window_frames, window_start = 0, time.perf_counter()
+    if state is not None and "window" in state:
+        window_loss = state["window"]["loss"].tolist()
+        window_acc = state["window"]["accuracy"].tolist()
+        window_frames = int(state["window"]["frames"])
     started = time.perf_counter()
     while frames < total:
         if dagger_done < args.dagger_rounds and frames >= share * (dagger_done + 1):

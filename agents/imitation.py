@@ -111,8 +111,8 @@ class RecurrentFollowNet(nn.Module):
         return torch.cat([self.towers.encode_semantic(semantic), self.towers.encode_depth(depth)], dim=1)
 
     def encode_words(self, tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """For token rows [U, L]: outputs ``o`` [U, T, 2 d_L] (with ``att_token(o)`` precomputed when
-        attending: returned as the third item's companion), final states [U, 2 d_L], mask [U, T]."""
+        """For token rows [U, L]: outputs ``o`` [U, T, 2 d_L], final states ``[h_F, h_B]`` [U, 2 d_L] and
+        the real-token mask [U, T] (:meth:`agents.follownet.FollowNet.encode_instruction`)."""
         outputs, final, mask = self.towers.encode_instruction(tokens)
         return outputs, final, mask
 
@@ -288,6 +288,9 @@ class RecurrentAgent:
         states = [self._state[r] for r in ids]
         semantic = np.stack([observations[r]["semantic"] for r in ids])
         depth = np.stack([observations[r]["depth"] for r in ids]).astype(np.float32, copy=False)
+        # The network sees depth rounded to float16, as the training data stores it; bumps compare
+        # the views as the env gives them.
+        net_depth = depth.astype(np.float16).astype(np.float32)
         prev = np.array([s["prev"] for s in states], dtype=np.int64)
         bump = np.zeros(len(ids), dtype=bool)
         seen = [i for i, s in enumerate(states) if s["view"] is not None]
@@ -318,7 +321,7 @@ class RecurrentAgent:
                     part[i, : p.shape[0]] = p
             final = torch.stack([s["words"][1] for s in states])
             memory = torch.stack([s["memory"] for s in states])
-            views = self.model.encode_views(torch.from_numpy(semantic), torch.from_numpy(depth))
+            views = self.model.encode_views(torch.from_numpy(semantic), torch.from_numpy(net_depth))
             previous, bumps = torch.from_numpy(prev + 1), torch.from_numpy(bump.astype(np.float32))
             logits, memory, alpha = self.model.step(views, memory, (outputs, final, mask), part, previous, bumps)
         logits_np = logits.numpy()

@@ -278,7 +278,8 @@ def collect(split: Any, robots: int | None = None, houses: int = 32, seed: int =
 
     The oracle drives, except that with ``learner`` (an agent with ``reset`` / ``act``) each
     robot-episode is driven by the learner with probability ``1 - beta`` (DAgger); ``noise`` is the
-    chance that a step's action is replaced by a uniformly random one (the label stays the oracle's).
+    chance that a step of an oracle-driven robot-episode takes a uniformly random action instead (the
+    label stays the oracle's; a learner's steps are never replaced, its memory reads its own actions).
     Every draw comes from ``seed``. ``progress`` (a tqdm bar or None) is advanced per finished episode.
     """
     from agents.imitation import bumped
@@ -324,8 +325,8 @@ def collect(split: Any, robots: int | None = None, houses: int = 32, seed: int =
             chosen = learner.act({str(ids[b]): {k: obs[k][b] for k in ("semantic", "depth", "instruction")}
                                   for b in driven})
             actions[driven] = [chosen[str(ids[b])] for b in driven]
-        if noise > 0.0:
-            flip = active & (rng.random(B) < noise)
+        if noise > 0.0:  # the oracle's steps only: a learner's own actions are its memory's input
+            flip = active & ~by_learner & (rng.random(B) < noise)
             actions[flip] = rng.integers(0, 3, size=int(flip.sum()))
         for b in np.flatnonzero(active):
             frames[b].append((obs["semantic"][b].copy(), obs["depth"][b].astype(np.float16), int(labels[b]),

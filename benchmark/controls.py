@@ -138,7 +138,8 @@ def run_controls(results: str | Path = "results", splits: Sequence[str] | None =
                  languages: Sequence[str] = ("swap", "shuffle"), agents: Sequence[str] | None = None,
                  seeds: Sequence[int] | None = None, progress: bool = False
                  ) -> Iterator[tuple[str, int, str, str, dict, float]]:
-    """Evaluate the reference checkpoints of ``family`` (epsilon 0.05, as on the leaderboard) under
+    """Evaluate the reference checkpoints of ``family`` (as on the leaderboard: epsilon 0.05, greedy for the
+    imitation family) under
     each control of ``languages`` on ``splits`` (default :data:`CONTROL_SPLITS`), storing each log at
     :func:`reference_log`; yields ``(name, seed, split, language, summary, seconds)``. The arguments
     are checked (a ``ValueError``, ``KeyError`` or ``FileNotFoundError``) on the call, before anything is played."""

@@ -112,7 +112,6 @@ def test_labels_of_a_robot_alone_are_optimal_from_states_off_the_oracles_path():
     obs, infos = env.reset(seed=0)
     checked = 0
     by_index = {e.index: e for e in split.episodes}
-    k_of = {}
     while not env.done and checked < 3000:
         labels = labeller.labels(infos)
         for b in np.flatnonzero(infos["active"]):
@@ -120,7 +119,6 @@ def test_labels_of_a_robot_alone_are_optimal_from_states_off_the_oracles_path():
             table = value_table(split.house_of(episode), split.direction_of(episode).waypoints)
             pose = tuple(int(v) for v in env.engine.pose[b])
             k = int(env.engine.next_waypoint[b])
-            k_of[b] = k
             now = table.distance(pose, k)
             after_pose, after_k = table.step(pose, k, int(labels[b]))
             assert table.distance(after_pose, after_k) == now - 1, (episode.index, pose, k)
@@ -143,45 +141,42 @@ def test_collect_records_every_episode_with_labels_bumps_and_previous_actions():
     # Each episode's previous actions are its labels shifted by one (the oracle drove, no noise).
     for s, n in zip(data.start, data.length):
         assert (data.prev[s + 1:s + n] == data.label[s:s + n - 1]).all()
+    # With noise, some steps take another action than the label, and the next frame says which.
+    noisy = collect(split, houses=2, seed=0, noise=0.5)
+    inner = np.ones(noisy.frames, dtype=bool)
+    inner[noisy.start] = False
+    shifted = np.full(noisy.frames, -1)
+    shifted[1:] = noisy.label[:-1]
+    assert (noisy.prev[inner] != shifted[inner]).any() and (noisy.prev[inner] == shifted[inner]).any()
 
 
 # -- the network and the agent -------------------------------------------------------------------
 @pytest.mark.parametrize("attention", [True, False])
-def test_stepping_the_agent_gives_the_logits_of_the_whole_sequence_pass(attention):
-    """Acting step by step (the agent) and the training pass over whole episodes compute the same."""
-    split = fixture_split(step_limit=30)
-    data = collect(split, houses=1, robots=1, seed=0)
-    model = _model(attention).eval()
+def test_the_agent_acts_as_the_training_pass_over_its_own_episodes_says(attention):
+    """The agent drives (DAgger with beta 0, among companions): at every step of every recorded
+    episode the action it took is the argmax of the training pass's logits over that episode, so
+    acting (padding across robots, bumps read from the views, previous actions, the memory) and
+    training compute the same policy."""
+    from agents.follownet import CHECKPOINT_DIR
+    from envs.directions import fixed_rounds
+
+    split = load_split("gen-novel-v0")
+    split = fixed_rounds(split, split.rounds()[:12])
+    name = "follownet-il-s0.pt" if attention else "no-attention-il-s0.pt"
+    model = load_il_checkpoint(CHECKPOINT_DIR / name)[0]  # a trained policy: it moves, meets robots, bumps
+    data = collect(split, houses=12, seed=0, learner=RecurrentAgent(model=model, deadlock_rule=False), beta=0.0)
     batch = batch_tensors(data, np.arange(len(data)))
     with torch.no_grad():
         views = model.encode_views(batch["semantic"], batch["depth"])
         padded = views.new_zeros(*batch["valid"].shape, views.shape[1])
         padded[batch["valid"]] = views
         logits = model.forward_sequences(padded, batch["tokens"], batch["prev"], batch["bump"])
-    agent = RecurrentAgent(model=model, deadlock_rule=False)
-    for e in range(len(data)):
-        s, n = int(data.start[e]), int(data.length[e])
-        agent.reset({"r": {}})
-        for t in range(n):
-            obs = {"r": {"semantic": data.semantic[s + t], "depth": data.depth[s + t].astype(np.float32),
-                         "instruction": data.tokens[e]}}
-            agent._state["r"]["prev"] = int(data.prev[s + t])  # the action the oracle took, not the agent's
-            step_bump = bool(data.bump[s + t])
-            with torch.no_grad():
-                cfg = model.config
-                state = agent._state["r"]
-                if state["words"] is None:
-                    agent.act(obs)  # encodes the words; the memory it wrote is reset below
-                    state["memory"] = torch.zeros(cfg.memory)
-                    state["prev"] = int(data.prev[s + t])
-                views_t = model.encode_views(torch.from_numpy(obs["r"]["semantic"][None]),
-                                             torch.from_numpy(obs["r"]["depth"][None]))
-                o, final, part = state["words"]
-                words = (o[None], final[None], torch.ones(1, o.shape[0], dtype=torch.bool))
-                out, memory, _ = model.step(views_t, state["memory"][None], words, None if part is None else part[None],
-                                            torch.tensor([state["prev"] + 1]), torch.tensor([float(step_bump)]))
-                state["memory"] = memory[0]
-            torch.testing.assert_close(out[0], logits[e, t], rtol=1e-5, atol=1e-5)
+    checked = 0
+    for e, (s, n) in enumerate(zip(data.start, data.length)):
+        taken = data.prev[s + 1:s + n]  # the action taken at step t is the next frame's previous action
+        assert (logits[e, : n - 1].argmax(1).numpy() == taken).all(), e
+        checked += n - 1
+    assert checked > 500 and data.bump.any()  # steps after a bump are checked too
 
 
 def test_the_agents_memory_starts_afresh_at_every_reset():
@@ -220,10 +215,8 @@ def test_deadlock_rule_turns_a_forward_after_two_bumps_into_the_better_turn():
         agent = RecurrentAgent(model=model, deadlock_rule=rule)
         agent.reset({"a": {}})
         got = []
-        for _ in range(5):  # facing the wall: each forward bumps
+        for _ in range(5):  # facing the wall (shown again after a turn too): each forward bumps
             got.append(agent.act({"a": wall})["a"])
-            if got[-1] != 1:  # it turned: show the same wall again as if it were still facing it
-                agent._state["a"]["prev"] = 2
         assert got == expected, rule
     assert RecurrentAgent(model=model, deadlock_rule=False).name == "follownet-il-norule"
 
@@ -296,7 +289,7 @@ def test_the_stream_is_the_same_for_the_same_seed(small_stream):
 
 # -- the trainer ---------------------------------------------------------------------------------
 def _args(tmp_path: Path, **changes) -> Args:
-    base = dict(agent="follownet-il", seed=1, frames=1200, batch_episodes=3, checkpoint_every=400, log_every=100,
+    base = dict(agent="follownet-il", seed=1, frames=1200, batch_episodes=3, checkpoint_every=400, log_every=300,
                 eval_every=0, passes=2, noise=0.3, progress=False, tensorboard=False, out=str(tmp_path))
     base.update(changes)
     return Args(**base)
