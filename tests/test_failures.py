@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from conftest import fixture_house
+
 from benchmark.failures import failure_kind, failure_shares
-from tests.conftest import fixture_house
 
 
 def _record(path, outcome="none"):

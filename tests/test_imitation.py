@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from conftest import fixture_split
 
 from agents.imitate import Args, Batches, batch_tensors, bc_update, train
 from agents.imitation import (
@@ -35,7 +36,6 @@ from envs.house import DELTAS
 from envs.language import load_vocabulary
 from envs.splits import load_split
 from envs.views import view_table
-from tests.conftest import fixture_split
 
 
 def _model(attention: bool = True, seed: int = 0) -> RecurrentFollowNet:
@@ -377,11 +377,10 @@ def test_bench_imitate_prints_the_labelling_and_update_rates(capsys):
 
 def test_the_trainers_held_out_play_gives_the_evaluators_outcomes(tmp_path):
     """agents.imitate.play (no benchmark import) and benchmark.evaluate agree episode by episode."""
+    from agents.follownet import CHECKPOINT_DIR
     from agents.imitate import play
     from benchmark.evaluate import evaluate
     from envs.directions import fixed_rounds
-
-    from agents.follownet import CHECKPOINT_DIR
 
     split = load_split("gen-steps2-v0")
     model = load_il_checkpoint(CHECKPOINT_DIR / "follownet-il-s0.pt")[0]  # the shipped one: it succeeds and fails
