@@ -31,7 +31,6 @@ One file, top to bottom: arguments, data, the update, evaluation, checkpoints, t
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from dataclasses import asdict, dataclass, field, fields
@@ -44,7 +43,7 @@ from torch.nn import functional as F
 
 from agents.imitation import IL_AGENTS, ILConfig, RecurrentAgent, RecurrentFollowNet, describe, save_il_checkpoint
 from agents.imitation_data import Episodes, collect, training_stream
-from agents.train import Logger, _HelpFormatter, _rng_state
+from agents.train import Logger, dataclass_parser, rng_state
 
 STATE_FORMAT = "follownet-imitate-state-v1"
 #: Held-out splits of the curve (their first ``--eval-episodes`` episodes each).
@@ -107,15 +106,7 @@ class Args:
 
 def parse_args(argv: list[str] | None = None) -> Args:
     """An argparse parser built from :class:`Args` (help from each field's metadata)."""
-    parser = argparse.ArgumentParser(prog="python -m agents.imitate", description=__doc__.split("\n\n")[0],
-                                     formatter_class=_HelpFormatter)
-    for f in fields(Args):
-        flag = "--" + f.name.replace("_", "-")
-        if f.type in ("bool", bool):
-            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default, help=f.metadata["help"])
-        else:
-            kind = {"int": int, "float": float, "str": str}[f.type if isinstance(f.type, str) else f.type.__name__]
-            parser.add_argument(flag, type=kind, default=f.default, help=f.metadata["help"])
+    parser = dataclass_parser(Args, "python -m agents.imitate", __doc__.split("\n\n")[0])
     return Args(**vars(parser.parse_args(argv)))
 
 
@@ -336,6 +327,19 @@ def _check_resume(saved: dict[str, Any], args: Args, path: Path) -> None:
                                 f"{mine[key]!r}; pass the same, another --out, or --no-resume")
 
 
+def saved_state(args: Args) -> dict[str, Any] | None:
+    """The state ``--resume`` continues (``<out>/state.pt``), or None; :class:`ResumeRefused` when it is not
+    an imitation state or was trained with other :data:`FIXED` options."""
+    state_path = Path(args.out) / "state.pt"
+    if not (args.resume and state_path.exists()):
+        return None
+    state = torch.load(state_path, map_location="cpu", weights_only=True)
+    if state.get("format") != STATE_FORMAT:
+        raise ResumeRefused(f"{state_path} is not an imitation training state (format {state.get('format')!r})")
+    _check_resume(state["args"], args, state_path)
+    return state
+
+
 # --------------------------------------------------------------------------------------------- loop
 def train(args: Args, stop_at: int | None = None, splits: list[Any] | None = None) -> dict[str, Any]:
     """Train (or continue) the run in ``args.out``; ``stop_at`` stops after that many frames, and
@@ -345,12 +349,7 @@ def train(args: Args, stop_at: int | None = None, splits: list[Any] | None = Non
     torch.set_num_threads(args.threads)
     out = Path(args.out)
     state_path = out / "state.pt"
-    state = None
-    if args.resume and state_path.exists():
-        state = torch.load(state_path, map_location="cpu", weights_only=True)
-        if state.get("format") != STATE_FORMAT:
-            raise ResumeRefused(f"{state_path} is not an imitation training state (format {state.get('format')!r})")
-        _check_resume(state["args"], args, state_path)
+    state = saved_state(args)
     out.mkdir(parents=True, exist_ok=True)
     splits = streams(args) if splits is None else list(splits)
     data = cached(data_path(args, splits), lambda: oracle_data(args, splits, args.progress))
@@ -387,7 +386,7 @@ def train(args: Args, stop_at: int | None = None, splits: list[Any] | None = Non
     def checkpoint() -> None:
         save_il_checkpoint(out / "model.pt", model, vocabulary, _metadata(args, frames, updates, data))
         payload = {"format": STATE_FORMAT, "args": asdict(args), "model": model.state_dict(),
-                   "optimizer": optimizer.state_dict(), "rng": _rng_state(rng), "torch_rng": torch.get_rng_state(),
+                   "optimizer": optimizer.state_dict(), "rng": rng_state(rng), "torch_rng": torch.get_rng_state(),
                    "queue": batches.state(), "frames": frames, "updates": updates, "dagger_done": dagger_done,
                    "csv_bytes": logger.tell(),
                    # the log window so far, so that the next row is the one a straight run writes
@@ -455,12 +454,7 @@ def main(argv: list[str] | None = None) -> int:
     """CLI entry point: ``python -m agents.imitate --help``. Bad options print one ``error:`` line, exit 2."""
     try:
         args = parse_args(argv)
-        state_path = Path(args.out) / "state.pt"
-        if args.resume and state_path.exists():
-            state = torch.load(state_path, map_location="cpu", weights_only=True)
-            if state.get("format") != STATE_FORMAT:
-                raise ResumeRefused(f"{state_path} is not an imitation training state (format {state.get('format')!r})")
-            _check_resume(state["args"], args, state_path)
+        saved_state(args)  # refused before anything is built or written
     except ValueError as error:
         print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
         return 2

@@ -272,10 +272,16 @@ class RecurrentAgent:
         self._state: dict[str, dict[str, Any]] = {}
         self.last_attention: dict[str, np.ndarray] = {}
 
+    @staticmethod
+    def _fresh() -> dict[str, Any]:
+        """A robot's state at its episode's start: no memory or words yet (set at its first act), no
+        previous action, view or bumps."""
+        return {"memory": None, "words": None, "prev": -1, "bumps": 0, "view": None}
+
     def reset(self, infos: dict[str, dict]) -> None:
         """Start a fresh memory for every robot in ``infos`` (its direction is read at its first act)."""
         for robot_id in infos:
-            self._state[robot_id] = {"memory": None, "words": None, "prev": -1, "bumps": 0, "view": None}
+            self._state[robot_id] = self._fresh()
 
     def act(self, observations: dict[str, dict[str, np.ndarray]]) -> dict[str, int]:
         """One greedy action per robot in ``observations``."""
@@ -284,7 +290,7 @@ class RecurrentAgent:
         ids = list(observations)
         for robot_id in ids:
             if robot_id not in self._state:  # act without reset (outside the evaluator): a fresh episode
-                self._state[robot_id] = {"memory": None, "words": None, "prev": -1, "bumps": 0, "view": None}
+                self._state[robot_id] = self._fresh()
         states = [self._state[r] for r in ids]
         semantic = np.stack([observations[r]["semantic"] for r in ids])
         depth = np.stack([observations[r]["depth"] for r in ids]).astype(np.float32, copy=False)

@@ -18,10 +18,11 @@
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
+from functools import cache
 from types import MappingProxyType
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -44,8 +45,18 @@ def house_digest(house: Any) -> str:
     return h.hexdigest()[:16]
 
 
-def _evaluation_sets() -> tuple[set[str], set[str], set[str], set[tuple[str, Any]]]:
-    """(evaluation-only house digests, every training house digest, evaluation texts, evaluation routes)."""
+class _Registered(NamedTuple):
+    eval_only: frozenset[str]  # digests of evaluation houses that no training split has
+    train_houses: frozenset[str]  # digests of every training split's houses
+    texts: frozenset[str]  # tokens of every evaluation direction, joined by spaces
+    routes: frozenset[tuple[str, Any]]  # (house digest, waypoints) of every evaluation direction
+    own: frozenset[tuple[str, str]]  # (house digest, text) of every training split's direction
+
+
+@cache
+def _registered() -> _Registered:
+    """What the registered splits hold, once per process (they are fixed): the sets the leak rule
+    compares a stream with."""
     from envs.language import tokenize
     from envs.splits import list_splits, load_split
 
@@ -53,17 +64,20 @@ def _evaluation_sets() -> tuple[set[str], set[str], set[str], set[tuple[str, Any
     eval_houses: set[str] = set()
     texts: set[str] = set()
     routes: set[tuple[str, Any]] = set()
+    own: set[tuple[str, str]] = set()
     for name in list_splits():
         split = load_split(name)
-        digests = {house_digest(h) for h in split.houses.values()}
+        digests = {h_name: house_digest(h) for h_name, h in split.houses.items()}
         if split.metadata.get("role") == "eval":
-            eval_houses |= digests
+            eval_houses |= set(digests.values())
             for d in split.directions.values():
                 texts.add(" ".join(tokenize(d.text)))
-                routes.add((house_digest(split.houses[d.house]), d.waypoints))
+                routes.add((digests[d.house], d.waypoints))
         else:
-            train_houses |= digests
-    return eval_houses - train_houses, train_houses, texts, routes
+            train_houses |= set(digests.values())
+            own |= {(digests[d.house], d.text) for d in split.directions.values()}
+    return _Registered(frozenset(eval_houses - train_houses), frozenset(train_houses), frozenset(texts),
+                       frozenset(routes), frozenset(own))
 
 
 def check_training_stream(split: Any) -> None:
@@ -76,14 +90,9 @@ def check_training_stream(split: Any) -> None:
     directions from new starts, which is their point).
     """
     from envs.language import tokenize
-    from envs.splits import list_splits, load_split
 
-    eval_only, _, texts, routes = _evaluation_sets()
-    own: set[tuple[str, str]] = set()
-    for name in list_splits():
-        other = load_split(name)
-        if other.metadata.get("role") != "eval":
-            own |= {(house_digest(other.houses[d.house]), d.text) for d in other.directions.values()}
+    registered = _registered()
+    eval_only, texts, routes, own = registered.eval_only, registered.texts, registered.routes, registered.own
     digests = {name: house_digest(h) for name, h in split.houses.items()}
     for name, digest in digests.items():
         if digest in eval_only:
@@ -128,7 +137,9 @@ def training_stream(seed: int = 0, new_houses: int = 48, per_new_house: int = 60
         raise ValueError(f"phrasing must be one of {sorted(LEXICONS)}, got {phrasing!r}")
     lexicon = LEXICONS[phrasing]
     vocabulary = load_vocabulary()
-    eval_only, train_digests, eval_texts, eval_routes = _evaluation_sets()
+    registered = _registered()
+    eval_only, train_digests = registered.eval_only, registered.train_houses
+    eval_texts, eval_routes = registered.texts, registered.routes
     root = np.random.SeedSequence([int(seed), 27_027])
     house_seq, dir_seq, order_seq = root.spawn(3)
     houses: dict[str, Any] = {}
@@ -147,9 +158,10 @@ def training_stream(seed: int = 0, new_houses: int = 48, per_new_house: int = 60
         pairs += [(e.house, e.direction, tuple(e.start)) for e in split.episodes] * repeats
     fresh: list[tuple[Any, int]] = []
     if family in ("gen", "all"):
+        known = eval_only | train_digests
         for i, child in enumerate(house_seq.spawn(new_houses)):
             house = generate_house(np.random.default_rng(child), name=f"il-house-{i:03d}")
-            if house_digest(house) in eval_only | train_digests:  # never an evaluation house (nor a copy)
+            if house_digest(house) in known:  # never an evaluation house (nor a copy of a training one)
                 continue
             houses[house.name] = house
             fresh.append((house, per_new_house))
@@ -267,9 +279,6 @@ class Episodes:
 
     def state(self) -> dict[str, np.ndarray]:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
-
-
-Driver = Callable[[dict[str, Any], Mapping[str, Any], np.ndarray], np.ndarray]
 
 
 def collect(split: Any, robots: int | None = None, houses: int = 32, seed: int = 0, noise: float = 0.0,

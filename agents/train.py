@@ -124,7 +124,7 @@ class Args:
                 raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(self, name)}")
 
 
-class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """``--help`` shows each option's default: the flag itself for a boolean (``--resume`` or
     ``--no-resume``), none for an empty string, whose help says what it stands for."""
 
@@ -136,21 +136,27 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
-def parse_args(argv: list[str] | None = None) -> Args:
-    """Build an argparse parser from :class:`Args` (help text from each field's metadata).
-
-    A malformed flag exits with argparse's usage message (exit code 2); a value that
-    :class:`Args` refuses raises its ``ValueError`` (:func:`main` prints it as ``error: ...``).
-    """
-    parser = argparse.ArgumentParser(prog="python -m agents.train", description=__doc__.split("\n\n")[0],
-                                     formatter_class=_HelpFormatter)
-    for f in fields(Args):
+def dataclass_parser(cls: type, prog: str, description: str) -> argparse.ArgumentParser:
+    """An argparse parser with one flag per field of the dataclass ``cls`` (``--total-steps`` for
+    ``total_steps``; help from each field's ``metadata["help"]``; booleans as ``--x`` / ``--no-x``)."""
+    parser = argparse.ArgumentParser(prog=prog, description=description, formatter_class=HelpFormatter)
+    for f in fields(cls):
         flag = "--" + f.name.replace("_", "-")
         if f.type in ("bool", bool):
             parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default, help=f.metadata["help"])
         else:
             kind = {"int": int, "float": float, "str": str}[f.type if isinstance(f.type, str) else f.type.__name__]
             parser.add_argument(flag, type=kind, default=f.default, help=f.metadata["help"])
+    return parser
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    """Build an argparse parser from :class:`Args` (help text from each field's metadata).
+
+    A malformed flag exits with argparse's usage message (exit code 2); a value that
+    :class:`Args` refuses raises its ``ValueError`` (:func:`main` prints it as ``error: ...``).
+    """
+    parser = dataclass_parser(Args, "python -m agents.train", __doc__.split("\n\n")[0])
     return Args(**vars(parser.parse_args(argv)))
 
 
@@ -752,7 +758,7 @@ def _brief(error: BaseException, limit: int = 300) -> str:
     return f"{type(error).__name__}: {text}" if text else type(error).__name__
 
 
-def _rng_state(rng: np.random.Generator) -> dict[str, Any]:
+def rng_state(rng: np.random.Generator) -> dict[str, Any]:
     state = rng.bit_generator.state
     return {"bit_generator": state["bit_generator"], "state": {k: int(v) for k, v in state["state"].items()},
             "has_uint32": int(state["has_uint32"]), "uinteger": int(state["uinteger"])}
@@ -984,7 +990,7 @@ def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: E
     def checkpoint() -> None:
         payload = {
             "format": STATE_FORMAT, "online": online.state_dict(), "target": target.state_dict(),
-            "optimizer": optimizer.state_dict(), "rng": _rng_state(rng), "torch_rng": torch.get_rng_state(),
+            "optimizer": optimizer.state_dict(), "rng": rng_state(rng), "torch_rng": torch.get_rng_state(),
             "env_step": env_step, "updates": updates, "stats": stats, "csv_bytes": logger.tell(),
             "args": {f.name: getattr(args, f.name) for f in fields(Args)}, **played,
         }

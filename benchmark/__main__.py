@@ -50,7 +50,7 @@ BENCHES: dict[str, str] = {
     "env": "benchmark.bench_env",
     "eval": "benchmark.bench_eval",
     "train": "agents.bench_train",
-    "imitate": "agents.bench_imitate",
+    "imitate": "benchmark.bench_imitate",
 }
 
 

@@ -54,6 +54,15 @@ CURVES = (("eval/episodic_return", "held-out mean return"), ("eval/full_success"
 COLORS = {"follownet": "tab:blue", "no-attention": "tab:red"}  # the paper's colours
 
 
+def read_series(path: Path) -> dict[str, list[tuple[int, float]]]:
+    """``{key: [(env_step, value), ...]}`` of one long-format training log (agents.train, agents.imitate)."""
+    series: dict[str, list] = defaultdict(list)
+    with path.open(newline="") as handle:
+        for row in csv.DictReader(handle):
+            series[row["key"]].append((int(row["env_step"]), float(row["value"])))
+    return dict(series)
+
+
 def read_training_logs(folder: str | Path, split: str = "paper-train-v0") -> dict[str, dict[int, dict[str, list]]]:
     """``{agent: {seed: {key: [(env_step, value), ...]}}}`` for the training logs of ``split``."""
     out: dict[str, dict[int, dict[str, list]]] = defaultdict(dict)
@@ -61,11 +70,7 @@ def read_training_logs(folder: str | Path, split: str = "paper-train-v0") -> dic
         match = TRAINING_LOG.match(path.name)
         if not match or match["split"] != split:
             continue
-        series: dict[str, list] = defaultdict(list)
-        with path.open(newline="") as handle:
-            for row in csv.DictReader(handle):
-                series[row["key"]].append((int(row["env_step"]), float(row["value"])))
-        out[match["agent"]][int(match["seed"])] = dict(series)
+        out[match["agent"]][int(match["seed"])] = read_series(path)
     return dict(out)
 
 
@@ -258,11 +263,7 @@ def read_il_logs(folder: str | Path) -> dict[str, dict[int, dict[str, list]]]:
         match = IL_LOG.match(path.name)
         if not match:
             continue
-        series: dict[str, list] = defaultdict(list)
-        with path.open(newline="") as handle:
-            for row in csv.DictReader(handle):
-                series[row["key"]].append((int(row["env_step"]), float(row["value"])))
-        out[match["agent"]][int(match["seed"])] = dict(series)
+        out[match["agent"]][int(match["seed"])] = read_series(path)
     return dict(out)
 
 

@@ -368,7 +368,7 @@ def test_bc_update_lowers_the_loss_on_a_fixed_batch():
 
 
 def test_bench_imitate_prints_the_labelling_and_update_rates(capsys):
-    from agents.bench_imitate import main
+    from benchmark.bench_imitate import main
 
     assert main(["--episodes", "30", "--updates", "2", "--no-stream"]) == 0
     out = capsys.readouterr().out

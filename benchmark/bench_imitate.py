@@ -25,24 +25,11 @@ import numpy as np
 import torch
 
 
-def _random_steps(split, robots: int, seconds: float = 3.0) -> float:
-    from envs.batched import batched_env
-
-    env = batched_env(split, houses=32, robots=robots, seed=0, mode="train")
-    env.reset(seed=0)
-    rng = np.random.default_rng(0)
-    steps = 0
-    start = time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        _, _, _, _, infos = env.step(rng.integers(0, 3, env.num_envs))
-        steps += int(np.count_nonzero(infos["active"]))
-    return steps / (time.perf_counter() - start)
-
-
 def main(argv: list[str] | None = None) -> int:
     from agents.imitate import Args, Batches, _config, batch_tensors, bc_update, streams
     from agents.imitation import IL_AGENTS, RecurrentFollowNet
     from agents.imitation_data import collect
+    from benchmark.bench_env import batched_rate
     from envs.splits import load_split
 
     parser = argparse.ArgumentParser(prog="python -m benchmark bench imitate", description=__doc__.split("\n\n")[0])
@@ -59,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     data = collect(part, robots=3, houses=32, seed=0)
     label_rate = data.frames / (time.perf_counter() - start)
-    env_rate = _random_steps(split, 3)
+    env_rate = batched_rate(split, houses=32, robots=3, steps=100, repeats=3)
     print(f"collect (oracle labels and drives, 3 robots per house): {data.frames} robot-steps of {len(data)} episodes, "
           f"{label_rate:,.0f} labelled robot-steps/s; the env alone with random actions: {env_rate:,.0f} robot-steps/s "
           f"(the oracle is {100 * (1 - label_rate / env_rate):.0f}% of collection)")
