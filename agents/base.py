@@ -55,8 +55,8 @@ submission: its records and ``summary.json`` say ``privileged``, and ``benchmark
 
 from __future__ import annotations
 
-from typing import Any, Protocol, runtime_checkable
 from collections.abc import Mapping
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 

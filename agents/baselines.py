@@ -7,8 +7,8 @@ on which robots were batched with it or on where an interrupted evaluation resum
 
 from __future__ import annotations
 
-from typing import Any
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 

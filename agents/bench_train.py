@@ -129,9 +129,9 @@ def main(argv: list[str] | None = None) -> int:
     import envs  # noqa: F401
     from agents.follownet import FollowNet, LanguageCache
     from agents.train import AGENTS, Args, ReplayBuffer, act, naive_td_update, td_update, train
-    from envs.batched import batched_env
-    from envs.catalog import NUM_CLASSES
-    from envs.splits import load_split
+    from envs.faces.batched import batched_env
+    from envs.tasks.splits import load_split
+    from envs.world.catalog import NUM_CLASSES
 
     torch.set_num_threads(max(1, ns.threads // 2))  # as the trainer: per branch
     split_name = ns.split

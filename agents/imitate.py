@@ -151,7 +151,7 @@ def data_path(args: Args, splits: list[Any]) -> Path:
     import hashlib
     import json
 
-    from envs.splits import split_digest
+    from envs.tasks.splits import split_digest
 
     key = {name: getattr(args, name) for name in DATA_ARGS} | {"splits": [split_digest(s) for s in splits]}
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:12]
@@ -258,7 +258,7 @@ def play(agent: Any, split: Any, houses: int = 32) -> list[str]:
     """The outcome of every episode of ``split`` played once by ``agent`` (the agent contract, in
     eval mode with the split's robots per house and rounds, as :func:`benchmark.evaluate` plays
     them), in episode order."""
-    from envs.batched import batched_env
+    from envs.faces.batched import batched_env
 
     env = batched_env(split, houses=max(1, min(houses, len(split.rounds()))), seed=0, mode="eval", copy=False)
     obs, infos = env.reset(seed=0)
@@ -283,8 +283,8 @@ def held_out(model: RecurrentFollowNet, episodes: int, out: Path | None = None) 
     held-out split, each played in its round of the whole split as the evaluator plays it."""
     import copy
 
-    from envs.directions import fixed_rounds
-    from envs.splits import load_split
+    from envs.tasks.episodes import fixed_rounds
+    from envs.tasks.splits import load_split
 
     agent = RecurrentAgent(model=copy.deepcopy(model).eval())
     values = {}
@@ -301,8 +301,8 @@ def held_out(model: RecurrentFollowNet, episodes: int, out: Path | None = None) 
 
 # -------------------------------------------------------------------------------------- checkpoints
 def _config(args: Args) -> ILConfig:
-    from envs.catalog import NUM_CLASSES
     from envs.language import load_vocabulary
+    from envs.world.catalog import NUM_CLASSES
 
     return ILConfig(vocab_size=len(load_vocabulary()), num_classes=NUM_CLASSES, attention=IL_AGENTS[args.agent],
                     memory=args.memory)

@@ -181,7 +181,7 @@ def bumped(prev_semantic: np.ndarray, prev_depth: np.ndarray, semantic: np.ndarr
     along a corridor whose end lies beyond the camera's range can look like a bump: the views alone
     cannot tell them apart.
     """
-    from envs.catalog import ROBOT
+    from envs.world.catalog import ROBOT
 
     robot = ROBOT if robot_class is None else robot_class
     forward = np.asarray(last_action) == FORWARD

@@ -1,11 +1,11 @@
 """Training data for imitation: the stream of houses and directions, oracle labels, recorded episodes.
 
 - :func:`training_stream`: a training split far beyond ``gen-train-v0``: freshly generated houses with
-  grounded directions (:mod:`envs.route_language`), more generated directions in the training
+  grounded directions (:mod:`envs.language.grounded`), more generated directions in the training
   houses (the paper houses and gen-train-v0's), and the two training splits' own episodes. It never
   holds an evaluation split's house (checked by geometry, not only by name), nor the text or the
   route of an evaluation direction (:func:`check_training_stream`).
-- :class:`OracleLabels`: for every active robot of a :class:`envs.batched.BatchedEnv`, the action
+- :class:`OracleLabels`: for every active robot of a :class:`envs.faces.batched.BatchedEnv`, the action
   the giving-way :class:`agents.oracle.OracleAgent` takes from its current state, given where every
   robot of its house stands. Training only: it reads the env's engine (poses, waypoints), which no
   evaluated agent is ever handed.
@@ -58,7 +58,7 @@ def _registered() -> _Registered:
     """What the registered splits hold, once per process (they are fixed): the sets the leak rule
     compares a stream with."""
     from envs.language import tokenize
-    from envs.splits import list_splits, load_split
+    from envs.tasks.splits import list_splits, load_split
 
     train_houses: set[str] = set()
     eval_houses: set[str] = set()
@@ -120,16 +120,14 @@ def training_stream(seed: int = 0, new_houses: int = 48, per_new_house: int = 60
     robots), or ``"all"`` (both, for a check). Episodes are shuffled so that rounds mix directions,
     as in the evaluation splits; paper-train-v0's episodes are in it ``paper_repeats`` times (its 58
     directions are the only hand-written ones). ``phrasing`` names the generator's lexicon
-    (:data:`envs.route_language.LEXICONS`: ``"v1"``, the registered splits', or ``"wide"``). The result
+    (:data:`envs.language.grounded.LEXICONS`: ``"v1"``, the registered splits', or ``"wide"``). The result
     is checked with :func:`check_training_stream`.
     """
-    from envs.directions import Episode, Split
-    from envs.generate import generate_house
     from envs.language import load_vocabulary, tokenize
-    from envs.route_language import generate_directions
-    from envs.splits import _train_starts, load_split, start_nodes
-
-    from envs.route_language import LEXICONS
+    from envs.language.grounded import LEXICONS, generate_directions
+    from envs.tasks.episodes import Episode, Split
+    from envs.tasks.splits import _train_starts, load_split, start_nodes
+    from envs.world.generate import generate_house
 
     if family not in ("gen", "paper", "all"):
         raise ValueError(f"family must be 'gen', 'paper' or 'all', got {family!r}")
@@ -292,7 +290,7 @@ def collect(split: Any, robots: int | None = None, houses: int = 32, seed: int =
     Every draw comes from ``seed``. ``progress`` (a tqdm bar or None) is advanced per finished episode.
     """
     from agents.imitation import bumped
-    from envs.batched import batched_env
+    from envs.faces.batched import batched_env
 
     robots = int(split.robots if robots is None else robots)
     rounds = split.rounds(robots)

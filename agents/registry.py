@@ -28,9 +28,9 @@ import re
 import sys
 import sysconfig
 import traceback
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
-from collections.abc import Callable
 
 __all__ = ["REGISTERED", "AgentSpecError", "agent_name", "load_agent"]
 

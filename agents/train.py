@@ -75,10 +75,10 @@ class Args:
     step_limit: int = field(default=0, metadata={"help": "training episodes' step limit (0: twice the split's longest route)"})
     generated: int = field(default=0, metadata={
         "help": "also train on this many generated directions per house (about half the episodes, routes no longer "
-                "than the split's; envs.splits.with_generated; not in the paper)"})
+                "than the split's; envs.tasks.splits.with_generated; not in the paper)"})
     prefixes: bool = field(default=False, metadata={
         "help": "also train on each direction's first k < n steps as directions of their own, from the same starts "
-                "(half the episodes; envs.splits.with_prefixes; not in the paper)"})
+                "(half the episodes; envs.tasks.splits.with_prefixes; not in the paper)"})
     buffer_size: int = field(default=100_000, metadata={"help": "replay capacity (transitions)"})
     learning_rate: float = field(default=1.70974e-4, metadata={"help": "Adam learning rate (the paper's)"})
     gamma: float = field(default=0.990022, metadata={"help": "discount (the paper's)"})
@@ -169,12 +169,12 @@ def training_split(args: Args, split: Any) -> Any:
     """The split the training env plays: ``split`` with ``--generated`` directions, then with
     ``--prefixes``, and the training step limit of ``split`` itself (:func:`training_step_limit`), so
     that an augmentation never changes how long the split's own episodes may run."""
-    from envs.splits import with_generated, with_prefixes
+    from envs.tasks.splits import with_generated, with_prefixes
 
     limit = training_step_limit(split, args.step_limit)
     out = split
     if args.generated:
-        from agents.oracle import route_lengths
+        from envs.world.paths import route_lengths
 
         out = with_generated(out, args.generated, seed=args.seed, max_route=max(route_lengths(split)))
     if args.prefixes:
@@ -193,7 +193,7 @@ def training_step_limit(split: Any, requested: int = 0) -> int:
     """
     if requested > 0:
         return int(requested)
-    from agents.oracle import route_lengths
+    from envs.world.paths import route_lengths
 
     return int(min(split.step_limit, max(2 * max(route_lengths(split)), 1)))
 
@@ -919,9 +919,8 @@ def train(args: Args, split: Any = None, eval_split: Any = None, stop_at: int | 
 def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: Executor | None) -> dict[str, Any]:
     """:func:`train` with the update's side thread (or None)."""
     import envs  # noqa: F401  (registers the splits)
-    from envs.batched import batched_env
-    from envs.single import resolve_split
-    from envs.splits import split_digest
+    from envs.faces.batched import batched_env
+    from envs.tasks.splits import resolve_split, split_digest
 
     out = Path(args.out)
     base_split = resolve_split(split if split is not None else args.split)
@@ -939,7 +938,7 @@ def _train(args: Args, split: Any, eval_split: Any, stop_at: int | None, side: E
     B = env.num_envs
     image_shape = tuple(env.single_observation_space["semantic"].shape)
 
-    from envs.catalog import NUM_CLASSES
+    from envs.world.catalog import NUM_CLASSES
 
     with torch.random.fork_rng():  # the networks' initial weights come from the seed, globally untouched
         torch.manual_seed(args.seed)
@@ -1090,7 +1089,7 @@ def check_cli_args(args: Args) -> None:
     to print once it has checked the rest). What needs the training split built (its digest) or the replay read is left to
     :func:`train`, which refuses it with :class:`ResumeRefused` before writing anything.
     """
-    from envs.splits import UnknownSplitError, load_split
+    from envs.tasks.splits import UnknownSplitError, load_split
 
     for flag, name in (("--split", args.split), ("--eval-split", args.eval_split)):
         try:

@@ -28,7 +28,6 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-
 #: How to install MiniGrid, for the BabyAI reference: it is in pyproject.toml's ``dev`` extra only.
 MINIGRID_INSTALL = "pip install -c constraints.txt '.[dev]'"
 
@@ -69,7 +68,7 @@ def babyai_rate(steps: int, repeats: int, seed: int = 0) -> float:
 
 def batched_rate(split, houses: int, robots: int, steps: int, repeats: int, copy: bool = True) -> float:
     """Robot-steps per second of the batched env (train mode, random actions)."""
-    from envs.batched import batched_env
+    from envs.faces.batched import batched_env
 
     env = batched_env(split, houses=houses, robots=robots, seed=0, copy=copy)
     env.reset()
@@ -89,7 +88,7 @@ def batched_rate(split, houses: int, robots: int, steps: int, repeats: int, copy
 
 def parallel_rate(split, robots: int, steps: int, repeats: int) -> float:
     """Robot-steps per second of the PettingZoo ParallelEnv (random actions)."""
-    from envs.parallel import parallel_env
+    from envs.faces.parallel import parallel_env
 
     env = parallel_env(split, robots=robots)
     env.reset(seed=0)
@@ -124,7 +123,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="do not measure MiniGrid's BabyAI-GoToLocal-v0 (needed when MiniGrid is not installed); "
                              "no ratios are printed")
     args = parser.parse_args(argv)
-    from envs.splits import UnknownSplitError, load_split
+    from envs.tasks.splits import UnknownSplitError, load_split
 
     def fail(message: str) -> int:
         print(f"error: {message}", file=sys.stderr)

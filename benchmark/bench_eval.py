@@ -22,7 +22,7 @@ def measure(agent: str, split: str, repeats: int = 3, episodes: int | None = Non
     """``(episodes, median seconds)`` of evaluating ``agent`` on ``split`` (its first ``episodes``, at
     most all of them: one count serves splits of different sizes)."""
     from benchmark.evaluate import evaluate
-    from envs.splits import load_split
+    from envs.tasks.splits import load_split
 
     loaded = load_split(split)
     if episodes is not None:

@@ -30,7 +30,7 @@ def main(argv: list[str] | None = None) -> int:
     from agents.imitation import IL_AGENTS, RecurrentFollowNet
     from agents.imitation_data import collect
     from benchmark.bench_env import batched_rate
-    from envs.splits import load_split
+    from envs.tasks.splits import load_split
 
     parser = argparse.ArgumentParser(prog="python -m benchmark bench imitate", description=__doc__.split("\n\n")[0])
     parser.add_argument("--agent", default="follownet-il", choices=list(IL_AGENTS))

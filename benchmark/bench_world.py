@@ -15,8 +15,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from envs.render import Camera, render_views
-from envs.views import _build_table, all_poses, composite_robots, robot_sprites
+from envs.world.render import Camera, render_views
+from envs.world.views import _build_table, all_poses, composite_robots, robot_sprites
 
 
 def _median_seconds(fn: Callable[[], object], repeats: int) -> float:
@@ -32,7 +32,7 @@ def _houses(names: Sequence[str] | None) -> list:
     """The houses to measure: the given names or files, each of which must load (else ``ValueError``
     naming it and the shipped houses); without names every shipped house that loads (the others are
     skipped with a note), else a generated one."""
-    from envs.house import load_house, shipped_houses
+    from envs.world.house import load_house, shipped_houses
 
     if names:
         houses = []
@@ -52,7 +52,7 @@ def _houses(names: Sequence[str] | None) -> list:
             print(f"  skipping {name}: {error}")
     if not houses:
         try:
-            from envs.generate import generate_house
+            from envs.world.generate import generate_house
         except ImportError:
             generate_house = None
         if generate_house is not None:

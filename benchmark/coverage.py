@@ -7,7 +7,7 @@ moves. The first move of a route has no ``a`` (the robot may turn in place to an
 start): ``(None, b, c)``, which a training route makes if it leaves ``b`` for ``c`` at all. The
 coverage of an evaluation episode is the share of its route's moves that some training episode's
 route in the same house also makes (a training episode: a record of a split whose role is
-``train``, :func:`envs.splits.training_splits`). At coverage 1 every turn and every step of the
+``train``, :func:`envs.tasks.splits.training_splits`). At coverage 1 every turn and every step of the
 route is one some training route makes where it makes it: an agent that fails there has driven
 each piece of the way and misses the reading of the words. At low coverage the route itself is
 new, and failing it says less about language.
@@ -25,10 +25,10 @@ agents', :func:`benchmark.reference.trained_on`).
 from __future__ import annotations
 
 from collections import defaultdict
-from typing import Any
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any
 
-from envs.splits import training_splits
+from envs.tasks.splits import training_splits
 
 __all__ = ["BANDS", "DETAIL_MAX", "coverage", "coverage_table", "training_moves"]
 

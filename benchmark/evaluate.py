@@ -78,19 +78,26 @@ import json
 import math
 import sys
 import types
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-from collections.abc import Mapping, Sequence
 
 import numpy as np
 
 from benchmark import metrics as M
 from benchmark.controls import LANGUAGE_CONTROLS, ControlError, ShownDirections, check_control, controlled_out
-from benchmark.records import (RecordError, append_record, make_record, read_records, robots_of, write_atomic,
-                               write_records)
+from benchmark.records import (
+    RecordError,
+    append_record,
+    make_record,
+    read_records,
+    robots_of,
+    write_atomic,
+    write_records,
+)
 from benchmark.verify import verify_record
-from envs.directions import fixed_rounds
+from envs.tasks.episodes import fixed_rounds
 
 __all__ = [
     "DEFAULT_RUNS",
@@ -180,7 +187,7 @@ class _Oracle:
     def __call__(self, episode: Any) -> tuple[int, list[list[int]]]:
         key = (episode.direction, tuple(int(v) for v in episode.start))
         if key not in self.cache:
-            from agents.oracle import value_table
+            from envs.world.paths import value_table
 
             house = self.split.house_of(episode)
             table = value_table(house, self.split.direction_of(episode).waypoints)
@@ -267,7 +274,7 @@ def summary_row(split: str, label: str, summary: Mapping[str, Any], seconds: flo
 
 def _load_split(split: Any) -> Any:
     if isinstance(split, str):
-        from envs.splits import load_split
+        from envs.tasks.splits import load_split
 
         return load_split(split)
     return split
@@ -289,7 +296,7 @@ def evaluate(
     """Play ``agent`` on ``split`` and write ``out/episodes.jsonl`` and ``out/summary.json``.
 
     ``agent`` is an agent object or a spec for :func:`agents.registry.load_agent` (given ``seed``);
-    ``split`` a split name or :class:`envs.directions.Split`. ``language`` is what the agent is shown
+    ``split`` a split name or :class:`envs.tasks.episodes.Split`. ``language`` is what the agent is shown
     (:mod:`benchmark.controls`): ``"given"``, its episode's direction, or a control, ``"swap"`` or
     ``"shuffle"``. See the module docstring for what is played and written.
 
@@ -405,7 +412,7 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
           wanted: set[int]) -> None:
     """Play ``play``'s rounds, appending to ``log`` (and ``kept``) the record of each episode in
     ``wanted`` not already kept; the other episodes of a round are played as its companions only."""
-    from envs.batched import batched_env
+    from envs.faces.batched import batched_env
 
     rounds = play.rounds(robots)
     slots = int(houses) if houses is not None else min(len(rounds), MAX_HOUSES)
@@ -561,7 +568,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="show a progress bar on stderr (default: shown; --no-progress hides it)")
     args = parser.parse_args(argv)
     from agents.registry import AgentSpecError
-    from envs.splits import UnknownSplitError
+    from envs.tasks.splits import UnknownSplitError
 
     if args.resume and args.overwrite:
         parser.error("--resume and --overwrite exclude each other: --resume keeps the finished episodes in --out, "

@@ -67,7 +67,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from pathlib import Path
 
     from benchmark.records import read_records
-    from envs.splits import load_split
+    from envs.tasks.splits import load_split
 
     parser = argparse.ArgumentParser(prog="python -m benchmark failures", description=__doc__.split("\n\n")[0])
     parser.add_argument("--agents", nargs="+", required=True,

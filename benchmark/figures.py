@@ -26,9 +26,9 @@ from __future__ import annotations
 import os
 import sys
 from collections import defaultdict
+from collections.abc import Collection, Mapping, Sequence
 from pathlib import Path
 from typing import Any
-from collections.abc import Collection, Mapping, Sequence
 
 import numpy as np
 

@@ -28,9 +28,9 @@ import csv
 import itertools
 import re
 from collections import defaultdict
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
-from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -142,8 +142,8 @@ def attention_episode(checkpoint: str | Path | None, split: str, episode: int, a
     """Play one episode alone with a FollowNet checkpoint (epsilon-greedy as on the leaderboard, seed
     0); (tokens, attention [steps, tokens], outcome). ``agent`` / ``env`` reuse ones already built."""
     from agents.follownet import FollowNetAgent
+    from envs.faces.single import FollowNetEnv
     from envs.language import tokenize
-    from envs.single import FollowNetEnv
 
     agent = FollowNetAgent(checkpoint, attention=True) if agent is None else agent
     env = FollowNetEnv(split) if env is None else env
@@ -172,7 +172,7 @@ def fig5(checkpoint: str | Path | None, split: str, episode: int | None, path: P
     recurrent ``follownet-il``, whose attention moves along the direction as it goes).
     """
     from agents.follownet import FollowNetAgent
-    from envs.single import FollowNetEnv
+    from envs.faces.single import FollowNetEnv
 
     agent = FollowNetAgent(checkpoint, attention=True) if agent is None else agent
     env = FollowNetEnv(split)
@@ -319,7 +319,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--checkpoint", default=None,
                         help="FollowNet checkpoint (default: the shipped one, follownet-paper-s0.pt)")
     args = parser.parse_args(argv)
-    from envs.splits import UnknownSplitError, load_split
+    from envs.tasks.splits import UnknownSplitError, load_split
 
     try:
         split = load_split(args.split)

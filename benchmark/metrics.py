@@ -33,8 +33,8 @@ from __future__ import annotations
 import math
 import re
 from collections import defaultdict
-from typing import Any
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 

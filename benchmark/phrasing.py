@@ -1,7 +1,7 @@
 """``python -m benchmark phrasing``: how much of people's phrasing the grounded generator can say.
 
 A step text's *pattern* is in the generator's reach when the text, lower-cased and stripped of
-punctuation, is a sequence of the generator's clauses (:data:`envs.route_language.LEXICON`, each
+punctuation, is a sequence of the generator's clauses (:data:`envs.language.grounded.LEXICON`, each
 optionally after "turn left and" / "turn right and", with its slots filled by any verb, side,
 ordinal, room or furniture word it uses), joined by "then", "and" or nothing, optionally opened by
 "then" or "and". This is a statement about wording, not truth: the generator says a phrase only
@@ -28,8 +28,8 @@ def normalise(text: str) -> str:
 
 @cache
 def _pattern(lexicon: str = "v1") -> re.Pattern[str]:
-    from envs.catalog import FURNITURE, ROOM_TYPES
-    from envs.route_language import GO_WORDS, LEXICONS, ORDINALS, SIDE_WORDS, room_word, thing_word
+    from envs.language.grounded import GO_WORDS, LEXICONS, ORDINALS, SIDE_WORDS, room_word, thing_word
+    from envs.world.catalog import FURNITURE, ROOM_TYPES
 
     LEXICON = LEXICONS[lexicon]
 
@@ -59,7 +59,7 @@ def _pattern(lexicon: str = "v1") -> re.Pattern[str]:
 
 def in_reach(text: str, lexicon: str = "v1") -> bool:
     """Whether the step text's pattern is one the generator can say with ``lexicon`` (``"v1"``, the
-    registered splits' :data:`~envs.route_language.LEXICON`, or ``"wide"``; see the module docstring)."""
+    registered splits' :data:`~envs.language.grounded.LEXICON`, or ``"wide"``; see the module docstring)."""
     return _pattern(lexicon).fullmatch(normalise(text)) is not None
 
 
@@ -72,12 +72,12 @@ def phrasing_share(texts: Sequence[str], lexicon: str = "v1") -> tuple[float, fl
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from envs.splits import load_split
+    from envs.tasks.splits import load_split
 
     parser = argparse.ArgumentParser(prog="python -m benchmark phrasing", description=__doc__.split("\n\n")[0])
     parser.add_argument("--split", default="paper-train-v0", help="split whose step texts are measured")
     parser.add_argument("--lexicon", default="v1", choices=("v1", "wide"),
-                        help="v1: the registered splits' templates; wide: envs.route_language.WIDE_LEXICON")
+                        help="v1: the registered splits' templates; wide: envs.language.grounded.WIDE_LEXICON")
     parser.add_argument("--missing", action="store_true", help="list the step texts out of the generator's reach")
     args = parser.parse_args(argv)
     split = load_split(args.split)

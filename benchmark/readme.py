@@ -27,9 +27,9 @@ from __future__ import annotations
 import argparse
 import difflib
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from collections.abc import Sequence
 
 from benchmark.records import write_atomic
 from benchmark.tables import AGENT_ORDER, PRIVILEGED

@@ -39,9 +39,9 @@ import json
 import math
 import os
 import secrets
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
-from collections.abc import Iterable, Iterator, Sequence
 
 __all__ = [
     "FIELDS",

@@ -23,8 +23,8 @@ import argparse
 import re
 import sys
 import time
-from pathlib import Path
 from collections.abc import Iterator, Sequence
+from pathlib import Path
 from typing import Any
 
 from agents.base import REFERENCE_AGENTS
@@ -99,7 +99,7 @@ def run_reference(results: str | Path = "results", splits: Sequence[str] | None 
     """
     from agents.follownet import EVAL_EPSILON
     from benchmark.controls import check_control
-    from envs.splits import list_splits
+    from envs.tasks.splits import list_splits
 
     language = check_control(language)
     if family in IL_FAMILIES and epsilon is not None:

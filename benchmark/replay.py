@@ -1,9 +1,9 @@
 """``python -m benchmark replay RUN EPISODE [-o FILE.gif]``: an animated GIF of one recorded episode.
 
 ``RUN`` is a run folder (holding ``episodes.jsonl`` or ``episodes.jsonl.gz``) or an episode log;
-``EPISODE`` the split's episode index. Each frame shows the top-down map (:func:`envs.topdown.topdown`)
+``EPISODE`` the split's episode index. Each frame shows the top-down map (:func:`envs.world.topdown.topdown`)
 with the waypoint regions tinted, the path so far and the robot, the robot's semantic and depth
-views re-rendered at that pose (:func:`envs.render.render_views`: the record's path is enough; other
+views re-rendered at that pose (:func:`envs.world.render.render_views`: the record's path is enough; other
 robots of the round are not in the record, so they are not drawn), and the direction's text.
 """
 
@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import sys
 import textwrap
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
-from collections.abc import Sequence
 
 import numpy as np
 
@@ -43,14 +43,14 @@ def find_record(run: str | Path, episode: int) -> dict[str, Any]:
 def _world(record: dict[str, Any]) -> tuple[Any, list]:
     """The record's house and its direction's waypoint regions (from the split, else shipped houses)."""
     try:
-        from envs.splits import load_split
+        from envs.tasks.splits import load_split
 
         split = load_split(record["split"])
         house = split.houses[record["house"]]
         regions = [sorted(r) for r in split.directions[record["direction"]].waypoints]
         return house, regions
     except (KeyError, ValueError, FileNotFoundError):
-        from envs.house import load_house
+        from envs.world.house import load_house
 
         return load_house(record["house"]), []
 
@@ -66,9 +66,9 @@ def replay(record: dict[str, Any], out: str | Path, fps: int = 4, house: Any = N
     import matplotlib.pyplot as plt
     from PIL import Image
 
-    from envs.catalog import CLASS_COLORS
-    from envs.render import Camera, render_views
-    from envs.topdown import topdown
+    from envs.world.catalog import CLASS_COLORS
+    from envs.world.render import Camera, render_views
+    from envs.world.topdown import topdown
 
     if house is None:
         house, regions = _world(record)

@@ -44,11 +44,11 @@ import json
 import math
 import sys
 from collections import defaultdict
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
-from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -120,7 +120,7 @@ class Standard:
 
 def split_standards(names: Iterable[str]) -> dict[str, Standard]:
     """:class:`Standard` of every registered split among ``names`` (unregistered names are left out)."""
-    from envs.splits import list_splits, load_split
+    from envs.tasks.splits import list_splits, load_split
 
     known = set(list_splits())
     out = {}

@@ -35,8 +35,8 @@ def _fail(where: str, message: str) -> RecordError:
 def verify_record(record: Mapping[str, Any], split: Any, where: str = "record") -> None:
     """Raise :class:`RecordError` (``where``: the record's ``file:line``) if ``record`` is not a true
     episode of ``split`` (see the module docstring); return None when it is."""
-    from agents.oracle import value_table
-    from envs.house import DELTAS
+    from envs.world.house import DELTAS
+    from envs.world.paths import value_table
 
     index = record["episode"]
     if not 0 <= index < len(split.episodes):

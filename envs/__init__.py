@@ -6,8 +6,8 @@ PettingZoo. Heavy modules load lazily.
 
 from __future__ import annotations
 
-from envs.catalog import NUM_CLASSES, SEMANTIC_CLASSES
-from envs.house import House, HouseFormatError, load_house
+from envs.world.catalog import NUM_CLASSES, SEMANTIC_CLASSES
+from envs.world.house import House, HouseFormatError, load_house
 
 __all__ = [
     "NUM_CLASSES",
@@ -23,22 +23,22 @@ __all__ = [
 
 
 def generate_house(rng, **params) -> House:
-    """A procedural house drawn from ``rng`` (a ``numpy.random.Generator``); see :mod:`envs.generate`."""
-    from envs.generate import generate_house as _generate
+    """A procedural house drawn from ``rng`` (a ``numpy.random.Generator``); see :mod:`envs.world.generate`."""
+    from envs.world.generate import generate_house as _generate
 
     return _generate(rng, **params)
 
 
 def parallel_env(split, robots=None, render_mode=None, max_cycles=None, camera=None, **options):
-    """The PettingZoo ParallelEnv of ``split`` (name or Split); see :mod:`envs.parallel`."""
-    from envs.parallel import parallel_env as _parallel_env
+    """The PettingZoo ParallelEnv of ``split`` (name or Split); see :mod:`envs.faces.parallel`."""
+    from envs.faces.parallel import parallel_env as _parallel_env
 
     return _parallel_env(split, robots=robots, render_mode=render_mode, max_cycles=max_cycles, camera=camera, **options)
 
 
 def batched_env(split, houses=1, robots=None, seed=0, mode="train", camera=None, **kwargs):
-    """The batched gymnasium VectorEnv of ``split``; see :mod:`envs.batched` and docs/architecture.md."""
-    from envs.batched import batched_env as _batched_env
+    """The batched gymnasium VectorEnv of ``split``; see :mod:`envs.faces.batched` and docs/architecture.md."""
+    from envs.faces.batched import batched_env as _batched_env
 
     return _batched_env(split, houses=houses, robots=robots, seed=seed, mode=mode, camera=camera, **kwargs)
 
@@ -50,6 +50,6 @@ def make(env_type, env_id, **kwargs):
     return pettingzoo.make(env_type, env_id, **kwargs)
 
 
-from envs.registration import register_all as _register_all  # noqa: E402
+from envs.tasks.registration import register_all as _register_all  # noqa: E402
 
 _register_all()

@@ -8,8 +8,9 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 import pytest
 
-from envs.directions import Direction, Episode, Split, Step
-from envs.house import House
+from envs.language.directions import Direction, Step
+from envs.tasks.episodes import Episode, Split
+from envs.world.house import House
 
 # 3 x 6 nodes. Room A (columns 0-3) and room B (columns 4-5) share a door between (1, 3) and (1, 4).
 # The lamp covers node (2, 0), which is not walkable.
@@ -84,7 +85,7 @@ def _registered_split(item) -> str | None:
     value = callspec.params.get("name") if callspec is not None else None
     if not isinstance(value, str):
         return None
-    from envs.splits import list_splits
+    from envs.tasks.splits import list_splits
 
     return value if value in list_splits() else None
 
@@ -92,7 +93,7 @@ def _registered_split(item) -> str | None:
 def pytest_collection_modifyitems(config, items):
     wanted = config.getoption("--split")
     if wanted:
-        from envs.splits import list_splits
+        from envs.tasks.splits import list_splits
 
         unknown = sorted(set(wanted) - set(list_splits()))
         if unknown:

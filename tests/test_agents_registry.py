@@ -136,7 +136,7 @@ def test_imitation_agents_are_registered_and_a_checkpoint_path_loads_either_kind
 
     from agents import follownet
     from agents.imitation import ILConfig, RecurrentAgent, RecurrentFollowNet, save_il_checkpoint
-    from envs.catalog import NUM_CLASSES
+    from envs.world.catalog import NUM_CLASSES
     from envs.language import load_vocabulary
 
     assert {"follownet-il", "no-attention-il", "follownet-il-norule", "no-attention-il-norule"} <= set(REGISTERED)

@@ -7,9 +7,9 @@ import pytest
 from gymnasium.vector import AutoresetMode
 from gymnasium.wrappers.vector import RecordEpisodeStatistics
 
-from envs.batched import batched_env
+from envs.faces.batched import batched_env
 from envs.language import Vocabulary
-from envs.views import view_table
+from envs.world.views import view_table
 
 from conftest import fixture_split
 

@@ -17,7 +17,7 @@ from benchmark.controls import ShownDirections, run_controls
 from benchmark.evaluate import evaluate
 from benchmark.records import RecordError, read_records, validate_record
 from envs.language import load_vocabulary
-from envs.splits import load_split
+from envs.tasks.splits import load_split
 
 ROOT = Path(__file__).resolve().parent.parent
 

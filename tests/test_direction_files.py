@@ -9,7 +9,7 @@ from collections import Counter
 
 import pytest
 
-from envs.direction_files import (
+from envs.language.direction_files import (
     DirectionFormatError,
     direction_file_path,
     dump_directions,
@@ -19,9 +19,9 @@ from envs.direction_files import (
     parse_direction_records,
     resolve_region,
 )
-from envs.house import House, load_house
+from envs.world.house import House, load_house
 from envs.language import tokenize
-from envs.paper_build import check_direction
+from tools.paper_build import check_direction
 
 # Table I of the paper, copied from its LaTeX source (house, start, goal, instruction).
 TABLE1 = [
@@ -127,7 +127,7 @@ def test_every_waypoint_is_reachable_in_order_from_every_start_node(records, hou
 
 
 def test_training_directions_have_enough_start_nodes_and_paper_like_lengths(records, houses):
-    from envs.paper_build import route
+    from tools.paper_build import route
 
     lengths = []
     for d, meta in records:

@@ -9,10 +9,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from envs.catalog import ROBOT
-from envs.engine import Engine, check_action, check_action_array, max_return
+from envs.world.catalog import ROBOT
+from envs.faces.engine import Engine, check_action, check_action_array, max_return
 from envs.language import Vocabulary
-from envs.views import view_table
+from envs.world.views import view_table
 
 from conftest import fixture_split
 
@@ -290,10 +290,10 @@ def test_start_refuses_taken_or_unwalkable_nodes():
 
 def test_fast_compositing_equals_the_reference_composite_robots():
     """The engine's culled, sparse compositing draws exactly what views.composite_robots draws."""
-    from envs.generate import generate_house
-    from envs.views import composite_robots, robot_sprites
+    from envs.world.generate import generate_house
+    from envs.world.views import composite_robots, robot_sprites
 
-    from envs.directions import Direction, Step
+    from envs.language.directions import Direction, Step
 
     rng = np.random.default_rng(0)
     house = generate_house(np.random.default_rng(5), rows=12, cols=10, name="fuzz-house")

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from benchmark.evaluate import AgentError, evaluate
-from envs.directions import fixed_rounds
+from envs.tasks.episodes import fixed_rounds
 from benchmark.records import FIELDS, read_records
 from conftest import fixture_split
 
@@ -225,7 +225,7 @@ def test_oracle_full_success_on_paper_splits(tmp_path, name):
 
 
 def _split_names() -> list[str]:
-    from envs.splits import list_splits
+    from envs.tasks.splits import list_splits
 
     return list_splits()
 

@@ -312,7 +312,7 @@ def test_a_stale_build_lock_left_by_a_killed_build_does_not_hang_the_next():
 
 def test_a_checkpoint_with_another_vocabulary_is_refused(tmp_path):
     from agents.follownet import FollowNet, FollowNetAgent, save_checkpoint
-    from envs.catalog import NUM_CLASSES
+    from envs.world.catalog import NUM_CLASSES
     from envs.language import load_vocabulary
 
     tokens = list(load_vocabulary().tokens)[:-1] + ["zebra"]

@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from envs.batched import batched_env
-from envs.engine import FINAL_REWARD, INTERMEDIATE_REWARD, max_return
-from envs.house import DELTAS
+from envs.faces.batched import batched_env
+from envs.faces.engine import FINAL_REWARD, INTERMEDIATE_REWARD, max_return
+from envs.world.house import DELTAS
 from envs.language import Vocabulary
 
 from conftest import fixture_split

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import envs
-from envs.catalog import FURNITURE_BY_NAME
-from envs.generate import LAYOUTS, generate_house, main
-from envs.house import DELTAS, OUTSIDE, House
+from envs.world.catalog import FURNITURE_BY_NAME
+from envs.world.generate import LAYOUTS, generate_house, main
+from envs.world.house import DELTAS, OUTSIDE, House
 
 SEEDS = range(200)
 # Pieces each room type always gets (the generator guarantees these; optional ones vary).

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from envs.house import House, HouseFormatError
+from envs.world.house import House, HouseFormatError
 
 TINY = {
     "schema_version": 1,
@@ -61,8 +61,9 @@ def test_malformed_files_name_the_field(patch, message):
 
 
 def test_generated_houses_load_by_the_name_their_splits_give_them():
-    from envs.house import generated_houses, load_house
-    from envs.splits import load_split
+    from envs.tasks.splits import generated_houses
+    from envs.world.house import load_house
+    from envs.tasks.splits import load_split
 
     names = generated_houses()
     unseen = load_split("gen-unseen-v0")  # not the table's first generated split: the lookup goes past it
@@ -80,8 +81,8 @@ def test_generated_houses_load_by_the_name_their_splits_give_them():
 def test_every_split_that_holds_a_generated_house_by_name_holds_the_same_house():
     """``load_house(name)`` returns the first split's copy; that is only sound if no two splits of
     the table give one name to different houses (two generating rows with one name prefix would)."""
-    from envs.house import shipped_houses
-    from envs.splits import list_splits, load_split
+    from envs.world.house import shipped_houses
+    from envs.tasks.splits import list_splits, load_split
 
     seen: dict[str, tuple[str, str]] = {}
     for split in list_splits():

@@ -30,12 +30,12 @@ from agents.imitation_data import (
     house_digest,
     training_stream,
 )
-from agents.oracle import value_table
-from envs.catalog import NUM_CLASSES, ROBOT
-from envs.house import DELTAS
+from envs.world.paths import value_table
+from envs.world.catalog import NUM_CLASSES, ROBOT
+from envs.world.house import DELTAS
 from envs.language import load_vocabulary
-from envs.splits import load_split
-from envs.views import view_table
+from envs.tasks.splits import load_split
+from envs.world.views import view_table
 
 
 def _model(attention: bool = True, seed: int = 0) -> RecurrentFollowNet:
@@ -83,7 +83,7 @@ def test_labels_are_the_oracles_actions_along_its_own_evaluated_paths(tmp_path):
     split = load_split("paper-novel-v0")
     report = evaluate(OracleAgent(), split, episodes=40, out=tmp_path / "oracle", progress=False)
     expected = {r["episode"]: r["path"] for r in report.records}
-    from envs.batched import batched_env
+    from envs.faces.batched import batched_env
 
     env = batched_env(split, houses=min(32, len(split.rounds(2))), robots=2, seed=0, mode="eval")
     labeller = OracleLabels(env)
@@ -104,7 +104,7 @@ def test_labels_of_a_robot_alone_are_optimal_from_states_off_the_oracles_path():
     data = collect(split, robots=1, houses=16, seed=3, noise=0.6)
     assert len(data) == len(split.episodes) and data.frames > 2000
     # Replay the frames' poses through the value tables: a label is optimal where it lowers the distance.
-    from envs.batched import batched_env
+    from envs.faces.batched import batched_env
 
     env = batched_env(split, houses=8, robots=1, seed=0, mode="eval")
     labeller = OracleLabels(env)
@@ -158,7 +158,7 @@ def test_the_agent_acts_as_the_training_pass_over_its_own_episodes_says(attentio
     acting (padding across robots, bumps read from the views, previous actions, the memory) and
     training compute the same policy."""
     from agents.follownet import CHECKPOINT_DIR
-    from envs.directions import fixed_rounds
+    from envs.tasks.episodes import fixed_rounds
 
     split = load_split("gen-novel-v0")
     split = fixed_rounds(split, split.rounds()[:12])
@@ -246,7 +246,7 @@ def small_stream():
 
 def test_the_stream_holds_no_evaluation_house_text_or_route(small_stream):
     from envs.language import tokenize
-    from envs.splits import list_splits
+    from envs.tasks.splits import list_splits
 
     unseen = {house_digest(h) for h in load_split("gen-unseen-v0").houses.values()}
     assert not unseen & {house_digest(h) for h in small_stream.houses.values()}
@@ -336,9 +336,9 @@ def test_batches_draw_every_episode_and_sort_by_length():
 @pytest.mark.slow
 def test_behaviour_cloning_on_one_step_directions_reaches_near_oracle_success(tmp_path):
     from benchmark.evaluate import evaluate
-    from envs.generate import generate_house
-    from envs.route_language import generate_directions
-    from envs.splits import build_split
+    from envs.world.generate import generate_house
+    from envs.language.grounded import generate_directions
+    from envs.tasks.splits import build_split
 
     rng = np.random.default_rng(3)
     house = generate_house(rng, size="apartment", name="bc-fixture")
@@ -380,7 +380,7 @@ def test_the_trainers_held_out_play_gives_the_evaluators_outcomes(tmp_path):
     from agents.follownet import CHECKPOINT_DIR
     from agents.imitate import play
     from benchmark.evaluate import evaluate
-    from envs.directions import fixed_rounds
+    from envs.tasks.episodes import fixed_rounds
 
     split = load_split("gen-steps2-v0")
     model = load_il_checkpoint(CHECKPOINT_DIR / "follownet-il-s0.pt")[0]  # the shipped one: it succeeds and fails

@@ -7,8 +7,9 @@ from collections import deque
 import numpy as np
 import pytest
 
-from agents.oracle import OracleAgent, Unreachable, build_table, shortest_actions, shortest_length
-from envs.house import DELTAS, House
+from agents.oracle import OracleAgent
+from envs.world.paths import Unreachable, build_table, shortest_actions, shortest_length
+from envs.world.house import DELTAS, House
 
 E, S, W, N = 1, 2, 3, 0
 
@@ -158,8 +159,8 @@ def test_agent_replans_around_a_robot_and_needs_privileged_keys():
 
 
 def oracle_lengths(name):
-    from agents.oracle import value_table
-    from envs.splits import load_split
+    from envs.world.paths import value_table
+    from envs.tasks.splits import load_split
 
     split = load_split(name)
     return split, [value_table(split.house_of(e), split.direction_of(e).waypoints).distance(e.start) for e in split.episodes]
@@ -173,7 +174,7 @@ def test_oracle_completes_every_paper_episode_within_the_step_limit(name):
 
 
 def _split_names() -> list[str]:
-    from envs.splits import list_splits
+    from envs.tasks.splits import list_splits
 
     return list_splits()
 
@@ -195,8 +196,8 @@ def play_round(house: House, tasks, step_limit: int = 80):
     """Play robots together with the real engine (blank views); return (outcomes, steps) per robot."""
     import types
 
-    from envs.directions import Direction, Step
-    from envs.engine import Engine
+    from envs.language.directions import Direction, Step
+    from envs.faces.engine import Engine
 
     directions = [Direction(f"d{i}", house.name, tuple(Step("go.", frozenset(r)) for r in regions), (start,))
                   for i, (start, regions) in enumerate(tasks)]
@@ -248,7 +249,7 @@ def play_split(split, robots: int):
     import types
 
     from agents.oracle import privileged_info
-    from envs.engine import Engine
+    from envs.faces.engine import Engine
 
     houses = list(split.houses.values())
     blank = [types.SimpleNamespace(semantic=np.zeros((*h.grid_shape, 4, 1, 1), np.uint8),
@@ -279,7 +280,7 @@ def play_split(split, robots: int):
 
 @pytest.mark.parametrize("name", ["paper-newstart-v0", "paper-novel-v0", "paper-table1-v0"])
 def test_oracles_sharing_a_house_complete_paper_rounds(name):
-    from envs.splits import load_split
+    from envs.tasks.splits import load_split
 
     split = load_split(name)
     outcomes, extra = play_split(split, split.robots)
@@ -290,7 +291,7 @@ def test_oracles_sharing_a_house_complete_paper_rounds(name):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", _split_names())
 def test_oracles_sharing_a_house_complete_every_split(name):
-    from envs.splits import load_split
+    from envs.tasks.splits import load_split
 
     split = load_split(name)
     outcomes, extra = play_split(split, split.robots)
@@ -334,8 +335,9 @@ def _plan_by_definition(table, pose, k, reserved, forbidden, horizon):
 
 
 def test_space_time_plan_is_the_breadth_first_search_it_states():
-    from agents.oracle import rollout, space_time_plan, value_table
-    from envs.splits import load_split
+    from agents.oracle import rollout, space_time_plan
+    from envs.world.paths import value_table
+    from envs.tasks.splits import load_split
 
     split = load_split("paper-train-v0")
     rng = np.random.default_rng(0)
@@ -366,8 +368,8 @@ def test_space_time_plan_is_the_breadth_first_search_it_states():
 
 
 def test_best_actions_of_many_states_equal_best_action_state_by_state():
-    from agents.oracle import value_table
-    from envs.splits import load_split
+    from envs.world.paths import value_table
+    from envs.tasks.splits import load_split
 
     split = load_split("gen-novel-v0")
     rng = np.random.default_rng(0)

@@ -55,7 +55,10 @@ def test_the_loaders_read_shipped_files():
     """Each loader's path is a shipped file: a loader reading outside the packages would pass in
     a checkout and fail after `pip install .`."""
     from agents.follownet import CHECKPOINT_DIR
-    from envs import direction_files, house, language, splits
+    from envs import language
+    from envs.language import direction_files
+    from envs.tasks import splits
+    from envs.world import house
 
     shipped = {p.resolve() for p in set().union(*(shipped_data(p) for p in PACKAGES))}
     paths = [splits.table_path(), language.vocab_path(), direction_files.directions_dir() / "paper.json",

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import pytest
 
-from envs.catalog import FURNITURE_BY_NAME
-from envs.house import load_house
-from envs.paper_build import all_leg_turns, ascii_map, sees
-from envs.views import visible_furniture
+from envs.world.catalog import FURNITURE_BY_NAME
+from envs.world.house import load_house
+from tools.paper_build import all_leg_turns, ascii_map, sees
+from envs.world.views import visible_furniture
 
 TABLE1_ROOMS = {
     "paper-house1": {"kids bedroom", "bedroom", "kitchen", "hallway", "bathroom", "living room"},

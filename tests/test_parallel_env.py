@@ -11,7 +11,7 @@ import pytest
 from pettingzoo.test import (api_test, max_cycles_test, parallel_api_test, parallel_seed_test, render_test, seed_test,
                              state_test)
 
-from envs import parallel
+from envs.faces import parallel
 from envs.language import Vocabulary
 
 from conftest import fixture_split
@@ -46,13 +46,13 @@ def load_or_skip(name: str):
 
 @functools.cache
 def _load(name: str):
-    from envs.splits import load_split
+    from envs.tasks.splits import load_split
 
     return load_split(name)
 
 
 def split_names() -> list[str]:
-    from envs.splits import list_splits
+    from envs.tasks.splits import list_splits
 
     return list_splits()
 
@@ -185,7 +185,7 @@ def test_state_shows_robots_and_privileged_waypoints():
 
 
 def test_rgb_render_is_the_house_from_above_with_each_robot_on_its_node():
-    from envs.topdown import ROBOT_COLOR, background, topdown
+    from envs.world.topdown import ROBOT_COLOR, background, topdown
 
     env = make(render_mode="rgb_array")
     env.reset(seed=0)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from benchmark.phrasing import in_reach, main, phrasing_share
-from envs.splits import load_split
+from envs.tasks.splits import load_split
 
 
 def test_every_generated_step_is_in_the_generators_reach():

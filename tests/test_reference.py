@@ -9,7 +9,7 @@ from agents.base import REFERENCE_AGENTS
 from agents.follownet import FollowNet, checkpoint_file, save_checkpoint, shipped_checkpoint
 from benchmark.records import read_records
 from benchmark.reference import CHECKPOINT, FAMILIES, IL_FAMILIES, reference_checkpoints, run_reference
-from envs.catalog import NUM_CLASSES
+from envs.world.catalog import NUM_CLASSES
 from envs.language import load_vocabulary
 
 

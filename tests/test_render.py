@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from envs.catalog import CEILING, CEILING_HEIGHT, CLASS_ID, DOOR_FRAME, DOOR_HEIGHT, FLOOR, ROBOT, ROBOT_RADIUS, WALL
-from envs.house import House
-from envs.render import Camera, raycast, render_views, robot_box
+from envs.world.catalog import CEILING, CEILING_HEIGHT, CLASS_ID, DOOR_FRAME, DOOR_HEIGHT, FLOOR, ROBOT, ROBOT_RADIUS, WALL
+from envs.world.house import House
+from envs.world.render import Camera, raycast, render_views, robot_box
 
 CAM = Camera()
 U, V = CAM.image_plane()

@@ -12,8 +12,8 @@ import time
 import numpy as np
 import pytest
 
-from envs.house import DELTAS, OUTSIDE, House
-from envs.route_language import (
+from envs.world.house import DELTAS, OUTSIDE, House
+from envs.language.grounded import (
     LEXICON,
     LEXICON_WORDS,
     ORDINALS,
@@ -74,7 +74,7 @@ ELBOW = {
 
 
 def _views():
-    return pytest.importorskip("envs.views")
+    return pytest.importorskip("envs.world.views")
 
 
 # ------------------------------------------------------------------------ independent checks
@@ -120,7 +120,7 @@ def check_direction(house: House, direction, plans, camera=None) -> set[str]:
     """Assert every claim of a generated direction; returns the phrase kinds seen."""
     views = None
     try:
-        from envs import views
+        from envs.world import views
     except ImportError:
         pass
     assert direction.text == " ".join(p.text for p in plans)
@@ -315,7 +315,7 @@ def test_route_and_second_left_in_the_corridor():
     route = plan_route(house, (3, 1, 2), frozenset({(2, 7)}))
     assert route.nodes == ((3, 1), (3, 2), (3, 3), (3, 4), (3, 5), (3, 6), (3, 7), (2, 7))
     assert route.turn_at(0) == -1 and route.turn_at(6) == -1
-    from envs.route_language import _Context, Goal, _Draft, beyond
+    from envs.language.grounded import _Context, Goal, _Draft, beyond
 
     ctx = _Context(house, route, Goal("room", 1, frozenset(house.room_nodes("bathroom"))), beyond(house, (2, 7)),
                    None, frozenset({0, 7}))
@@ -335,7 +335,7 @@ def test_wall_and_corner_of_the_wall_in_the_elbow():
     house = House.from_dict(ELBOW)
     route = plan_route(house, (1, 0, 2), frozenset(house.room_nodes("kitchen")))
     assert route.nodes == ((1, 0), (1, 1), (1, 2), (1, 3), (2, 3), (3, 3))
-    from envs.route_language import _Context, Goal, _Draft, beyond
+    from envs.language.grounded import _Context, Goal, _Draft, beyond
 
     ctx = _Context(house, route, Goal("room", 2, frozenset(house.room_nodes("kitchen"))), beyond(house, (3, 3)),
                    None, frozenset({0, 5}))
@@ -371,7 +371,7 @@ def test_every_phrase_is_true_in_small_houses(spec):
 
 def test_every_phrase_is_true_in_generated_houses():
     envs = pytest.importorskip("envs")
-    pytest.importorskip("envs.generate")
+    pytest.importorskip("envs.world.generate")
     kinds: set[str] = set()
     for seed in range(6):
         house = envs.generate_house(np.random.default_rng(seed))
@@ -382,7 +382,7 @@ def test_every_phrase_is_true_in_generated_houses():
 
 
 def test_paper_houses_when_present():
-    from envs.house import load_house
+    from envs.world.house import load_house
 
     try:
         house = load_house("paper-house1")
@@ -470,12 +470,13 @@ def test_texts_fit_the_tokenizer():
 
 
 def test_oracle_completes_generated_directions():
-    oracle = pytest.importorskip("agents.oracle")
+    from envs.world.paths import shortest_actions
+
     envs = pytest.importorskip("envs")
     house = envs.generate_house(np.random.default_rng(3))
     for d in generate_directions(house, np.random.default_rng(1), 10):
         for pose in d.start_region[:: max(1, len(d.start_region) // 3)]:
-            actions = oracle.shortest_actions(house, pose, d.waypoints)
+            actions = shortest_actions(house, pose, d.waypoints)
             assert len(actions) > 0
 
 
@@ -490,7 +491,7 @@ def test_speed_per_direction():
 
 
 def test_every_phrase_of_the_wide_lexicon_is_true_and_names_the_start_room():
-    from envs.route_language import WIDE_LEXICON, WIDE_LEXICON_WORDS
+    from envs.language.grounded import WIDE_LEXICON, WIDE_LEXICON_WORDS
 
     envs = pytest.importorskip("envs")
     texts, kinds = [], set()
@@ -514,6 +515,6 @@ def test_every_phrase_of_the_wide_lexicon_is_true_and_names_the_start_room():
 
 
 def test_the_default_lexicon_still_builds_the_shipped_generated_splits():
-    from envs.splits import stale_generated_files
+    from envs.tasks.splits import stale_generated_files
 
     assert stale_generated_files() == []

@@ -14,8 +14,8 @@ from gymnasium.wrappers.vector import RecordEpisodeStatistics as VectorRecordEpi
 
 import envs  # noqa: F401  (registers the splits)
 from envs.language import Vocabulary
-from envs.parallel import parallel_env
-from envs.single import FollowNetEnv
+from envs.faces.parallel import parallel_env
+from envs.faces.single import FollowNetEnv
 
 from conftest import fixture_split
 from test_parallel_env import EVALUATOR_KEYS, load_or_skip, split_names

@@ -11,10 +11,10 @@ import time
 
 import pytest
 
-from envs.directions import Direction, Step
-from envs.house import House
+from envs.language.directions import Direction, Step
+from envs.world.house import House
 from envs.language import Vocabulary, tokenize
-from envs.splits import (SplitDataError, UnknownSplitError, build_split, describe_split, generated_splits, list_splits,
+from envs.tasks.splits import (SplitDataError, UnknownSplitError, build_split, describe_split, generated_splits, list_splits,
                          load_split, resolve_table, split_row, start_nodes)
 
 REQUIRED = ["paper-train-v0", "paper-newstart-v0", "paper-novel-v0", "paper-table1-v0", "gen-train-v0",
@@ -217,7 +217,7 @@ def test_a_split_row_with_bad_directions_is_refused(directions, others, message)
 
 @pytest.mark.parametrize("name", PAPER)
 def test_same_seed_same_episodes(name):
-    from envs.splits import _build_registered
+    from envs.tasks.splits import _build_registered
 
     again = _build_registered(name, split_row(name), fresh=True)
     assert again.episodes == load_split(name).episodes
@@ -226,7 +226,7 @@ def test_same_seed_same_episodes(name):
 
 def test_episodes_do_not_depend_on_the_hash_seed():
     names = PAPER + GENERATED
-    code = ("import json; from envs.splits import load_split; names = json.loads(input());"
+    code = ("import json; from envs.tasks.splits import load_split; names = json.loads(input());"
             "print(json.dumps({n: [[e.house, e.direction, list(e.start)] for e in load_split(n).episodes] for n in names}))")
     outs = []
     for hash_seed in ("0", "4242"):
@@ -250,9 +250,10 @@ def test_episodes_start_inside_their_start_region(name):
 
 
 def test_vocabulary_file_is_up_to_date():
-    from envs.language import Vocabulary, build_vocabulary
+    from envs.language import Vocabulary
+    from tools.build_data import build_vocabulary
 
-    assert Vocabulary.load().tokens == build_vocabulary().tokens, "run: python -m envs.language build-vocab"
+    assert Vocabulary.load().tokens == build_vocabulary().tokens, "run: python tools/build_data.py vocab"
 
 
 @pytest.mark.parametrize("name", [n for n in REQUIRED if n not in TRAINING])
@@ -296,10 +297,10 @@ def test_describe_and_load_time():
 @pytest.mark.slow
 @pytest.mark.parametrize("name", generated_splits())
 def test_shipped_generated_file_equals_regeneration(name):
-    from envs.splits import generated_file, regenerate
+    from envs.tasks.splits import generated_file, regenerate
 
-    assert generated_file(name).exists(), "run: python -m benchmark splits --build-generated"
-    assert generated_file(name).read_bytes() == regenerate(name), "run: python -m benchmark splits --build-generated"
+    assert generated_file(name).exists(), "run: python tools/build_data.py generated"
+    assert generated_file(name).read_bytes() == regenerate(name), "run: python tools/build_data.py generated"
 
 
 def test_the_generated_splits_are_the_gen_splits_but_gen_newstart():
@@ -335,7 +336,7 @@ def test_build_split_refuses_a_bad_file_by_entry(tmp_path, bad, message):
 
 
 def test_rows_state_their_counts_and_a_wrong_count_is_refused():
-    from envs.splits import _check_expected
+    from envs.tasks.splits import _check_expected
 
     for name in list_splits():
         assert set(split_row(name)["expect"]) == {"houses", "directions", "episodes", "digest"}, name
@@ -347,9 +348,9 @@ def test_rows_state_their_counts_and_a_wrong_count_is_refused():
 
 @pytest.mark.slow
 def test_regeneration_does_not_depend_on_the_hash_seed():
-    from envs.splits import generated_file
+    from envs.tasks.splits import generated_file
 
-    code = ("import sys, hashlib; from envs.splits import regenerate;"
+    code = ("import sys, hashlib; from envs.tasks.splits import regenerate;"
             "print(' '.join(hashlib.sha256(regenerate(n)).hexdigest() for n in sys.argv[1:]))")
     names = ["gen-novel-v0", "gen-steps5-v0"]
     env = {**os.environ, "PYTHONHASHSEED": "977"}
@@ -361,7 +362,7 @@ def test_regeneration_does_not_depend_on_the_hash_seed():
 
 
 def test_a_changed_split_is_refused_by_its_digest():
-    from envs.splits import SplitDataError, _check_expected, load_split, split_row, split_digest
+    from envs.tasks.splits import SplitDataError, _check_expected, load_split, split_row, split_digest
 
     split = load_split("paper-novel-v0")
     row = split_row("paper-novel-v0")
@@ -372,9 +373,9 @@ def test_a_changed_split_is_refused_by_its_digest():
 
 
 def test_with_prefixes_adds_each_directions_first_steps_from_the_same_starts():
-    from agents.oracle import value_table
+    from envs.world.paths import value_table
     from conftest import fixture_split
-    from envs.splits import with_prefixes
+    from envs.tasks.splits import with_prefixes
 
     split = fixture_split()
     aug = with_prefixes(split)
@@ -401,10 +402,10 @@ def test_with_prefixes_adds_each_directions_first_steps_from_the_same_starts():
 def test_with_generated_adds_true_directions_in_the_vocabulary_and_never_an_evaluation_task(monkeypatch):
     from collections import Counter
 
-    import envs.splits as S
-    from agents.oracle import route_lengths
+    import envs.tasks.splits as S
+    from envs.world.paths import route_lengths
     from envs.language import load_vocabulary
-    from envs.splits import with_generated
+    from envs.tasks.splits import with_generated
 
     split = load_split("paper-train-v0")
     aug = with_generated(split, 5, seed=0, max_route=33)

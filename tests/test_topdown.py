@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from envs.catalog import CLASS_COLORS, CLASS_ID, ROOM_COLORS
-from envs.house import House
-from envs.topdown import FRAME_COLOR, ROBOT_COLOR, WALL_COLOR, background, main, topdown
+from envs.world.catalog import CLASS_COLORS, CLASS_ID, ROOM_COLORS
+from envs.world.house import House
+from envs.world.topdown import FRAME_COLOR, ROBOT_COLOR, WALL_COLOR, background, main, topdown
 
 HOUSE = {
     "schema_version": 1, "name": "pic", "grid_shape": [4, 6],
@@ -81,7 +81,7 @@ def test_command_writes_a_png(house, tmp_path, capsys):
 
 
 def test_command_draws_a_generated_house_by_the_name_its_split_gives_it(tmp_path, capsys):
-    from envs.splits import load_split
+    from envs.tasks.splits import load_split
 
     split = load_split("gen-unseen-v0")
     name = sorted(split.houses)[0]

@@ -41,7 +41,7 @@ def test_args_parse_and_defaults():
 
 
 def test_training_step_limit_is_twice_the_longest_route_within_the_split_limit():
-    from agents.oracle import value_table
+    from envs.world.paths import value_table
     from agents.train import training_step_limit
 
     split = fixture_split()
@@ -387,7 +387,7 @@ def _one_step_split():
     (gen-steps1-v0 is too big for a few-minute test: 8 generated houses, 48 directions, 200-step
     episodes; at 6,000 env steps the greedy policy is still below random there.)
     """
-    from envs.directions import Episode
+    from envs.tasks.episodes import Episode
 
     split = fixture_split(step_limit=20)
     house = next(iter(split.houses.values()))
@@ -399,7 +399,7 @@ def _one_step_split():
 
 @pytest.mark.slow
 def test_training_on_one_step_directions_beats_random(tmp_path):
-    from envs.batched import batched_env
+    from envs.faces.batched import batched_env
 
     split = _one_step_split()
     # Test-sized DQN: every env step trains, a larger step size and a shorter horizon, so that a few
@@ -446,14 +446,14 @@ def test_bench_train_prints_its_figures_for_two_cores(capsys):
 
 
 def test_prefixes_flag_trains_on_the_directions_and_their_prefixes(tmp_path, monkeypatch):
-    import envs.batched
-    from envs.splits import with_prefixes
+    import envs.faces.batched
+    from envs.tasks.splits import with_prefixes
 
     split = fixture_split()
     assert parse_args(["--prefixes"]).prefixes and not parse_args([]).prefixes
     made = []
-    real = envs.batched.batched_env
-    monkeypatch.setattr(envs.batched, "batched_env", lambda s, **kw: made.append((s, kw["mode"])) or real(s, **kw))
+    real = envs.faces.batched.batched_env
+    monkeypatch.setattr(envs.faces.batched, "batched_env", lambda s, **kw: made.append((s, kw["mode"])) or real(s, **kw))
     result = train(_tiny_args(tmp_path, total_steps=600, prefixes=True), split=split, eval_split=split)
     trained = [s for s, mode in made if mode == "train"]
     assert [s.name for s in trained] == ["fixture-v0+prefixes"] and len(trained[0].directions) == 6
@@ -519,7 +519,7 @@ def test_a_fresh_run_over_an_old_folder_starts_a_fresh_log(tmp_path):
 
 
 def test_training_split_augments_and_keeps_the_splits_own_step_limit():
-    from envs.splits import load_split
+    from envs.tasks.splits import load_split
 
     split = load_split("paper-train-v0")
     args = Args(generated=4, prefixes=True, progress=False)
@@ -530,7 +530,7 @@ def test_training_split_augments_and_keeps_the_splits_own_step_limit():
     assert {k for k in trained.directions if k.startswith("gen/") and ":" not in k} == {
         f"gen/{h}/{i:03d}" for h in ("paper-house1", "paper-house2") for i in range(4)}
     assert any(k.startswith("gen/") and ":" in k for k in trained.directions)  # prefixes of generated ones
-    from agents.oracle import route_lengths
+    from envs.world.paths import route_lengths
 
     assert max(route_lengths(trained)) <= max(route_lengths(split)) == 33  # within the split's own routes
     assert training_split(Args(), split).episodes == split.episodes
@@ -649,10 +649,10 @@ def saved_run(tmp_path_factory):
 @pytest.fixture
 def fixture_registered(monkeypatch):
     """The command line finds ``fixture-v0`` as if it were a registered split."""
-    import envs.splits
+    import envs.tasks.splits
 
-    split, registered = fixture_split(), envs.splits.load_split
-    monkeypatch.setattr(envs.splits, "load_split", lambda name: split if name == split.name else registered(name))
+    split, registered = fixture_split(), envs.tasks.splits.load_split
+    monkeypatch.setattr(envs.tasks.splits, "load_split", lambda name: split if name == split.name else registered(name))
 
 
 def _tiny_argv(tmp_path, **over):

@@ -9,7 +9,7 @@ import pytest
 from benchmark.evaluate import evaluate
 from benchmark.records import RecordError, read_records, write_records
 from benchmark.verify import verify_record
-from envs.splits import load_split
+from envs.tasks.splits import load_split
 
 
 @pytest.fixture(scope="module")

@@ -8,10 +8,10 @@ import weakref
 import numpy as np
 import pytest
 
-from envs.catalog import CLASS_ID, ROBOT, ROBOT_HEIGHT, ROBOT_RADIUS
-from envs.house import House
-from envs.render import Camera, raycast, render_views, robot_box
-from envs.views import (
+from envs.world.catalog import CLASS_ID, ROBOT, ROBOT_HEIGHT, ROBOT_RADIUS
+from envs.world.house import House
+from envs.world.render import Camera, raycast, render_views, robot_box
+from envs.world.views import (
     RobotSprites, all_poses, cached_view_table, composite_robots, robot_sprites, view_table, visible_furniture,
 )
 

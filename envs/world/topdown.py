@@ -4,22 +4,22 @@ The static part (rooms, walls, doors, furniture, labels) is drawn once per (hous
 with matplotlib's Agg canvas and cached; robots, paths and highlighted nodes are drawn on a copy
 with numpy, so a frame for ``render_mode="rgb_array"`` costs little more than a copy.
 
-``python -m envs.topdown HOUSE -o out.png`` writes the picture of a shipped house (``paper-house1``), a
+``python -m envs.world.topdown HOUSE -o out.png`` writes the picture of a shipped house (``paper-house1``), a
 generated house of the splits by the name they give it (``gen-train-house0``, see
-:func:`envs.house.generated_houses`) or a house file.
+:func:`envs.tasks.splits.generated_houses`) or a house file.
 """
 
 from __future__ import annotations
 
 import argparse
 import weakref
-from pathlib import Path
 from collections.abc import Iterable, Sequence
+from pathlib import Path
 
 import numpy as np
 
-from envs.catalog import CLASS_COLORS, CLASS_ID, ROOM_COLORS
-from envs.house import DELTAS, OUTSIDE, House
+from envs.world.catalog import CLASS_COLORS, CLASS_ID, ROOM_COLORS
+from envs.world.house import DELTAS, OUTSIDE, House
 
 OUTSIDE_COLOR = (255, 255, 255)
 WALL_COLOR = (40, 40, 50)
@@ -223,9 +223,9 @@ def _draw_robot(image: np.ndarray, pose: Sequence[int], scale: int) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line: write the top-down picture of a house to a PNG file."""
-    from envs.house import load_house
+    from envs.world.house import load_house
 
-    parser = argparse.ArgumentParser(prog="python -m envs.topdown", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m envs.world.topdown", description=__doc__.splitlines()[0])
     parser.add_argument("house", help="a shipped house name (e.g. paper-house1), a generated house as the splits "
                                       "name it (e.g. gen-train-house0) or a house JSON file")
     parser.add_argument("-o", "--output", help="PNG file to write (default: HOUSE.png in the current folder)")

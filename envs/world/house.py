@@ -11,16 +11,16 @@ from __future__ import annotations
 import json
 import re
 from collections import deque
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
-from typing import Any
-from collections.abc import Iterable, Iterator
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from envs.catalog import FURNITURE_BY_NAME, ROOM_TYPES
+from envs.world.catalog import FURNITURE_BY_NAME, ROOM_TYPES
 
 SCHEMA_VERSION = 1
 OUTSIDE = -1
@@ -474,32 +474,30 @@ def shipped_houses() -> list[str]:
     return sorted(p.name[: -len(".json")] for p in folder.iterdir() if p.name.endswith(".json"))
 
 
-def generated_houses() -> dict[str, str]:
-    """Names of the generated houses the splits play (``gen-train-house0``, ...), each with the first
-    split of the table that holds it (its frozen copy ships inside that split's file)."""
-    from envs.splits import load_split
+class HouseSource(NamedTuple):
+    """Houses known by name beyond the shipped files: ``find(name)`` gives the house or ``None``,
+    ``names()`` every name it knows (for the error of an unknown name)."""
 
-    found: dict[str, str] = {}
-    for split in _generating_splits():
-        for name in load_split(split).houses:
-            found.setdefault(name, split)
-    return found
+    label: str
+    find: Callable[[str], "House | None"]
+    names: Callable[[], Iterable[str]]
 
 
-def _generating_splits() -> Iterator[str]:
-    """The splits, in table order, whose houses are generated for them."""
-    from envs.splits import list_splits, split_row
+#: Sources :func:`load_house` asks, in order, after the shipped files. The task layer adds the
+#: generated houses of the registered splits (``envs.tasks.splits``); the world layer knows no split.
+HOUSE_SOURCES: list[HouseSource] = []
 
-    for split in list_splits():
-        row = split_row(split)
-        # a row taking another split's directions plays that split's houses, found under its own name
-        if "generate" in row["houses"] and row["directions"].get("source") != "split":
-            yield split
+
+def add_house_source(source: HouseSource) -> None:
+    """Let :func:`load_house` find the houses of ``source`` by name (once per label)."""
+    if all(s.label != source.label for s in HOUSE_SOURCES):
+        HOUSE_SOURCES.append(source)
 
 
 def load_house(name: str | Path) -> House:
-    """Load a house by name (a shipped one, ``"paper-house1"``, or a generated one as its splits name it,
-    ``"gen-train-house0"``) or any house file by path."""
+    """Load a house by name (a shipped one, ``"paper-house1"``, or one a :data:`HOUSE_SOURCES` entry knows:
+    with ``envs`` imported, a generated one as its splits name it, ``"gen-train-house0"``) or any house
+    file by path."""
     path = Path(name)
     if path.suffix == ".json" or path.exists():
         if not path.exists():
@@ -508,19 +506,18 @@ def load_house(name: str | Path) -> House:
     path = house_path(str(name))
     if path.exists():
         return House.from_json(path.read_text(), source=path.name)
-    from envs.splits import load_split
-
-    for split in _generating_splits():  # the first split that holds it, loading no more splits than needed
-        house = load_split(split).houses.get(str(name))
+    for source in HOUSE_SOURCES:
+        house = source.find(str(name))
         if house is not None:
             return house
     import difflib
 
-    shipped, generated = shipped_houses(), sorted(generated_houses())
-    close = difflib.get_close_matches(str(name), shipped + generated, n=3)
+    shipped = shipped_houses()
+    known = {source.label: sorted(source.names()) for source in HOUSE_SOURCES}
+    close = difflib.get_close_matches(str(name), shipped + [n for names in known.values() for n in names], n=3)
     hint = f"; did you mean {', '.join(close)}?" if close else ""
-    raise KeyError(f"unknown house {name!r}{hint} (shipped: {', '.join(shipped)}; generated, as the splits name "
-                   f"them: {_name_ranges(generated)}; or a house JSON file)")
+    others = "".join(f"; {label}: {_name_ranges(names)}" for label, names in known.items())
+    raise KeyError(f"unknown house {name!r}{hint} (shipped: {', '.join(shipped)}{others}; or a house JSON file)")
 
 
 def _name_ranges(names: Iterable[str]) -> str:

@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from envs.catalog import ROBOT, ROBOT_RADIUS
-from envs.house import DELTAS, House
-from envs.render import Camera, render_robot_sprite, render_views
+from envs.world.catalog import ROBOT, ROBOT_RADIUS
+from envs.world.house import DELTAS, House
+from envs.world.render import Camera, render_robot_sprite, render_views
 
 _DELTAS = np.asarray(DELTAS, dtype=np.int64)  # [4, (dr, dc)]
 

@@ -13,14 +13,14 @@ Row fields (after merging with the base):
   rows; evaluation rows must use only that vocabulary, and their seeds never overlap the seeds of
   training rows (checked when the table is read).
 * ``houses``: ``{"shipped": [names]}`` or ``{"generate": {"seed", "count", "prefix", "params"}}``
-  (``params`` go to :func:`envs.generate.generate_house`).
+  (``params`` go to :func:`envs.world.generate.generate_house`).
 * ``directions``: ``{"source": "paper", "select": {metadata: value}}`` (hand-written directions of
   the paper houses, filtered by their metadata), ``{"source": "split", "split": name}`` (the
   directions of another concrete split, and its houses, as that split ships them: a training
   split's, for new start nodes; the row's own ``houses`` are then unused) or
   ``{"source": "generated", "per_house", "steps":
   [lo, hi], "exclude_texts_of": [split names], "options": {...}}``
-  (:func:`envs.route_language.generate_directions`, given ``options`` as keyword arguments;
+  (:func:`envs.language.grounded.generate_directions`, given ``options`` as keyword arguments;
   candidates whose text appears in an excluded split, or that use a word outside the vocabulary when
   the row is an evaluation row, are dropped and more are drawn).
 * ``episodes``: ``{"mode": "starts", "per_direction": [lo, hi], "hold_out": f}`` (for each direction,
@@ -48,18 +48,19 @@ import hashlib
 import json
 import math
 from collections import Counter
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import replace
-from functools import lru_cache, cache
+from functools import cache, lru_cache
 from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
-from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from envs.directions import Direction, Episode, Split, Step
-from envs.house import House, load_house
+from envs.language.directions import Direction, Step
+from envs.tasks.episodes import Episode, Split
+from envs.world.house import House, HouseSource, add_house_source, load_house
 
 Node = tuple[int, int]
 Pose = tuple[int, int, int]
@@ -242,7 +243,7 @@ def _shipped_house(name: str) -> House:
 
 @cache
 def _generated_houses(spec_json: str) -> tuple[House, ...]:
-    from envs.generate import generate_house
+    from envs.world.generate import generate_house
 
     spec = json.loads(spec_json)
     children = np.random.SeedSequence(int(spec["seed"])).spawn(int(spec["count"]))
@@ -269,7 +270,7 @@ def _houses_of_row(row: Mapping[str, Any], fresh: bool = False) -> dict[str, Hou
 @cache
 def _paper_records() -> tuple[tuple[Direction, Mapping[str, Any]], ...]:
     """(direction, metadata) of every hand-written paper direction, in file order."""
-    from envs import direction_files
+    from envs.language import direction_files
 
     return tuple(direction_files.paper_directions_with_metadata())
 
@@ -284,7 +285,7 @@ def _select_paper(select: Mapping[str, Any]) -> list[Direction]:
 
 def _generate(house: House, rng: np.random.Generator, count: int, steps: tuple[int, int],
               options: Mapping[str, Any]) -> list[Direction]:
-    from envs.route_language import generate_directions
+    from envs.language.grounded import generate_directions
 
     return list(generate_directions(house, rng, count, steps=steps, **options))
 
@@ -454,6 +455,15 @@ def load_split(name: str) -> Split:
     return _build_registered(name, row)
 
 
+def resolve_split(split: Any) -> Any:
+    """A :class:`envs.tasks.episodes.Split` from a split object or a split name."""
+    if isinstance(split, str):
+        return load_split(split)
+    if not hasattr(split, "episodes") or not hasattr(split, "houses"):
+        raise TypeError(f"split must be a split name or a Split, got {type(split).__name__} {split!r}")
+    return split
+
+
 def split_digest(split: Split) -> str:
     """sha256 (hex) of everything that defines a split's episodes: houses, directions, episodes, limits."""
     body = {
@@ -589,7 +599,7 @@ def build_split(name: str, houses: Sequence[House | str | Path], directions: str
     """A split over your own houses and directions (as SUMO-RL users bring their own networks).
 
     ``houses``: House objects or house JSON files. ``directions``: a direction file (the format of
-    :mod:`envs.direction_files`) or Direction objects. ``episodes``: how many, spread evenly over the
+    :mod:`envs.language.direction_files`) or Direction objects. ``episodes``: how many, spread evenly over the
     directions (default 5 per direction). ``step_limit`` defaults to ``max(50, 3 x`` the oracle's
     longest episode``)``. Everything is checked and a bad entry is refused with a
     :class:`SplitDataError` naming it: a direction in an unknown house, a waypoint or start node that
@@ -598,8 +608,8 @@ def build_split(name: str, houses: Sequence[House | str | Path], directions: str
     direction longer than the encoder's limit. Entries of a file marked ``"split_role": "discarded"``
     are skipped.
     """
-    from agents.oracle import value_table
     from envs.language import MAX_TOKENS, load_vocabulary, tokenize
+    from envs.world.paths import value_table
 
     house_map: dict[str, House] = {}
     for item in houses:
@@ -608,7 +618,7 @@ def build_split(name: str, houses: Sequence[House | str | Path], directions: str
             raise SplitDataError(f"build_split {name!r}: two houses are named {house.name!r}")
         house_map[house.name] = house
     if isinstance(directions, (str, Path)):
-        from envs import direction_files
+        from envs.language import direction_files
 
         try:
             records = direction_files.load_direction_records(Path(directions), houses=house_map)
@@ -708,13 +718,13 @@ def with_prefixes(split: Split) -> Split:
             add(key, episode, m // (n - 1))
     return replace(split, name=f"{split.name}+prefixes", directions=MappingProxyType(directions),
                    episodes=tuple(episodes),
-                   description=f"{split.description} With every direction's proper prefixes (envs.splits.with_prefixes).")
+                   description=f"{split.description} With every direction's proper prefixes (envs.tasks.splits.with_prefixes).")
 
 
 def with_generated(split: Split, per_house: int, seed: int = 0, steps: tuple[int, int] = (1, 3),
                    starts: tuple[int, int] = (3, 5), max_route: int | None = None) -> Split:
     """``split`` with ``per_house`` more directions in each house it plays, from the grounded generator
-    (:mod:`envs.route_language`, every phrase true of its route), for training only: an augmentation
+    (:mod:`envs.language.grounded`, every phrase true of its route), for training only: an augmentation
     that the paper names as future work ("a much larger dataset"), not its protocol.
 
     Generated directions have ``steps`` steps (1 to 3 by default, whatever the split's own), only
@@ -729,8 +739,8 @@ def with_generated(split: Split, per_house: int, seed: int = 0, steps: tuple[int
     result depends on the arguments, the generator, the shipped vocabulary and the registered splits;
     ``split_digest`` of it says which set a run was trained on.
     """
-    from agents.oracle import value_table
     from envs.language import load_vocabulary, tokenize
+    from envs.world.paths import value_table
 
     if per_house < 1:
         raise ValueError(f"per_house must be >= 1, got {per_house}")
@@ -791,11 +801,11 @@ def with_generated(split: Split, per_house: int, seed: int = 0, steps: tuple[int
     return replace(split, name=f"{split.name}+generated{per_house}", directions=MappingProxyType(directions),
                    episodes=tuple(episodes),
                    description=f"{split.description} With {per_house} generated directions per house "
-                               "(envs.splits.with_generated).")
+                               "(envs.tasks.splits.with_generated).")
 
 
 def _first_unreachable(house: House, d: Direction, pose: Pose) -> str:
-    from agents.oracle import value_table
+    from envs.world.paths import value_table
 
     for i in range(1, len(d.steps) + 1):
         if value_table(house, d.waypoints[:i]).distance(pose) < 0:
@@ -809,17 +819,6 @@ def generated_splits() -> list[str]:
     return [n for n in list_splits() if split_row(n)["directions"].get("source") == "generated"]
 
 
-def build_generated_files(names: Sequence[str] | None = None) -> dict[str, int]:
-    """Write ``envs/data/generated/<split>.json.gz`` from the table rows; returns bytes per file."""
-    generated_dir().mkdir(parents=True, exist_ok=True)
-    sizes = {}
-    for name in names or generated_splits():
-        data = regenerate(name)
-        generated_file(name).write_bytes(data)
-        sizes[name] = len(data)
-    return sizes
-
-
 def stale_generated_files() -> list[str]:
     """Shipped generated files that differ from a fresh build (the generator or the table changed)."""
     return [n for n in generated_splits()
@@ -830,7 +829,7 @@ def oracle_report(name: str) -> dict[str, Any]:
     """Oracle shortest lengths over a split's episodes (alone in the house) and the load time."""
     import time
 
-    from agents.oracle import route_lengths
+    from envs.world.paths import route_lengths
 
     start = time.perf_counter()
     split = load_split(name)
@@ -839,3 +838,34 @@ def oracle_report(name: str) -> dict[str, Any]:
     return {"name": name, "load_seconds": loaded, "episodes": len(lengths), "longest": max(lengths),
             "mean": float(np.mean(lengths)), "infeasible": sum(1 for x in lengths if x < 0),
             "step_limit": split.step_limit, "suggested_step_limit": max(50, 3 * max(lengths))}
+
+
+# ------------------------------------------------------------------------------------ houses by name
+def generated_houses() -> dict[str, str]:
+    """Names of the generated houses the splits play (``gen-train-house0``, ...), each with the first
+    split of the table that holds it (its frozen copy ships inside that split's file)."""
+    found: dict[str, str] = {}
+    for split in _generating_splits():
+        for name in load_split(split).houses:
+            found.setdefault(name, split)
+    return found
+
+
+def _generating_splits() -> Iterator[str]:
+    """The splits, in table order, whose houses are generated for them."""
+    for split in list_splits():
+        row = split_row(split)
+        # a row taking another split's directions plays that split's houses, found under its own name
+        if "generate" in row["houses"] and row["directions"].get("source") != "split":
+            yield split
+
+
+def _find_generated_house(name: str) -> House | None:
+    for split in _generating_splits():  # the first split that holds it, loading no more splits than needed
+        house = load_split(split).houses.get(name)
+        if house is not None:
+            return house
+    return None
+
+
+add_house_source(HouseSource("generated, as the splits name them", _find_generated_house, generated_houses))

@@ -5,7 +5,7 @@ module wrote them once from the specs below and keeps the tools used while desig
 map (:func:`ascii_map`), shortest routes in pose space (:func:`route`, :func:`all_leg_turns`), a
 visibility check (:func:`sees`) and :func:`check_direction`, which checks a direction's ``turns`` and
 ``sees`` claims from every start pose (used by ``tests/test_direction_files.py``).
-``python -m envs.paper_build map paper-house1`` prints a map; ``python -m envs.paper_build houses
+``python -m tools.paper_build map paper-house1`` prints a map; ``python -m tools.paper_build houses
 --force`` rewrites the house files from the specs below, discarding any hand edits of the JSON (only
 while designing; edit the JSON files directly otherwise).
 
@@ -19,11 +19,11 @@ from __future__ import annotations
 import argparse
 import json
 from collections import deque
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
-from collections.abc import Iterable, Sequence
 
-from envs.house import DELTAS, OUTSIDE, House, edge_key, house_path, load_house
+from envs.world.house import DELTAS, OUTSIDE, House, edge_key, house_path, load_house
 
 Node = tuple[int, int]
 Pose = tuple[int, int, int]
@@ -445,7 +445,7 @@ def end_pose(start: Pose, actions: Sequence[str]) -> Pose:
 # ----------------------------------------------------------------------------------------- views
 def sees(house: House, pose: Pose, kind: str, min_pixels: int = 1) -> bool:
     """Whether furniture of ``kind`` is in view from ``pose`` (default camera, the project's renderer)."""
-    from envs.views import visible_furniture
+    from envs.world.views import visible_furniture
 
     seen = visible_furniture(house, [pose], min_pixels=min_pixels)[0]
     return any(house.furniture[i].kind == kind for i in seen)
@@ -520,7 +520,7 @@ def check_direction(house: House, raw: dict[str, Any], direction) -> list[str]:
                 looks.append((at_pose, kind, f"steps[{j}] from start {start}: no {kind} in view at {at_pose} ({when})"))
             pose = end_pose(pose, leg)
     if looks:
-        from envs.views import visible_furniture
+        from envs.world.views import visible_furniture
 
         unique = sorted({p for p, _, _ in looks})
         seen = dict(zip(unique, visible_furniture(house, unique)))
@@ -616,7 +616,7 @@ def write_houses(annotations: dict[int, dict[str, Any]] | None = None) -> list[P
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m envs.paper_build", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m tools.paper_build", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="cmd", required=True)
     m = sub.add_parser("map", help="print the ASCII map of a house")
     m.add_argument("house")

@@ -5,18 +5,17 @@ also ``? ! ; :``) is its own token. Apostrophes inside a word stay part of it (`
 curly apostrophes are normalised to ``'``; other characters (quotes, brackets, dashes between words)
 are separators. The vocabulary is a committed file, ``envs/data/vocab.txt``: id 0 is ``<pad>``, id 1
 ``<unk>``, then the sorted tokens of the training directions of every training split. Regenerate it
-with ``python -m envs.language build-vocab`` (a test checks that it is up to date).
+with ``python tools/build_data.py vocab`` (a test checks that it is up to date).
 """
 
 from __future__ import annotations
 
 import re
-import sys
 from collections import Counter
+from collections.abc import Iterable, Sequence
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
-from collections.abc import Iterable, Sequence
 
 import numpy as np
 
@@ -126,45 +125,3 @@ def load_vocabulary() -> Vocabulary:
 def encode(text: str, max_tokens: int = MAX_TOKENS, *, name: str | None = None) -> np.ndarray:
     """Encode with the shipped vocabulary; see :meth:`Vocabulary.encode`."""
     return load_vocabulary().encode(text, max_tokens, name=name)  # type: ignore[return-value]
-
-
-def training_texts() -> list[str]:
-    """Texts of every direction of every training split (the corpus of the vocabulary)."""
-    from envs.splits import training_directions
-
-    return [direction.text for direction in training_directions()]
-
-
-def build_vocabulary() -> Vocabulary:
-    """The vocabulary the training splits imply now (compare with the shipped file)."""
-    return Vocabulary.from_corpus(training_texts())
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m envs.language build-vocab [--check]``: regenerate (or check) envs/data/vocab.txt."""
-    import argparse
-
-    parser = argparse.ArgumentParser(prog="python -m envs.language")
-    sub = parser.add_subparsers(dest="command", required=True)
-    build = sub.add_parser("build-vocab", help="regenerate envs/data/vocab.txt from the training splits")
-    build.add_argument("--check", action="store_true", help="only report whether the file is up to date")
-    build.add_argument("--output", type=Path, default=None)
-    args = parser.parse_args(argv)
-    fresh = build_vocabulary()
-    path = args.output or vocab_path()
-    if args.check:
-        current = Vocabulary.load(path) if path.exists() else None
-        if current is not None and current.tokens == fresh.tokens:
-            print(f"{path}: up to date ({len(fresh)} tokens)")
-            return 0
-        old = set(current.tokens) if current else set()
-        print(f"{path}: out of date; added {sorted(set(fresh.tokens) - old)}, "
-              f"removed {sorted(old - set(fresh.tokens))}")
-        return 1
-    fresh.save(path)
-    print(f"wrote {path}: {len(fresh)} tokens")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

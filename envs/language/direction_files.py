@@ -36,14 +36,14 @@ against the house. Vocabulary is not checked here (that is :mod:`envs.language`'
 from __future__ import annotations
 
 import json
+from collections.abc import Callable, Mapping
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 from typing import Any
-from collections.abc import Callable, Mapping
 
-from envs.directions import Direction, Step
-from envs.house import House, load_house
+from envs.language.directions import Direction, Step
+from envs.world.house import House, load_house
 
 Node = tuple[int, int]
 Pose = tuple[int, int, int]

@@ -22,8 +22,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from envs.catalog import (
-    CEILING, CEILING_HEIGHT, CLASS_ID, DOOR_FRAME, DOOR_HEIGHT, FLOOR, ROBOT, ROBOT_HEIGHT, ROBOT_RADIUS, WALL,
+from envs.world.catalog import (
+    CEILING,
+    CEILING_HEIGHT,
+    CLASS_ID,
+    DOOR_FRAME,
+    DOOR_HEIGHT,
+    FLOOR,
+    ROBOT,
+    ROBOT_HEIGHT,
+    ROBOT_RADIUS,
+    WALL,
 )
 
 # Forward unit vectors (x, y) per heading: north = -y, east = +x, south = +y, west = -x.

@@ -21,7 +21,7 @@ route, which after the first door does not depend on the start pose):
 - ``take the second left``: counted along the straight run ahead of the robot (an opening beside
   its start node, such as the door it came through, is not counted), the turn node lies in the
   second opening (maximal run of wall-free edges) on the left.
-- ``until you see the X``: an X is visible (``envs.views.visible_furniture``) from the pose where the
+- ``until you see the X``: an X is visible (``envs.world.views.visible_furniture``) from the pose where the
   step ends and from no earlier pose of that run.
 - ``the door in front of you``: the run is straight from the point where it is said to the door edge.
 - ``until you hit the wall``: the edge ahead of the end node is a wall.
@@ -40,14 +40,14 @@ from __future__ import annotations
 import re
 import weakref
 from collections import deque
-from dataclasses import dataclass, field
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from envs.catalog import FURNITURE, ROOM_TYPES
-from envs.directions import Direction, Step
-from envs.house import DELTAS, OUTSIDE, House
+from envs.language.directions import Direction, Step
+from envs.world.catalog import FURNITURE, ROOM_TYPES
+from envs.world.house import DELTAS, OUTSIDE, House
 
 Node = tuple[int, int]
 Pose = tuple[int, int, int]
@@ -369,14 +369,14 @@ _KIND_INDEX = {kind.name: i for i, kind in enumerate(FURNITURE)}
 def visible_kinds_table(house: House, camera=None) -> np.ndarray | None:
     """bool [rows, cols, 4, len(FURNITURE)]: a piece of that kind is in view from the pose.
 
-    From ``envs.views.visible_furniture`` over every walkable pose, memoised per (house, camera);
+    From ``envs.world.views.visible_furniture`` over every walkable pose, memoised per (house, camera);
     ``None`` when the renderer is not available (then no "see" phrase is generated).
     """
     per_house = _VISIBLE.setdefault(house, {})
     if camera in per_house:
         return per_house[camera]
     try:
-        from envs.views import all_poses, visible_furniture
+        from envs.world.views import all_poses, visible_furniture
     except ImportError:
         per_house[camera] = None
         return None

@@ -1,6 +1,6 @@
 """The rules of the world as plain numpy: K house slots x N robots, no API glue.
 
-Every face of the benchmark (``envs.parallel``, ``envs.single``, ``envs.batched``) drives one
+Every face of the benchmark (``envs.faces.parallel``, ``envs.faces.single``, ``envs.faces.batched``) drives one
 :class:`Engine`; the engine knows houses, directions, poses and views, never Gymnasium or PettingZoo.
 
 Layout. Robot ``b = k * N + i`` is robot ``i`` of house slot ``k``. Each slot holds one house (an index
@@ -12,7 +12,7 @@ episode statistics stay readable until the slot starts a new episode.
 Views. The static view tables of all houses are flattened into one table of every walkable pose
 (plus one blank view for idle slots), so a single ``np.take`` gathers all robots' views. Other robots
 are drawn in only for the (viewer, other) pairs whose offset has a visible sprite
-(:class:`envs.views.RobotSprites`); walls and furniture occlude them by a per-pixel depth test.
+(:class:`envs.world.views.RobotSprites`); walls and furniture occlude them by a per-pixel depth test.
 
 Rules (one call to :meth:`Engine.step`, all active robots simultaneously):
 
@@ -44,15 +44,15 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
-from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
-from envs.catalog import NUM_CLASSES, ROBOT
-from envs.directions import Direction
-from envs.house import DELTAS, House
+from envs.language.directions import Direction
+from envs.world.catalog import NUM_CLASSES, ROBOT
+from envs.world.house import DELTAS, House
 
 LEFT, FORWARD, RIGHT = 0, 1, 2
 NUM_ACTIONS = 3
@@ -161,8 +161,8 @@ class Engine:
     direction an episode may follow (episodes name one by index). ``encode(direction) -> int64 [L]``
     gives the instruction tokens; each direction is encoded once, at construction.
     ``view_tables``: one table per house with ``semantic`` uint8 / ``depth`` float32
-    ``[rows, cols, 4, H, W]`` (default: :func:`envs.views.view_table`); ``sprites``: a
-    :class:`envs.views.RobotSprites`, or ``None`` to draw no robots.
+    ``[rows, cols, 4, H, W]`` (default: :func:`envs.world.views.view_table`); ``sprites``: a
+    :class:`envs.world.views.RobotSprites`, or ``None`` to draw no robots.
     """
 
     def __init__(
@@ -192,8 +192,8 @@ class Engine:
             if d.house not in house_index:
                 raise ValueError(f"direction {d.id!r} is in house {d.house!r}, which the engine was not given")
         if view_tables is None or sprites == "default":
-            from envs.render import Camera
-            from envs.views import robot_sprites, view_table
+            from envs.world.render import Camera
+            from envs.world.views import robot_sprites, view_table
 
             camera = Camera() if camera is None else camera
             if view_tables is None:

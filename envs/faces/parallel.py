@@ -13,27 +13,27 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils import wrappers
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 
-from envs.catalog import ROOM_TYPES
-from envs.engine import NUM_ACTIONS, Engine, check_action, stats_dict
-from envs.single import (
+from envs.faces.common import (
     RENDER_MODES,
     default_camera,
     option_index,
     render_house,
     reset_options,
-    resolve_split,
     robot_observation_space,
 )
+from envs.faces.engine import NUM_ACTIONS, Engine, check_action, stats_dict
+from envs.tasks.splits import resolve_split
+from envs.world.catalog import ROOM_TYPES
 
 _DOC = """PettingZoo environment: N robots share one house, each following its own direction.
 
 ``envs.parallel_env(split, robots=N)`` or ``pettingzoo.make("parallel", "FollowNet/<split>", robots=N)``
-(after ``import envs``); ``envs.parallel.env(split)`` / ``pettingzoo.make("aec", "FollowNet/<split>")``
+(after ``import envs``); ``envs.faces.parallel.env(split)`` / ``pettingzoo.make("aec", "FollowNet/<split>")``
 for the AEC version.
 
 | | |
 |---|---|
-| Import | ``from envs.parallel import parallel_env`` |
+| Import | ``from envs.faces.parallel import parallel_env`` |
 | Actions | Discrete |
 | Parallel API | Yes |
 | Manual control | No |
@@ -66,7 +66,7 @@ split's seed (no clock-based seeds).
 ## Observations
 
 First-person, from cached static views with the other robots drawn in (class ``robot``):
-``semantic`` [H, W] semantic class ids (``envs.catalog.SEMANTIC_CLASSES``), ``depth`` [H, W] z-depth
+``semantic`` [H, W] semantic class ids (``envs.world.catalog.SEMANTIC_CLASSES``), ``depth`` [H, W] z-depth
 in metres, ``instruction`` [64] the direction's tokens (``envs.language``) padded with 0. Nothing
 privileged (pose, house, waypoints) is in an observation; the direction text is in the robot's
 info at reset (``info["direction"]``, also ``episode_id``, its index in the split, ``split``, the
@@ -92,7 +92,7 @@ reveals the waypoints: it is meant for a centralised critic, never for a policy.
 
 0 turn left 90 degrees, 1 move forward one node, 2 turn right 90 degrees. A forward move into a
 wall, furniture, or a node another robot holds (and does not leave) or also claims this step is
-refused (a bump); see ``envs.engine``. Bad actions (outside {0, 1, 2}, non-integral floats, NaN,
+refused (a bump); see ``envs.faces.engine``. Bad actions (outside {0, 1, 2}, non-integral floats, NaN,
 bools), unknown robot ids, missing actions of live robots and actions for robots whose episode
 ended raise ``ValueError`` naming the robot and the value.
 
@@ -106,12 +106,12 @@ episode terminates at the final waypoint; it is truncated after the split's step
 
 ``parallel_env(split, robots=None, render_mode=None, max_cycles=None, camera=None, vocabulary=None)``
 
-- ``split``: a split name (table below) or an ``envs.directions.Split``.
+- ``split``: a split name (table below) or an ``envs.tasks.episodes.Split``.
 - ``robots``: robots per house (default: the split's ``robots``).
-- ``render_mode``: ``"rgb_array"`` (top-down picture, ``envs.topdown``) or ``"human"`` (opens a
+- ``render_mode``: ``"rgb_array"`` (top-down picture, ``envs.world.topdown``) or ``"human"`` (opens a
   matplotlib figure and redraws it at every step).
 - ``max_cycles``: truncate episodes after this many steps (default: the split's step limit).
-- ``camera``: an ``envs.render.Camera`` (default 32 x 32 pixels, 90 degrees, 1 m high).
+- ``camera``: an ``envs.world.render.Camera`` (default 32 x 32 pixels, 90 degrees, 1 m high).
 - ``vocabulary``: an ``envs.language.Vocabulary`` (default: the shipped one).
 
 ## Splits
@@ -126,7 +126,7 @@ episode terminates at the final waypoint; it is truncated after the split's step
 
 def _split_table() -> str:
     try:
-        from envs.splits import list_splits, split_row
+        from envs.tasks.splits import list_splits, split_row
 
         rows = ["| Split | Role | Robots | Step limit | Description |", "|---|---|---|---|---|"]
         for name in list_splits():

@@ -56,8 +56,8 @@ mode draws nothing) and sets ``np_random_seed`` to -1, as Gymnasium does.
 from __future__ import annotations
 
 import sys
-from typing import Any
 from collections.abc import Callable, Mapping
+from typing import Any
 
 import gymnasium
 import numpy as np
@@ -65,8 +65,9 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from envs.engine import NUM_ACTIONS, Engine, check_action_array, outcome_of
-from envs.single import default_camera, reset_options, resolve_split, robot_observation_space
+from envs.faces.common import default_camera, reset_options, robot_observation_space
+from envs.faces.engine import NUM_ACTIONS, Engine, check_action_array, outcome_of
+from envs.tasks.splits import resolve_split
 
 MODES = ("train", "eval")
 _START_TRIES = 16

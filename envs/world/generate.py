@@ -1,6 +1,6 @@
 """Procedural houses: floor plans, room types, doors and furniture drawn from a numpy Generator.
 
-``generate_house(rng, rooms=..., size=..., layout=...)`` builds a :class:`envs.house.House` in four
+``generate_house(rng, rooms=..., size=..., layout=...)`` builds a :class:`envs.world.house.House` in four
 steps, each drawing only from the generator it is given (so one seed gives one house, bit for bit):
 
 1. **Layout**: the grid is cut into hallway(s) and rectangular rooms by one of four families
@@ -23,12 +23,12 @@ steps, each drawing only from the generator it is given (so one seed gives one h
 3. **Doors**: a spanning tree over the rooms' shared walls (hallway links first; bathrooms, laundry
    and storage as dead ends), open passages between living room, dining room and kitchen, and a
    few extra doors so that some rooms have two.
-4. **Furniture** from :data:`envs.catalog.FURNITURE` by room type: against-wall kinds flush with a
+4. **Furniture** from :data:`envs.world.catalog.FURNITURE` by room type: against-wall kinds flush with a
    wall (rotated to face into the room), others free standing. A piece never touches a cell next to
    a door or opening, never disconnects the walkable nodes of its room, and every room keeps at
    least half of its nodes free.
 
-``python -m envs.generate --seed 3 --rooms 8 -o house.json`` writes one house and prints a summary.
+``python -m envs.world.generate --seed 3 --rooms 8 -o house.json`` writes one house and prints a summary.
 """
 
 from __future__ import annotations
@@ -39,13 +39,13 @@ import json
 import math
 import sys
 from collections import deque
-from dataclasses import dataclass
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
-from envs.catalog import FURNITURE, FURNITURE_BY_NAME, ROOM_TYPES
-from envs.house import House
+from envs.world.catalog import FURNITURE, FURNITURE_BY_NAME, ROOM_TYPES
+from envs.world.house import House
 
 GENERATOR_VERSION = 1
 LAYOUTS: tuple[str, ...] = ("spine", "bsp", "lshape", "openplan")
@@ -1019,7 +1019,7 @@ def generate_house(rng: np.random.Generator, *, rooms: int | None = None, size: 
         }
         digest = hashlib.sha1(json.dumps(data, sort_keys=True).encode()).hexdigest()[:8]
         data["name"] = name if name is not None else f"gen-{digest}"
-        return House.from_dict(data, source="envs.generate")
+        return House.from_dict(data, source="envs.world.generate")
     if asked:
         raise ValueError(f"layout={layout!r} cannot fit rooms={n_rooms} into rows={n_rows}, cols={n_cols}; "
                          "try another layout, size or room count")
@@ -1036,8 +1036,8 @@ def summary(house: House) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m envs.generate --seed 3 [--rooms 8] [-o house.json]``: write one house."""
-    parser = argparse.ArgumentParser(prog="python -m envs.generate", description="Generate a procedural house.")
+    """``python -m envs.world.generate --seed 3 [--rooms 8] [-o house.json]``: write one house."""
+    parser = argparse.ArgumentParser(prog="python -m envs.world.generate", description="Generate a procedural house.")
     parser.add_argument("--seed", type=int, default=0, help="seed of numpy.random.default_rng")
     parser.add_argument("--rooms", type=int, default=None, help=f"{MIN_ROOMS}..{MAX_ROOMS}, hallways included")
     parser.add_argument("--size", choices=list(SIZES), default=None)
