@@ -35,6 +35,12 @@ import numpy as np
 import torch
 
 from agents.base import REFERENCE_AGENTS
+from agents.follownet import FollowNet, LanguageCache, encode_instructions
+from agents.replay import ReplayBuffer
+from agents.train import AGENTS, Args, act, naive_td_update, target_language, td_update, train
+from envs.faces.batched import batched_env
+from envs.tasks.splits import load_split
+from envs.world.catalog import NUM_CLASSES
 
 #: The speed target's reference (issue 6): a naive update took about this long on its machine.
 ISSUE_NAIVE_SECONDS = 0.022
@@ -56,9 +62,6 @@ def update_phases(online, target, optimizer, batches: list[dict], cache, double_
                   ) -> dict[str, float]:
     """Median seconds of each phase of the serial optimised update (``agents.train.td_update``),
     each timed alone over ``batches``: what a speed-up of one phase can win at most."""
-    from agents.follownet import encode_instructions
-    from agents.train import _target_language
-
     it = iter(range(10**9))
 
     def batch():
@@ -88,7 +91,7 @@ def update_phases(online, target, optimizer, batches: list[dict], cache, double_
         inverse, length = b["inverse"], b["tokens"].shape[1]
         leaves = [t.detach().requires_grad_() for t in (v_s, v_d, outputs, final)]
         with torch.no_grad():
-            target.head(v_s, v_d, _target_language(target, b, cache), inverse, length)
+            target.head(v_s, v_d, target_language(target, b, cache), inverse, length)
             if double_q:
                 online.head(v_s, v_d, (outputs, final, mask), inverse, length)
         q, _ = online.head(leaves[0], leaves[1], (leaves[2], leaves[3], mask), inverse, length)
@@ -114,6 +117,10 @@ def update_phases(online, target, optimizer, batches: list[dict], cache, double_
     return out
 
 
+#: Env steps the timed training loop plays before its first update.
+LOOP_LEARNING_STARTS = 2_000
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark and print its numbers."""
     parser = argparse.ArgumentParser(prog="python -m agents.bench_train", description=__doc__.split("\n\n")[0])
@@ -125,13 +132,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--loop-steps", type=int, default=20_000, help="env steps of the short training run")
     parser.add_argument("--agent", default="follownet", choices=list(REFERENCE_AGENTS))
     ns = parser.parse_args(argv)
-
-    import envs  # noqa: F401
-    from agents.follownet import FollowNet, LanguageCache
-    from agents.train import AGENTS, Args, ReplayBuffer, act, naive_td_update, td_update, train
-    from envs.faces.batched import batched_env
-    from envs.tasks.splits import load_split
-    from envs.world.catalog import NUM_CLASSES
+    for key, value, least in (("--loop-steps", ns.loop_steps, LOOP_LEARNING_STARTS + 1), ("--updates", ns.updates, 3),
+                              ("--houses", ns.houses, 1), ("--robots", ns.robots, 1), ("--threads", ns.threads, 1)):
+        if value < least:  # the loop learns from step LOOP_LEARNING_STARTS: fewer steps time no update
+            parser.error(f"{key} must be at least {least:,}, got {value:,}")
 
     torch.set_num_threads(max(1, ns.threads // 2))  # as the trainer: per branch
     split_name = ns.split
@@ -237,7 +241,7 @@ def main(argv: list[str] | None = None) -> int:
     # -- the real loop, briefly
     with tempfile.TemporaryDirectory() as tmp:
         args = Args(agent=ns.agent, split=split_name, eval_split=split_name, seed=0, total_steps=ns.loop_steps,
-                    houses=ns.houses, robots=ns.robots, learning_starts=2_000, eval_every=10**9,
+                    houses=ns.houses, robots=ns.robots, learning_starts=LOOP_LEARNING_STARTS, eval_every=10**9,
                     checkpoint_every=10**9, log_every=10**9, out=tmp, progress=False, tensorboard=False,
                     threads=ns.threads, buffer_size=50_000)
         t0 = time.perf_counter()

@@ -723,7 +723,7 @@ def _reference_name(attention: bool) -> str:
 
 def checkpoint_file(agent: str, family: str, seed: int) -> str:
     """File name (in :data:`CHECKPOINT_DIR`) of a per-seed reference checkpoint:
-    ``<agent>-<family>-s<seed>.pt`` (families: benchmark.reference.FAMILIES)."""
+    ``<agent>-<family>-s<seed>.pt`` (families: results/experiments.json)."""
     return f"{agent}-{family}-s{int(seed)}.pt"
 
 

@@ -43,7 +43,7 @@ from torch.nn import functional as F
 
 from agents.imitation import IL_AGENTS, ILConfig, RecurrentAgent, RecurrentFollowNet, describe, save_il_checkpoint
 from agents.imitation_data import Episodes, collect, training_stream
-from agents.train import Logger, dataclass_parser, rng_state
+from agents.runs import Logger, ResumeRefused, dataclass_parser, progress_bar, restore_rng, rng_state
 
 STATE_FORMAT = "follownet-imitate-state-v1"
 #: Held-out splits of the curve (their first ``--eval-episodes`` episodes each).
@@ -300,7 +300,8 @@ def held_out(model: RecurrentFollowNet, episodes: int, out: Path | None = None) 
 
 
 # -------------------------------------------------------------------------------------- checkpoints
-def _config(args: Args) -> ILConfig:
+def model_config(args: Args) -> ILConfig:
+    """The network configuration of a run (its agent, memory size and the shipped vocabulary)."""
     from envs.language import load_vocabulary
     from envs.world.catalog import NUM_CLASSES
 
@@ -312,10 +313,6 @@ def _metadata(args: Args, frames: int, updates: int, data: Episodes) -> dict[str
     return {"agent": args.agent, "trainer": "agents.imitate", "frames": int(frames), "updates": int(updates),
             "seed": int(args.seed), "episodes": len(data), "unique_frames": data.frames,
             "args": {k: v for k, v in asdict(args).items() if k in FIXED or k == "frames"}}
-
-
-class ResumeRefused(ValueError):
-    """``<out>/state.pt`` is not a state this run can continue (the message names the option)."""
 
 
 def _check_resume(saved: dict[str, Any], args: Args, path: Path) -> None:
@@ -359,14 +356,14 @@ def train(args: Args, stop_at: int | None = None, splits: list[Any] | None = Non
 
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
-    model = RecurrentFollowNet(_config(args))
+    model = RecurrentFollowNet(model_config(args))
     optimizer = torch.optim.Adam(model.parameters(), lr=args.learning_rate)
     batches = Batches(data.length, args.batch_episodes)
     frames = updates = dagger_done = 0
     if state is not None:
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
-        rng.bit_generator.state = state["rng"]
+        restore_rng(rng, state["rng"])
         torch.set_rng_state(state["torch_rng"])
         batches.load_state(state["queue"])
         frames, updates, dagger_done = int(state["frames"]), int(state["updates"]), int(state["dagger_done"])
@@ -375,12 +372,9 @@ def train(args: Args, stop_at: int | None = None, splits: list[Any] | None = Non
     vocabulary = list(load_vocabulary().tokens)
     total = args.frames if stop_at is None else min(args.frames, stop_at)
     share = args.frames // (args.dagger_rounds + 1)
-    bar = None
+    bar = progress_bar(args.progress, total=args.frames, initial=frames, desc=f"{args.agent} s{args.seed}",
+                       unit="frame", file=sys.stderr, dynamic_ncols=True, mininterval=1.0)
     if args.progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=args.frames, initial=frames, desc=f"{args.agent} s{args.seed}", unit="frame", file=sys.stderr,
-                   dynamic_ncols=True, mininterval=1.0)
         print(f"{describe(model)}; {len(data)} episodes, {data.frames} frames", file=sys.stderr)
 
     def checkpoint() -> None:
@@ -427,8 +421,7 @@ def train(args: Args, stop_at: int | None = None, splits: list[Any] | None = Non
         window_loss.append(loss)
         window_acc.append(accuracy)
         window_frames += n
-        if bar is not None:
-            bar.update(n)
+        bar.update(n)
         if frames // args.log_every != (frames - n) // args.log_every:
             now = time.perf_counter()
             logger.log(frames, updates, {"losses/bc_loss": float(np.mean(window_loss)),
@@ -438,14 +431,12 @@ def train(args: Args, stop_at: int | None = None, splits: list[Any] | None = Non
         if args.eval_every and frames // args.eval_every != (frames - n) // args.eval_every:
             values = held_out(model, args.eval_episodes, out)
             logger.log(frames, updates, values)
-            if bar is not None:
-                bar.set_postfix_str(f"held-out full {values['eval/full_success']:.2f}", refresh=False)
+            bar.set_postfix_str(f"held-out full {values['eval/full_success']:.2f}", refresh=False)
         if frames // args.checkpoint_every != (frames - n) // args.checkpoint_every:
             checkpoint()
     checkpoint()
     logger.close()
-    if bar is not None:
-        bar.close()
+    bar.close()
     return {"frames": frames, "updates": updates, "wall_time": time.perf_counter() - started,
             "episodes": len(data), "unique_frames": data.frames}
 

@@ -126,7 +126,7 @@ def training_stream(seed: int = 0, new_houses: int = 48, per_new_house: int = 60
     from envs.language import load_vocabulary, tokenize
     from envs.language.grounded import LEXICONS, generate_directions
     from envs.tasks.episodes import Episode, Split
-    from envs.tasks.splits import _train_starts, load_split, start_nodes
+    from envs.tasks.splits import train_starts, load_split, start_nodes
     from envs.world.generate import generate_house
 
     if family not in ("gen", "paper", "all"):
@@ -182,7 +182,7 @@ def training_stream(seed: int = 0, new_houses: int = 48, per_new_house: int = 60
                 key = f"il/{house.name}/{kept:03d}"
                 directions[key] = replace(d, id=key, house=house.name)
                 taken_texts.add(words)
-                pairs += [(house.name, key, tuple(p)) for p in _train_starts(rng, nodes, starts[0], starts[1], 0.0)]
+                pairs += [(house.name, key, tuple(p)) for p in train_starts(rng, nodes, starts[0], starts[1], 0.0)]
                 kept += 1
             if kept >= count:
                 break

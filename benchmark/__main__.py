@@ -32,7 +32,7 @@ COMMANDS: dict[str, str] = {
     "replay": "benchmark.replay",
     "baselines": "benchmark.baselines",
     "reference": "benchmark.reference",
-    "controls": "benchmark.controls",
+    "controls": "benchmark.controls_cli",
     "learning": "benchmark.learning",
     "phrasing": "benchmark.phrasing",
     "failures": "benchmark.failures",

@@ -26,7 +26,7 @@ import torch
 
 
 def main(argv: list[str] | None = None) -> int:
-    from agents.imitate import Args, Batches, _config, batch_tensors, bc_update, streams
+    from agents.imitate import Args, Batches, model_config, batch_tensors, bc_update, streams
     from agents.imitation import IL_AGENTS, RecurrentFollowNet
     from agents.imitation_data import collect
     from benchmark.bench_env import batched_rate
@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
           f"(the oracle is {100 * (1 - label_rate / env_rate):.0f}% of collection)")
     defaults = Args(agent=args.agent)
     torch.manual_seed(0)
-    model = RecurrentFollowNet(_config(defaults))
+    model = RecurrentFollowNet(model_config(defaults))
     optimizer = torch.optim.Adam(model.parameters(), lr=defaults.learning_rate)
     batches, rng = Batches(data.length, defaults.batch_episodes), np.random.default_rng(0)
     bc_update(model, optimizer, batch_tensors(data, batches.next(rng)), defaults.max_grad_norm)  # warm-up

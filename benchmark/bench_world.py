@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from envs.world.render import Camera, render_views
-from envs.world.views import _build_table, all_poses, composite_robots, robot_sprites
+from envs.world.views import build_view_table, all_poses, composite_robots, robot_sprites
 
 
 def _median_seconds(fn: Callable[[], object], repeats: int) -> float:
@@ -94,8 +94,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     for house in houses:
         poses = all_poses(house)
         rays = len(poses) * camera.width * camera.height
-        seconds = _median_seconds(lambda: _build_table(house, camera), repeats)
-        table = _build_table(house, camera)
+        seconds = _median_seconds(lambda: build_view_table(house, camera), repeats)
+        table = build_view_table(house, camera)
         rows, cols = house.grid_shape
         print(f"{house.name}: {rows}x{cols} nodes, {len(poses)} poses, {len(house.wall_segments)} wall segments, "
               f"{len(house.furniture)} furniture: all views rendered and cached in {seconds:.3f} s "
@@ -115,7 +115,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     sprites = robot_sprites(camera)
     print(f"robot sprites: built in {time.perf_counter() - start:.2f} s, reach {sprites.reach}, "
           f"{sprites.nbytes / 2**20:.1f} MiB")
-    table = _build_table(house, camera)
+    table = build_view_table(house, camera)
     rng = np.random.default_rng(0)
     pairs = 4096
     viewers = poses[rng.integers(0, len(poses), pairs)]

@@ -23,16 +23,14 @@ substitutes. Every episode's substitute is drawn, and checked, before anything i
 shown text goes to the agent's ``reset`` info (``info["direction"]``) and its tokens to every
 observation's ``instruction``; records get ``language`` (the control) and ``shown`` (the text
 shown). ``python -m benchmark.evaluate --language swap ...`` runs one; ``python -m benchmark
-controls`` the reference agents (:mod:`benchmark.tables` writes ``results/tables/language_controls.md``).
+controls`` the reference agents (:mod:`benchmark.controls_cli`; :mod:`benchmark.tables` writes
+``results/tables/language_controls.md``).
 A vision-only control (no words at all) is not offered: the reference networks attend over the
 direction's tokens and have no meaning for an empty one.
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
-from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -45,9 +43,7 @@ __all__ = [
     "ShownDirections",
     "check_control",
     "controlled_out",
-    "main",
     "reference_log",
-    "run_controls",
 ]
 
 #: The language an agent is shown; ``given`` is the normal evaluation.
@@ -132,57 +128,3 @@ def reference_log(results: str | Path, language: str, name: str, split: str, see
     language (the leaderboard's), ``logs/controls/<control>/<name>/<split>/s<seed>/`` under a control."""
     base = Path(results) / "logs" / ("" if language == "given" else f"controls/{language}")
     return base / name / split / f"s{seed}" / "episodes.jsonl.gz"
-
-
-def run_controls(results: str | Path = "results", splits: Sequence[str] | None = None, family: str = "paper",
-                 languages: Sequence[str] = ("swap", "shuffle"), agents: Sequence[str] | None = None,
-                 seeds: Sequence[int] | None = None, progress: bool = False
-                 ) -> Iterator[tuple[str, int, str, str, dict, float]]:
-    """Evaluate the reference checkpoints of ``family`` (as on the leaderboard: epsilon 0.05, greedy for the
-    imitation family) under
-    each control of ``languages`` on ``splits`` (default :data:`CONTROL_SPLITS`), storing each log at
-    :func:`reference_log`; yields ``(name, seed, split, language, summary, seconds)``. The arguments
-    are checked (a ``ValueError``, ``KeyError`` or ``FileNotFoundError``) on the call, before anything is played."""
-    from benchmark.reference import run_reference
-
-    languages = [check_control(language) for language in languages]
-    if "given" in languages:
-        raise ValueError("the given language is the leaderboard's: python -m benchmark reference plays it")
-    runs = [(language, run_reference(results, CONTROL_SPLITS if splits is None else splits, family, progress,
-                                     agents=agents, seeds=seeds, language=language)) for language in languages]
-    return ((name, seed, split, language, summary, seconds)
-            for language, rows in runs for name, seed, split, summary, seconds in rows)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m benchmark controls``: the reference agents under the language controls."""
-    from agents.base import REFERENCE_AGENTS
-    from benchmark.evaluate import summary_row
-    from benchmark.reference import FAMILIES
-
-    parser = argparse.ArgumentParser(prog="python -m benchmark controls", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--family", default="paper", choices=tuple(FAMILIES),
-                        help="training family of the checkpoints (default: paper, the full-budget ones)")
-    parser.add_argument("--splits", nargs="+", default=None, help=f"default: {' '.join(CONTROL_SPLITS)}")
-    parser.add_argument("--languages", nargs="+", default=["swap", "shuffle"], choices=LANGUAGE_CONTROLS[1:],
-                        help="controls to play (default: both)")
-    parser.add_argument("--agents", nargs="+", default=None, choices=tuple(REFERENCE_AGENTS), help="default: both")
-    parser.add_argument("--seeds", nargs="+", type=int, default=None, help="training seeds (default: every one shipped)")
-    parser.add_argument("--results", default="results")
-    parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=False,
-                        help="show a progress bar on stderr (default: hidden; --progress shows it)")
-    args = parser.parse_args(argv)
-    try:  # only the arguments' checks: an error while playing keeps its traceback
-        rows = run_controls(args.results, args.splits, args.family, args.languages, args.agents, args.seeds,
-                            args.progress)
-    except (FileNotFoundError, ValueError, KeyError) as error:
-        message = error.args[0] if isinstance(error, KeyError) and error.args else error
-        print(f"error: {' '.join(str(message).split())}", file=sys.stderr)
-        return 2
-    for name, seed, split, language, summary, seconds in rows:
-        print(summary_row(split, f"{name} s{seed} {language}", summary, seconds), flush=True)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -19,7 +19,7 @@ one row per direction. Coverage is measured against the training split of the ep
 (``paper-train-v0`` for the paper houses, ``gen-train-v0`` for the generated training houses), so it
 describes an agent trained on that split; an agent trained elsewhere never drove those routes, and
 its row is marked (``trained_on`` names each agent's training split; by default the reference
-agents', :func:`benchmark.reference.trained_on`).
+agents', :meth:`benchmark.experiments.Experiments.trained_on`).
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ from collections import defaultdict
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
+from benchmark.experiments import load_experiments
 from envs.tasks.splits import training_splits
 
 __all__ = ["BANDS", "DETAIL_MAX", "coverage", "coverage_table", "training_moves"]
@@ -119,7 +120,7 @@ def coverage_table(groups: Groups, sort_key: Callable[[str], Any] = str,
     logs have one (``follownet-gen`` for ``follownet`` on the generated houses).
     """
     if trained_on is None:
-        from benchmark.reference import trained_on
+        trained_on = load_experiments().trained_on
     train = set(training_splits())
     records = _training_records(groups, train)
     moves = training_moves(records)

@@ -65,20 +65,32 @@ raises :class:`AgentError` with the agent's own message and the innermost frame 
 (``file.py:LINE in func``), chained to the agent's exception (``raise ... from error``), so the
 full traceback is there in Python. Episodes finished before that stay in ``episodes.jsonl``;
 ``resume=True`` (``--resume``) keeps them and replays every round that is not completely finished
-(a round's companions must be replayed together), keeping the first record of each episode. The
-CLI prints one line and exits with status 2, without a traceback, for these and for bad arguments
-(an unknown split or agent, a bad log, a negative seed, ...); any other exception is a bug and
-keeps its traceback.
+(a round's companions must be replayed together), keeping the first record of each episode. A
+``reset``/``act`` call that takes longer than ``step_timeout`` seconds (``--step-timeout``, default
+:data:`DEFAULT_STEP_TIMEOUT`; enforced by ``SIGALRM`` in the main thread) and a call to
+``sys.exit`` in the agent are an :class:`AgentError` too. The CLI prints one line and exits with
+status 2, without a traceback, for these and for bad arguments (an unknown split or agent, a bad
+log, a negative seed, a folder that cannot be written, ...); Ctrl-C prints one line saying how many
+finished episodes are kept and exits with 130; any other exception is a bug and keeps its traceback.
+
+The output folder. ``out`` is locked while a run writes there (``out/.lock``, which holds the
+writer's pid): a second run on it raises :class:`RunInUseError` at once. ``summary.json`` exists
+only while it describes the log: it is removed before any episode is played and written at the end.
 """
 
 from __future__ import annotations
 
+import contextlib
+import copy
 import dataclasses
 import json
 import math
+import os
+import signal
 import sys
+import threading
 import types
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -102,10 +114,12 @@ from envs.tasks.episodes import fixed_rounds
 __all__ = [
     "DEFAULT_RUNS",
     "MAX_HOUSES",
+    "DEFAULT_STEP_TIMEOUT",
     "AgentError",
     "EvaluateArgumentError",
     "Report",
     "RunExistsError",
+    "RunInUseError",
     "evaluate",
     "main",
     "package_version",
@@ -114,6 +128,9 @@ __all__ = [
 
 DEFAULT_RUNS = Path("results") / "runs"
 MAX_HOUSES = 64
+#: Seconds one ``reset`` or ``act`` call of the agent may take (``--step-timeout``; 0 or None: no limit).
+DEFAULT_STEP_TIMEOUT = 60.0
+LOCK_FILE = ".lock"
 _FALLBACK_VERSION = "0.1.0"
 
 
@@ -127,6 +144,15 @@ class EvaluateArgumentError(ValueError):
 
 class RunExistsError(FileExistsError):
     """``out`` holds finished episodes and neither ``resume`` nor ``overwrite`` was given."""
+
+
+class RunInUseError(RuntimeError):
+    """Another evaluation holds ``out`` (its lock); the message names the folder and that process's pid."""
+
+
+class _AgentTimeout(BaseException):
+    """Raised inside an agent's call when ``step_timeout`` expires (a BaseException: an agent's own
+    ``except Exception`` does not swallow it)."""
 
 
 def package_version() -> str:
@@ -221,6 +247,74 @@ def _innermost(error: BaseException) -> str:
     return where_raised(error) or "(no traceback)"
 
 
+@contextlib.contextmanager
+def _locked(out: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``out`` (``out/.lock``, with this process's pid) while a run writes there.
+
+    Creating the folder and the lock file also checks, before anything is played, that ``out`` can be
+    written: an ``OSError`` (a file in the way, no permission) is raised here, not mid-run.
+    """
+    try:
+        import fcntl
+    except ImportError:  # no flock on this platform: runs are not locked
+        yield
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / LOCK_FILE, "a+") as handle:
+        try:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.seek(0)
+            pid = handle.read().strip() or "?"
+            raise RunInUseError(f"{out} is in use by pid {pid}: another evaluation writes there (wait for it, "
+                                "or pass another --out)") from None
+        handle.seek(0)
+        handle.truncate()
+        handle.write(f"{os.getpid()}\n")
+        handle.flush()
+        try:
+            yield
+        finally:
+            handle.seek(0)
+            handle.truncate()  # the file stays (removing it would let a waiting run lock a deleted file)
+            fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
+
+
+class _AgentCall:
+    """Calls into the agent under ``timeout`` seconds each (SIGALRM; the main thread only, else no limit),
+    turning what the agent raises into :class:`AgentError` with ``where`` (what the call was doing)."""
+
+    def __init__(self, name: str, timeout: float | None) -> None:
+        self.name = name
+        self.timeout = float(timeout) if timeout else 0.0
+        self.armed = self.timeout > 0 and hasattr(signal, "setitimer") and \
+            threading.current_thread() is threading.main_thread()
+
+    def __call__(self, method: str, fn: Callable[[Any], Any], arg: Any, where: str) -> Any:
+        previous = None
+        if self.armed:
+            def expire(signum: int, frame: Any) -> None:
+                raise _AgentTimeout()
+
+            previous = signal.signal(signal.SIGALRM, expire)
+            signal.setitimer(signal.ITIMER_REAL, self.timeout)
+        try:
+            return fn(arg)
+        except _AgentTimeout:
+            raise AgentError(f"agent {self.name!r} did not return from {method}() within {self.timeout:g} s "
+                             f"(--step-timeout) {where}") from None
+        except SystemExit as error:
+            raise AgentError(f"agent {self.name!r} called sys.exit({error.code!r}) in {method}() at "
+                             f"{_innermost(error)} {where}") from error
+        except Exception as error:
+            raise AgentError(f"agent {self.name!r} raised {type(error).__name__} in {method}() at {_innermost(error)} "
+                             f"{where}: {_one_line(str(error))}") from error
+        finally:
+            if self.armed:
+                signal.setitimer(signal.ITIMER_REAL, 0)
+                signal.signal(signal.SIGALRM, previous)
+
+
 def _check_actions(result: Any, active_ids: Sequence[str], episode_of: Mapping[str, int], agent: str, split: str) -> list[int]:
     """The actions for ``active_ids`` in order, or :class:`AgentError` naming what was wrong."""
     if not isinstance(result, Mapping):
@@ -292,6 +386,7 @@ def evaluate(
     progress: bool = True,
     language: str = "given",
     overwrite: bool = False,
+    step_timeout: float | None = DEFAULT_STEP_TIMEOUT,
 ) -> Report:
     """Play ``agent`` on ``split`` and write ``out/episodes.jsonl`` and ``out/summary.json``.
 
@@ -322,6 +417,9 @@ def evaluate(
     name = agent_name(agent)
     privileged = bool(getattr(agent, "privileged", False))
     split = _load_split(split)
+    if houses is not None and (isinstance(houses, (bool, np.bool_)) or not isinstance(houses, (int, np.integer))
+                               or houses < 1):
+        raise EvaluateArgumentError(f"houses (--houses) must be an integer >= 1, the houses stepped at once, got {houses!r}")
     robots = int(split.robots if robots is None else robots)
     if robots < 1:
         raise EvaluateArgumentError(f"robots (--robots) must be >= 1, the robots per house, got {robots}")
@@ -344,55 +442,62 @@ def evaluate(
     if out is None:
         out = DEFAULT_RUNS / name / controlled_out(split.name, language)
     out = Path(out)
-    log, summary_path = out / "episodes.jsonl", out / "summary.json"
-    version = package_version()
+    if step_timeout is not None and (isinstance(step_timeout, bool) or not isinstance(step_timeout, (int, float))
+                                     or not step_timeout >= 0):
+        raise EvaluateArgumentError(f"step_timeout (--step-timeout) must be a number of seconds >= 0 (0: no limit), "
+                                    f"got {step_timeout!r}")
+    with _locked(out):
+        log, summary_path = out / "episodes.jsonl", out / "summary.json"
+        version = package_version()
 
-    kept: dict[int, dict[str, Any]] = {}
-    if resume and log.exists():
-        this_run = {"agent": name, "split": split.name, "seed": int(seed), "robots": robots, "language": language,
-                    "privileged": privileged}
-        for i, record in enumerate(read_records(log, allow_partial_last=True), start=1):
-            theirs = {"agent": record["agent"], "split": record["split"], "seed": record["seed"],
-                      "robots": robots_of(record, split.robots), "language": record.get("language", "given"),
-                      "privileged": bool(record.get("privileged", False))}
-            mismatch = [key for key in this_run if theirs[key] != this_run[key]]
-            if mismatch:
-                key = mismatch[0]
-                raise RecordError(f"{log}:{i}: cannot resume: the record's {key} is {theirs[key]!r}, this run's is "
-                                  f"{this_run[key]!r} (use another --out, or --overwrite to replace the log)")
-            # What the record claims is what its path did in this split's episode (benchmark.verify):
-            # a forged outcome, a foreign episode or an illegal move is refused, naming the line.
-            verify_record(record, split, f"{log}:{i}")
-            if record["episode"] not in kept:  # every valid record stays, also outside this run's episodes
-                kept[record["episode"]] = record
-        # Rewrite the log with the kept records only (drops a torn last line or duplicates).
+        kept: dict[int, dict[str, Any]] = {}
+        if resume and log.exists():
+            this_run = {"agent": name, "split": split.name, "seed": int(seed), "robots": robots, "language": language,
+                        "privileged": privileged}
+            for i, record in enumerate(read_records(log, allow_partial_last=True), start=1):
+                theirs = {"agent": record["agent"], "split": record["split"], "seed": record["seed"],
+                          "robots": robots_of(record, split.robots), "language": record.get("language", "given"),
+                          "privileged": bool(record.get("privileged", False))}
+                mismatch = [key for key in this_run if theirs[key] != this_run[key]]
+                if mismatch:
+                    key = mismatch[0]
+                    raise RecordError(f"{log}:{i}: cannot resume: the record's {key} is {theirs[key]!r}, this run's is "
+                                      f"{this_run[key]!r} (use another --out, or --overwrite to replace the log)")
+                # What the record claims is what its path did in this split's episode (benchmark.verify):
+                # a forged outcome, a foreign episode or an illegal move is refused, naming the line.
+                verify_record(record, split, f"{log}:{i}")
+                if record["episode"] not in kept:  # every valid record stays, also outside this run's episodes
+                    kept[record["episode"]] = record
+            # Rewrite the log with the kept records only (drops a torn last line or duplicates).
+            write_records(log, sorted(kept.values(), key=lambda r: r["episode"]))
+        elif not resume:
+            finished = len(read_records(log, allow_partial_last=True)) if log.exists() and not overwrite else 0
+            if finished:
+                raise RunExistsError(f"{out} holds {finished} finished episodes ({log}): pass --resume (resume=True) to "
+                                     "continue or --overwrite (overwrite=True) to replace them")
+            for path in (log, summary_path):
+                if path.exists():
+                    path.unlink()
+        to_play = [r for r in all_rounds if not all(e.index in kept for e in r if e.index in wanted)]
+
+        if to_play:
+            if summary_path.exists():  # it would describe the log as it was, not as it is being written
+                summary_path.unlink()
+            try:
+                _play(agent, name, split, fixed_rounds(split, to_play), robots, houses, seed, log, kept, version,
+                      progress, language, privileged, wanted, _AgentCall(name, step_timeout))
+            except (AgentError, KeyboardInterrupt) as error:
+                error.log, error.kept = log, len(kept)  # type: ignore[union-attr]
+                raise
+
         write_records(log, sorted(kept.values(), key=lambda r: r["episode"]))
-    elif not resume:
-        finished = len(read_records(log, allow_partial_last=True)) if log.exists() and not overwrite else 0
-        if finished:
-            raise RunExistsError(f"{out} holds {finished} finished episodes ({log}): pass --resume (resume=True) to "
-                                 "continue or --overwrite (overwrite=True) to replace them")
-        for path in (log, summary_path):
-            if path.exists():
-                path.unlink()
-    to_play = [r for r in all_rounds if not all(e.index in kept for e in r if e.index in wanted)]
-
-    if to_play:
-        try:
-            _play(agent, name, split, fixed_rounds(split, to_play), robots, houses, seed, log, kept, version,
-                  progress, language, privileged, wanted)
-        except AgentError as error:
-            error.log, error.kept = log, len(kept)  # type: ignore[attr-defined]
-            raise
-
-    write_records(log, sorted(kept.values(), key=lambda r: r["episode"]))
-    records = [kept[i] for i in sorted(wanted)]
-    meta = {"agent": name, "split": split.name, "seed": int(seed), "robots": robots, "version": version,
-            "episodes_requested": None if episodes is None else int(episodes), "language": language,
-            "privileged": privileged}
-    summary = build_summary(records, meta)
-    write_atomic(summary_path, json.dumps(summary, indent=1, sort_keys=True, allow_nan=False) + "\n")
-    return Report(agent=name, split=split.name, seed=int(seed), out=out, summary=summary, records=records)
+        records = [kept[i] for i in sorted(wanted)]
+        meta = {"agent": name, "split": split.name, "seed": int(seed), "robots": robots, "version": version,
+                "episodes_requested": None if episodes is None else int(episodes), "language": language,
+                "privileged": privileged}
+        summary = build_summary(records, meta)
+        write_atomic(summary_path, json.dumps(summary, indent=1, sort_keys=True, allow_nan=False) + "\n")
+        return Report(agent=name, split=split.name, seed=int(seed), out=out, summary=summary, records=records)
 
 
 def _robot_poses(env: Any, active: np.ndarray, ids: np.ndarray) -> dict[str, tuple[int, int, int]]:
@@ -409,7 +514,7 @@ def _robot_poses(env: Any, active: np.ndarray, ids: np.ndarray) -> dict[str, tup
 
 def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int | None, seed: int, log: Path,
           kept: dict[int, dict[str, Any]], version: str, progress: bool, language: str, privileged: bool,
-          wanted: set[int]) -> None:
+          wanted: set[int], call: _AgentCall) -> None:
     """Play ``play``'s rounds, appending to ``log`` (and ``kept``) the record of each episode in
     ``wanted`` not already kept; the other episodes of a round are played as its companions only."""
     from envs.faces.batched import batched_env
@@ -432,6 +537,7 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
                        dynamic_ncols=True, mininterval=0.5)
         done = full = 0
         episode_of: dict[str, int] = {}
+        private: dict[str, Any] = {}  # house name -> the privileged agent's copy of it
         obs, infos = env.reset(seed=int(seed))
         ids = np.asarray(infos["robot_id"]).astype(str)
 
@@ -448,19 +554,18 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
                     from agents.oracle import privileged_info
 
                     info.update(privileged_info(split, episode))
+                    # the agent's own copy: what it does to the map cannot reach the split's cached house
+                    info["house_map"] = private.setdefault(episode.house, copy.deepcopy(info["house_map"]))
                 reset_infos[str(ids[b])] = info
                 episode_of[str(ids[b])] = episode.index
-            try:
-                agent.reset(reset_infos)
-            except Exception as error:
-                first = next(iter(reset_infos))
-                raise AgentError(f"agent {name!r} raised {type(error).__name__} in reset() at {_innermost(error)} while "
-                                 f"starting {_episodes(len(reset_infos))} (first: robot {first!r} in episode "
-                                 f"{episode_of[first]}): {_one_line(str(error))}") from error
+            first = next(iter(reset_infos))
+            call("reset", agent.reset, reset_infos, f"while starting {_episodes(len(reset_infos))} (first: robot "
+                 f"{first!r} in episode {episode_of[first]})")
 
         start_episodes(infos)
         if privileged and hasattr(agent, "observe_privileged"):
-            agent.observe_privileged(_robot_poses(env, np.asarray(infos["active"]), ids))
+            call("observe_privileged", agent.observe_privileged, _robot_poses(env, np.asarray(infos["active"]), ids),
+                 "after reset")
         limit = (len(rounds) // slots + 2) * (split.step_limit + 1) + 10
         for _ in range(limit):
             if env.done:
@@ -479,13 +584,9 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
                 rid: {key: obs[key][b] for key in ("semantic", "depth", "instruction")}
                 for rid, b in zip(active_ids, active_slots)
             }
-            try:
-                result = agent.act(observations)
-            except Exception as error:
-                first = active_ids[0] if active_ids else "-"
-                raise AgentError(f"agent {name!r} raised {type(error).__name__} in act() at {_innermost(error)} while "
-                                 f"acting for {_robots(len(active_ids))} (first: robot {first!r} in episode "
-                                 f"{current.get(first, '-')}): {_one_line(str(error))}") from error
+            first = active_ids[0] if active_ids else "-"
+            result = call("act", agent.act, observations, f"while acting for {_robots(len(active_ids))} (first: robot "
+                          f"{first!r} in episode {current.get(first, '-')})")
             chosen = _check_actions(result, active_ids, current, name, split.name)
             actions = np.zeros(len(ids), dtype=np.int64)
             actions[active_slots] = chosen
@@ -516,7 +617,8 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
                         bar.update(1)
             start_episodes(infos)
             if privileged and hasattr(agent, "observe_privileged"):
-                agent.observe_privileged(_robot_poses(env, np.asarray(infos["active"], dtype=bool), ids))
+                call("observe_privileged", agent.observe_privileged,
+                     _robot_poses(env, np.asarray(infos["active"], dtype=bool), ids), "after a step")
         else:
             raise RuntimeError(f"the batched env did not finish {len(rounds)} rounds within {limit} steps")
     finally:
@@ -564,6 +666,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--language", default="given", choices=LANGUAGE_CONTROLS,
                         help="what the agent is shown: its direction (given), another direction of the house whose "
                              "goal is elsewhere (swap), or its direction's words shuffled (shuffle); see benchmark.controls")
+    parser.add_argument("--step-timeout", type=float, default=DEFAULT_STEP_TIMEOUT, metavar="SECONDS",
+                        help=f"longest a reset or act call of the agent may take (default {DEFAULT_STEP_TIMEOUT:g}; 0: no limit)")
     parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                         help="show a progress bar on stderr (default: shown; --no-progress hides it)")
     args = parser.parse_args(argv)
@@ -576,16 +680,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         report = evaluate(args.agent, args.split, robots=args.robots, episodes=args.episodes, seed=args.seed,
                           out=args.out, resume=args.resume, houses=args.houses, progress=args.progress,
-                          language=args.language, overwrite=args.overwrite)
+                          language=args.language, overwrite=args.overwrite, step_timeout=args.step_timeout)
     except AgentError as error:
         kept = getattr(error, "kept", 0)
         hint = f" [{kept} finished episodes kept in {error.log}; --resume continues]" if hasattr(error, "log") else ""
         print(f"error: {_one_line(str(error))}{hint}", file=sys.stderr)
         return 2
-    except (AgentSpecError, ControlError, EvaluateArgumentError, RecordError, RunExistsError,
-            UnknownSplitError) as error:
-        # Bad arguments, agent specs and logs: the message is the useful part. Anything else is a bug
-        # and keeps its traceback.
+    except KeyboardInterrupt as error:
+        where = f"{getattr(error, 'kept', 0)} finished episodes kept in {error.log}" if hasattr(error, "log") else \
+            "nothing played yet"
+        print(f"interrupted: {where}; --resume continues", file=sys.stderr)
+        return 130
+    except (AgentSpecError, ControlError, EvaluateArgumentError, RecordError, RunExistsError, RunInUseError,
+            UnknownSplitError, OSError) as error:
+        # Bad arguments, agent specs and logs, a folder that cannot be written: the message is the
+        # useful part. Anything else is a bug and keeps its traceback.
         print(f"error: {_one_line(str(error))}", file=sys.stderr)
         return 2
     print(report.table())

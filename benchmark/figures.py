@@ -34,6 +34,7 @@ import numpy as np
 
 from agents.base import REFERENCE_AGENTS
 from benchmark import metrics as M
+from benchmark.experiments import load_experiments
 from benchmark.records import RecordError
 from benchmark.tables import Groups, agent_sort_key, find_logs, group_records, paper_results, privileged_agents
 
@@ -52,7 +53,8 @@ def pooled(groups: Mapping[tuple[str, str], Mapping[int, list[dict[str, Any]]]])
     return dict(out)
 
 
-def _pyplot():
+def pyplot():
+    """``matplotlib.pyplot`` on the Agg backend (figures are files; no window opens)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -66,17 +68,18 @@ def _agents(data: Mapping[str, Mapping[str, list]], splits: Sequence[str]) -> li
 
 
 def _colors(agents: Sequence[str]) -> dict[str, Any]:
-    plt = _pyplot()
+    plt = pyplot()
     cmap = plt.get_cmap("tab10")
     return {a: cmap(i % 10) for i, a in enumerate(agents)}
 
 
-def _save(fig: Any, path: Path) -> Path:
+def save_figure(fig: Any, path: Path) -> Path:
+    """Write ``fig`` to ``path`` as a PNG with fixed metadata (bit-for-bit repeatable), atomically; close it."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.png")
     fig.savefig(tmp, dpi=_DPI, metadata=_PNG_META)
     os.replace(tmp, path)
-    _pyplot().close(fig)
+    pyplot().close(fig)
     return path
 
 
@@ -98,7 +101,7 @@ def _legend(fig: Any, axes: Sequence[Any]) -> None:
 
 
 def _grid(n: int, width: float = 4.2, height: float = 3.0):
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(1, n, figsize=(width * n, height), squeeze=False)
     return fig, list(axes[0])
 
@@ -133,7 +136,7 @@ def fig4b(data: Mapping[str, Mapping[str, list]], splits: Sequence[str], path: P
         ax.set_ylabel("fraction of episodes", fontsize=8)
         ax.set_ylim(0, 1)
     _legend(fig, axes)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fig7c(data: Mapping[str, Mapping[str, list]], splits: Sequence[str], path: Path) -> Path:
@@ -155,7 +158,7 @@ def fig7c(data: Mapping[str, Mapping[str, list]], splits: Sequence[str], path: P
         ax.set_ylabel("full success", fontsize=8)
         ax.set_ylim(-0.02, 1.02)
     _legend(fig, axes)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fig7a(data: Mapping[str, Mapping[str, list]], splits: Sequence[str], path: Path) -> Path:
@@ -171,7 +174,7 @@ def fig7a(data: Mapping[str, Mapping[str, list]], splits: Sequence[str], path: P
         ax.set_title(split, fontsize=9)
         ax.set_ylabel("steps (successful episodes)", fontsize=8)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fig7b(data: Mapping[str, Mapping[str, list]], splits: Sequence[str], path: Path) -> Path:
@@ -196,7 +199,7 @@ def fig7b(data: Mapping[str, Mapping[str, list]], splits: Sequence[str], path: P
         ax.set_ylabel("fraction of turning actions", fontsize=8)
         ax.set_ylim(0, 1)
     _legend(fig, axes)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fig6(data: Mapping[str, Mapping[str, list]], splits: Sequence[str], path: Path, min_count: int = 5,
@@ -205,7 +208,7 @@ def fig6(data: Mapping[str, Mapping[str, list]], splits: Sequence[str], path: Pa
 
     ``agents`` (default: every agent in ``data``) are the agents drawn, :func:`fig6_agents` in
     :func:`draw_figures`; each keeps the colour it has in the other figures."""
-    plt = _pyplot()
+    plt = pyplot()
     logged = _agents(data, splits)
     colors = _colors(logged)
     drawn = [a for a in logged if agents is None or a in agents]
@@ -224,17 +227,17 @@ def fig6(data: Mapping[str, Mapping[str, list]], splits: Sequence[str], path: Pa
         ax.set_ylim(0, 1)
         ax.set_title(f"{split}: full success per word (words in >= {min_count} episodes)", fontsize=9)
     _legend(fig, list(axes[:, 0]))
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def figure_agents(agents: Sequence[str]) -> list[str]:
     """The agents the figures draw by default: all but the reference agents' variants (``-greedy``,
     ``-200k``, ``-gen``, ``-il-norule``, ...), which the leaderboard compares; ``follownet``,
     ``no-attention``, ``follownet-il``, ``no-attention-il``, the baselines and any other agent stay."""
-    from benchmark.reference import IL_FAMILIES, reference_name, trained_on
-
-    headline = set(REFERENCE_AGENTS) | {reference_name(a, f) for f in IL_FAMILIES for a in REFERENCE_AGENTS}
-    return [a for a in agents if a in headline or trained_on(a) is None]
+    experiments = load_experiments()
+    imitation = [name for name, family in experiments.families.items() if family.imitation]
+    headline = set(REFERENCE_AGENTS) | {experiments.reference_name(a, f) for f in imitation for a in REFERENCE_AGENTS}
+    return [a for a in agents if a in headline or experiments.trained_on(a) is None]
 
 
 def fig6_agents(agents: Sequence[str], groups: Groups) -> list[str]:

@@ -35,16 +35,17 @@ from typing import Any
 import numpy as np
 
 from agents.base import REFERENCE_AGENTS
-from benchmark.figures import _pyplot, _save
+from benchmark.figures import pyplot, save_figure
 from benchmark.records import write_or_remove
-from benchmark.reference import FAMILY_LOG_TAGS
+from benchmark.experiments import load_experiments
 
-#: ``<agent>[<tag>]-<split>-s<seed>.csv``: a reference agent's training log; the tag names a
-#: shorter budget (benchmark.reference.FAMILY_LOG_TAGS: ``-200k`` for the ``paper-200k`` family,
-#: ``-150k`` for ``gen-150k``).
-SHORT_TAGS = tuple(sorted({tag for tag in FAMILY_LOG_TAGS.values() if tag}))
-TRAINING_LOG = re.compile(r"^(?P<agent>(?:%s)(?:%s)?)-(?P<split>.+)-s(?P<seed>\d+)\.csv$"
-                          % ("|".join(map(re.escape, REFERENCE_AGENTS)), "|".join(map(re.escape, SHORT_TAGS))))
+def training_log_pattern() -> re.Pattern[str]:
+    """``<agent>[<tag>]-<split>-s<seed>.csv``: a reference agent's training log; the tag names a
+    shorter budget (the families' ``log_tag`` in results/experiments.json: ``-200k`` for the
+    ``paper-200k`` family, ``-150k`` for ``gen-150k``)."""
+    return re.compile(r"^(?P<agent>(?:%s)(?:%s)?)-(?P<split>.+)-s(?P<seed>\d+)\.csv$"
+                      % ("|".join(map(re.escape, REFERENCE_AGENTS)),
+                         "|".join(map(re.escape, load_experiments().log_tags()))))
 #: (log key, axis label): the held-out evaluation every 10k steps (greedy, 100 fixed episodes of the
 #: held-out split), and the full success of the training episodes themselves over each 10k-step
 #: log window (epsilon-greedy on the training schedule; the paper's Fig. 4a top panel plots the
@@ -67,7 +68,7 @@ def read_training_logs(folder: str | Path, split: str = "paper-train-v0") -> dic
     """``{agent: {seed: {key: [(env_step, value), ...]}}}`` for the training logs of ``split``."""
     out: dict[str, dict[int, dict[str, list]]] = defaultdict(dict)
     for path in sorted(Path(folder).glob("*.csv")):
-        match = TRAINING_LOG.match(path.name)
+        match = training_log_pattern().match(path.name)
         if not match or match["split"] != split:
             continue
         out[match["agent"]][int(match["seed"])] = read_series(path)
@@ -98,7 +99,7 @@ def fig4a(logs: dict[str, dict[int, dict[str, list]]], path: Path, title: str = 
     per agent: mean over seeds (faint) and its moving average over :data:`SMOOTHING` points, the
     range across seeds shaded. When some agent's runs are much shorter than the longest (the
     ``-200k`` family beside the full budget), a second row zooms on their range."""
-    plt = _pyplot()
+    plt = pyplot()
     curves: dict[str, list[tuple[str, list[int], np.ndarray]]] = {}
     for key, _ in CURVES:
         curves[key] = []
@@ -114,7 +115,7 @@ def fig4a(logs: dict[str, dict[int, dict[str, list]]], path: Path, title: str = 
     for row in range(rows):
         for ax, (key, label) in zip(axes[row], CURVES):
             for agent, steps, values in curves[key]:
-                short = next((tag for tag in SHORT_TAGS if agent.endswith(tag)), "")
+                short = next((tag for tag in load_experiments().log_tags() if agent.endswith(tag)), "")
                 color = COLORS.get(agent.removesuffix(short))
                 style = "--" if short else "-"
                 seeds = f"{len(values)} seed{'s' if len(values) > 1 else ''}"
@@ -134,7 +135,7 @@ def fig4a(logs: dict[str, dict[int, dict[str, list]]], path: Path, title: str = 
                 ax.set_title(f"trained on {title}: the first {zoom / 1000:.0f}k steps", fontsize=9)
             ax.legend(fontsize=7)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def attention_episode(checkpoint: str | Path | None, split: str, episode: int, agent: Any = None,
@@ -186,7 +187,7 @@ def fig5(checkpoint: str | Path | None, split: str, episode: int | None, path: P
     else:  # no successful episode among the candidates: show the first one
         candidate, played = first
     tokens, attention, outcome = played
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(min(13.0, max(5.0, 0.25 * len(attention) + 3)), max(3.0, 0.18 * len(tokens) + 1)))
     image = ax.imshow(attention.T, aspect="auto", cmap="magma", interpolation="nearest", vmin=0.0, vmax=1.0)
     fig.colorbar(image, ax=ax, fraction=0.04, pad=0.02).set_label("attention weight", fontsize=7)
@@ -196,7 +197,7 @@ def fig5(checkpoint: str | Path | None, split: str, episode: int | None, path: P
     how = f"epsilon {agent.epsilon:g}" if hasattr(agent, "epsilon") else "greedy"
     ax.set_title(f"{agent.name} attention ({how}), {split} episode {candidate} ({outcome})", fontsize=8)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 #: Env steps after which :func:`held_out_table` cuts a run into quarters (the ``-200k`` runs end here).
@@ -271,7 +272,7 @@ def fig4a_il(logs: Mapping[str, dict[int, dict[str, list]]], path: Path) -> Path
     """The imitation runs against frames trained: held-out full success (greedy, the deadlock rule on,
     with the evaluator), and the training accuracy and loss; per agent the mean over seeds with the
     range across them (the points where every seed has a value)."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(IL_CURVES), figsize=(3.6 * len(IL_CURVES), 3.0), squeeze=False)
     for ax, (key, label) in zip(axes[0], IL_CURVES):
         for agent in sorted(logs):
@@ -293,7 +294,7 @@ def fig4a_il(logs: Mapping[str, dict[int, dict[str, list]]], path: Path) -> Path
         ax.legend(fontsize=7)
     fig.suptitle("recurrent FollowNet, behaviour cloning of the oracle (agents.imitate)", fontsize=9)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 #: Training splits whose runs ``python -m benchmark learning`` draws, each with its Fig. 4a file.

@@ -10,8 +10,10 @@ README.md holds two generated tables, each between a pair of markers::
     <!-- end baselines table -->
 
 - ``baselines``: the oracle and the simple baselines, plus the paper's published figures;
-- ``reference``: the reference agents, family by family (:data:`benchmark.reference.FAMILIES`), with
-  their seed counts.
+- ``reference``: the headline reference agents (:data:`REFERENCE`: the imitation agents and the DQN
+  ones trained on each training split for the full budget), with their seed counts. Their variants
+  (``-greedy``, ``-norule``, ``-200k``, ``-gen-150k``) are in ``results/leaderboard.md`` only, so
+  that README stays short.
 
 Both show full success in percent on :data:`README_SPLITS` and the IQM over all the leaderboard's
 splits, copied cell for cell from ``results/leaderboard.md`` (which ``python -m benchmark tables``
@@ -32,9 +34,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from benchmark.records import write_atomic
-from benchmark.tables import AGENT_ORDER, PRIVILEGED
+from benchmark.tables import PRIVILEGED
 
-__all__ = ["README_SPLITS", "TABLES", "Leaderboard", "ReadmeError", "parse_leaderboard", "render", "update_readme"]
+__all__ = ["BASELINES", "README_SPLITS", "REFERENCE", "TABLES", "Leaderboard", "ReadmeError", "parse_leaderboard", "render", "update_readme"]
 
 #: The splits README's tables show, in this order (the leaderboard has all of them).
 README_SPLITS: tuple[str, ...] = (
@@ -42,10 +44,14 @@ README_SPLITS: tuple[str, ...] = (
     "gen-newstart-v0", "gen-novel-v0", "gen-unseen-v0",
 )
 BASELINES: tuple[str, ...] = ("oracle", "turn-at-wall", "random", "forward")
+#: The reference agents README shows, in this order (every other row is in results/leaderboard.md).
+REFERENCE: tuple[str, ...] = (
+    "follownet-il", "no-attention-il", "follownet", "no-attention", "follownet-gen", "no-attention-gen",
+)
 #: table name -> the leaderboard agents it shows, in order
 TABLES: dict[str, tuple[str, ...]] = {
     "baselines": BASELINES,
-    "reference": tuple(a for a in AGENT_ORDER if a not in BASELINES),
+    "reference": REFERENCE,
 }
 
 

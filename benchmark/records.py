@@ -1,6 +1,6 @@
 """Episode records: the schema, and reading and writing ``episodes.jsonl`` logs safely.
 
-One record is one robot episode, a flat JSON object (see ``docs/architecture.md``)::
+One record is one robot episode, a flat JSON object (this docstring is the record schema)::
 
     split, episode (int index), house, direction (id), text, start [r, c, h],
     waypoints (number of steps), reached ([step at which waypoint k was reached, or null]),

@@ -16,10 +16,11 @@ writes
   (:mod:`benchmark.controls`, records with a ``language``): full success with the agent's own
   direction and under each control. Those records never enter the leaderboard.
 
-Rows are ordered oracle, random, forward, turn-at-wall, then the reference agents family by family
-(:data:`benchmark.reference.FAMILIES`: follownet, no-attention, their ``-greedy`` rows, then the
-``-200k``, the ``-gen`` and the ``-gen-150k`` ones likewise), then any other agent by name, then the paper's published
-figures on the paper splits; splits are sorted by name.
+Rows are ordered as ``results/experiments.json`` says (:mod:`benchmark.experiments`): the baselines
+(oracle, random, forward, turn-at-wall), then the reference agents family by family, each family's
+variants together (``follownet-il``, ``no-attention-il``, their ``-norule`` rows; ``follownet``,
+``no-attention``, their ``-greedy`` rows; ...), then any other agent by name, then the paper's
+published figures on the paper splits; splits are sorted by name.
 Floats have fixed formats and the bootstrap has a fixed seed, so the same logs always give the
 same bytes.
 
@@ -52,13 +53,11 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import REFERENCE_AGENTS
 from benchmark import metrics as M
 from benchmark.records import RecordError, read_records, robots_of, write_or_remove
-from benchmark.reference import FAMILIES, IL_FAMILIES, reference_name
+from benchmark.experiments import load_experiments
 
 __all__ = [
-    "AGENT_ORDER",
     "METRICS",
     "PRIVILEGED",
     "Standard",
@@ -78,12 +77,6 @@ __all__ = [
     "write_tables",
 ]
 
-#: The imitation family first (its network alone, ``-norule``, beside it), then the DQN families.
-AGENT_ORDER: tuple[str, ...] = ("oracle", "random", "forward", "turn-at-wall") + tuple(
-    reference_name(agent, family) + variant for family in IL_FAMILIES for variant in ("", "-norule")
-    for agent in REFERENCE_AGENTS) + tuple(
-    reference_name(agent, family, greedy) for family in FAMILIES if family not in IL_FAMILIES
-    for greedy in (False, True) for agent in REFERENCE_AGENTS)
 #: (column key in summaries, column title, is a rate shown in percent)
 METRICS: tuple[tuple[str, str, bool], ...] = (
     ("full_success", "full", True),
@@ -264,7 +257,8 @@ def paper_results() -> list[dict[str, Any]]:
 
 
 def agent_sort_key(agent: str) -> tuple[int, str]:
-    return (AGENT_ORDER.index(agent), "") if agent in AGENT_ORDER else (len(AGENT_ORDER), agent)
+    """The leaderboard's row order (:meth:`benchmark.experiments.Experiments.sort_key`)."""
+    return load_experiments().sort_key(agent)
 
 
 def _t_interval(values: Sequence[float]) -> tuple[float, float]:
@@ -515,7 +509,7 @@ def build_all(by_language: Mapping[str, Groups], standards: Mapping[str, Standar
 
     given = by_language.get("given", {})
     files = build_tables(given, standards)
-    if (text := coverage_table(given, agent_sort_key)) is not None:
+    if (text := coverage_table(given, agent_sort_key, load_experiments().trained_on)) is not None:
         files[COVERAGE_TABLE] = text
     if (text := seeds_table(given)) is not None:
         files[SEEDS_TABLE] = text

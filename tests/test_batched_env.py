@@ -11,7 +11,7 @@ from envs.faces.batched import batched_env
 from envs.language import Vocabulary
 from envs.world.views import view_table
 
-from conftest import fixture_split
+from helpers import fixture_split
 
 
 def make(houses=2, robots=3, mode="train", seed=0, step_limit=12, **kw):
@@ -193,7 +193,7 @@ def test_solo_robot_is_identical_alone_or_batched_with_255_houses():
 
 @pytest.mark.slow
 def test_eval_mode_plays_every_episode_of_a_real_split_exactly_once():
-    from test_parallel_env import load_or_skip
+    from helpers import registered as load_or_skip
 
     split = load_or_skip("gen-unseen-v0")
     env = batched_env(split, houses=16, robots=3, mode="eval")

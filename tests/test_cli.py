@@ -128,7 +128,7 @@ def test_bench_eval_plays_at_most_each_splits_episodes(monkeypatch):
 def test_bench_world_refuses_an_unknown_house(argv, expected, capsys, monkeypatch):
     from benchmark import bench_world
 
-    monkeypatch.setattr(bench_world, "_build_table", lambda *a, **k: pytest.fail("measured despite a bad house"))
+    monkeypatch.setattr(bench_world, "build_view_table", lambda *a, **k: pytest.fail("measured despite a bad house"))
     assert dispatch.main(["bench", "world", *argv]) == 2
     _one_error_line(capsys, *expected)
     assert capsys.readouterr().out == ""
@@ -194,7 +194,8 @@ def test_bench_help_lists_the_benches(capsys):
 def _progress_of(module, monkeypatch):
     """Run ``module``'s main with its player replaced by one that notes the ``progress`` it was given."""
     import benchmark.evaluate as ev
-    from benchmark import baselines, controls, reference
+    from benchmark import baselines, reference
+    from benchmark import controls_cli as controls
 
     seen = []
     if module == "evaluate":

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from agents.registry import AgentSpecError, load_agent
-from benchmark.controls import ShownDirections, run_controls
+from benchmark.controls import ShownDirections
+from benchmark.controls_cli import run_controls
 from benchmark.evaluate import evaluate
 from benchmark.records import RecordError, read_records, validate_record
 from envs.language import load_vocabulary
@@ -183,7 +184,7 @@ def test_a_trained_agent_follows_its_words(tmp_path):
 
 
 def test_bad_arguments_are_refused_on_the_call_before_anything_is_played(tmp_path, capsys):
-    from benchmark.controls import main
+    from benchmark.controls_cli import main
 
     with pytest.raises(ValueError, match="the given language is the leaderboard's"):
         run_controls(tmp_path, languages=["swap", "given"])
@@ -240,7 +241,7 @@ def test_tables_refuse_a_results_folder_with_only_controlled_logs(novel, tmp_pat
 
 
 def test_a_missing_substitute_stops_the_run_before_any_episode(tmp_path):
-    from conftest import fixture_split
+    from helpers import fixture_split
 
     split = fixture_split()
     lonely = dataclasses.replace(split, directions={"d1": split.directions["d1"]},
@@ -251,7 +252,7 @@ def test_a_missing_substitute_stops_the_run_before_any_episode(tmp_path):
 
 
 def test_shuffle_keeps_words_outside_the_vocabulary_and_always_moves_one():
-    from conftest import fixture_split
+    from helpers import fixture_split
     from envs.language import Vocabulary, tokenize
 
     split = fixture_split()

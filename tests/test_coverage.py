@@ -87,9 +87,9 @@ def test_table_bands_and_per_direction_rows(tmp_path):
 def test_agents_trained_on_other_houses_are_marked():
     """Coverage of the generated houses' episodes is against gen-train-v0's routes: it describes
     follownet-gen, not follownet (trained on paper-train-v0), whose row and column get a dagger."""
-    from benchmark.reference import FAMILIES, FAMILY_SPLITS, trained_on
+    from benchmark.experiments import load_experiments
 
-    assert set(FAMILY_SPLITS) == set(FAMILIES)
+    trained_on = load_experiments().trained_on
     assert [trained_on(a) for a in ("follownet", "no-attention-greedy", "follownet-200k", "follownet-gen",
                                     "no-attention-gen-greedy", "turn-at-wall", "my-agent", "my-agent-greedy",
                                     "follownet-gen-x", "follownet-gen-150k", "no-attention-gen-150k-greedy")] == [

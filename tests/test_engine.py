@@ -14,7 +14,7 @@ from envs.faces.engine import Engine, check_action, check_action_array, max_retu
 from envs.language import Vocabulary
 from envs.world.views import view_table
 
-from conftest import fixture_split
+from helpers import fixture_split
 
 L, F, R = 0, 1, 2
 

@@ -14,7 +14,9 @@ import pytest
 from benchmark.evaluate import AgentError, evaluate
 from envs.tasks.episodes import fixed_rounds
 from benchmark.records import FIELDS, read_records
-from conftest import fixture_split
+from helpers import fixture_split, per_split
+
+ev = sys.modules["benchmark.evaluate"]  # the module (the name benchmark.evaluate is the function)
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -52,6 +54,14 @@ FLAKY = textwrap.dedent(
                         out["h9/robot_9"] = 1
                     elif self.mode == "crash":
                         raise RuntimeError("the flaky agent fell over\\nsecond line")
+                    elif self.mode == "hang":
+                        import time
+                        while True:
+                            time.sleep(0.05)
+                    elif self.mode == "exit":
+                        raise SystemExit(3)
+                    elif self.mode == "interrupt":
+                        raise KeyboardInterrupt
             return out
     """
 )
@@ -61,7 +71,7 @@ DRIVER = textwrap.dedent(
     """
     import sys
     sys.path.insert(0, {tests!r})
-    from conftest import fixture_split
+    from helpers import fixture_split
     import benchmark.evaluate  # noqa: F401  (puts the module in sys.modules)
     ev = sys.modules["benchmark.evaluate"]  # the name benchmark.evaluate is the function
     ev._load_split = lambda name: fixture_split()
@@ -217,7 +227,7 @@ def test_replay_gif_of_a_record(tmp_path):
 PAPER_SPLITS = ("paper-novel-v0", "paper-table1-v0", "paper-newstart-v0", "paper-train-v0")
 
 
-@pytest.mark.parametrize("name", PAPER_SPLITS)
+@pytest.mark.parametrize("name", per_split(PAPER_SPLITS))
 def test_oracle_full_success_on_paper_splits(tmp_path, name):
     report = evaluate("oracle", name, out=tmp_path, progress=False)
     assert report.summary["episodes"] > 0
@@ -231,7 +241,7 @@ def _split_names() -> list[str]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", [n for n in _split_names() if n not in PAPER_SPLITS])
+@pytest.mark.parametrize("name", per_split([n for n in _split_names() if n not in PAPER_SPLITS]))
 def test_oracle_full_success_on_every_other_split(tmp_path, name):
     report = evaluate("oracle", name, out=tmp_path, progress=False)
     assert report.summary["episodes"] == len(report.records) > 0
@@ -432,3 +442,73 @@ def test_an_interrupted_prefix_run_resumes_to_the_fresh_run(tmp_path):
     evaluate("turn-at-wall", split, episodes=4, out=cut, resume=True, progress=False)
     for name in ("episodes.jsonl", "summary.json"):
         assert (cut / name).read_bytes() == (fresh / name).read_bytes()
+
+
+@pytest.mark.parametrize("mode, code, line", [
+    ("hang", 2, "error: agent 'flaky' did not return from act() within 1 s (--step-timeout) while acting for 1 robot "
+                "(first: robot 'h0/robot_0' in episode 4) [4 finished episodes kept in"),
+    ("exit", 2, "error: agent 'flaky' called sys.exit(3) in act() at "),
+    ("interrupt", 130, "interrupted: 4 finished episodes kept in "),
+])
+def test_a_hung_exiting_or_interrupted_agent_stops_the_run_in_one_line_keeping_finished_episodes(
+        tmp_path, flaky, mode, code, line):
+    out = tmp_path / "run"
+    proc = run_cli(tmp_path, "--agent", flaky, "--robots", "1", "--houses", "1", "--out", str(out),
+                   "--step-timeout", "1", env_extra={"FLAKY": mode})
+    assert proc.returncode == code, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert proc.stderr.startswith(line), proc.stderr
+    assert [r["episode"] for r in read_records(out / "episodes.jsonl")] == [0, 1, 2, 3]
+    assert not (out / "summary.json").exists()
+    resumed = run_cli(tmp_path, "--agent", flaky, "--robots", "1", "--houses", "1", "--out", str(out), "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    assert len(read_records(out / "episodes.jsonl")) == len(fixture_split().episodes)
+
+
+def test_a_bad_step_timeout_or_house_count_is_refused(tmp_path):
+    for bad in (-1, "soon", True):
+        with pytest.raises(ev.EvaluateArgumentError, match="step_timeout"):
+            ev.evaluate("forward", fixture_split(), out=tmp_path / "x", progress=False, step_timeout=bad)
+    for bad in (0, -2, 1.5):
+        with pytest.raises(ev.EvaluateArgumentError, match=r"houses \(--houses\) must be an integer >= 1"):
+            ev.evaluate("forward", fixture_split(), out=tmp_path / "x", progress=False, houses=bad)
+
+
+def test_two_runs_cannot_write_one_out_at_once(tmp_path):
+    out = tmp_path / "run"
+    with ev._locked(out):
+        with pytest.raises(ev.RunInUseError, match=f"{out} is in use by pid {os.getpid()}"):
+            ev.evaluate("forward", fixture_split(), out=out, progress=False)
+        proc = run_cli(tmp_path, "--agent", "forward", "--out", str(out))
+        assert proc.returncode == 2 and proc.stderr.startswith(f"error: {out} is in use by pid {os.getpid()}")
+        assert not (out / "episodes.jsonl").exists()
+    ev.evaluate("forward", fixture_split(), out=out, progress=False)  # free again
+    assert len(read_records(out / "episodes.jsonl")) == len(fixture_split().episodes)
+
+
+def test_an_out_that_cannot_be_written_is_an_error_before_anything_is_played(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    proc = run_cli(tmp_path, "--agent", "forward", "--out", str(blocker / "run"))
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert proc.stderr.startswith("error: ") and str(blocker) in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_a_privileged_agent_gets_its_own_copy_of_the_house(tmp_path):
+    from agents.oracle import OracleAgent
+
+    split = fixture_split()
+    house = split.houses["fixture-house"]
+    walls = house.blocked.copy()
+
+    class Vandal(OracleAgent):
+        def reset(self, infos):
+            for info in infos.values():
+                info["house_map"].blocked[...] = True  # walls everywhere, in its own copy
+            super().reset(infos)
+
+    with pytest.raises(AgentError, match="raised Unreachable in act"):  # it plans on the map it walled up
+        ev.evaluate(Vandal(), split, out=tmp_path / "a", progress=False)
+    assert (house.blocked == walls).all()
+    clean = ev.evaluate(OracleAgent(), split, out=tmp_path / "b", progress=False)
+    assert clean.summary["full_success"] == 1.0

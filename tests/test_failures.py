@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from conftest import fixture_house
+from helpers import fixture_house
 
 from benchmark.failures import failure_kind, failure_shares
 

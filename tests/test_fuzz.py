@@ -15,7 +15,7 @@ from envs.faces.engine import FINAL_REWARD, INTERMEDIATE_REWARD, max_return
 from envs.world.house import DELTAS
 from envs.language import Vocabulary
 
-from conftest import fixture_split
+from helpers import fixture_split
 
 DR = np.array([d[0] for d in DELTAS])
 DC = np.array([d[1] for d in DELTAS])

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import fixture_split
+from helpers import fixture_split
 
 from agents.imitate import Args, Batches, batch_tensors, bc_update, train
 from agents.imitation import (

@@ -11,6 +11,8 @@ from agents.oracle import OracleAgent
 from envs.world.paths import Unreachable, build_table, shortest_actions, shortest_length
 from envs.world.house import DELTAS, House
 
+from helpers import per_split
+
 E, S, W, N = 1, 2, 3, 0
 
 
@@ -166,7 +168,7 @@ def oracle_lengths(name):
     return split, [value_table(split.house_of(e), split.direction_of(e).waypoints).distance(e.start) for e in split.episodes]
 
 
-@pytest.mark.parametrize("name", ["paper-train-v0", "paper-newstart-v0", "paper-novel-v0", "paper-table1-v0"])
+@pytest.mark.parametrize("name", per_split(["paper-train-v0", "paper-newstart-v0", "paper-novel-v0", "paper-table1-v0"]))
 def test_oracle_completes_every_paper_episode_within_the_step_limit(name):
     split, lengths = oracle_lengths(name)
     assert min(lengths) > 0, [e for e, n in zip(split.episodes, lengths) if n <= 0][:3]
@@ -180,7 +182,7 @@ def _split_names() -> list[str]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", _split_names())
+@pytest.mark.parametrize("name", per_split())
 def test_oracle_completes_every_episode_of_every_split(name):
     split, lengths = oracle_lengths(name)
     assert min(lengths) > 0, (name, [e for e, n in zip(split.episodes, lengths) if n <= 0][:3])
@@ -278,7 +280,7 @@ def play_split(split, robots: int):
     return outcomes, extra
 
 
-@pytest.mark.parametrize("name", ["paper-newstart-v0", "paper-novel-v0", "paper-table1-v0"])
+@pytest.mark.parametrize("name", per_split(["paper-newstart-v0", "paper-novel-v0", "paper-table1-v0"]))
 def test_oracles_sharing_a_house_complete_paper_rounds(name):
     from envs.tasks.splits import load_split
 
@@ -289,7 +291,7 @@ def test_oracles_sharing_a_house_complete_paper_rounds(name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", _split_names())
+@pytest.mark.parametrize("name", per_split())
 def test_oracles_sharing_a_house_complete_every_split(name):
     from envs.tasks.splits import load_split
 

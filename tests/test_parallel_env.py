@@ -2,66 +2,24 @@
 
 from __future__ import annotations
 
-import functools
 import warnings
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from pettingzoo.test import (api_test, max_cycles_test, parallel_api_test, parallel_seed_test, render_test, seed_test,
-                             state_test)
 
+from envs import testing
 from envs.faces import parallel
 from envs.language import Vocabulary
 
-from conftest import fixture_split
+from helpers import EVALUATOR_KEYS, fixture_split, split_names
+from helpers import registered as load_or_skip
 
 SPLIT = fixture_split()
 VOCAB = Vocabulary.from_corpus(d.text for d in SPLIT.directions.values())
 
 
-def battery(split, robots: int, cycles: int = 200, vocabulary=None) -> None:
-    """PettingZoo's whole battery on one split and robot count."""
-    kw = {"robots": robots} if vocabulary is None else {"robots": robots, "vocabulary": vocabulary}
-    par = functools.partial(parallel.parallel_env, split, **kw)
-    aec = functools.partial(parallel.env, split, **kw)
-    parallel_api_test(par(), num_cycles=cycles)
-    api_test(aec(), num_cycles=cycles)
-    parallel_seed_test(par, num_cycles=cycles)
-    seed_test(aec, num_cycles=cycles)
-    render_test(aec)
-    max_cycles_test(SimpleNamespace(parallel_env=par, env=aec))
-    state_test(aec(), par())
-
-
-@pytest.mark.parametrize("robots", [1, 3])
-def test_pettingzoo_battery_on_the_fixture_split(robots):
-    battery(SPLIT, robots, vocabulary=VOCAB)
-
-
-def load_or_skip(name: str):
-    """The registered split (its data ships with the package, so a failure to load is a failure)."""
-    return _load(name)
-
-
-@functools.cache
-def _load(name: str):
-    from envs.tasks.splits import load_split
-
-    return load_split(name)
-
-
-def split_names() -> list[str]:
-    from envs.tasks.splits import list_splits
-
-    return list_splits()
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("robots", [1, 3])
-@pytest.mark.parametrize("name", split_names())
-def test_pettingzoo_battery_on_every_split(name, robots):
-    battery(load_or_skip(name), robots, cycles=200)
+def test_pettingzoo_battery_on_the_fixture_split():
+    testing.check_env(SPLIT, robots=(1, 3), vocabulary=VOCAB)
 
 
 def test_registry_make_parallel_and_aec():
@@ -108,8 +66,6 @@ def test_agents_leave_when_their_episode_ends_and_spaces_are_cached():
     assert infos["robot_0"]["episode_stats"]["outcome"] == "none"
 
 
-# what benchmark.evaluate gives an agent at reset (agents/base.py); the envs add direction_id
-EVALUATOR_KEYS = {"direction", "episode_id", "house", "split"}
 
 
 def test_reset_infos_hold_the_evaluators_keys_and_the_split_name():
@@ -305,3 +261,21 @@ def test_a_refused_reset_leaves_the_generator_as_it_was():
         return [env.reset()[1] and env.round for _ in range(5)]
 
     assert draws(refuse=True) == draws(refuse=False)
+
+
+def test_playing_every_round_in_turn_gives_each_round_a_fresh_start():
+    """The docstring's loop over rounds: a short round after a long one (a robot idle) in another house
+    must not look up the idle robot's old pose in the new house (it raised IndexError, or gave a
+    wrong view), and each round starts as it does in a new env."""
+    import envs
+
+    env = envs.parallel_env("paper-novel-v0", robots=2)
+    houses = set()
+    for i in range(env.num_rounds):
+        obs, infos = env.reset(options={"round": i})
+        fresh, _ = envs.parallel_env("paper-novel-v0", robots=2).reset(options={"round": i})
+        assert obs.keys() == fresh.keys() and all((obs[a][k] == fresh[a][k]).all() for a in obs for k in obs[a]), i
+        houses.add(next(iter(infos.values()))["house"])
+        while env.agents:
+            env.step({a: 1 for a in env.agents})
+    assert len(houses) == 2 and any(len(r) < 2 for r in env.split.rounds(2))

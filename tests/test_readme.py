@@ -5,11 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from test_tables import rec  # pytest puts tests/ on sys.path (no __init__.py)
 
 from benchmark import readme as R
 from benchmark import tables as T
+from benchmark.experiments import load_experiments
 from benchmark.records import write_records
+from helpers import rec
 
 ROOT = Path(__file__).resolve().parents[1]
 README = "intro\n\n{baselines}\n\nbetween\n\n{reference}\n\nend\n"
@@ -58,6 +59,14 @@ def test_rows_are_the_leaderboards_cells(board):
     assert "oracle" not in reference and "follownet" not in baselines.replace("paper: follownet", "")
     assert text.startswith("intro\n\n") and "\n\nbetween\n\n" in text and text.endswith("\n\nend\n")
     assert R.update_readme(text, board) == text  # idempotent
+
+
+def test_readme_rows_are_leaderboard_agents():
+    """Every agent README's tables name is one the leaderboard orders (a renamed agent fails here, not
+    as a silently missing row), and the reference table leaves the variants to leaderboard.md."""
+    assert set(R.BASELINES) | set(R.REFERENCE) <= set(load_experiments().agent_order)
+    assert not set(R.BASELINES) & set(R.REFERENCE)
+    assert not [a for a in R.REFERENCE if a.endswith(("-greedy", "-norule", "-200k", "-150k"))]
 
 
 def test_missing_or_doubled_markers_are_named(board):
@@ -119,4 +128,35 @@ def test_committed_readme_tables_are_the_committed_leaderboards():
     board = R.parse_leaderboard((ROOT / "results/leaderboard.md").read_text())
     text = (ROOT / "README.md").read_text()
     assert R.update_readme(text, board) == text, "README.md's tables are stale: run python -m benchmark readme"
-    assert "| follownet (" in text and "| turn-at-wall |" in text
+    assert "| follownet (" in text and "| follownet-il (" in text and "| turn-at-wall |" in text
+
+
+def _anchors(text: str) -> set[str]:
+    """GitHub's anchors of a Markdown page's headings (a repeated heading gets ``-1``, ``-2``, ...)."""
+    import re
+
+    seen: dict[str, int] = {}
+    for heading in re.findall(r"^#+ +(.+?) *$", re.sub(r"```.*?```", "", text, flags=re.S), flags=re.M):
+        slug = re.sub(r"[^\w\- ]", "", heading.lower()).replace(" ", "-")
+        seen[slug] = seen.get(slug, -1) + 1
+        if seen[slug]:
+            seen[f"{slug}-{seen[slug]}"] = 0
+    return set(seen)
+
+
+def test_committed_readme_links_resolve():
+    """Every relative link of README.md and docs/*.md names a file of the checkout, and a link to a
+    heading of a Markdown page names one that page has."""
+    import re
+
+    broken = []
+    for page in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        for target, anchor in re.findall(r"\]\(([^)#\s]*)(?:#([^)\s]*))?\)", page.read_text()):
+            if "://" in target or target.startswith("mailto:"):
+                continue
+            path = (page.parent / target) if target else page
+            if not path.exists():
+                broken.append(f"{page.relative_to(ROOT)}: {target}")
+            elif anchor and path.suffix == ".md" and anchor not in _anchors(path.read_text()):
+                broken.append(f"{page.relative_to(ROOT)}: {target}#{anchor}")
+    assert not broken, "links to missing files or headings: " + ", ".join(broken)

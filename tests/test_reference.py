@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import torch
 
 from agents.base import REFERENCE_AGENTS
 from agents.follownet import FollowNet, checkpoint_file, save_checkpoint, shipped_checkpoint
 from benchmark.records import read_records
-from benchmark.reference import CHECKPOINT, FAMILIES, IL_FAMILIES, reference_checkpoints, run_reference
+from benchmark.experiments import load_experiments
+from benchmark.reference import reference_checkpoints, run_reference
+
+EXPERIMENTS = load_experiments()
+FAMILIES = EXPERIMENTS.families
+CHECKPOINT = EXPERIMENTS.checkpoint_pattern()
 from envs.world.catalog import NUM_CLASSES
 from envs.language import load_vocabulary
 
@@ -95,7 +102,7 @@ def test_shipped_checkpoints_were_trained_with_the_documented_recipe():
     recipes = {"paper": {}, "paper-200k": {"total_steps": 200_000, "exploration_fraction": 0.2},
                "gen": {"split": "gen-train-v0"},
                "gen-150k": {"split": "gen-train-v0", "total_steps": 150_000, "exploration_fraction": 0.2}}
-    assert set(recipes) | set(IL_FAMILIES) == set(FAMILIES)
+    assert set(recipes) | {n for n, f in FAMILIES.items() if f.imitation} == set(FAMILIES)
     for family, changes in recipes.items():
         found = reference_checkpoints(family=family)
         assert {agent for agent, _, _ in found} == {"follownet", "no-attention"}, family
@@ -164,3 +171,32 @@ def test_imitation_family_checkpoints_are_scored_greedily_with_and_without_the_r
         run_reference(tmp_path / "results", family="il", directory=tmp_path / "ck", epsilon=0.0)
     with pytest.raises(ValueError, match="imitation family only"):
         run_reference(tmp_path / "results", family="paper", deadlock_rule=False)
+
+
+def test_the_experiments_file_defines_the_families_and_the_leaderboard_order(tmp_path):
+    from benchmark.experiments import ExperimentsError
+
+    assert list(FAMILIES) == ["il", "paper", "paper-200k", "gen", "gen-150k"]
+    assert EXPERIMENTS.agent_order[:6] == ("oracle", "random", "forward", "turn-at-wall", "follownet-il", "no-attention-il")
+    assert EXPERIMENTS.family_of("no-attention-gen-150k-greedy").name == "gen-150k"
+    assert EXPERIMENTS.family_of("follownet-il-greedy") is None  # an imitation family has no -greedy rows
+    assert EXPERIMENTS.trained_on("follownet-il-norule") == "paper-train-v0+gen-train-v0"
+    # a new experiment is an entry of the file: its checkpoints, rows and order follow
+    import json
+
+    data = json.loads((Path("results") / "experiments.json").read_text())
+    data["families"]["gen-big"] = {"suffix": "-gen-big", "trained_on": ["gen-train-v0"], "log_tag": "-big", "policy": "dqn"}
+    (tmp_path / "experiments.json").write_text(json.dumps(data))
+    mine = load_experiments(tmp_path / "experiments.json")
+    assert mine.agent_order[-2:] == ("follownet-gen-big-greedy", "no-attention-gen-big-greedy")
+    assert mine.checkpoint_pattern().match("no-attention-gen-big-s4.pt")["family"] == "gen-big"
+    assert mine.log_tags() == ("-150k", "-200k", "-big")
+    for broken, message in [({"policy": "ppo"}, "policy must be one of"), ({"suffix": ""}, "name the same rows"),
+                            ({"trained_on": []}, "trained_on must be a non-empty list"), ({"colour": 1}, "unknown field")]:
+        data["families"]["gen-big"] = {"suffix": "-gen-big", "trained_on": ["gen-train-v0"], "log_tag": "", "policy": "dqn",
+                                       **broken}
+        (tmp_path / "experiments.json").write_text(json.dumps(data))
+        with pytest.raises(ExperimentsError, match="family 'gen-big'" if "rows" not in message else message):
+            load_experiments(tmp_path / "experiments.json")
+    with pytest.raises(ExperimentsError, match="no such file"):
+        load_experiments(tmp_path / "missing.json")

@@ -17,8 +17,8 @@ from envs.language import Vocabulary
 from envs.faces.parallel import parallel_env
 from envs.faces.single import FollowNetEnv
 
-from conftest import fixture_split
-from test_parallel_env import EVALUATOR_KEYS, load_or_skip, split_names
+from helpers import EVALUATOR_KEYS, fixture_split, per_split
+from helpers import registered as load_or_skip
 
 SPLIT = fixture_split()
 VOCAB = Vocabulary.from_corpus(d.text for d in SPLIT.directions.values())
@@ -33,7 +33,7 @@ def test_check_env_on_the_fixture_split():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", split_names())
+@pytest.mark.parametrize("name", per_split())
 def test_gymnasium_make_and_check_env_on_every_split(name):
     load_or_skip(name)
     env = gymnasium.make(f"FollowNet/{name}")

@@ -17,6 +17,8 @@ from envs.language import Vocabulary, tokenize
 from envs.tasks.splits import (SplitDataError, UnknownSplitError, build_split, describe_split, generated_splits, list_splits,
                          load_split, resolve_table, split_row, start_nodes)
 
+from helpers import per_split
+
 REQUIRED = ["paper-train-v0", "paper-newstart-v0", "paper-novel-v0", "paper-table1-v0", "gen-train-v0",
             "gen-newstart-v0", "gen-novel-v0", "gen-unseen-v0", *(f"gen-steps{k}-v0" for k in range(1, 6))]
 
@@ -109,6 +111,22 @@ def test_build_split_is_seeded_and_starts_outside_the_first_waypoint():
     assert all(len({e.start[:2] for e in r}) == len(r) <= 2 for r in a.rounds())
     info = describe_split(a)
     assert info["episodes"] == 9 and info["steps_per_direction"] == {2: 1} and info["houses"] == 1
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"episodes": -3}, "episodes must be an integer in [1, 1,000,000], got -3"),
+    ({"episodes": 0}, "episodes must be an integer in [1, 1,000,000], got 0"),
+    ({"episodes": 10**7}, "episodes must be an integer in [1, 1,000,000], got 10000000"),
+    ({"episodes": 2.5}, "episodes must be an integer"),
+    ({"robots": 0}, "robots must be an integer in [1, 64], got 0"),
+    ({"step_limit": 0}, "step_limit must be an integer in [1, 100,000], got 0"),
+    ({"seed": -1}, "seed must be an integer in [0, "),
+    ({"seed": "7"}, "seed must be an integer"),
+])
+def test_build_split_refuses_counts_out_of_bounds_before_doing_anything(options, message):
+    with pytest.raises(SplitDataError) as error:
+        build_split("mine", [House.from_dict(TWO_ROOMS)], [direction()], vocabulary=VOCAB, **options)
+    assert str(error.value).startswith(f"build_split 'mine': {message}")
 
 
 def test_build_split_from_files(tmp_path):
@@ -215,7 +233,7 @@ def test_a_split_row_with_bad_directions_is_refused(directions, others, message)
     assert resolve_table({"schema_version": 1, "splits": [dict(row, directions={"source": "paper"}), good]})["b"]
 
 
-@pytest.mark.parametrize("name", PAPER)
+@pytest.mark.parametrize("name", per_split(PAPER))
 def test_same_seed_same_episodes(name):
     from envs.tasks.splits import _build_registered
 
@@ -237,7 +255,7 @@ def test_episodes_do_not_depend_on_the_hash_seed():
     assert outs[0] == outs[1] == episode_lists(names)
 
 
-@pytest.mark.parametrize("name", REQUIRED)
+@pytest.mark.parametrize("name", per_split(REQUIRED))
 def test_episodes_start_inside_their_start_region(name):
     split = load_split(name)
     assert split.episodes and [e.index for e in split.episodes] == list(range(len(split.episodes)))
@@ -256,7 +274,7 @@ def test_vocabulary_file_is_up_to_date():
     assert Vocabulary.load().tokens == build_vocabulary().tokens, "run: python tools/build_data.py vocab"
 
 
-@pytest.mark.parametrize("name", [n for n in REQUIRED if n not in TRAINING])
+@pytest.mark.parametrize("name", per_split([n for n in REQUIRED if n not in TRAINING]))
 def test_evaluation_splits_use_only_training_vocabulary(name):
     from envs.language import load_vocabulary
 
@@ -266,7 +284,7 @@ def test_evaluation_splits_use_only_training_vocabulary(name):
         assert all(t in vocab for t in tokenize(d.text)), d.id
 
 
-@pytest.mark.parametrize("name", NOVEL)
+@pytest.mark.parametrize("name", per_split(NOVEL))
 def test_novel_texts_appear_in_no_training_split(name):
     training = {d.text for t in TRAINING for d in load_split(t).directions.values()}
     novel = {d.text for d in load_split(name).directions.values()}
@@ -295,7 +313,7 @@ def test_describe_and_load_time():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", generated_splits())
+@pytest.mark.parametrize("name", per_split(generated_splits()))
 def test_shipped_generated_file_equals_regeneration(name):
     from envs.tasks.splits import generated_file, regenerate
 
@@ -374,7 +392,7 @@ def test_a_changed_split_is_refused_by_its_digest():
 
 def test_with_prefixes_adds_each_directions_first_steps_from_the_same_starts():
     from envs.world.paths import value_table
-    from conftest import fixture_split
+    from helpers import fixture_split
     from envs.tasks.splits import with_prefixes
 
     split = fixture_split()

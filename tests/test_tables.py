@@ -5,17 +5,8 @@ from __future__ import annotations
 import pytest
 
 from benchmark import tables as T
-from benchmark.records import RecordError, make_record, write_records
-
-
-def rec(split, agent, episode, outcome, seed=0, **extra):
-    reached = {"full": [1, 2], "partial": [1, None], "none": [None, None]}[outcome]
-    path = [[0, c, 1] for c in range(3)]
-    return dict(make_record(
-        split=split, episode=episode, house="h", direction="d", text="turn left, then exit.", start=path[0],
-        reached=reached, path=path, shortest=2, bumps=0, return_=0.0, agent=agent, version="0", seed=seed,
-        reference=[[0, 0], [0, 1], [0, 2]],
-    ), **extra)
+from benchmark.records import RecordError, write_records
+from helpers import rec
 
 
 #: The made-up logs' standard runs: paper-novel-v0 of 4 episodes, gen-unseen-v0 of 3.

@@ -14,9 +14,10 @@ import pytest
 import torch
 
 from agents.follownet import FollowNet, LanguageCache, load_checkpoint
+from agents.replay import ReplayBuffer
+from agents.runs import ResumeRefused, load_training_state
 from agents.train import (
     Args,
-    ReplayBuffer,
     evaluate,
     linear_schedule,
     naive_td_update,
@@ -25,7 +26,7 @@ from agents.train import (
     train,
     training_split,
 )
-from conftest import fixture_split
+from helpers import fixture_split
 
 
 def test_args_parse_and_defaults():
@@ -261,15 +262,15 @@ def test_td_target_by_hand():
     """The TD target both updates share, on numbers worked by hand: a terminal transition keeps only
     its reward, Double DQN evaluates the target net's Q at the online net's argmax, and the n-step
     batch's own ``discount`` (gamma ** n, 0 past a terminal) replaces gamma."""
-    from agents.train import _td_target
+    from agents.train import td_target
 
     batch = {"reward": torch.tensor([1.0, 0.5]), "terminated": torch.tensor([1.0, 0.0])}
     q_next = torch.tensor([[1.0, 3.0, 2.0], [4.0, 0.0, 5.0]])
     chooser = torch.tensor([[0.0, 0.0, 9.0], [9.0, 0.0, 0.0]])  # the online net prefers actions 2 and 0
-    torch.testing.assert_close(_td_target(batch, q_next, 0.9, None), torch.tensor([1.0, 0.5 + 0.9 * 5.0]))
-    torch.testing.assert_close(_td_target(batch, q_next, 0.9, chooser), torch.tensor([1.0, 0.5 + 0.9 * 4.0]))
+    torch.testing.assert_close(td_target(batch, q_next, 0.9, None), torch.tensor([1.0, 0.5 + 0.9 * 5.0]))
+    torch.testing.assert_close(td_target(batch, q_next, 0.9, chooser), torch.tensor([1.0, 0.5 + 0.9 * 4.0]))
     n_step = dict(batch, discount=torch.tensor([0.81, 0.0]))
-    torch.testing.assert_close(_td_target(n_step, q_next, 0.9, None), torch.tensor([1.0 + 0.81 * 3.0, 0.5]))
+    torch.testing.assert_close(td_target(n_step, q_next, 0.9, None), torch.tensor([1.0 + 0.81 * 3.0, 0.5]))
 
 
 @pytest.mark.parametrize("attention,double_q,compiled", [(True, False, True), (False, False, True), (True, True, True),
@@ -446,14 +447,14 @@ def test_bench_train_prints_its_figures_for_two_cores(capsys):
 
 
 def test_prefixes_flag_trains_on_the_directions_and_their_prefixes(tmp_path, monkeypatch):
-    import envs.faces.batched
+    import agents.train as trainer
     from envs.tasks.splits import with_prefixes
 
     split = fixture_split()
     assert parse_args(["--prefixes"]).prefixes and not parse_args([]).prefixes
     made = []
-    real = envs.faces.batched.batched_env
-    monkeypatch.setattr(envs.faces.batched, "batched_env", lambda s, **kw: made.append((s, kw["mode"])) or real(s, **kw))
+    real = trainer.batched_env
+    monkeypatch.setattr(trainer, "batched_env", lambda s, **kw: made.append((s, kw["mode"])) or real(s, **kw))
     result = train(_tiny_args(tmp_path, total_steps=600, prefixes=True), split=split, eval_split=split)
     trained = [s for s, mode in made if mode == "train"]
     assert [s.name for s in trained] == ["fixture-v0+prefixes"] and len(trained[0].directions) == 6
@@ -739,8 +740,6 @@ def test_train_command_refuses_a_resume_found_wrong_only_by_train_in_one_line_to
     assert err.startswith("error: ") and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert message.format(run=run) in err
     assert _files(run) == before
-    from agents.train import ResumeRefused
-
     with pytest.raises(ResumeRefused, match=re.escape(message.format(run=run))):  # from Python: the same refusal
         train(_tiny_args(tmp_path), split=fixture_split(), eval_split=fixture_split())
     assert _files(run) == before
@@ -774,8 +773,8 @@ def test_one_loader_refuses_what_is_not_a_training_state_for_train_and_the_comma
     assert err.startswith("error: ") and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert f"error: --out {run}: {refusal}; pass another --out, or --no-resume to start afresh over it" in err
     assert _files(run) == before
-    with pytest.raises(trainer.ResumeRefused, match=re.escape(refusal)):  # both come from the one loader
-        trainer.load_training_state(run / "state.pt")
+    with pytest.raises(ResumeRefused, match=re.escape(refusal)):  # both come from the one loader
+        load_training_state(run / "state.pt", trainer.STATE_FORMAT, trainer.STATE_KEYS)
 
 
 @pytest.mark.parametrize("change, found", [
@@ -791,7 +790,7 @@ def test_a_state_missing_what_train_restores_is_refused_by_the_loader_naming_it(
     _tamper_state(change)(run)
     before = _files(run)
     refusal = f"{run / 'state.pt'} is not a whole training state: {found}; restore it from the run's last checkpoint"
-    with pytest.raises(trainer.ResumeRefused, match=re.escape(refusal)):
+    with pytest.raises(ResumeRefused, match=re.escape(refusal)):
         train(_tiny_args(tmp_path), split=fixture_split(), eval_split=fixture_split())
     assert trainer.main(["--out", str(run), "--no-progress"]) == 2
     err = capsys.readouterr().err

@@ -1,10 +1,11 @@
 """Batched environment: a ``gymnasium.vector.VectorEnv`` over K houses x N robots (the trainer's and the
-evaluator's environment). The contract is in ``docs/architecture.md`` ("Batched environment").
+evaluator's environment). This docstring is its contract; ``docs/environments.md`` compares the faces.
 
 ```python
 env = envs.batched_env(split, houses=K, robots=N, seed=0, mode="train" | "eval", camera=None)
 obs, infos = env.reset()
-obs, reward, terminated, truncated, infos = env.step(actions)   # int64 [K * N]
+#   obs: {"semantic": uint8 [B, H, W], "depth": float32 [B, H, W], "instruction": int64 [B, L]}, B = K * N
+obs, reward, terminated, truncated, infos = env.step(actions)   # int64 [B]
 ```
 
 Slot ``b = k * N + i`` is robot ``i`` of house slot ``k``. Autoreset is ``SAME_STEP``
@@ -22,9 +23,13 @@ as in Gymnasium, a dict of arrays (``infos["final_info"]["return"][b]``).
 restart themselves in the step their episode ends, so a partial reset is not offered. ``step``
 takes an int array [K * N] in slot order (``infos["robot_id"]``), not a PettingZoo dict.
 
-``infos`` (per-slot arrays): ``active``, ``episode_start``, ``episode_id`` (the split episode index,
--1 when idle), ``robot_id``, ``direction``, ``split``; ``infos["final_info"]`` holds ``episode_id``,
-``return``, ``steps``, ``bumps``, ``outcome``, ``reached``, ``path``. No key is ``episode``: that is
+``infos`` (per-slot arrays [B]): ``active`` bool (the slot holds a robot in an episode; actions of
+inactive slots are ignored), ``episode_start`` bool (this obs is the first of an episode),
+``episode_id`` int64 (the split episode index, -1 when idle), ``robot_id`` str (``"h{k}/robot_{i}"``),
+``direction`` object (the current episode's direction text), ``split`` str (the split's name);
+``infos["final_info"]`` holds ``episode_id`` int64, ``return`` float64, ``steps`` and ``bumps`` int64,
+``outcome`` object (``"full"``, ``"partial"``, ``"none"``), ``reached`` object (per waypoint the step
+it was reached at, or None) and ``path`` object (the ``[r, c, h]`` poses, start included). No key is ``episode``: that is
 the default ``stats_key`` of ``gymnasium.wrappers.vector.RecordEpisodeStatistics``, which adds
 ``infos["episode"]`` (``r``, ``l``, ``t``) and refuses infos that already hold it.
 
@@ -119,7 +124,7 @@ class _BufferPool:
 
 
 class BatchedEnv(gymnasium.vector.VectorEnv):
-    """K house slots x N robots of one split; see the module docstring and docs/architecture.md."""
+    """K house slots x N robots of one split; see the module docstring (the contract)."""
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
@@ -366,5 +371,5 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
 
 def batched_env(split: Any, houses: int = 1, robots: int | None = None, seed: int | None = 0,
                 mode: str = "train", camera: Any = None, **kwargs: Any) -> BatchedEnv:
-    """The batched environment of ``split`` (name or Split); see :class:`BatchedEnv` and docs/architecture.md."""
+    """The batched environment of ``split`` (name or Split); see the module docstring (the contract)."""
     return BatchedEnv(split, houses=houses, robots=robots, seed=seed, mode=mode, camera=camera, **kwargs)

@@ -399,12 +399,14 @@ class Engine:
 
     # ------------------------------------------------------------------------------- episodes
     def set_house(self, slot: int, house: int) -> None:
-        """Put house ``house`` into ``slot``; the slot must be idle."""
+        """Put house ``house`` into ``slot``; the slot must be idle. Its robots' finished episodes are
+        forgotten (their last poses were in the old house): until a robot starts again it observes blank."""
         if not self.slot_idle(slot):
             raise ValueError(f"slot {slot} still has active robots; it cannot change house")
         if not 0 <= house < len(self.houses):
             raise ValueError(f"house index {house} is out of range (engine has {len(self.houses)} houses)")
         self.slot_house[slot] = house
+        self.direction[slot * self.robots:(slot + 1) * self.robots] = -1
 
     def start(self, robots: np.ndarray, directions: np.ndarray, starts: np.ndarray, episodes: np.ndarray | None = None) -> None:
         """Begin episodes: robot ``robots[m]`` follows direction ``directions[m]`` from pose ``starts[m]``.

@@ -65,6 +65,8 @@ from envs.world.house import House, HouseSource, add_house_source, load_house
 Node = tuple[int, int]
 Pose = tuple[int, int, int]
 TABLE_SCHEMA = 1
+#: Bounds of :func:`build_split`'s counts (a split larger than these is a mistake, not a benchmark).
+MAX_EPISODES, MAX_ROBOTS, MAX_STEP_LIMIT = 1_000_000, 64, 100_000
 ROLES = ("train", "eval")
 EPISODE_MODES = ("starts", "held_out", "sampled")
 DIRECTION_SOURCES = ("paper", "generated", "split")
@@ -381,8 +383,10 @@ def _pose(rng: np.random.Generator, node: Node, headings: Sequence[int]) -> Pose
     return (node[0], node[1], int(headings[int(rng.integers(len(headings)))]))
 
 
-def _train_starts(rng: np.random.Generator, nodes: Mapping[Node, tuple[int, ...]], lo: int, hi: int,
+def train_starts(rng: np.random.Generator, nodes: Mapping[Node, tuple[int, ...]], lo: int, hi: int,
                   hold_out: float) -> list[Pose]:
+    """Between ``lo`` and ``hi`` distinct start poses drawn from ``nodes`` (node -> allowed headings),
+    keeping a share ``hold_out`` of the nodes unused for held-out starts (never all of them)."""
     order = list(nodes)
     n = len(order)
     reserve = min(n - 1, max(1, math.ceil(hold_out * n))) if hold_out > 0 and n > 1 else 0
@@ -403,7 +407,7 @@ def _episodes_of(name: str, row: Mapping[str, Any], houses: Mapping[str, House],
         lo, hi = spec["per_direction"]
         for d in directions.values():
             nodes = start_nodes(d, houses[d.house])
-            pairs.extend((d.id, pose) for pose in _train_starts(rng, nodes, lo, hi, float(spec.get("hold_out", 0.0))))
+            pairs.extend((d.id, pose) for pose in train_starts(rng, nodes, lo, hi, float(spec.get("hold_out", 0.0))))
     elif mode == "held_out":
         source = load_split(spec["from"])
         used: dict[str, set[Node]] = {}
@@ -611,6 +615,16 @@ def build_split(name: str, houses: Sequence[House | str | Path], directions: str
     from envs.language import MAX_TOKENS, load_vocabulary, tokenize
     from envs.world.paths import value_table
 
+    def count(key: str, value: Any, lo: int, hi: int, optional: bool = False) -> None:
+        if optional and value is None:
+            return
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
+            raise SplitDataError(f"build_split {name!r}: {key} must be an integer in [{lo}, {hi:,}], got {value!r}")
+
+    count("episodes", episodes, 1, MAX_EPISODES, optional=True)  # checked before anything is loaded or drawn
+    count("robots", robots, 1, MAX_ROBOTS)
+    count("step_limit", step_limit, 1, MAX_STEP_LIMIT, optional=True)
+    count("seed", seed, 0, 2**63 - 1)
     house_map: dict[str, House] = {}
     for item in houses:
         house = item if isinstance(item, House) else load_house(Path(item))
@@ -769,7 +783,7 @@ def with_generated(split: Split, per_house: int, seed: int = 0, steps: tuple[int
                     continue
                 if vocabulary.unknown_tokens(direction.text) or not (nodes := start_nodes(direction, house)):
                     continue
-                poses = _train_starts(rng, nodes, starts[0], starts[1], 0.0)
+                poses = train_starts(rng, nodes, starts[0], starts[1], 0.0)
                 if max_route is not None:
                     table = value_table(house, direction.waypoints)
                     poses = [p for p in poses if 0 <= table.distance(p) <= max_route]

@@ -67,7 +67,7 @@ def view_table(house: House, camera: Camera = Camera()) -> ViewTable:
     per_house = _TABLES.setdefault(house, {})
     table = per_house.get(camera)
     if table is None:
-        table = _build_table(house, camera)
+        table = build_view_table(house, camera)
         per_house[camera] = table
     return table
 
@@ -77,7 +77,8 @@ def cached_view_table(house: House, camera: Camera = Camera()) -> ViewTable | No
     return _TABLES.get(house, {}).get(camera)
 
 
-def _build_table(house: House, camera: Camera) -> ViewTable:
+def build_view_table(house: House, camera: Camera) -> ViewTable:
+    """Render the static views of every walkable pose of ``house`` (uncached: :func:`view_table` memoises it)."""
     rows, cols = house.grid_shape
     shape = (rows, cols, 4, camera.height, camera.width)
     semantic = np.zeros(shape, dtype=np.uint8)
