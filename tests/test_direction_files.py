@@ -331,3 +331,14 @@ def test_not_json_and_unknown_shipped_name(tmp_path):
         load_directions(path)
     with pytest.raises(FileNotFoundError, match="no shipped direction file 'papr' \\(shipped: paper\\)"):
         load_directions("papr")
+
+
+def test_a_direction_file_that_is_not_utf8_or_is_nested_too_deeply_is_a_format_error(tmp_path):
+    from envs.language.direction_files import load_direction_records
+
+    (tmp_path / "bytes.json").write_bytes(b'{"directions": "\xff"}')
+    (tmp_path / "deep.json").write_text("[" * 5000 + "]" * 5000)
+    with pytest.raises(DirectionFormatError, match=r"bytes.json: not UTF-8 text \(byte 16: invalid start byte\)"):
+        load_direction_records(tmp_path / "bytes.json")
+    with pytest.raises(DirectionFormatError, match="deep.json: nested too deeply to be a direction file"):
+        load_direction_records(tmp_path / "deep.json")

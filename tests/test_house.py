@@ -52,6 +52,13 @@ def test_json_round_trip_is_exact():
         ({"doors": [{"cells": [[0, 0], [1, 1]]}]}, "doors[0].cells: cells [0, 0] and [1, 1] are not 4-neighbours"),
         ({"furniture": [{"kind": "sofa", "footprint": [0, 0, 1, 1]}]}, "furniture[0].kind: unknown furniture kind 'sofa'"),
         ({"furniture": [{"kind": "couch", "footprint": [0, 0, 9, 1]}]}, "furniture[0].footprint"),
+        # sizes and types are checked before anything is allocated or iterated
+        ({"grid_shape": [3, 10**10]}, "grid_shape: [3, 10000000000] is larger than 512 x 512 nodes"),
+        ({"grid_shape": [3, 1e10]}, "grid_shape: expected [rows, cols] of positive integers"),
+        ({"grid_shape": [True, 5]}, "grid_shape: expected [rows, cols] of positive integers"),
+        ({"walls": 5}, "walls: expected a list, got int 5"),
+        ({"doors": {"cells": []}}, "doors: expected a list, got dict"),
+        ({"furniture": [{"kind": "couch", "footprint": [0, 0, 1, 1], "at": 3}]}, "furniture[0].at: expected a list"),
     ],
 )
 def test_malformed_files_name_the_field(patch, message):
@@ -91,3 +98,14 @@ def test_every_split_that_holds_a_generated_house_by_name_holds_the_same_house()
             first = seen.setdefault(name, (split, text))
             assert first[1] == text, f"{split} and {first[0]} give the name {name!r} to different houses"
     assert {"gen-train-house0", "gen-unseen-house3"} <= set(seen) and set(shipped_houses()) <= set(seen)
+
+
+def test_a_house_file_that_is_not_utf8_or_is_nested_too_deeply_is_a_format_error(tmp_path):
+    from envs.world.house import load_house
+
+    (tmp_path / "bytes.json").write_bytes(b'{"name": "\xff\xfe"}')
+    (tmp_path / "deep.json").write_text("[" * 5000 + "]" * 5000)
+    with pytest.raises(HouseFormatError, match=r"bytes.json: not UTF-8 text \(byte 10: invalid start byte\)"):
+        load_house(tmp_path / "bytes.json")
+    with pytest.raises(HouseFormatError, match="deep.json: nested too deeply to be a house file"):
+        load_house(tmp_path / "deep.json")

@@ -279,3 +279,25 @@ def test_playing_every_round_in_turn_gives_each_round_a_fresh_start():
         while env.agents:
             env.step({a: 1 for a in env.agents})
     assert len(houses) == 2 and any(len(r) < 2 for r in env.split.rounds(2))
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: envs_module().batched_env(SPLIT, houses="3", vocabulary=VOCAB), "batched_env: houses must be an integer in [1, 1,048,576], got str '3'"),
+    (lambda: envs_module().batched_env(SPLIT, robots=2.5, vocabulary=VOCAB), "batched_env: robots must be an integer in [1, 1,048,576], got float 2.5"),
+    (lambda: envs_module().batched_env(SPLIT, seed=-1, vocabulary=VOCAB), "batched_env: seed must be a non-negative integer or None, got int -1"),
+    (lambda: envs_module().batched_env(SPLIT, vocabulary=VOCAB).reset(seed="x"), "BatchedEnv.reset(): seed must be a non-negative integer"),
+    (lambda: parallel.parallel_env(SPLIT, robots=True, vocabulary=VOCAB), "parallel_env: robots must be an integer in [1, 1,048,576], got bool True"),
+    (lambda: parallel.parallel_env(SPLIT, max_cycles=2.0, vocabulary=VOCAB), "parallel_env: max_cycles must be an integer"),
+    (lambda: parallel.parallel_env(SPLIT, vocabulary=VOCAB).reset(seed=1.5), "FollowNetParallelEnv.reset(): seed must be a non-negative integer or None, got float 1.5"),
+])
+def test_counts_and_seeds_of_every_face_are_checked_by_type(make, message):
+    """int() would have turned 2.5 robots into 2 and True into 1 without a word."""
+    with pytest.raises(ValueError) as error:
+        make()
+    assert str(error.value).startswith(message)
+
+
+def envs_module():
+    import envs
+
+    return envs

@@ -218,7 +218,7 @@ def test_gymnasium_make_step_limit_truncates_inside_the_env_with_episode_stats()
 
 
 def test_a_step_limit_below_one_is_refused():
-    with pytest.raises(ValueError, match="step_limit must be at least 1, got 0"):
+    with pytest.raises(ValueError, match=r"FollowNetEnv: step_limit must be an integer in \[1, 1,048,576\], got int 0"):
         make(step_limit=0)
 
 

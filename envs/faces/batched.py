@@ -70,7 +70,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from envs.faces.common import default_camera, reset_options, robot_observation_space
+from envs.faces.common import check_count, check_seed, default_camera, reset_options, robot_observation_space
 from envs.faces.engine import NUM_ACTIONS, Engine, check_action_array, outcome_of
 from envs.tasks.splits import resolve_split
 
@@ -135,10 +135,9 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
         self.split = resolve_split(split)
         self.mode = mode
         self.camera = default_camera(camera)
-        K = int(houses)
-        N = int(self.split.robots if robots is None else robots)
-        if K < 1 or N < 1:
-            raise ValueError(f"need houses >= 1 and robots >= 1, got houses={houses}, robots={robots}")
+        K = check_count("batched_env", "houses", houses)
+        N = check_count("batched_env", "robots", self.split.robots if robots is None else robots)
+        seed = check_seed("batched_env", seed)
         self.houses, self.robots = K, N
         self.num_envs = B = K * N
         self.copy = bool(copy)
@@ -269,6 +268,7 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
         the first. There are no options (``ValueError`` naming any key given), and in particular no
         partial reset (Gymnasium's ``options["reset_mask"]``): see :data:`RESET_MASK_REFUSAL`."""
         reset_options("BatchedEnv", options, (), refused={"reset_mask": RESET_MASK_REFUSAL})
+        seed = check_seed("BatchedEnv.reset()", seed)
         if seed is not None:
             self._np_random = np.random.default_rng(seed)
             self._np_random_seed = seed

@@ -1,5 +1,5 @@
-"""What every face shares: reset options checked by one rule, the observation space of one robot, the
-default camera and the top-down picture of a house with its robots."""
+"""What every face shares: counts, seeds and reset options checked by one rule, the observation space
+of one robot, the default camera and the top-down picture of a house with its robots."""
 
 from __future__ import annotations
 
@@ -13,6 +13,24 @@ from envs.faces.engine import Engine
 from envs.world.catalog import NUM_CLASSES
 
 RENDER_MODES = ["rgb_array", "human"]
+
+
+def check_count(face: str, key: str, value: Any, minimum: int = 1, maximum: int = 1 << 20) -> int:
+    """``value`` as an int in [``minimum``, ``maximum``]; ``ValueError`` naming ``face`` and ``key`` for a
+    bool, a float, a string or a number out of range (``int()`` would turn ``2.5`` into 2 silently)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or not minimum <= value <= maximum:
+        raise ValueError(f"{face}: {key} must be an integer in [{minimum}, {maximum:,}], got "
+                         f"{type(value).__name__} {value!r}")
+    return int(value)
+
+
+def check_seed(face: str, seed: Any) -> int | None:
+    """``seed`` as a non-negative int, or None; ``ValueError`` naming ``face`` otherwise."""
+    if seed is None:
+        return None
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"{face}: seed must be a non-negative integer or None, got {type(seed).__name__} {seed!r}")
+    return int(seed)
 
 
 def reset_options(face: str, options: Any, accepted: tuple[str, ...], refused: Mapping[str, str] | None = None,

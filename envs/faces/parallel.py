@@ -15,6 +15,8 @@ from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 
 from envs.faces.common import (
     RENDER_MODES,
+    check_count,
+    check_seed,
     default_camera,
     option_index,
     render_house,
@@ -153,13 +155,10 @@ class FollowNetParallelEnv(ParallelEnv):
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be one of {RENDER_MODES} or None, got {render_mode!r}")
         self.split = resolve_split(split)
-        N = int(self.split.robots if robots is None else robots)
-        if N < 1:
-            raise ValueError(f"robots must be at least 1, got {robots!r}")
+        N = check_count("parallel_env", "robots", self.split.robots if robots is None else robots)
         self.camera = default_camera(camera)
-        limit = self.split.step_limit if max_cycles is None else min(self.split.step_limit, int(max_cycles))
-        if limit < 1:
-            raise ValueError(f"max_cycles must be at least 1, got {max_cycles!r}")
+        limit = self.split.step_limit if max_cycles is None else \
+            min(self.split.step_limit, check_count("parallel_env", "max_cycles", max_cycles))
         self.max_cycles = limit
         self.engine = Engine.from_split(self.split, 1, N, step_limit=limit, camera=self.camera, vocabulary=vocabulary)
         self.render_mode = render_mode
@@ -240,6 +239,7 @@ class FollowNetParallelEnv(ParallelEnv):
             index = option_index("FollowNetParallelEnv", "round", options["round"], len(self._rounds),
                                  f"split {self.split.name!r} has {len(self._rounds)} rounds of up to "
                                  f"{len(self.possible_agents)} robots")
+        seed = check_seed("FollowNetParallelEnv.reset()", seed)
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         elif self._rng is None:

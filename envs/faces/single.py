@@ -44,6 +44,7 @@ from gymnasium.utils import seeding
 
 from envs.faces.common import (
     RENDER_MODES,
+    check_count,
     default_camera,
     option_index,
     render_house,
@@ -70,9 +71,8 @@ class FollowNetEnv(gymnasium.Env):
             raise ValueError(f"render_mode must be one of {RENDER_MODES} or None, got {render_mode!r}")
         self.split = resolve_split(split)
         self.camera = default_camera(camera)
-        limit = self.split.step_limit if step_limit is None else min(self.split.step_limit, int(step_limit))
-        if limit < 1:
-            raise ValueError(f"step_limit must be at least 1, got {step_limit!r}")
+        limit = self.split.step_limit if step_limit is None else \
+            min(self.split.step_limit, check_count("FollowNetEnv", "step_limit", step_limit))
         self.engine = Engine.from_split(self.split, 1, 1, step_limit=limit, camera=self.camera, vocabulary=vocabulary)
         self.render_mode = render_mode
         self.observation_space = robot_observation_space(self.camera, len(self.engine.vocabulary), self.engine.max_tokens)

@@ -365,9 +365,13 @@ def load_direction_records(path_or_name: str | Path, houses: Mapping[str, House]
     path = direction_file_path(path_or_name)
     source = path.name if path.parent == directions_dir() else str(path)
     try:
-        data = json.loads(path.read_text())
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as error:
+        raise DirectionFormatError(f"{source}: not UTF-8 text (byte {error.start}: {error.reason})") from None
     except json.JSONDecodeError as error:
         raise DirectionFormatError(f"{source}: not valid JSON: {error}") from None
+    except RecursionError:
+        raise DirectionFormatError(f"{source}: nested too deeply to be a direction file") from None
     return parse_direction_records(data, houses, source=source)
 
 

@@ -23,6 +23,8 @@ import numpy as np
 from envs.world.catalog import FURNITURE_BY_NAME, ROOM_TYPES
 
 SCHEMA_VERSION = 1
+#: The largest rows or columns a house file may declare (checked before anything is allocated).
+MAX_GRID = 512
 OUTSIDE = -1
 OUTSIDE_KEY = "."
 # (d_row, d_col) for headings north, east, south, west.
@@ -303,6 +305,8 @@ class House:
             data = json.loads(text)
         except json.JSONDecodeError as error:
             raise HouseFormatError(f"{source}: not valid JSON: {error}") from None
+        except RecursionError:
+            raise HouseFormatError(f"{source}: nested too deeply to be a house file") from None
         return cls.from_dict(data, source=source)
 
     @classmethod
@@ -314,9 +318,16 @@ class House:
         v.check(version == SCHEMA_VERSION, "schema_version", f"expected {SCHEMA_VERSION}, got {version!r}")
         name = v.field(data, "name", str)
         shape = v.field(data, "grid_shape", list)
-        v.check(len(shape) == 2 and all(isinstance(n, int) and n > 0 for n in shape), "grid_shape",
-                f"expected [rows, cols] of positive integers, got {shape!r}")
+        v.check(len(shape) == 2 and all(isinstance(n, int) and not isinstance(n, bool) and n > 0 for n in shape),
+                "grid_shape", f"expected [rows, cols] of positive integers, got {shape!r}")
+        v.check(max(shape) <= MAX_GRID, "grid_shape", f"{shape!r} is larger than {MAX_GRID} x {MAX_GRID} nodes")
         rows, cols = shape
+
+        def optional_list(key: str) -> list:
+            value = data.get(key, [])
+            v.check(isinstance(value, list), key, f"expected a list, got {type(value).__name__} {value!r}"[:120])
+            return value
+
         rooms = []
         for i, entry in enumerate(v.field(data, "rooms", list)):
             where = f"rooms[{i}]"
@@ -355,7 +366,7 @@ class House:
             return edge_key(a, b)
 
         doors = []
-        for i, entry in enumerate(data.get("doors", [])):
+        for i, entry in enumerate(optional_list("doors")):
             where = f"doors[{i}]"
             v.check(isinstance(entry, dict), where, "expected an object")
             a, b = edge(v.field(entry, "cells", list, where), f"{where}.cells")
@@ -365,9 +376,9 @@ class House:
             v.check(OUTSIDE not in (ra, rb), f"{where}.cells", f"a door must join two rooms; {list(a if ra == OUTSIDE else b)} is outside")
             v.check(ra != rb, f"{where}.cells", f"both cells are in room {rooms[ra].name!r}: a door must sit in a wall between rooms")
             doors.append(Door(a, b, kind))
-        walls = [edge(value, f"walls[{i}]") for i, value in enumerate(data.get("walls", []))]
+        walls = [edge(value, f"walls[{i}]") for i, value in enumerate(optional_list("walls"))]
         furniture = []
-        for i, entry in enumerate(data.get("furniture", [])):
+        for i, entry in enumerate(optional_list("furniture")):
             where = f"furniture[{i}]"
             v.check(isinstance(entry, dict), where, "expected an object")
             kind = v.field(entry, "kind", str, where)
@@ -380,7 +391,9 @@ class House:
                     f"{fp} is empty or outside the {cols} m x {rows} m house")
             height = entry.get("height", FURNITURE_BY_NAME[kind].height)
             v.check(isinstance(height, (int, float)) and 0 < height, f"{where}.height", f"expected a positive number, got {height!r}")
-            at = tuple(node(n, f"{where}.at[{j}]") for j, n in enumerate(entry.get("at", [])))
+            at_list = entry.get("at", [])
+            v.check(isinstance(at_list, list), f"{where}.at", f"expected a list of [row, col], got {at_list!r}"[:120])
+            at = tuple(node(n, f"{where}.at[{j}]") for j, n in enumerate(at_list))
             furniture.append(Furniture(kind, (x0, y0, x1, y1), float(height), at))
         annotations = data.get("annotations", {})
         v.check(isinstance(annotations, dict), "annotations", "expected an object")
@@ -494,6 +507,13 @@ def add_house_source(source: HouseSource) -> None:
         HOUSE_SOURCES.append(source)
 
 
+def _read_text(path: Path, source: str) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as error:
+        raise HouseFormatError(f"{source}: not UTF-8 text (byte {error.start}: {error.reason})") from None
+
+
 def load_house(name: str | Path) -> House:
     """Load a house by name (a shipped one, ``"paper-house1"``, or one a :data:`HOUSE_SOURCES` entry knows:
     with ``envs`` imported, a generated one as its splits name it, ``"gen-train-house0"``) or any house
@@ -502,10 +522,10 @@ def load_house(name: str | Path) -> House:
     if path.suffix == ".json" or path.exists():
         if not path.exists():
             raise FileNotFoundError(f"no house file at {path}")
-        return House.from_json(path.read_text(), source=str(path))
+        return House.from_json(_read_text(path, str(path)), source=str(path))
     path = house_path(str(name))
     if path.exists():
-        return House.from_json(path.read_text(), source=path.name)
+        return House.from_json(_read_text(path, path.name), source=path.name)
     for source in HOUSE_SOURCES:
         house = source.find(str(name))
         if house is not None:
