@@ -20,6 +20,7 @@ passed to :func:`load_agent` (if any). The result must have callable ``reset`` a
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import importlib.util
 import inspect
@@ -232,6 +233,34 @@ def _resolve(spec: str) -> tuple[Any, str]:
     if not hasattr(module, attribute):
         raise AgentSpecError(f"agent spec {spec!r}: {where} has no attribute {attribute!r}")
     return getattr(module, attribute), attribute
+
+
+def agent_fingerprint(spec: str) -> str | None:
+    """``sha256:<16 hex>`` of what ``spec`` loads the agent from: the checkpoint file, the Python file of
+    ``path/to/file.py:Name``, or the source file of ``package.module:name``; None for a registered name
+    (the package's ``version`` names it) and when the module has no source file. Two runs whose
+    fingerprints differ ran different code or weights, though their agents may share a name."""
+    if not isinstance(spec, str) or spec in REGISTERED:
+        return None
+    if spec.endswith(".pt") and ":" not in spec:
+        path: Path | None = Path(spec)
+    else:
+        where = spec.rpartition(":")[0]
+        if where.endswith(".py") or "/" in where or "\\" in where:
+            path = Path(where)
+        else:
+            try:
+                found = importlib.util.find_spec(where)
+            except (ImportError, ValueError):
+                return None
+            path = Path(found.origin) if found is not None and found.origin and found.has_location else None
+    if path is None or not path.is_file():
+        return None
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return "sha256:" + digest.hexdigest()[:16]
 
 
 def agent_name(agent: Any, default: str = "agent") -> str:

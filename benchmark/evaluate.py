@@ -404,7 +404,7 @@ def evaluate(
     :class:`AgentError` when the agent misbehaves (finished episodes are kept; call again with
     ``resume=True`` to continue).
     """
-    from agents.registry import agent_name, load_agent
+    from agents.registry import agent_fingerprint, agent_name, load_agent
 
     if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise EvaluateArgumentError(f"seed (--seed) must be a non-negative integer, the evaluation seed, got {seed!r}")
@@ -412,7 +412,9 @@ def evaluate(
         raise EvaluateArgumentError("resume and overwrite exclude each other: resume keeps the finished episodes in "
                                     "out, overwrite deletes them")
     language = check_control(language)
+    fingerprint = None
     if isinstance(agent, str):
+        fingerprint = agent_fingerprint(agent)  # of the file as loaded: before load_agent imports it
         agent = load_agent(agent, seed=int(seed))
     name = agent_name(agent)
     privileged = bool(getattr(agent, "privileged", False))
@@ -453,11 +455,11 @@ def evaluate(
         kept: dict[int, dict[str, Any]] = {}
         if resume and log.exists():
             this_run = {"agent": name, "split": split.name, "seed": int(seed), "robots": robots, "language": language,
-                        "privileged": privileged}
+                        "privileged": privileged, "fingerprint": fingerprint}
             for i, record in enumerate(read_records(log, allow_partial_last=True), start=1):
                 theirs = {"agent": record["agent"], "split": record["split"], "seed": record["seed"],
                           "robots": robots_of(record, split.robots), "language": record.get("language", "given"),
-                          "privileged": bool(record.get("privileged", False))}
+                          "privileged": bool(record.get("privileged", False)), "fingerprint": record.get("fingerprint")}
                 mismatch = [key for key in this_run if theirs[key] != this_run[key]]
                 if mismatch:
                     key = mismatch[0]
@@ -485,7 +487,7 @@ def evaluate(
                 summary_path.unlink()
             try:
                 _play(agent, name, split, fixed_rounds(split, to_play), robots, houses, seed, log, kept, version,
-                      progress, language, privileged, wanted, _AgentCall(name, step_timeout))
+                      progress, language, privileged, wanted, _AgentCall(name, step_timeout), fingerprint)
             except (AgentError, KeyboardInterrupt) as error:
                 error.log, error.kept = log, len(kept)  # type: ignore[union-attr]
                 raise
@@ -495,6 +497,8 @@ def evaluate(
         meta = {"agent": name, "split": split.name, "seed": int(seed), "robots": robots, "version": version,
                 "episodes_requested": None if episodes is None else int(episodes), "language": language,
                 "privileged": privileged}
+        if fingerprint is not None:
+            meta["fingerprint"] = fingerprint
         summary = build_summary(records, meta)
         write_atomic(summary_path, json.dumps(summary, indent=1, sort_keys=True, allow_nan=False) + "\n")
         return Report(agent=name, split=split.name, seed=int(seed), out=out, summary=summary, records=records)
@@ -514,7 +518,7 @@ def _robot_poses(env: Any, active: np.ndarray, ids: np.ndarray) -> dict[str, tup
 
 def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int | None, seed: int, log: Path,
           kept: dict[int, dict[str, Any]], version: str, progress: bool, language: str, privileged: bool,
-          wanted: set[int], call: _AgentCall) -> None:
+          wanted: set[int], call: _AgentCall, fingerprint: str | None = None) -> None:
     """Play ``play``'s rounds, appending to ``log`` (and ``kept``) the record of each episode in
     ``wanted`` not already kept; the other episodes of a round are played as its companions only."""
     from envs.faces.batched import batched_env
@@ -605,6 +609,8 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
                         record["robots"] = robots
                     if privileged:
                         record["privileged"] = True
+                    if fingerprint is not None:
+                        record["fingerprint"] = fingerprint
                     if index not in kept:
                         kept[index] = record
                         append_record(log, record)

@@ -18,7 +18,10 @@ ordinary runs (the hundreds under ``results/logs/``) stay byte-identical: ``robo
 of robots that shared a house, only when it is not the split's default (``split.robots``; a
 record without it was played with the split's default), and ``privileged: true`` only for an
 agent that declared ``privileged = True`` and was given the house, its start pose, the waypoints
-and every robot's pose (a record without it was played from the observations alone).
+and every robot's pose (a record without it was played from the observations alone). An agent
+loaded from a file, a module or a checkpoint (``--agent path/to/file.py:Name``, ``package.module:name``,
+``path/to/model.pt``) adds ``fingerprint``, ``sha256:<16 hex>`` of that file
+(:func:`agents.registry.agent_fingerprint`): a resume refuses records of another fingerprint.
 
 Writing: :func:`append_record` appends one line and fsyncs it, so a crash loses at most the
 episode being written; :func:`write_atomic` and :func:`write_records` write a whole file through a
@@ -67,7 +70,7 @@ FIELDS: tuple[str, ...] = (
 )
 #: Optional fields, written after the required ones when present.
 #: ``robots`` and ``privileged`` are written only when not the usual (see the module docstring).
-OPTIONAL_FIELDS: tuple[str, ...] = ("reference", "language", "shown", "robots", "privileged")
+OPTIONAL_FIELDS: tuple[str, ...] = ("reference", "language", "shown", "robots", "privileged", "fingerprint")
 OUTCOMES: tuple[str, ...] = ("full", "partial", "none")
 
 
@@ -217,6 +220,9 @@ def validate_record(record: Any, where: str = "record") -> dict[str, Any]:
         raise bad("robots", "a positive integer (robots per house, written only when not the split's default)")
     if "privileged" in record and record["privileged"] is not True:
         raise bad("privileged", "true (written only for a privileged agent, absent otherwise)")
+    if "fingerprint" in record and not (isinstance(record["fingerprint"], str) and
+                                        record["fingerprint"].startswith("sha256:")):
+        raise bad("fingerprint", "'sha256:<hex>' (the hash of the agent's file or checkpoint)")
     return record
 
 

@@ -512,3 +512,25 @@ def test_a_privileged_agent_gets_its_own_copy_of_the_house(tmp_path):
     assert (house.blocked == walls).all()
     clean = ev.evaluate(OracleAgent(), split, out=tmp_path / "b", progress=False)
     assert clean.summary["full_success"] == 1.0
+
+
+def test_records_carry_the_agent_files_fingerprint_and_a_resume_of_changed_code_is_refused(tmp_path, flaky):
+    from agents.registry import agent_fingerprint
+
+    out = tmp_path / "run"
+    first = run_cli(tmp_path, "--agent", flaky, "--out", str(out), "--episodes", "3")
+    assert first.returncode == 0, first.stderr
+    mark = agent_fingerprint(flaky)
+    assert mark.startswith("sha256:") and len(mark) == len("sha256:") + 16
+    assert {r["fingerprint"] for r in read_records(out / "episodes.jsonl")} == {mark}
+    assert json.loads((out / "summary.json").read_text())["fingerprint"] == mark
+    path = Path(flaky.rpartition(":")[0])
+    path.write_text(path.read_text() + "\n# changed\n")  # same agent name, other code
+    assert agent_fingerprint(flaky) != mark
+    resumed = run_cli(tmp_path, "--agent", flaky, "--out", str(out), "--resume")
+    assert resumed.returncode == 2 and f"cannot resume: the record's fingerprint is '{mark}'" in resumed.stderr
+    assert run_cli(tmp_path, "--agent", flaky, "--out", str(out), "--overwrite").returncode == 0
+    # a registered agent is named by the package's version: its records have no fingerprint
+    assert agent_fingerprint("forward") is None and agent_fingerprint("benchmark.testing:check_agent").startswith("sha256:")
+    ev.evaluate("forward", fixture_split(), out=tmp_path / "fwd", progress=False)
+    assert all("fingerprint" not in r for r in read_records(tmp_path / "fwd" / "episodes.jsonl"))
