@@ -56,6 +56,8 @@ import numpy as np
 from benchmark import metrics as M
 from benchmark.records import RecordError, read_records, robots_of, write_or_remove
 from benchmark.experiments import load_experiments
+from benchmark.verify import verify_record
+from envs.tasks.splits import list_splits, load_split
 
 __all__ = [
     "METRICS",
@@ -177,17 +179,23 @@ def find_logs(root: str | Path, include_runs: bool = False) -> list[Path]:
     return sorted(found)
 
 
-def group_by_language(paths: Iterable[str | Path]) -> dict[str, Groups]:
+def group_by_language(paths: Iterable[str | Path], verify: bool = False) -> dict[str, Groups]:
     """Records of all logs keyed by the language the agent was shown (``"given"``, or a control of
     :mod:`benchmark.controls`), then ``(split, agent)``, then seed, sorted by episode index.
 
     The same (language, split, agent, seed, episode) in two places is an error naming both files.
+    With ``verify``, every record of a registered split is checked against it
+    (:func:`benchmark.verify.verify_record`: its episode, and what its path did), a mismatch a
+    :class:`RecordError` naming ``file:line``; records of other splits cannot be checked here.
     """
     seen: dict[tuple[str, str, str, int, int], Path] = {}
     by_language: dict[str, Groups] = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
+    registered = set(list_splits()) if verify else set()
     for path in paths:
         path = Path(path)
-        for record in read_records(path):
+        for line, record in enumerate(read_records(path), start=1):
+            if record["split"] in registered:
+                verify_record(record, load_split(record["split"]), f"{path}:{line}")
             language = record.get("language", "given")
             key = (language, record["split"], record["agent"], record["seed"], record["episode"])
             if key in seen:
@@ -519,14 +527,15 @@ def build_all(by_language: Mapping[str, Groups], standards: Mapping[str, Standar
 
 
 def write_tables(results: str | Path = "results", include_runs: bool = False,
-                 standards: Mapping[str, Standard] | None = None) -> list[Path]:
+                 standards: Mapping[str, Standard] | None = None, verify: bool = False) -> list[Path]:
     """Rebuild every table under ``results`` from its logs; returns the files written (sorted).
-    ``standards`` is :func:`build_tables`'s (default: the registered splits').
+    ``standards`` is :func:`build_tables`'s (default: the registered splits'); ``verify`` checks every
+    record of a registered split first (:func:`group_by_language`; ``benchmark tables`` does).
     A ``tables/language_controls.md``, ``tables/route_coverage.md`` or ``tables/seeds.md`` left from
     logs that are gone is removed."""
     results = Path(results)
     logs = find_logs(results, include_runs=include_runs)
-    by_language = group_by_language(logs)
+    by_language = group_by_language(logs, verify=verify)
     if "given" not in by_language:
         raise FileNotFoundError(f"no episode logs (episodes.jsonl[.gz]) under {results / 'logs'}"
                                 + (" other than runs under a language control" if by_language else ""))
@@ -539,15 +548,17 @@ def write_tables(results: str | Path = "results", include_runs: bool = False,
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m benchmark tables [--results DIR] [--include-runs]``."""
+    """``python -m benchmark tables [--results DIR] [--include-runs] [--no-verify]``."""
     import argparse
 
     parser = argparse.ArgumentParser(prog="python -m benchmark tables", description=__doc__.splitlines()[0])
     parser.add_argument("--results", default="results", help="results folder (reads DIR/logs)")
     parser.add_argument("--include-runs", action="store_true", help="also read the scratch logs in DIR/runs")
+    parser.add_argument("--no-verify", dest="verify", action="store_false",
+                        help="skip checking each record against its split (its episode, and what its path did)")
     args = parser.parse_args(argv)
     try:
-        written = write_tables(args.results, include_runs=args.include_runs)
+        written = write_tables(args.results, include_runs=args.include_runs, verify=args.verify)
     except (FileNotFoundError, RecordError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1

@@ -18,6 +18,7 @@ therefore accepted; it never helps a score.
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Mapping
 from typing import Any
 
@@ -28,6 +29,27 @@ __all__ = ["verify_record"]
 INTERMEDIATE, FINAL = 0.05, 1.0
 
 
+#: id(split) -> (the oracle's shortest length of each of its episodes, each house's walls as nested
+#: lists), computed once per split object while it lives (a log's records share one split; the
+#: tables read thousands). Splits do not hash (their fields are mappings), hence the id.
+_PER_SPLIT: dict[int, tuple[list[int], dict[str, list]]] = {}
+
+
+def _split_facts(split: Any) -> tuple[list[int], dict[str, list]]:
+    key = id(split)
+    facts = _PER_SPLIT.get(key)
+    if facts is None:
+        from envs.world.paths import route_lengths
+
+        facts = (route_lengths(split), {name: house.blocked.tolist() for name, house in split.houses.items()})
+        try:
+            weakref.finalize(split, _PER_SPLIT.pop, key, None)  # forgotten with the split: ids are reused
+            _PER_SPLIT[key] = facts
+        except TypeError:  # an object that cannot be weakly referenced: not cached
+            pass
+    return facts
+
+
 def _fail(where: str, message: str) -> RecordError:
     return RecordError(f"{where}: {message}")
 
@@ -36,7 +58,6 @@ def verify_record(record: Mapping[str, Any], split: Any, where: str = "record") 
     """Raise :class:`RecordError` (``where``: the record's ``file:line``) if ``record`` is not a true
     episode of ``split`` (see the module docstring); return None when it is."""
     from envs.world.house import DELTAS
-    from envs.world.paths import value_table
 
     index = record["episode"]
     if not 0 <= index < len(split.episodes):
@@ -49,6 +70,8 @@ def verify_record(record: Mapping[str, Any], split: Any, where: str = "record") 
         if record[key] != value:
             raise _fail(where, f"episode {index}'s {key} is {value!r}, the record says {record[key]!r}")
     house = split.house_of(episode)
+    lengths, walls = _split_facts(split)
+    blocked = walls[episode.house]
     path = [tuple(p) for p in record["path"]]
     if not path or path[0] != tuple(expected["start"]):
         raise _fail(where, f"the path does not begin at the episode's start {tuple(expected['start'])}")
@@ -74,7 +97,7 @@ def verify_record(record: Mapping[str, Any], split: Any, where: str = "record") 
                 raise _fail(where, f"step {t}: from heading {h} to {h2} is no single turn")
         else:
             dr, dc = DELTAS[h]
-            if h2 != h or (r2, c2) != (r + dr, c + dc) or house.blocked[r, c, h]:
+            if h2 != h or (r2, c2) != (r + dr, c + dc) or blocked[r][c][h]:
                 raise _fail(where, f"step {t}: {(r, c, h)} -> {(r2, c2, h2)} is not a legal move in house {house.name!r}")
         while k < len(regions) and (r2, c2) in regions[k]:
             reached[k] = t
@@ -91,6 +114,6 @@ def verify_record(record: Mapping[str, Any], split: Any, where: str = "record") 
             raise _fail(where, f"{key} is {record[key]!r}, the path gives {value!r}")
     if not math.isclose(float(record["return"]), ret, abs_tol=1e-9):
         raise _fail(where, f"return is {record['return']!r}, the path gives {ret!r}")
-    shortest = value_table(house, direction.waypoints).distance(episode.start)
+    shortest = lengths[index]
     if record["shortest"] != shortest:
         raise _fail(where, f"shortest is {record['shortest']!r}, the oracle's is {shortest}")

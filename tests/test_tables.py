@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from benchmark import tables as T
-from benchmark.records import RecordError, write_records
+from benchmark.records import RecordError, read_records, write_records
 from helpers import rec
 
 
@@ -266,3 +266,22 @@ def test_fig6_leaves_out_privileged_agents_unless_asked(tmp_path):
     # the oracle is in every figure by default but Fig. 6, and in Fig. 6 too when named
     assert default.keys() == asked.keys()
     assert [name for name in default if default[name] != asked[name]] == ["fig6_success_per_word.png"]
+
+
+def test_benchmark_tables_refuses_a_forged_record_naming_its_file_and_line(tmp_path):
+    """A true record of the committed logs with its outcome forged: the tables command checks every
+    record against its split before counting it (records.py's own checks pass: the fields agree)."""
+    from pathlib import Path
+
+    true = read_records(Path("results/logs/turn-at-wall/paper-novel-v0/episodes.jsonl.gz"))
+    failed = next(i for i, r in enumerate(true) if r["outcome"] != "full")
+    forged = [dict(r) for r in true]
+    forged[failed].update(reached=[1] * forged[failed]["waypoints"], outcome="full",
+                          **{"return": round(0.05 * (forged[failed]["waypoints"] - 1) + 1.0, 6)})
+    log = tmp_path / "logs/turn-at-wall/paper-novel-v0/episodes.jsonl.gz"
+    write_records(log, forged)
+    with pytest.raises(RecordError, match=rf"{log}:{failed + 1}: "):
+        T.write_tables(tmp_path, verify=True)
+    assert T.main(["--results", str(tmp_path)]) == 1
+    T.write_tables(tmp_path)  # without verify the forged record counts: what --no-verify risks
+    assert "| turn-at-wall |" in (tmp_path / "leaderboard.md").read_text()
