@@ -8,7 +8,8 @@ random actions (one env, one agent: one step is one robot-step):
   random actions, default ``copy=True``, and ``copy=False`` at 1024 x 4);
 - the PettingZoo ParallelEnv with 3 robots (random actions, reset when all robots are done).
 
-Targets (issue 4): batched 1024 x 4 at least 150 x BabyAI; PettingZoo with 3 robots at least 3 x.
+The bare gather (:func:`gather_rate`) is the physical ceiling of the 1024 x 4 setting: the same
+observation bytes moved by ``np.take`` alone; the batched rows at 1024 x 4 print their share of it.
 
 The BabyAI reference needs MiniGrid, which is in the ``dev`` extra only
 (``pip install -c constraints.txt '.[dev]'``); without it the command stops with that advice, and
@@ -86,6 +87,31 @@ def batched_rate(split, houses: int, robots: int, steps: int, repeats: int, copy
     return _median_rate(run, repeats)
 
 
+def gather_rate(split, robots: int, steps: int, repeats: int) -> float:
+    """The physical ceiling of the batched env at ``robots`` robots: observations per second of a bare
+    ``np.take`` of the same bytes (semantic uint8 and depth float32 views of the split's first house,
+    gathered by random view indices into preallocated buffers, as the engine's observe does), and
+    nothing else: no rules, no sprites, no infos."""
+    from envs.world.views import view_table
+
+    table = view_table(next(iter(split.houses.values())))
+    semantic = table.semantic.reshape(-1, *table.semantic.shape[-2:])
+    depth = table.depth.reshape(-1, *table.depth.shape[-2:])
+    out_s = np.empty((robots, *semantic.shape[1:]), dtype=semantic.dtype)
+    out_d = np.empty((robots, *depth.shape[1:]), dtype=depth.dtype)
+    rng = np.random.default_rng(0)
+
+    def run() -> int:
+        index = rng.integers(0, semantic.shape[0], size=(steps, robots))
+        for row in index:
+            np.take(semantic, row, axis=0, out=out_s, mode="clip")
+            np.take(depth, row, axis=0, out=out_d, mode="clip")
+        return steps * robots
+
+    run()
+    return _median_rate(run, repeats)
+
+
 def parallel_rate(split, robots: int, steps: int, repeats: int) -> float:
     """Robot-steps per second of the PettingZoo ParallelEnv (random actions)."""
     from envs.faces.parallel import parallel_env
@@ -159,11 +185,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     for houses, robots, steps, copy in settings:
         label = f"batched {houses} x {robots}" + ("" if copy else " (copy=False)")
         rows.append((label, batched_rate(split, houses, robots, steps, args.repeats, copy=copy)))
+    ceiling = gather_rate(split, 1024 * 4, args.steps, args.repeats)
+    rows.append(("bare gather of 4096 observations (ceiling)", ceiling))
     rows.append(("PettingZoo parallel_env, 3 robots", parallel_rate(split, 3, 1000, args.repeats)))
     width = max(len(label) for label, _ in rows)
-    print(f"{'setting':<{width}}  {'robot-steps/s':>14}" + ("" if base is None else f"  {'x BabyAI':>9}"))
+    print(f"{'setting':<{width}}  {'robot-steps/s':>14}" + ("" if base is None else f"  {'x BabyAI':>9}")
+          + f"  {'of ceiling':>10}")
     for label, rate in rows:
-        print(f"{label:<{width}}  {rate:>14,.0f}" + ("" if base is None else f"  {rate / base:>9.1f}"))
+        share = f"  {100 * rate / ceiling:>9.1f}%" if label.startswith("batched 1024") else ""
+        print(f"{label:<{width}}  {rate:>14,.0f}" + ("" if base is None else f"  {rate / base:>9.1f}") + share)
     return 0
 
 

@@ -637,7 +637,7 @@ def _record(split: Any, episode: Any, final: Mapping[str, Any], b: int, name: st
             oracle: _Oracle) -> dict[str, Any]:
     direction = split.direction_of(episode)
     shortest, reference = oracle(episode)
-    path = [list(map(int, p)) for p in final["path"][b]]
+    path = final["path"][b].tolist()
     record = make_record(
         split=split.name, episode=episode.index, house=episode.house, direction=direction.id, text=direction.text,
         start=episode.start, reached=list(final["reached"][b]), path=path, shortest=shortest,

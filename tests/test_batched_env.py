@@ -182,7 +182,7 @@ def test_solo_robot_is_identical_alone_or_batched_with_255_houses():
         oc, rc, tc, uc, ic = crowd.step(a)
         assert (ra[0], ta[0], ua[0]) == (rc[0], tc[0], uc[0])
         if ta[0] or ua[0]:
-            assert ia["final_info"]["path"][0] == ic["final_info"]["path"][0]
+            assert np.array_equal(ia["final_info"]["path"][0], ic["final_info"]["path"][0])
             for key in oa:
                 assert (ia["final_obs"][key][0] == ic["final_obs"][key][0]).all()
             break

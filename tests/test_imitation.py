@@ -95,7 +95,7 @@ def test_labels_are_the_oracles_actions_along_its_own_evaluated_paths(tmp_path):
         obs, _, _, _, infos = env.step(np.where(labels >= 0, labels, 0))
         for b in np.flatnonzero(infos["_final_info"]):
             paths[int(infos["final_info"]["episode_id"][b])] = infos["final_info"]["path"][b]
-    assert expected and all(paths[e] == p for e, p in expected.items())
+    assert expected and all(np.array_equal(paths[e], p) for e, p in expected.items())
 
 
 def test_labels_of_a_robot_alone_are_optimal_from_states_off_the_oracles_path():

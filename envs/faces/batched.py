@@ -29,7 +29,8 @@ inactive slots are ignored), ``episode_start`` bool (this obs is the first of an
 ``direction`` object (the current episode's direction text), ``split`` str (the split's name);
 ``infos["final_info"]`` holds ``episode_id`` int64, ``return`` float64, ``steps`` and ``bumps`` int64,
 ``outcome`` object (``"full"``, ``"partial"``, ``"none"``), ``reached`` object (per waypoint the step
-it was reached at, or None) and ``path`` object (the ``[r, c, h]`` poses, start included). No key is ``episode``: that is
+it was reached at, or None) and ``path`` object (an int64 array [steps + 1, 3] of the ``[r, c, h]``
+poses, start included; the env's to keep). No key is ``episode``: that is
 the default ``stats_key`` of ``gymnasium.wrappers.vector.RecordEpisodeStatistics``, which adds
 ``infos["episode"]`` (``r``, ``l``, ``t``) and refuses infos that already hold it.
 
@@ -360,7 +361,7 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
             r = e.reached[b, :n]
             reached[b] = [int(x) if x >= 0 else None for x in r]
             outcome[b] = outcome_of(int((r >= 0).sum()), n)
-            path[b] = e.path[b, : e.steps[b] + 1].tolist()
+            path[b] = e.path[b, : e.steps[b] + 1].copy()  # an array: a list per pose would cost every step
         final_info = {"episode_id": episode, "return": ret, "steps": steps, "bumps": bumps, "outcome": outcome,
                       "reached": reached, "path": path}
         return {"final_obs": final_obs, "_final_obs": mask, "final_info": final_info, "_final_info": mask.copy()}
