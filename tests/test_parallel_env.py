@@ -64,6 +64,7 @@ def test_agents_leave_when_their_episode_ends_and_spaces_are_cached():
     assert all(trunc.values()) and env.agents == []
     assert infos["robot_0"]["episode_stats"]["steps"] == 5
     assert infos["robot_0"]["episode_stats"]["outcome"] == "none"
+    assert "episode" not in infos["robot_0"]["episode_stats"] and infos["robot_0"]["episode_stats"]["episode_id"] >= 0
 
 
 

@@ -695,7 +695,7 @@ def default_vocabulary(split: Any = None) -> Any:
 def stats_dict(stats: EpisodeStats) -> Mapping[str, Any]:
     """An :class:`EpisodeStats` as the plain dict the faces put in infos."""
     return {
-        "episode": stats.episode,
+        "episode_id": stats.episode,  # as in every info; "episode" is RecordEpisodeStatistics'
         "direction_id": stats.direction,
         "start": list(stats.start),
         "waypoints": stats.waypoints,

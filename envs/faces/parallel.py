@@ -73,7 +73,7 @@ in metres, ``instruction`` [64] the direction's tokens (``envs.language``) padde
 privileged (pose, house, waypoints) is in an observation; the direction text is in the robot's
 info at reset (``info["direction"]``, also ``episode_id``, its index in the split, ``split``, the
 split's name, ``house`` and ``direction_id``). When a robot's episode ends its info holds
-``episode_stats`` (return, steps, bumps, reached, path, outcome). The index is ``episode_id``, not
+``episode_stats`` (episode_id, return, steps, bumps, reached, path, outcome). The index is ``episode_id``, not
 ``episode``, in every face's infos: ``episode`` is where Gymnasium's ``RecordEpisodeStatistics``
 wrappers put their statistics.
 

@@ -13,7 +13,7 @@ shipped vocabulary padded with 0. Nothing privileged. Actions ``Discrete(3)``: 0
 1 forward, 2 turn right. Reward +0.05 per intermediate waypoint, +1.0 at the final one (terminates);
 truncated at the split's step limit. ``info`` at reset: ``direction`` (text), ``episode_id`` (split
 index), ``split`` (the split's name), ``house``, ``direction_id``; at the end of an episode also
-``episode_stats`` (return, steps, bumps, reached, path, outcome). No info holds the key
+``episode_stats`` (episode_id, return, steps, bumps, reached, path, outcome). No info holds the key
 ``episode``: Gymnasium's ``RecordEpisodeStatistics`` wrappers (``stats_key="episode"``) add their
 own there, and refuse an info that already has it.
 
