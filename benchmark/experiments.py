@@ -119,7 +119,8 @@ def load_experiments(path: str | Path | None = None) -> Experiments:
         return _parse(path.read_text(encoding="utf-8"), str(path))
     except FileNotFoundError:
         raise ExperimentsError(f"{path}: no such file; the experiment families are defined there (the "
-                               "repository's results/experiments.json: run from the repository, or pass --experiments)"
+                               "repository's results/experiments.json: run from the repository; benchmark reference and "
+                               "controls also take --experiments FILE)"
                                ) from None
 
 

@@ -552,7 +552,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     import argparse
 
     parser = argparse.ArgumentParser(prog="python -m benchmark tables", description=__doc__.splitlines()[0])
-    parser.add_argument("--results", default="results", help="results folder (reads DIR/logs)")
+    parser.add_argument("--results", default="results",
+                        help="results folder (reads DIR/logs; the experiment families are read from "
+                             "results/experiments.json of the working directory: run from the repository)")
     parser.add_argument("--include-runs", action="store_true", help="also read the scratch logs in DIR/runs")
     parser.add_argument("--no-verify", dest="verify", action="store_false",
                         help="skip checking each record against its split (its episode, and what its path did)")
