@@ -281,38 +281,48 @@ def _locked(out: Path) -> Iterator[None]:
 
 
 class _AgentCall:
-    """Calls into the agent under ``timeout`` seconds each (SIGALRM; the main thread only, else no limit),
-    turning what the agent raises into :class:`AgentError` with ``where`` (what the call was doing)."""
+    """Calls into the agent under ``timeout`` seconds each (SIGALRM, in the main thread only; elsewhere no
+    limit), turning what the agent raises into :class:`AgentError` with ``where()`` (what the call was
+    doing, formatted only then). A context: the handler is installed for the run, the timer per call."""
 
     def __init__(self, name: str, timeout: float | None) -> None:
         self.name = name
         self.timeout = float(timeout) if timeout else 0.0
         self.armed = self.timeout > 0 and hasattr(signal, "setitimer") and \
             threading.current_thread() is threading.main_thread()
+        self._previous: Any = None
 
-    def __call__(self, method: str, fn: Callable[[Any], Any], arg: Any, where: str) -> Any:
-        previous = None
+    def __enter__(self) -> _AgentCall:
         if self.armed:
             def expire(signum: int, frame: Any) -> None:
                 raise _AgentTimeout()
 
-            previous = signal.signal(signal.SIGALRM, expire)
+            self._previous = signal.signal(signal.SIGALRM, expire)
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if self.armed:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            # None: the previous handler was not installed from Python; the default is the safe one
+            signal.signal(signal.SIGALRM, signal.SIG_DFL if self._previous is None else self._previous)
+
+    def __call__(self, method: str, fn: Callable[[Any], Any], arg: Any, where: Callable[[], str]) -> Any:
+        if self.armed:
             signal.setitimer(signal.ITIMER_REAL, self.timeout)
         try:
             return fn(arg)
         except _AgentTimeout:
             raise AgentError(f"agent {self.name!r} did not return from {method}() within {self.timeout:g} s "
-                             f"(--step-timeout) {where}") from None
+                             f"(--step-timeout) {where()}") from None
         except SystemExit as error:
             raise AgentError(f"agent {self.name!r} called sys.exit({error.code!r}) in {method}() at "
-                             f"{_innermost(error)} {where}") from error
+                             f"{_innermost(error)} {where()}") from error
         except Exception as error:
             raise AgentError(f"agent {self.name!r} raised {type(error).__name__} in {method}() at {_innermost(error)} "
-                             f"{where}: {_one_line(str(error))}") from error
+                             f"{where()}: {_one_line(str(error))}") from error
         finally:
             if self.armed:
                 signal.setitimer(signal.ITIMER_REAL, 0)
-                signal.signal(signal.SIGALRM, previous)
 
 
 def _check_actions(result: Any, active_ids: Sequence[str], episode_of: Mapping[str, int], agent: str, split: str) -> list[int]:
@@ -477,17 +487,17 @@ def evaluate(
             if finished:
                 raise RunExistsError(f"{out} holds {finished} finished episodes ({log}): pass --resume (resume=True) to "
                                      "continue or --overwrite (overwrite=True) to replace them")
-            for path in (log, summary_path):
-                if path.exists():
-                    path.unlink()
+            if log.exists():
+                log.unlink()
         to_play = [r for r in all_rounds if not all(e.index in kept for e in r if e.index in wanted)]
 
         if to_play:
             if summary_path.exists():  # it would describe the log as it was, not as it is being written
                 summary_path.unlink()
             try:
-                _play(agent, name, split, fixed_rounds(split, to_play), robots, houses, seed, log, kept, version,
-                      progress, language, privileged, wanted, _AgentCall(name, step_timeout), fingerprint)
+                with _AgentCall(name, step_timeout) as call:
+                    _play(agent, name, split, fixed_rounds(split, to_play), robots, houses, seed, log, kept, version,
+                          progress, language, privileged, wanted, call, fingerprint)
             except (AgentError, KeyboardInterrupt) as error:
                 error.log, error.kept = log, len(kept)  # type: ignore[union-attr]
                 raise
@@ -558,18 +568,20 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
                     from agents.oracle import privileged_info
 
                     info.update(privileged_info(split, episode))
-                    # the agent's own copy: what it does to the map cannot reach the split's cached house
-                    info["house_map"] = private.setdefault(episode.house, copy.deepcopy(info["house_map"]))
+                    # the agent's own copy, one per house: what it does to the map cannot reach the split's
+                    if episode.house not in private:
+                        private[episode.house] = copy.deepcopy(info["house_map"])
+                    info["house_map"] = private[episode.house]
                 reset_infos[str(ids[b])] = info
                 episode_of[str(ids[b])] = episode.index
             first = next(iter(reset_infos))
-            call("reset", agent.reset, reset_infos, f"while starting {_episodes(len(reset_infos))} (first: robot "
-                 f"{first!r} in episode {episode_of[first]})")
+            call("reset", agent.reset, reset_infos, lambda: f"while starting {_episodes(len(reset_infos))} (first: "
+                 f"robot {first!r} in episode {episode_of[first]})")
 
         start_episodes(infos)
         if privileged and hasattr(agent, "observe_privileged"):
             call("observe_privileged", agent.observe_privileged, _robot_poses(env, np.asarray(infos["active"]), ids),
-                 "after reset")
+                 lambda: "after reset")
         limit = (len(rounds) // slots + 2) * (split.step_limit + 1) + 10
         for _ in range(limit):
             if env.done:
@@ -589,8 +601,8 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
                 for rid, b in zip(active_ids, active_slots)
             }
             first = active_ids[0] if active_ids else "-"
-            result = call("act", agent.act, observations, f"while acting for {_robots(len(active_ids))} (first: robot "
-                          f"{first!r} in episode {current.get(first, '-')})")
+            result = call("act", agent.act, observations, lambda: f"while acting for {_robots(len(active_ids))} "
+                          f"(first: robot {first!r} in episode {current.get(first, '-')})")
             chosen = _check_actions(result, active_ids, current, name, split.name)
             actions = np.zeros(len(ids), dtype=np.int64)
             actions[active_slots] = chosen
@@ -624,7 +636,7 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
             start_episodes(infos)
             if privileged and hasattr(agent, "observe_privileged"):
                 call("observe_privileged", agent.observe_privileged,
-                     _robot_poses(env, np.asarray(infos["active"], dtype=bool), ids), "after a step")
+                     _robot_poses(env, np.asarray(infos["active"], dtype=bool), ids), lambda: "after a step")
         else:
             raise RuntimeError(f"the batched env did not finish {len(rounds)} rounds within {limit} steps")
     finally:
