@@ -29,19 +29,17 @@ __all__ = ["verify_record"]
 INTERMEDIATE, FINAL = 0.05, 1.0
 
 
-#: id(split) -> (the oracle's shortest length of each of its episodes, each house's walls as nested
-#: lists), computed once per split object while it lives (a log's records share one split; the
-#: tables read thousands). Splits do not hash (their fields are mappings), hence the id.
-_PER_SPLIT: dict[int, tuple[list[int], dict[str, list]]] = {}
+#: id(split) -> (the oracle's shortest length of each episode verified so far, each house's walls as
+#: nested lists), kept while the split object lives (a log's records share one split; the tables
+#: read thousands of records of each). Splits do not hash (their fields are mappings), hence the id.
+_PER_SPLIT: dict[int, tuple[dict[int, int], dict[str, list]]] = {}
 
 
-def _split_facts(split: Any) -> tuple[list[int], dict[str, list]]:
+def _split_facts(split: Any) -> tuple[dict[int, int], dict[str, list]]:
     key = id(split)
     facts = _PER_SPLIT.get(key)
     if facts is None:
-        from envs.world.paths import route_lengths
-
-        facts = (route_lengths(split), {name: house.blocked.tolist() for name, house in split.houses.items()})
+        facts = ({}, {name: house.blocked.tolist() for name, house in split.houses.items()})
         try:
             weakref.finalize(split, _PER_SPLIT.pop, key, None)  # forgotten with the split: ids are reused
             _PER_SPLIT[key] = facts
@@ -58,6 +56,7 @@ def verify_record(record: Mapping[str, Any], split: Any, where: str = "record") 
     """Raise :class:`RecordError` (``where``: the record's ``file:line``) if ``record`` is not a true
     episode of ``split`` (see the module docstring); return None when it is."""
     from envs.world.house import DELTAS
+    from envs.world.paths import value_table
 
     index = record["episode"]
     if not 0 <= index < len(split.episodes):
@@ -114,6 +113,8 @@ def verify_record(record: Mapping[str, Any], split: Any, where: str = "record") 
             raise _fail(where, f"{key} is {record[key]!r}, the path gives {value!r}")
     if not math.isclose(float(record["return"]), ret, abs_tol=1e-9):
         raise _fail(where, f"return is {record['return']!r}, the path gives {ret!r}")
+    if index not in lengths:
+        lengths[index] = value_table(house, direction.waypoints).distance(episode.start)
     shortest = lengths[index]
     if record["shortest"] != shortest:
         raise _fail(where, f"shortest is {record['shortest']!r}, the oracle's is {shortest}")
