@@ -186,11 +186,21 @@ def _import_file(path: Path, spec: str) -> Any:
     return module
 
 
+def _is_checkpoint(spec: str) -> bool:
+    """``path/to/model.pt``: a checkpoint spec."""
+    return spec.endswith(".pt") and ":" not in spec
+
+
+def _is_path(where: str) -> bool:
+    """The part before ``:`` names a Python file (``path/to/file.py``), not a module (``package.module``)."""
+    return where.endswith(".py") or "/" in where or "\\" in where
+
+
 def _resolve(spec: str) -> tuple[Any, str]:
     """The class/factory/object named by ``spec`` and the agent's default name."""
     if spec in REGISTERED:
         return REGISTERED[spec](), spec
-    if spec.endswith(".pt") and ":" not in spec:
+    if _is_checkpoint(spec):
         path = Path(spec)
         if not path.is_file():
             raise AgentSpecError(f"agent spec {spec!r}: no such checkpoint file {path}")
@@ -223,7 +233,7 @@ def _resolve(spec: str) -> tuple[Any, str]:
     where, _, attribute = spec.rpartition(":")
     if not attribute or not where:
         raise AgentSpecError(f"agent spec {spec!r}: expected path/to/file.py:Name or package.module:name")
-    if where.endswith(".py") or "/" in where or "\\" in where:
+    if _is_path(where):
         module = _import_file(Path(where), spec)
     else:
         try:
@@ -242,11 +252,11 @@ def agent_fingerprint(spec: str) -> str | None:
     fingerprints differ ran different code or weights, though their agents may share a name."""
     if not isinstance(spec, str) or spec in REGISTERED:
         return None
-    if spec.endswith(".pt") and ":" not in spec:
+    if _is_checkpoint(spec):
         path: Path | None = Path(spec)
     else:
         where = spec.rpartition(":")[0]
-        if where.endswith(".py") or "/" in where or "\\" in where:
+        if _is_path(where):
             path = Path(where)
         else:
             try:
