@@ -2,6 +2,13 @@
 
 Each (agent, split) is evaluated end to end (env, agent, records, oracle shortest paths, summary)
 into a temporary folder, ``--repeats`` times; the median wall time gives episodes per second.
+
+``--isolation both`` also plays each agent in a child process of its own (:mod:`benchmark.isolation`,
+how submitted agents play) and prints its episodes per second as a share of the in-process figure of
+the same run: the cost of isolation. The child is started and the agent loaded once, before the
+timed runs (that start-up, printed as ``load s``, is paid once per evaluation, not per episode)::
+
+    python -m benchmark bench eval --agents turn-at-wall follownet --splits paper-novel-v0 --isolation both
 """
 
 from __future__ import annotations
@@ -11,6 +18,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
+from typing import Any
 
 __all__ = ["main", "measure"]
 
@@ -18,9 +26,10 @@ SPLITS = ("paper-novel-v0", "gen-unseen-v0")
 AGENTS = ("oracle", "random")
 
 
-def measure(agent: str, split: str, repeats: int = 3, episodes: int | None = None) -> tuple[int, float]:
-    """``(episodes, median seconds)`` of evaluating ``agent`` on ``split`` (its first ``episodes``, at
-    most all of them: one count serves splits of different sizes)."""
+def measure(agent: Any, split: str, repeats: int = 3, episodes: int | None = None) -> tuple[int, float]:
+    """``(episodes, median seconds)`` of evaluating ``agent`` (a spec, or an agent object such as an
+    :class:`~benchmark.isolation.IsolatedAgent`) on ``split`` (its first ``episodes``, at most all of
+    them: one count serves splits of different sizes)."""
     from benchmark.evaluate import evaluate
     from envs.tasks.splits import load_split
 
@@ -37,6 +46,17 @@ def measure(agent: str, split: str, repeats: int = 3, episodes: int | None = Non
             times.append(time.perf_counter() - start)
             count = report.summary["episodes"]
     return count, statistics.median(times)
+
+
+def measure_isolated(agent: str, split: str, repeats: int = 3, episodes: int | None = None) -> tuple[int, float, float]:
+    """``(episodes, median seconds, load seconds)`` of ``agent`` played in a child process of its own."""
+    from benchmark.isolation import IsolatedAgent
+
+    start = time.perf_counter()
+    with IsolatedAgent(agent, seed=0) as isolated:
+        loaded = time.perf_counter() - start
+        n, seconds = measure(isolated, split, repeats, episodes)
+    return n, seconds, loaded
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -58,6 +78,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--agents", nargs="+", default=list(AGENTS),
                         help=f"agent specs to evaluate (default: {' '.join(AGENTS)})")
     parser.add_argument("--episodes", type=int, default=None, help="only the first N episodes of each split (all of a smaller split's)")
+    parser.add_argument("--isolation", choices=("in-process", "process", "both"), default="in-process",
+                        help="where the agents play: in the evaluator's process, in one of their own (as submitted "
+                             "agents do), or both, with the isolated figure as a share of the in-process one")
     args = parser.parse_args(argv)
     try:
         check_arguments(args.agents, args.splits)  # the splits are registered, the agents load
@@ -68,11 +91,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as error:
         print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
         return 2
-    print(f"{'split':<18} {'agent':<8} {'episodes':>8} {'median s':>9} {'episodes/s':>11}")
+    print(f"{'split':<18} {'agent':<14} {'played':<10} {'episodes':>8} {'median s':>9} {'episodes/s':>11} "
+          f"{'load s':>7} {'of in-process':>13}")
     for split in args.splits:
         for agent in args.agents:
-            n, seconds = measure(agent, split, args.repeats, args.episodes)
-            print(f"{split:<18} {agent:<8} {n:>8} {seconds:>9.3f} {n / seconds:>11.1f}", flush=True)
+            rate = None
+            if args.isolation in ("in-process", "both"):
+                n, seconds = measure(agent, split, args.repeats, args.episodes)
+                rate = n / seconds
+                print(f"{split:<18} {agent:<14} {'in-process':<10} {n:>8} {seconds:>9.3f} {rate:>11.1f} {'':>7} "
+                      f"{'':>13}", flush=True)
+            if args.isolation in ("process", "both"):
+                n, seconds, load = measure_isolated(agent, split, args.repeats, args.episodes)
+                share = f"{100 * n / seconds / rate:12.1f}%" if rate else ""
+                print(f"{split:<18} {agent:<14} {'process':<10} {n:>8} {seconds:>9.3f} {n / seconds:>11.1f} "
+                      f"{load:>7.2f} {share:>13}", flush=True)
     return 0
 
 

@@ -1,7 +1,8 @@
 """Score an agent on a split: every agent meets the identical, seeded episodes and companions.
 
 ``benchmark.evaluate(agent, split, ...)`` and ``python -m benchmark.evaluate --agent SPEC --split
-NAME [--robots N] [--episodes N] [--seed S] [--out DIR] [--resume | --overwrite] [--language given|swap|shuffle]``.
+NAME [--robots N] [--episodes N] [--seed S] [--out DIR] [--resume | --overwrite] [--language given|swap|shuffle]
+[--step-timeout SECONDS] [--isolation auto|process|in-process]``.
 
 What is played. The split's episodes are grouped into rounds by ``split.rounds(robots)`` (robots
 per house: the split's default unless given); each round is what one house plays at once, so every
@@ -27,12 +28,21 @@ What is written, in ``out`` (default ``results/runs/<agent>/<split>/``):
   the waypoint-fraction histogram and the breakdown by number of waypoints, with the run's
   ``robots``, ``privileged``, ``language`` and ``episodes_requested``.
 
-What an agent is given. At an episode's start its ``reset`` info is ``direction`` (the text shown,
-see the language controls below), ``episode_id`` (its index in the split), ``house`` (the house's
-name, as the envs give it) and ``split``
-(the split's name). Unlike the PettingZoo and Gymnasium envs, the evaluator
-gives no ``direction_id``: under a language control the text shown is not that direction's, and
-its id would tell the agent which direction it is really scored on.
+What an agent is given (contract 2, :mod:`agents.base`). At an episode's start its ``reset`` info
+is ``direction`` (the text shown, see the language controls below) and ``seed``
+(:func:`agents.base.episode_seed` of the evaluation seed and the episode: opaque, the same however
+the robots are batched). Nothing names the split, the house or the episode, and unlike the
+PettingZoo and Gymnasium envs the evaluator gives no ``direction_id``: under a language control the
+text shown is not that direction's, and its id would tell the agent which direction it is really
+scored on.
+
+Where the agent plays (``isolation``, ``--isolation``). A spec that is not a registered name (a
+checkpoint, a file, a module) is loaded and played in a child process of its own
+(:class:`benchmark.isolation.IsolatedAgent`), which holds none of the evaluator's objects; a
+registered name and an agent object play in this process (``"process"`` isolates a registered name
+too, ``"in-process"`` keeps any spec here). The records are the same either way, except that those
+of an in-process agent that is not the project's (its class is not defined in the ``agents``
+package) say ``isolation: "in-process"``; ``summary.json`` says ``contract`` and ``isolation``.
 
 An ``out`` that already holds finished episodes is never silently emptied: without ``resume`` or
 ``overwrite`` the call raises :class:`RunExistsError` saying how many it holds. ``overwrite=True``
@@ -68,7 +78,9 @@ full traceback is there in Python. Episodes finished before that stay in ``episo
 (a round's companions must be replayed together), keeping the first record of each episode. A
 ``reset``/``act`` call that takes longer than ``step_timeout`` seconds (``--step-timeout``, default
 :data:`DEFAULT_STEP_TIMEOUT`; enforced by ``SIGALRM`` in the main thread) and a call to
-``sys.exit`` in the agent are an :class:`AgentError` too. The CLI prints one line and exits with
+``sys.exit`` in the agent are an :class:`AgentError` too, and so are an isolated agent's process
+that dies or sends a malformed reply (the traceback of an isolated agent's exception stays in its
+process: the message has its type, ``file.py:LINE in func`` and text). The CLI prints one line and exits with
 status 2, without a traceback, for these and for bad arguments (an unknown split or agent, a bad
 log, a negative seed, a folder that cannot be written, ...); Ctrl-C prints one line saying how many
 finished episodes are kept and exits with 130; any other exception is a bug and keeps its traceback.
@@ -97,8 +109,10 @@ from typing import Any
 
 import numpy as np
 
+from agents.base import CONTRACT_VERSION, episode_seed
 from benchmark import metrics as M
 from benchmark.controls import LANGUAGE_CONTROLS, ControlError, ShownDirections, check_control, controlled_out
+from benchmark.isolation import AgentTimeout, IsolatedAgent, RemoteFailure, agent_failure, describe_value
 from benchmark.records import (
     RecordError,
     append_record,
@@ -113,8 +127,8 @@ from envs.tasks.episodes import fixed_rounds
 
 __all__ = [
     "DEFAULT_RUNS",
-    "MAX_HOUSES",
     "DEFAULT_STEP_TIMEOUT",
+    "MAX_HOUSES",
     "AgentError",
     "EvaluateArgumentError",
     "Report",
@@ -130,6 +144,8 @@ DEFAULT_RUNS = Path("results") / "runs"
 MAX_HOUSES = 64
 #: Seconds one ``reset`` or ``act`` call of the agent may take (``--step-timeout``; 0 or None: no limit).
 DEFAULT_STEP_TIMEOUT = 60.0
+#: Where the agent plays (``isolation=``, ``--isolation``).
+ISOLATION = ("auto", "process", "in-process")
 LOCK_FILE = ".lock"
 _FALLBACK_VERSION = "0.1.0"
 
@@ -148,11 +164,6 @@ class RunExistsError(FileExistsError):
 
 class RunInUseError(RuntimeError):
     """Another evaluation holds ``out`` (its lock); the message names the folder and that process's pid."""
-
-
-class _AgentTimeout(BaseException):
-    """Raised inside an agent's call when ``step_timeout`` expires (a BaseException: an agent's own
-    ``except Exception`` does not swallow it)."""
 
 
 def package_version() -> str:
@@ -281,26 +292,28 @@ def _locked(out: Path) -> Iterator[None]:
 
 
 class _AgentCall:
-    """Calls into the agent under ``timeout`` seconds each (SIGALRM, in the main thread only; elsewhere no
-    limit), turning what the agent raises into :class:`AgentError` with ``where()`` (what the call was
-    doing, formatted only then). A context: the handler is installed for the run, the timer per call."""
+    """Calls into the agent under ``timeout`` seconds each, turning what the agent raises (or, isolated,
+    what its process reports: :class:`~benchmark.isolation.RemoteFailure`) into :class:`AgentError`
+    with ``where()`` (what the call was doing, formatted only then). In-process the limit is SIGALRM,
+    in the main thread only (elsewhere no limit); an isolated agent keeps its own (``alarm=False``).
+    A context: the handler is installed for the run, the timer per call."""
 
-    def __init__(self, name: str, timeout: float | None) -> None:
+    def __init__(self, name: str, timeout: float | None, alarm: bool = True) -> None:
         self.name = name
         self.timeout = float(timeout) if timeout else 0.0
-        self.armed = self.timeout > 0 and hasattr(signal, "setitimer") and \
+        self.armed = alarm and self.timeout > 0 and hasattr(signal, "setitimer") and \
             threading.current_thread() is threading.main_thread()
         self._previous: Any = None
 
     def __enter__(self) -> _AgentCall:
         if self.armed:
             def expire(signum: int, frame: Any) -> None:
-                raise _AgentTimeout()
+                raise AgentTimeout()
 
             self._previous = signal.signal(signal.SIGALRM, expire)
         return self
 
-    def __exit__(self, *exc: Any) -> None:
+    def __exit__(self, *exc: object) -> None:
         if self.armed:
             signal.setitimer(signal.ITIMER_REAL, 0)
             # None: the previous handler was not installed from Python; the default is the safe one
@@ -311,15 +324,18 @@ class _AgentCall:
             signal.setitimer(signal.ITIMER_REAL, self.timeout)
         try:
             return fn(arg)
-        except _AgentTimeout:
+        except AgentTimeout:
             raise AgentError(f"agent {self.name!r} did not return from {method}() within {self.timeout:g} s "
                              f"(--step-timeout) {where()}") from None
+        except RemoteFailure as failure:
+            raise AgentError(agent_failure(self.name, method, failure.what, failure.at, where(),
+                                           failure.message)) from None
         except SystemExit as error:
-            raise AgentError(f"agent {self.name!r} called sys.exit({error.code!r}) in {method}() at "
-                             f"{_innermost(error)} {where()}") from error
+            raise AgentError(agent_failure(self.name, method, f"called sys.exit({error.code!r})", _innermost(error),
+                                           where())) from error
         except Exception as error:
-            raise AgentError(f"agent {self.name!r} raised {type(error).__name__} in {method}() at {_innermost(error)} "
-                             f"{where()}: {_one_line(str(error))}") from error
+            raise AgentError(agent_failure(self.name, method, f"raised {type(error).__name__}", _innermost(error),
+                                           where(), _one_line(str(error)))) from error
         finally:
             if self.armed:
                 signal.setitimer(signal.ITIMER_REAL, 0)
@@ -328,7 +344,8 @@ class _AgentCall:
 def _check_actions(result: Any, active_ids: Sequence[str], episode_of: Mapping[str, int], agent: str, split: str) -> list[int]:
     """The actions for ``active_ids`` in order, or :class:`AgentError` naming what was wrong."""
     if not isinstance(result, Mapping):
-        raise AgentError(f"agent {agent!r} act() returned {type(result).__name__} {_one_line(repr(result))[:80]}, "
+        text, kind = describe_value(result)
+        raise AgentError(f"agent {agent!r} act() returned {kind} {_one_line(text)[:80]}, "
                          "expected a dict robot id -> action")
     unknown = [k for k in result if k not in episode_of]
     if unknown:
@@ -343,7 +360,8 @@ def _check_actions(result: Any, active_ids: Sequence[str], episode_of: Mapping[s
         ok_type = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
         if not ok_type or int(value) not in (0, 1, 2):
             what = "a non-integer" if not ok_type else "an action outside {0, 1, 2}"
-            raise AgentError(f"agent {agent!r} returned {what}, {value!r} ({type(value).__name__}), for robot "
+            text, kind = describe_value(value)
+            raise AgentError(f"agent {agent!r} returned {what}, {text} ({kind}), for robot "
                              f"{robot_id!r} in episode {episode_of[robot_id]} (split {split}): actions are "
                              "0 (turn left), 1 (forward), 2 (turn right)")
         actions.append(int(value))
@@ -397,13 +415,16 @@ def evaluate(
     language: str = "given",
     overwrite: bool = False,
     step_timeout: float | None = DEFAULT_STEP_TIMEOUT,
+    isolation: str = "auto",
 ) -> Report:
     """Play ``agent`` on ``split`` and write ``out/episodes.jsonl`` and ``out/summary.json``.
 
     ``agent`` is an agent object or a spec for :func:`agents.registry.load_agent` (given ``seed``);
     ``split`` a split name or :class:`envs.tasks.episodes.Split`. ``language`` is what the agent is shown
     (:mod:`benchmark.controls`): ``"given"``, its episode's direction, or a control, ``"swap"`` or
-    ``"shuffle"``. See the module docstring for what is played and written.
+    ``"shuffle"``. ``isolation`` is where the agent plays: ``"auto"`` (a spec that is not a
+    registered name in a child process, anything else in this one), ``"process"`` (a child process,
+    for any spec) or ``"in-process"``. See the module docstring for what is played and written.
 
     An ``out`` holding finished episodes needs ``resume=True`` (keep them, play the rest) or
     ``overwrite=True`` (delete them), else :class:`RunExistsError`; both at once, a negative
@@ -414,7 +435,7 @@ def evaluate(
     :class:`AgentError` when the agent misbehaves (finished episodes are kept; call again with
     ``resume=True`` to continue).
     """
-    from agents.registry import agent_fingerprint, agent_name, load_agent
+    from agents.registry import REGISTERED, agent_fingerprint, load_agent
 
     if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise EvaluateArgumentError(f"seed (--seed) must be a non-negative integer, the evaluation seed, got {seed!r}")
@@ -422,13 +443,51 @@ def evaluate(
         raise EvaluateArgumentError("resume and overwrite exclude each other: resume keeps the finished episodes in "
                                     "out, overwrite deletes them")
     language = check_control(language)
+    if isolation not in ISOLATION:
+        raise EvaluateArgumentError(f"isolation (--isolation) must be one of {', '.join(ISOLATION)}, got {isolation!r}")
+    if step_timeout is not None and (isinstance(step_timeout, bool) or not isinstance(step_timeout, (int, float))
+                                     or not step_timeout >= 0):
+        raise EvaluateArgumentError(f"step_timeout (--step-timeout) must be a number of seconds >= 0 (0: no limit), "
+                                    f"got {step_timeout!r}")
     fingerprint = None
-    if isinstance(agent, str):
+    built = isinstance(agent, str)  # an agent built here is closed here
+    if built:
         fingerprint = agent_fingerprint(agent)  # of the file as loaded: before load_agent imports it
-        agent = load_agent(agent, seed=int(seed))
+        trusted = agent in REGISTERED
+        if isolation == "process" or (isolation == "auto" and not trusted):
+            agent = IsolatedAgent(agent, seed=int(seed), timeout=step_timeout)
+        else:
+            agent = load_agent(agent, seed=int(seed))
+    elif isolation == "process":
+        raise EvaluateArgumentError("isolation 'process' needs an agent spec (a registered name, path/to/file.py:Name, "
+                                    "package.module:name or path/to/model.pt), not an agent object")
+    else:  # an IsolatedAgent object plays apart; any other object here
+        trusted = isinstance(agent, IsolatedAgent) or _project_agent(agent)
+    try:
+        return _evaluate(agent, _load_split(split), robots, episodes, seed, out, resume, houses, progress, language, overwrite,
+                         step_timeout, fingerprint, None if trusted or isinstance(agent, IsolatedAgent) else "in-process")
+    finally:
+        if built and isinstance(agent, IsolatedAgent):
+            agent.close()
+
+
+def _project_agent(agent: Any) -> bool:
+    """Whether ``agent``'s class is defined in this project's ``agents`` package (its code is the project's)."""
+    import agents
+
+    module = sys.modules.get(type(agent).__module__)
+    where = getattr(module, "__file__", None)
+    return where is not None and Path(where).resolve().is_relative_to(Path(agents.__file__).resolve().parent)
+
+
+def _evaluate(agent: Any, split: Any, robots: int | None, episodes: int | None, seed: int, out: str | Path | None,
+              resume: bool, houses: int | None, progress: bool, language: str, overwrite: bool,
+              step_timeout: float | None, fingerprint: str | None, mark: str | None) -> Report:
+    """:func:`evaluate` once the agent is built (``mark``: the records' ``isolation``, or None)."""
+    from agents.registry import agent_name
+
     name = agent_name(agent)
     privileged = bool(getattr(agent, "privileged", False))
-    split = _load_split(split)
     if houses is not None and (isinstance(houses, (bool, np.bool_)) or not isinstance(houses, (int, np.integer))
                                or houses < 1):
         raise EvaluateArgumentError(f"houses (--houses) must be an integer >= 1, the houses stepped at once, got {houses!r}")
@@ -454,10 +513,6 @@ def evaluate(
     if out is None:
         out = DEFAULT_RUNS / name / controlled_out(split.name, language)
     out = Path(out)
-    if step_timeout is not None and (isinstance(step_timeout, bool) or not isinstance(step_timeout, (int, float))
-                                     or not step_timeout >= 0):
-        raise EvaluateArgumentError(f"step_timeout (--step-timeout) must be a number of seconds >= 0 (0: no limit), "
-                                    f"got {step_timeout!r}")
     with _locked(out):
         log, summary_path = out / "episodes.jsonl", out / "summary.json"
         version = package_version()
@@ -465,11 +520,12 @@ def evaluate(
         kept: dict[int, dict[str, Any]] = {}
         if resume and log.exists():
             this_run = {"agent": name, "split": split.name, "seed": int(seed), "robots": robots, "language": language,
-                        "privileged": privileged, "fingerprint": fingerprint}
+                        "privileged": privileged, "fingerprint": fingerprint, "isolation": mark}
             for i, record in enumerate(read_records(log, allow_partial_last=True), start=1):
                 theirs = {"agent": record["agent"], "split": record["split"], "seed": record["seed"],
                           "robots": robots_of(record, split.robots), "language": record.get("language", "given"),
-                          "privileged": bool(record.get("privileged", False)), "fingerprint": record.get("fingerprint")}
+                          "privileged": bool(record.get("privileged", False)), "fingerprint": record.get("fingerprint"),
+                          "isolation": record.get("isolation")}
                 mismatch = [key for key in this_run if theirs[key] != this_run[key]]
                 if mismatch:
                     key = mismatch[0]
@@ -495,9 +551,9 @@ def evaluate(
             if summary_path.exists():  # it would describe the log as it was, not as it is being written
                 summary_path.unlink()
             try:
-                with _AgentCall(name, step_timeout) as call:
+                with _AgentCall(name, step_timeout, alarm=not isinstance(agent, IsolatedAgent)) as call:
                     _play(agent, name, split, fixed_rounds(split, to_play), robots, houses, seed, log, kept, version,
-                          progress, language, privileged, wanted, call, fingerprint)
+                          progress, language, privileged, wanted, call, fingerprint, mark)
             except (AgentError, KeyboardInterrupt) as error:
                 error.log, error.kept = log, len(kept)  # type: ignore[union-attr]
                 raise
@@ -506,7 +562,8 @@ def evaluate(
         records = [kept[i] for i in sorted(wanted)]
         meta = {"agent": name, "split": split.name, "seed": int(seed), "robots": robots, "version": version,
                 "episodes_requested": None if episodes is None else int(episodes), "language": language,
-                "privileged": privileged}
+                "privileged": privileged, "contract": CONTRACT_VERSION,
+                "isolation": "process" if isinstance(agent, IsolatedAgent) else "in-process"}
         if fingerprint is not None:
             meta["fingerprint"] = fingerprint
         summary = build_summary(records, meta)
@@ -528,7 +585,7 @@ def _robot_poses(env: Any, active: np.ndarray, ids: np.ndarray) -> dict[str, tup
 
 def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int | None, seed: int, log: Path,
           kept: dict[int, dict[str, Any]], version: str, progress: bool, language: str, privileged: bool,
-          wanted: set[int], call: _AgentCall, fingerprint: str | None = None) -> None:
+          wanted: set[int], call: _AgentCall, fingerprint: str | None = None, mark: str | None = None) -> None:
     """Play ``play``'s rounds, appending to ``log`` (and ``kept``) the record of each episode in
     ``wanted`` not already kept; the other episodes of a round are played as its companions only."""
     from envs.faces.batched import batched_env
@@ -538,6 +595,7 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
     slots = max(1, min(slots, len(rounds)))
     by_index = {e.index: e for r in rounds for e in r}
     oracle = _Oracle(split)
+    isolated = isinstance(agent, IsolatedAgent)
     env = batched_env(play, houses=slots, robots=robots, seed=int(seed), mode="eval", copy=False)
     bar = None
     try:
@@ -563,7 +621,7 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
             for b in starting:
                 episode = by_index[int(infos["episode_id"][b])]
                 text = str(infos["direction"][b]) if shown is None else shown.text(episode)
-                info = {"direction": text, "episode_id": episode.index, "house": episode.house, "split": split.name}
+                info: dict[str, Any] = {"direction": text, "seed": episode_seed(seed, episode.index)}
                 if privileged:
                     from agents.oracle import privileged_info
 
@@ -596,13 +654,20 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
                 instruction = obs["instruction"]
                 for rid, b in zip(active_ids, active_slots):
                     instruction[b] = shown.tokens(by_index[current[rid]])
-            observations = {
-                rid: {key: obs[key][b] for key in ("semantic", "depth", "instruction")}
-                for rid, b in zip(active_ids, active_slots)
-            }
             first = active_ids[0] if active_ids else "-"
-            result = call("act", agent.act, observations, lambda: f"while acting for {_robots(len(active_ids))} "
-                          f"(first: robot {first!r} in episode {current.get(first, '-')})")
+
+            def acting() -> str:
+                return f"while acting for {_robots(len(active_ids))} (first: robot {first!r} in episode " \
+                       f"{current.get(first, '-')})"
+
+            if isolated:  # the batch arrays go to its shared buffer as they are
+                result = call("act", lambda slots: agent.act_slots(obs, slots, active_ids), active_slots, acting)
+            else:
+                observations = {
+                    rid: {key: obs[key][b] for key in ("semantic", "depth", "instruction")}
+                    for rid, b in zip(active_ids, active_slots)
+                }
+                result = call("act", agent.act, observations, acting)
             chosen = _check_actions(result, active_ids, current, name, split.name)
             actions = np.zeros(len(ids), dtype=np.int64)
             actions[active_slots] = chosen
@@ -623,6 +688,8 @@ def _play(agent: Any, name: str, split: Any, play: Any, robots: int, houses: int
                         record["privileged"] = True
                     if fingerprint is not None:
                         record["fingerprint"] = fingerprint
+                    if mark is not None:
+                        record["isolation"] = mark
                     if index not in kept:
                         kept[index] = record
                         append_record(log, record)
@@ -686,6 +753,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                              "goal is elsewhere (swap), or its direction's words shuffled (shuffle); see benchmark.controls")
     parser.add_argument("--step-timeout", type=float, default=DEFAULT_STEP_TIMEOUT, metavar="SECONDS",
                         help=f"longest a reset or act call of the agent may take (default {DEFAULT_STEP_TIMEOUT:g}; 0: no limit)")
+    parser.add_argument("--isolation", default="auto", choices=ISOLATION,
+                        help="where the agent plays: auto (a file, module or checkpoint in a child process of its own, "
+                             "a registered agent in this one), process or in-process (your own code, trusted; its "
+                             "records say isolation: in-process)")
     parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                         help="show a progress bar on stderr (default: shown; --no-progress hides it)")
     args = parser.parse_args(argv)
@@ -698,7 +769,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         report = evaluate(args.agent, args.split, robots=args.robots, episodes=args.episodes, seed=args.seed,
                           out=args.out, resume=args.resume, houses=args.houses, progress=args.progress,
-                          language=args.language, overwrite=args.overwrite, step_timeout=args.step_timeout)
+                          language=args.language, overwrite=args.overwrite, step_timeout=args.step_timeout,
+                          isolation=args.isolation)
     except AgentError as error:
         kept = getattr(error, "kept", 0)
         hint = f" [{kept} finished episodes kept in {error.log}; --resume continues]" if hasattr(error, "log") else ""

@@ -22,6 +22,15 @@ and every robot's pose (a record without it was played from the observations alo
 loaded from a file, a module or a checkpoint (``--agent path/to/file.py:Name``, ``package.module:name``,
 ``path/to/model.pt``) adds ``fingerprint``, ``sha256:<16 hex>`` of that file
 (:func:`agents.registry.agent_fingerprint`): a resume refuses records of another fingerprint.
+``isolation: "in-process"`` marks the records of an agent that is not the project's and played in
+the evaluator's own process (an agent object handed to ``benchmark.evaluate``, or
+``--isolation in-process``), where it could reach the evaluator's objects; a record without it was
+played by the project's own code or in a process of its own (:mod:`benchmark.isolation`), and the
+same agent gives the same records either way.
+
+The schema did not change with version 2 of the agent contract (:data:`agents.base.CONTRACT_VERSION`,
+which gives an agent less at reset): records say what was played, not what the agent was told, and
+``summary.json`` names the contract (``contract``) and where the agent played (``isolation``).
 
 Writing: :func:`append_record` appends one line and fsyncs it, so a crash loses at most the
 episode being written; :func:`write_atomic` and :func:`write_records` write a whole file through a
@@ -70,7 +79,8 @@ FIELDS: tuple[str, ...] = (
 )
 #: Optional fields, written after the required ones when present.
 #: ``robots`` and ``privileged`` are written only when not the usual (see the module docstring).
-OPTIONAL_FIELDS: tuple[str, ...] = ("reference", "language", "shown", "robots", "privileged", "fingerprint")
+OPTIONAL_FIELDS: tuple[str, ...] = ("reference", "language", "shown", "robots", "privileged", "fingerprint",
+                                    "isolation")
 OUTCOMES: tuple[str, ...] = ("full", "partial", "none")
 
 
@@ -223,6 +233,9 @@ def validate_record(record: Any, where: str = "record") -> dict[str, Any]:
     if "fingerprint" in record and not (isinstance(record["fingerprint"], str) and
                                         record["fingerprint"].startswith("sha256:")):
         raise bad("fingerprint", "'sha256:<hex>' (the hash of the agent's file or checkpoint)")
+    if "isolation" in record and record["isolation"] != "in-process":
+        raise bad("isolation", "'in-process' (written only for an agent that is not the project's played in the "
+                               "evaluator's process, absent otherwise)")
     return record
 
 

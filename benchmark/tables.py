@@ -31,8 +31,10 @@ whose records say another number of robots per house than the split's default (`
 by split", its agent in the split's table), with a footnote saying why, and is left out of the IQM
 across splits (``(n splits)``, or ``(1 split)``, counts the standard ones). An agent whose records say ``privileged``
 (it was given the house, the start pose, the waypoints and every robot's pose) is shown as
-``<agent> (privileged)`` in every leaderboard table. ``leaderboard.csv`` says both in its ``notes``
-column. The standard runs are :func:`split_standards` of the registered splits unless given.
+``<agent> (privileged)`` in every leaderboard table, and one whose records say ``"isolation":
+"in-process"`` (an agent that is not the project's, played in the evaluator's own process, where it
+could reach the evaluator's objects: :mod:`benchmark.isolation`) as ``<agent> (in-process)``.
+``leaderboard.csv`` says all of these in its ``notes`` column. The standard runs are :func:`split_standards` of the registered splits unless given.
 
 One seed: rates carry 95% Wilson intervals, means 95% bootstrap intervals. Several seeds: the
 value is the mean over seeds of the per-seed value and the interval is the 95% t interval across
@@ -99,10 +101,15 @@ _T975 = (
 Groups = dict[tuple[str, str], dict[int, list[dict[str, Any]]]]
 #: What follows the name of an agent whose records say ``privileged`` in the leaderboard's tables.
 PRIVILEGED = " (privileged)"
+#: What follows the name of an agent whose records say ``"isolation": "in-process"``.
+IN_PROCESS = " (in-process)"
 _MARK = " †"
 _PRIVILEGED_NOTE = ("(privileged): an agent given the house, its start pose, the waypoints and every robot's pose"
                     " besides its observations (`privileged = True`, see benchmark/evaluate.py); it is not comparable"
                     " with the agents that act on their observations alone.")
+_IN_PROCESS_NOTE = ("(in-process): an agent that is not the project's, played in the evaluator's own process"
+                    " (`--isolation in-process`, or an agent object given to `benchmark.evaluate`), where its code"
+                    " could reach the evaluator's objects; submitted agents play in a process of their own.")
 
 
 @dataclass(frozen=True)
@@ -165,6 +172,16 @@ def privileged_agents(groups: Groups) -> set[str]:
     """Agents with a record that says ``privileged``."""
     return {agent for (_, agent), by_seed in groups.items()
             if any(r.get("privileged") for recs in by_seed.values() for r in recs)}
+
+
+def in_process_agents(groups: Groups) -> set[str]:
+    """Agents with a record that says ``"isolation": "in-process"``."""
+    return {agent for (_, agent), by_seed in groups.items()
+            if any(r.get("isolation") == "in-process" for recs in by_seed.values() for r in recs)}
+
+
+def _label(agent: str, privileged: set[str], in_process: set[str]) -> str:
+    return agent + (PRIVILEGED if agent in privileged else "") + (IN_PROCESS if agent in in_process else "")
 
 
 def find_logs(root: str | Path, include_runs: bool = False) -> list[Path]:
@@ -329,21 +346,23 @@ def _paper_by_split() -> dict[str, list[dict[str, Any]]]:
 
 
 def split_table(split: str, scores: Mapping[str, dict[str, Any]], paper: Sequence[dict[str, Any]],
-                marked: Mapping[str, str] | None = None, privileged: Iterable[str] = ()) -> list[str]:
+                marked: Mapping[str, str] | None = None, privileged: Iterable[str] = (),
+                in_process: Iterable[str] = ()) -> list[str]:
     """Markdown lines of one split's table (agents in leaderboard order, paper rows last).
 
     ``marked`` maps an agent whose logs are not the split's standard run to why (:func:`nonstandard`):
     its row is marked † and a footnote after the table gives the reason. Agents in ``privileged`` are
-    shown as ``<agent> (privileged)``, with a footnote saying what that means.
+    shown as ``<agent> (privileged)`` and those in ``in_process`` as ``<agent> (in-process)``, each
+    with a footnote saying what that means.
     """
-    marked, privileged = dict(marked or {}), set(privileged)
+    marked, privileged, in_process = dict(marked or {}), set(privileged), set(in_process)
     head = "| agent | seeds | episodes | " + " | ".join(title for _, title, _ in METRICS) + " |"
     lines = [head, "|" + "---|" * (3 + len(METRICS))]
     agents = sorted(scores, key=agent_sort_key)
     for agent in agents:
         s = scores[agent]
         cells = [_cell(s[key], pct) for key, _, pct in METRICS]
-        label = agent + (PRIVILEGED if agent in privileged else "") + (_MARK if agent in marked else "")
+        label = _label(agent, privileged, in_process) + (_MARK if agent in marked else "")
         lines.append(f"| {label} | {s['seeds']} | {s['episodes']} | " + " | ".join(cells) + " |")
     for row in paper:
         cells = [_fmt(row[_PAPER_KEYS[key]], pct) if key in _PAPER_KEYS else "—" for key, _, pct in METRICS]
@@ -353,6 +372,8 @@ def split_table(split: str, scores: Mapping[str, dict[str, Any]], paper: Sequenc
     notes = [footnote] if footnote else []
     if privileged & set(agents):
         notes.append(_PRIVILEGED_NOTE)
+    if in_process & set(agents):
+        notes.append(_IN_PROCESS_NOTE)
     return lines + [line for note in notes for line in ("", note)]
 
 
@@ -386,7 +407,7 @@ def build_tables(groups: Groups, standards: Mapping[str, Standard] | None = None
     for (split, agent), by_seed in groups.items():
         if (why := nonstandard(split, by_seed, standards)) is not None:
             marked[split][agent] = why
-    privileged = privileged_agents(groups)
+    privileged, in_process = privileged_agents(groups), in_process_agents(groups)
     # IQM across splits of full success, over the standard runs; strata are (split, seed), resampled
     # within themselves.
     aggregate: dict[str, tuple[float, float, float, int]] = {}
@@ -420,7 +441,7 @@ def build_tables(groups: Groups, standards: Mapping[str, Standard] | None = None
         cells = [(_fmt(scores[s][agent]["full_success"][0], True) + (_MARK if agent in marked[s] else ""))
                  if agent in scores[s] else "—" for s in splits]
         point, lo, hi, n = aggregate[agent]
-        label = agent + (PRIVILEGED if agent in privileged else "")
+        label = _label(agent, privileged, in_process)
         md.append(f"| {label} | " + " | ".join(cells) + f" | {_cell((point, lo, hi), True)} ({_splits(n)}) |")
     published: dict[str, dict[str, float]] = {}  # agent -> split -> full success, one row per agent
     for split in splits:
@@ -434,6 +455,8 @@ def build_tables(groups: Groups, standards: Mapping[str, Standard] | None = None
     notes = [footnote] if footnote else []
     if privileged:
         notes.append(_PRIVILEGED_NOTE)
+    if in_process:
+        notes.append(_IN_PROCESS_NOTE)
     md += [line for note in notes for line in ("", note)]
     files: dict[str, str] = {}
     csv = [
@@ -442,12 +465,12 @@ def build_tables(groups: Groups, standards: Mapping[str, Standard] | None = None
     ]
 
     def csv_notes(agent: str, split: str | None) -> str:  # no commas: the phrases have none
-        parts = (["privileged"] if agent in privileged else []) + (
+        parts = (["privileged"] if agent in privileged else []) + (["in-process"] if agent in in_process else []) + (
             [f"not standard: {marked[split][agent]}"] if split is not None and agent in marked[split] else [])
         return "; ".join(parts)
 
     for split in splits:
-        table = split_table(split, scores[split], paper.get(split, []), marked[split], privileged)
+        table = split_table(split, scores[split], paper.get(split, []), marked[split], privileged, in_process)
         md += ["", f"## {split}", "", *table]
         present = [a for a in agents if a in scores[split]]
         files[f"tables/{split}.md"] = "\n".join(

@@ -10,7 +10,7 @@ class ExampleAgent:
     name = "example"
 
     def reset(self, infos):
-        # infos: {robot_id: {"direction": text, "episode_id": index, ...}}
+        # infos: {robot_id: {"direction": text, "seed": opaque per-episode int}}
         self.directions = getattr(self, "directions", {})
         for robot_id, info in infos.items():
             self.directions[robot_id] = info["direction"]

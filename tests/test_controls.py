@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from agents.base import episode_seed
 from agents.registry import AgentSpecError, load_agent
 from benchmark.controls import ShownDirections
 from benchmark.controls_cli import run_controls
@@ -32,11 +33,13 @@ class Recorder:
         self.texts: dict[int, str] = {}
         self.tokens: dict[int, set[bytes]] = {}
         self.episode: dict[str, int] = {}
+        # The test knows what an agent does not: which episode each opaque seed (evaluation seed 0) is.
+        self.of_seed = {episode_seed(0, e.index): e.index for e in load_split("paper-novel-v0").episodes}
 
     def reset(self, infos):
         for rid, info in infos.items():
-            self.episode[rid] = info["episode_id"]
-            self.texts[info["episode_id"]] = info["direction"]
+            self.episode[rid] = self.of_seed[info["seed"]]
+            self.texts[self.episode[rid]] = info["direction"]
 
     def act(self, observations):
         out = {}

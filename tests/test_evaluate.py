@@ -24,19 +24,22 @@ ROOT = HERE.parent
 FLAKY = textwrap.dedent(
     """
     import os
+    import signal
 
     class Flaky:
-        '''Forward, except that with FLAKY=<mode> it misbehaves at its 3rd step of episode 4.'''
+        '''Forward, except that with FLAKY=<mode> it misbehaves at its 3rd step of the 5th episode it is
+        given (episode 4: the evaluator starts a round's episodes in order).'''
         name = "flaky"
 
         def __init__(self):
             self.mode = os.environ.get("FLAKY", "")
-            self.episode, self.count = {}, {}
+            self.episode, self.count, self.started = {}, {}, 0
 
         def reset(self, infos):
             for rid, info in infos.items():
-                self.episode[rid], self.count[rid] = info["episode_id"], 0
-                if self.mode == "reset" and info["episode_id"] == 4:
+                self.episode[rid], self.count[rid] = self.started, 0
+                self.started += 1
+                if self.mode == "reset" and self.episode[rid] == 4:
                     raise KeyError("no plan for this episode")
 
         def act(self, observations):
@@ -60,8 +63,10 @@ FLAKY = textwrap.dedent(
                             time.sleep(0.05)
                     elif self.mode == "exit":
                         raise SystemExit(3)
-                    elif self.mode == "interrupt":
-                        raise KeyboardInterrupt
+                    elif self.mode == "interrupt":  # a Ctrl-C: SIGINT to the whole process group
+                        import time
+                        os.killpg(os.getpgrp(), signal.SIGINT)
+                        time.sleep(30)
             return out
     """
 )
@@ -96,8 +101,9 @@ def run_cli(tmp_path, *args, env_extra=None):
     driver = tmp_path / "driver.py"
     driver.write_text(DRIVER.format(tests=str(HERE)))
     env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg", **(env_extra or {}))
+    # A session of its own: the process group that a Ctrl-C reaches is the CLI and its agent's process.
     return subprocess.run([sys.executable, str(driver), "--split", "fixture-v0", "--no-progress", *args],
-                          capture_output=True, text=True, cwd=ROOT, env=env, timeout=120)
+                          capture_output=True, text=True, cwd=ROOT, env=env, timeout=120, start_new_session=True)
 
 
 def test_records_and_summary(tmp_path):
@@ -162,10 +168,11 @@ def test_episodes_prefix(tmp_path):
                    "(first: robot 'h0/robot_0' in episode 4): 'no plan for this episode'"]),
     ],
 )
-def test_bad_agents_give_one_line_and_keep_finished(tmp_path, flaky, mode, expect):
+@pytest.mark.parametrize("isolation", ["auto", "in-process"])  # a file agent: its own process, or this one
+def test_bad_agents_give_one_line_and_keep_finished(tmp_path, flaky, mode, expect, isolation):
     out = tmp_path / "run"
     proc = run_cli(tmp_path, "--agent", flaky, "--robots", "1", "--houses", "1", "--out", str(out),
-                   env_extra={"FLAKY": mode})
+                   "--isolation", isolation, env_extra={"FLAKY": mode})
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
@@ -259,7 +266,7 @@ def test_package_level_evaluate_is_callable(tmp_path):
 def test_agent_exceptions_keep_their_traceback(tmp_path, flaky, monkeypatch):
     monkeypatch.setenv("FLAKY", "crash")
     with pytest.raises(AgentError) as caught:
-        evaluate(flaky, fixture_split(), robots=3, houses=1, out=tmp_path, progress=False)
+        evaluate(flaky, fixture_split(), robots=3, houses=1, out=tmp_path, progress=False, isolation="in-process")
     # Three robots share the house: the message names how many were acted for and which came first,
     # not one robot as if it were at fault.
     assert "while acting for 3 robots (first: robot 'h0/robot_0' in episode 3)" in str(caught.value)
@@ -392,16 +399,20 @@ class _InfoRecorder:
 
 
 @pytest.mark.parametrize("language", ["given", "swap"])
-def test_reset_infos_name_the_house_but_not_the_direction(tmp_path, language):
+def test_reset_infos_give_the_words_and_an_opaque_seed_only(tmp_path, language):
+    from agents.base import episode_seed
+
     split = fixture_split()
     agent = _InfoRecorder()
-    evaluate(agent, split, out=tmp_path, progress=False, language=language)
-    assert sorted(info["episode_id"] for info in agent.infos) == [e.index for e in split.episodes]
-    for info in agent.infos:
-        # no direction_id: under a control the text shown is another direction's, an id would say which
-        assert set(info) == {"direction", "episode_id", "house", "split"}, info
-        assert info["house"] == split.episodes[info["episode_id"]].house == "fixture-house"
-        assert info["split"] == "fixture-v0"
+    evaluate(agent, split, seed=5, out=tmp_path, progress=False, language=language)
+    # Contract 2: nothing names the split, the house, the episode or (under a control, where the
+    # text shown is another direction's) the direction it is scored on.
+    assert all(set(info) == {"direction", "seed"} for info in agent.infos), agent.infos
+    assert sorted(info["seed"] for info in agent.infos) == sorted(episode_seed(5, e.index) for e in split.episodes)
+    assert len({info["seed"] for info in agent.infos}) == len(split.episodes)
+    one_house = _InfoRecorder()
+    evaluate(one_house, split, seed=5, houses=1, out=tmp_path / "one", progress=False, language=language)
+    assert sorted(i["seed"] for i in one_house.infos) == sorted(i["seed"] for i in agent.infos)
 
 
 def _records_by_episode(path):
@@ -450,17 +461,19 @@ def test_an_interrupted_prefix_run_resumes_to_the_fresh_run(tmp_path):
     ("exit", 2, "error: agent 'flaky' called sys.exit(3) in act() at "),
     ("interrupt", 130, "interrupted: 4 finished episodes kept in "),
 ])
+@pytest.mark.parametrize("isolation", ["auto", "in-process"])
 def test_a_hung_exiting_or_interrupted_agent_stops_the_run_in_one_line_keeping_finished_episodes(
-        tmp_path, flaky, mode, code, line):
+        tmp_path, flaky, mode, code, line, isolation):
     out = tmp_path / "run"
     proc = run_cli(tmp_path, "--agent", flaky, "--robots", "1", "--houses", "1", "--out", str(out),
-                   "--step-timeout", "1", env_extra={"FLAKY": mode})
+                   "--step-timeout", "1", "--isolation", isolation, env_extra={"FLAKY": mode})
     assert proc.returncode == code, proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr, proc.stderr
     assert proc.stderr.startswith(line), proc.stderr
     assert [r["episode"] for r in read_records(out / "episodes.jsonl")] == [0, 1, 2, 3]
     assert not (out / "summary.json").exists()
-    resumed = run_cli(tmp_path, "--agent", flaky, "--robots", "1", "--houses", "1", "--out", str(out), "--resume")
+    resumed = run_cli(tmp_path, "--agent", flaky, "--robots", "1", "--houses", "1", "--out", str(out), "--resume",
+                      "--isolation", isolation)
     assert resumed.returncode == 0, resumed.stderr
     assert len(read_records(out / "episodes.jsonl")) == len(fixture_split().episodes)
 

@@ -196,7 +196,10 @@ def test_robots_and_privileged_are_optional_and_last():
     # written after the other optional fields, in OPTIONAL_FIELDS order, so an ordinary record's bytes do not move
     assert text.startswith(line[:-1] + ',"language":"swap","shown":"stop, then go ahead.","robots":1,"privileged":true}')
     assert validate_record(json.loads(text)) and robots_of(marked, 3) == 1
+    apart = dumps_record(dict(marked, isolation="in-process", fingerprint="sha256:00"))
+    assert apart.endswith(',"privileged":true,"fingerprint":"sha256:00","isolation":"in-process"}')
     for key, value, want in (("robots", 0, "a positive integer"), ("robots", True, "a positive integer"),
-                             ("privileged", False, "true"), ("privileged", 1, "true")):
+                             ("privileged", False, "true"), ("privileged", 1, "true"),
+                             ("isolation", "process", "'in-process'"), ("isolation", True, "'in-process'")):
         with pytest.raises(RecordError, match=f"field '{key}' should be {want}"):
             validate_record(dict(plain, **{key: value}), "x.jsonl:3")

@@ -212,6 +212,23 @@ def test_privileged_agents_are_named_so_in_every_leaderboard_table(tmp_path):
     assert "\nIQM(1 split),oracle,aggregate,,,1.000000," in csv and "splits)" not in csv  # one split: singular
 
 
+def test_agents_played_in_process_are_named_so_in_every_leaderboard_table(tmp_path):
+    logs = tmp_path / "logs"
+    write_records(logs / "mine/paper-novel-v0/episodes.jsonl.gz",
+                  [rec("paper-novel-v0", "mine", i, "full", isolation="in-process") for i in range(4)])
+    write_records(logs / "random/paper-novel-v0/episodes.jsonl.gz",
+                  [rec("paper-novel-v0", "random", i, "none") for i in range(4)])
+    T.write_tables(tmp_path, standards=STANDARDS)
+    md = (tmp_path / "leaderboard.md").read_text()
+    table = (tmp_path / "tables/paper-novel-v0.md").read_text()
+    assert "| mine (in-process) | 100.0 |" in md and "| mine (in-process) | 1 | 4 | 100.0 [" in table
+    assert "| random | 1 | 4 | 0.0 [" in table and "random (in-process)" not in md
+    note = "(in-process): an agent that is not the project's, played in the evaluator's own process"
+    assert note in md and note in table and "(privileged):" not in md
+    assert "paper-novel-v0,mine,measured,1,4," in (tmp_path / "leaderboard.csv").read_text()
+    assert ",in-process\n" in (tmp_path / "leaderboard.csv").read_text()
+
+
 def test_standards_default_to_the_registered_splits(tmp_path):
     logs = tmp_path / "logs"
     write_records(logs / "forward/paper-table1-v0/episodes.jsonl.gz",

@@ -19,7 +19,7 @@ class Seeded:
 
     def reset(self, infos):
         self.rngs = getattr(self, "rngs", {})
-        self.rngs.update({robot: np.random.default_rng(info["episode_id"]) for robot, info in infos.items()})
+        self.rngs.update({robot: np.random.default_rng(info["seed"]) for robot, info in infos.items()})
 
     def act(self, observations):
         return {robot: int(self.rngs[robot].integers(3)) for robot in observations}
