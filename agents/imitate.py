@@ -41,6 +41,7 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
+from agents.base import episode_seed
 from agents.imitation import IL_AGENTS, ILConfig, RecurrentAgent, RecurrentFollowNet, describe, save_il_checkpoint
 from agents.imitation_data import Episodes, collect, training_stream
 from agents.runs import Logger, ResumeRefused, dataclass_parser, progress_bar, restore_rng, rng_state
@@ -267,7 +268,8 @@ def play(agent: Any, split: Any, houses: int = 32) -> list[str]:
     while not env.done:
         starting = np.flatnonzero(np.asarray(infos["episode_start"]) & np.asarray(infos["active"]))
         if starting.size:
-            agent.reset({ids[b]: {"direction": str(infos["direction"][b])} for b in starting})
+            agent.reset({ids[b]: {"direction": str(infos["direction"][b]),
+                                  "seed": episode_seed(0, int(infos["episode_id"][b]))} for b in starting})
         active = np.flatnonzero(infos["active"])
         chosen = agent.act({ids[b]: {k: obs[k][b] for k in ("semantic", "depth", "instruction")} for b in active})
         actions = np.zeros(env.num_envs, dtype=np.int64)

@@ -34,7 +34,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from agents.base import FORWARD, LEFT, RIGHT
+from agents.base import FORWARD, LEFT, RIGHT, episode_rng
 from agents.follownet import FollowNet, count_parameters
 
 __all__ = ["IL_AGENTS", "ILConfig", "RecurrentAgent", "RecurrentFollowNet", "bumped", "follownet_il",
@@ -243,14 +243,25 @@ class RecurrentAgent:
     """A recurrent FollowNet policy implementing the agent contract; greedy, deterministic.
 
     Per robot it keeps the memory, the encoded direction, the previous action and view (for
-    :func:`bumped`) and the count of bumps in a row; :meth:`reset` clears them for the robots whose
-    episode begins. All robots of one :meth:`act` call go through one batched step. With
-    ``deadlock_rule`` (default) a greedy forward after two bumps in a row becomes the better turn.
-    ``last_attention`` holds each robot's attention weights of the last step (attention models).
+    :func:`bumped`), the count of bumps in a row and a generator seeded by the episode
+    (:func:`agents.base.episode_rng`); :meth:`reset` clears them for the robots whose episode
+    begins. All robots of one :meth:`act` call go through one batched step. With ``deadlock_rule``
+    (default) the network's greedy action passes through :meth:`rule`, which is part of the
+    registered agents' policy: after two bumps in a row a forward into a wall becomes the better
+    turn, and one into another robot (two robots facing each other in a corridor) backs off or
+    holds by a draw. ``last_attention`` holds each robot's attention weights of the last step
+    (attention models).
     """
 
+    #: The deadlock rule's chance of backing off when blocked by a robot, and its longest retreat (nodes).
+    BACK_OFF = 0.5
+    RETREAT = 3
+    #: The views' rule of thumb for "the next node is free": metres of depth straight ahead.
+    FREE_DEPTH = 1.2
+
     def __init__(self, checkpoint: str | Path | None = None, model: RecurrentFollowNet | None = None,
-                 deadlock_rule: bool = True, name: str | None = None, shipped_vocabulary: bool = False) -> None:
+                 deadlock_rule: bool = True, name: str | None = None, shipped_vocabulary: bool = False,
+                 seed: int = 0) -> None:
         if model is None:
             if checkpoint is None:
                 raise ValueError("RecurrentAgent needs a checkpoint path or a model")
@@ -267,6 +278,7 @@ class RecurrentAgent:
             self.vocabulary, self.metadata = None, {}
         self.model = model.eval()
         self.deadlock_rule = bool(deadlock_rule)
+        self.seed = int(seed)  # the draws' seed outside the evaluator (which gives each episode its own)
         base = "follownet-il" if self.model.config.attention else "no-attention-il"
         self.name = name or (base if self.deadlock_rule else f"{base}-norule")
         self._state: dict[str, dict[str, Any]] = {}
@@ -276,12 +288,13 @@ class RecurrentAgent:
     def _fresh() -> dict[str, Any]:
         """A robot's state at its episode's start: no memory or words yet (set at its first act), no
         previous action, view or bumps."""
-        return {"memory": None, "words": None, "prev": -1, "bumps": 0, "view": None}
+        return {"memory": None, "words": None, "prev": -1, "bumps": 0, "view": None, "rng": None, "retreat": None}
 
     def reset(self, infos: dict[str, dict]) -> None:
         """Start a fresh memory for every robot in ``infos`` (its direction is read at its first act)."""
-        for robot_id in infos:
+        for robot_id, info in infos.items():
             self._state[robot_id] = self._fresh()
+            self._state[robot_id]["rng"] = episode_rng(self.seed, info, robot_id)
 
     def act(self, observations: dict[str, dict[str, np.ndarray]]) -> dict[str, int]:
         """One greedy action per robot in ``observations``."""
@@ -290,7 +303,7 @@ class RecurrentAgent:
         ids = list(observations)
         for robot_id in ids:
             if robot_id not in self._state:  # act without reset (outside the evaluator): a fresh episode
-                self._state[robot_id] = self._fresh()
+                self.reset({robot_id: {}})
         states = [self._state[r] for r in ids]
         semantic = np.stack([observations[r]["semantic"] for r in ids])
         depth = np.stack([observations[r]["depth"] for r in ids]).astype(np.float32, copy=False)
@@ -332,12 +345,14 @@ class RecurrentAgent:
             logits, memory, alpha = self.model.step(views, memory, (outputs, final, mask), part, previous, bumps)
         logits_np = logits.numpy()
         actions = logits_np.argmax(1)
+        if self.deadlock_rule:
+            robot_ahead, free_ahead = self.ahead(semantic, depth)
         out: dict[str, int] = {}
         for i, (robot_id, s) in enumerate(zip(ids, states)):
             s["bumps"] = s["bumps"] + 1 if bump[i] else 0
             action = int(actions[i])
             if self.deadlock_rule:
-                action = self.rule(s, logits_np[i], action)
+                action = self.rule(s, logits_np[i], action, bool(robot_ahead[i]), bool(free_ahead[i]))
             s["memory"] = memory[i].clone()
             s["prev"] = action
             s["view"] = (semantic[i].copy(), depth[i].copy())
@@ -346,13 +361,55 @@ class RecurrentAgent:
         return out
 
 
-    @staticmethod
-    def rule(state: dict[str, Any], logits: np.ndarray, action: int) -> int:
-        """The deadlock rule: after two bumps in a row (``state["bumps"]``), a forward becomes the turn
-        with the larger logit."""
-        if action == FORWARD and state["bumps"] >= 2:
-            return LEFT if logits[LEFT] >= logits[RIGHT] else RIGHT
-        return action
+    @classmethod
+    def ahead(cls, semantic: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per robot of the batch [B, H, W]: whether another robot is in sight straight ahead (its
+        pixels in the four middle columns, at any distance), and whether the next node is free (the
+        middle of the depth image beyond :data:`FREE_DEPTH`, and no robot in sight ahead)."""
+        from envs.world.catalog import ROBOT
+
+        _, h, w = semantic.shape
+        mid = slice(w // 2 - 2, w // 2 + 2)
+        robot = (semantic[:, :, mid] == ROBOT).reshape(len(semantic), -1).any(1)
+        free = depth[:, h // 2 - 2: h // 2 + 2, mid].reshape(len(depth), -1).min(1) > cls.FREE_DEPTH
+        return robot, free & ~robot
+
+    def rule(self, state: dict[str, Any], logits: np.ndarray, action: int, robot_ahead: bool = False,
+             free_ahead: bool = True) -> int:
+        """The deadlock rule, part of the registered agents' policy (``-norule``: the network alone).
+
+        - After two bumps in a row (``state["bumps"]``) a forward into a wall or furniture becomes
+          the turn with the larger logit.
+        - A forward into another robot after two bumps in a row draws from the episode's generator:
+          with chance :data:`BACK_OFF` the robot backs off (it turns the better way until the next
+          node is free, at most three turns, then moves forward 1 to :data:`RETREAT` nodes, drawn),
+          else it holds (the forward stands: it waits, facing the other robot). Two robots that
+          block each other in a corridor behave alike, so only a draw can tell which one leaves.
+        """
+        retreat = state.get("retreat")
+        if retreat is not None:
+            if not free_ahead:
+                if retreat["turns"] >= 3:  # boxed in: back to the network
+                    state["retreat"] = None
+                    return action
+                retreat["turns"] += 1
+                return retreat["turn"]
+            retreat["steps"] -= 1
+            if retreat["steps"] <= 0:
+                state["retreat"] = None
+            return FORWARD
+        if action != FORWARD or state["bumps"] < 2:
+            return action
+        turn = LEFT if logits[LEFT] >= logits[RIGHT] else RIGHT
+        if not robot_ahead:
+            return turn
+        rng = state.get("rng")
+        if rng is None:
+            rng = state["rng"] = np.random.default_rng(self.seed)
+        if rng.random() < self.BACK_OFF:
+            state["retreat"] = {"turn": turn, "turns": 1, "steps": int(rng.integers(1, self.RETREAT + 1))}
+            return turn
+        return FORWARD
 
 
 def _shipped(agent: str, seed: int) -> Path:

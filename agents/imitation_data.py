@@ -26,6 +26,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from agents.base import episode_seed
 from agents.oracle import OracleAgent, privileged_info
 
 __all__ = ["Episodes", "OracleLabels", "StreamLeak", "check_training_stream", "collect", "house_digest",
@@ -323,7 +324,8 @@ def collect(split: Any, robots: int | None = None, houses: int = 32, seed: int =
         if learner is not None:
             starting = np.flatnonzero(start_now & by_learner)
             if starting.size:
-                learner.reset({str(ids[b]): {"direction": str(infos["direction"][b])} for b in starting})
+                learner.reset({str(ids[b]): {"direction": str(infos["direction"][b]),
+                                             "seed": episode_seed(seed, int(infos["episode_id"][b]))} for b in starting})
         labels = labeller.labels(infos)
         bump = bumped(prev_sem, prev_dep, obs["semantic"], obs["depth"], np.where(active, last_action, -1))
         actions = np.where(labels >= 0, labels, 0)

@@ -221,6 +221,50 @@ def test_deadlock_rule_turns_a_forward_after_two_bumps_into_the_better_turn():
     assert RecurrentAgent(model=model, deadlock_rule=False).name == "follownet-il-norule"
 
 
+def test_deadlock_rule_backs_off_from_a_robot_or_holds_by_the_episodes_draw():
+    from agents.base import FORWARD, LEFT, RIGHT, episode_seed
+
+    agent = RecurrentAgent(model=_model(True))
+    logits = np.array([0.0, 5.0, 1.0])  # forward, then right over left
+
+    def blocked(seed: int) -> tuple[int, dict]:
+        agent.reset({"a": {"seed": episode_seed(0, seed)}})
+        state = dict(agent._state["a"], bumps=2)
+        return agent.rule(state, logits, FORWARD, robot_ahead=True, free_ahead=False), state
+
+    choices = [blocked(seed) for seed in range(40)]
+    backed = [state for action, state in choices if action == RIGHT]
+    held = [state for action, state in choices if action == FORWARD]
+    assert len(backed) + len(held) == 40 and 8 < len(backed) < 32  # a draw, about half and half
+    assert all(state["retreat"] is not None for state in backed) and all(s["retreat"] is None for s in held)
+    assert [a for a, _ in choices] == [blocked(seed)[0] for seed in range(40)]  # the episode's draws, again
+    # Backing off: turn the same way while the next node is not free (at most three turns), then forward
+    # for the drawn 1 to RETREAT nodes, then the network again.
+    state = backed[0]
+    steps = state["retreat"]["steps"]
+    assert 1 <= steps <= RecurrentAgent.RETREAT
+    assert agent.rule(state, logits, LEFT, free_ahead=False) == RIGHT
+    assert [agent.rule(state, logits, LEFT, free_ahead=True) for _ in range(steps)] == [FORWARD] * steps
+    assert state["retreat"] is None and agent.rule(state, logits, LEFT) == LEFT
+    boxed = blocked(next(seed for seed, (a, _) in enumerate(choices) if a == RIGHT))[1]
+    assert [agent.rule(boxed, logits, LEFT, free_ahead=False) for _ in range(3)] == [RIGHT, RIGHT, LEFT]
+    # Into a wall (no robot in sight) the forward becomes the better turn, always, with nothing drawn.
+    wall = dict(agent._state["a"], bumps=2)
+    assert agent.rule(wall, logits, FORWARD, robot_ahead=False, free_ahead=False) == RIGHT and wall["retreat"] is None
+    assert agent.rule(dict(wall, bumps=1), logits, FORWARD, robot_ahead=True) == FORWARD  # one bump: no rule
+
+
+def test_the_rules_view_of_what_is_ahead():
+    from envs.world.catalog import ROBOT
+
+    semantic = np.zeros((3, 32, 32), dtype=np.uint8)
+    depth = np.full((3, 32, 32), 3.0, dtype=np.float32)
+    semantic[1, 10:20, 15:17] = ROBOT  # a robot in sight straight ahead
+    depth[2, 14:18, 14:18] = 0.5  # a wall half a metre ahead
+    robot, free = RecurrentAgent.ahead(semantic, depth)
+    assert robot.tolist() == [False, True, False] and free.tolist() == [True, False, False]
+
+
 def test_checkpoints_load_with_weights_only(tmp_path):
     model = _model(False)
     save_il_checkpoint(tmp_path / "m.pt", model, list(load_vocabulary().tokens), {"frames": 3})
