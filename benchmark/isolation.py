@@ -120,6 +120,19 @@ def _shared_file() -> int:
     return fd
 
 
+#: glibc malloc settings for the child, unless the environment sets them: keep freed memory for reuse
+#: instead of handing each step's large buffers back to the system and faulting them in again. A young
+#: process otherwise does so at every step (a network agent's act ran 15-30% slower than in the
+#: evaluator's long-lived process); the evaluator's own heap has grown past that long before.
+CHILD_MALLOC = {"MALLOC_MMAP_THRESHOLD_": str(64 << 20), "MALLOC_TRIM_THRESHOLD_": str(256 << 20),
+                "MALLOC_TOP_PAD_": str(64 << 20)}
+
+
+def child_environment() -> dict[str, str]:
+    """The agent's process environment: the evaluator's, with :data:`CHILD_MALLOC` where it sets none."""
+    return {**CHILD_MALLOC, **os.environ}
+
+
 class IsolatedAgent:
     """The agent named by ``spec`` (:func:`agents.registry.load_agent`), loaded and run in a child process.
 
@@ -142,7 +155,7 @@ class IsolatedAgent:
         try:
             self._proc = subprocess.Popen(
                 [sys.executable, "-m", "benchmark.agent_host", str(to_child_r), str(from_child_w), str(self._shm_fd)],
-                pass_fds=(to_child_r, from_child_w, self._shm_fd), close_fds=True)
+                pass_fds=(to_child_r, from_child_w, self._shm_fd), close_fds=True, env=child_environment())
         finally:
             os.close(to_child_r)
             os.close(from_child_w)

@@ -332,3 +332,13 @@ def test_the_hidden_test_set_recipe_plays_with_the_private_files_gone(tmp_path, 
     report = evaluate(f"{HERE / 'example_agent.py'}:ExampleAgent", split, out=tmp_path / "runs", progress=False)
     assert report.summary["episodes"] == 4 and report.summary["isolation"] == "process"
     assert report.summary["full_success"] == 1.0  # forward along row 1, east: through the door into the hall
+
+
+def test_the_childs_environment_is_the_evaluators_with_malloc_settings_it_does_not_override(monkeypatch):
+    from benchmark.isolation import CHILD_MALLOC, child_environment
+
+    monkeypatch.setenv("MALLOC_TOP_PAD_", "123")
+    monkeypatch.setenv("FOLLOWNET_MARK", "x")
+    env = child_environment()
+    assert env["FOLLOWNET_MARK"] == "x" and env["MALLOC_TOP_PAD_"] == "123"
+    assert env["MALLOC_MMAP_THRESHOLD_"] == CHILD_MALLOC["MALLOC_MMAP_THRESHOLD_"]
