@@ -1,7 +1,7 @@
 """A submitted agent in a child process of its own: it sees what the contract gives and nothing else.
 
 :class:`IsolatedAgent` starts ``python -m benchmark.agent_host`` (the same interpreter, working
-directory, environment and ``sys.path``), which loads the agent spec there with
+directory, environment (plus :data:`CHILD_MALLOC`) and ``sys.path``), which loads the agent spec there with
 :func:`agents.registry.load_agent`. The evaluator then talks to it through two pipes and one shared
 buffer:
 
