@@ -106,13 +106,92 @@ def test_bad_input_names_the_robot_and_value(actions, message):
         env.step(actions)
 
 
-def test_action_after_episode_end_is_an_error():
-    env = make(robots=1, max_cycles=2)
+def test_actions_for_finished_robots_are_ignored_and_a_step_after_the_round_is_an_error():
+    env = make()
+    env.reset(options={"round": 0})  # episodes 0, 1, 2: robot_0 walks east to its goal in 5 forwards
+    for _ in range(5):
+        env.step({a: 1 for a in env.agents})
+    assert env.agents == ["robot_1", "robot_2"] and env.finished("robot_0")
+    pose = env.engine.pose[0].copy()
+    env.step({"robot_0": 7, "robot_1": 0, "robot_2": 0})  # robot_0 is done: its action is not even read
+    assert (env.engine.pose[0] == pose).all()
+    done = make(robots=1, max_cycles=2)
+    done.reset(seed=0)
+    done.step({"robot_0": 0})
+    done.step({"robot_0": 0})
+    with pytest.raises(ValueError, match=r"step\(\) after every robot's episode ended .*call reset\(\)"):
+        done.step({"robot_0": 1})
+
+
+@pytest.mark.parametrize("finished", ["leave", "stay"])
+@pytest.mark.parametrize("info", ["full", "numeric"])
+def test_pettingzoos_parallel_api_test_passes_in_every_mode(finished, info):
+    from pettingzoo.test import parallel_api_test
+
+    parallel_api_test(make(finished=finished, info=info), num_cycles=200)
+
+
+def test_finished_stay_keeps_a_fixed_agent_set_until_the_rounds_last_robot():
+    env = make(finished="stay")
+    obs, _ = env.reset(options={"round": 0})
+    agents = list(env.agents)
+    for t in range(1, SPLIT.step_limit + 1):
+        obs, rewards, terms, truncs, infos = env.step({a: 1 for a in env.agents})
+        if t < SPLIT.step_limit:
+            assert env.agents == agents and set(obs) == set(agents)  # nobody leaves early
+            assert not any(terms.values()) and not any(truncs.values())  # the flags wait (black death)
+        if t == 5:
+            assert rewards["robot_0"] == 1.0 and "episode_stats" in infos["robot_0"]  # its last step
+            assert env.finished("robot_0") and not env.finished("robot_1")
+        if 5 < t < SPLIT.step_limit:
+            assert rewards["robot_0"] == 0.0 and infos["robot_0"] == {}
+            assert all(not value.any() for value in obs["robot_0"].values())  # a zero observation
+    assert env.agents == []
+    assert terms == {"robot_0": True, "robot_1": False, "robot_2": False}  # each robot's own flags at the end
+    assert truncs == {"robot_0": False, "robot_1": True, "robot_2": True}
+    assert env.episode_stats("robot_0")["outcome"] == "full" and env.episode_stats("robot_0")["steps"] == 5
+
+
+def test_numeric_infos_have_the_same_keys_and_numbers_only_at_every_step():
+    full, numeric = make(), make(info="numeric", finished="stay")
+    _, given = full.reset(options={"round": 0})
+    _, infos = numeric.reset(options={"round": 0})
+    seen = [infos]
+    while numeric.agents:
+        seen.append(numeric.step({a: 1 for a in numeric.agents})[4])
+    for step in seen:
+        assert set(step) == {"robot_0", "robot_1", "robot_2"}
+        for info in step.values():
+            assert tuple(info) == parallel.NUMERIC_INFO
+            assert all(type(v) in (int, float) for v in info.values()), info
+    assert [s["robot_0"]["active"] for s in seen[:7]] == [1, 1, 1, 1, 1, 0, 0]
+    assert seen[5]["robot_0"]["outcome"] == 2 and seen[4]["robot_0"]["outcome"] == -1
+    assert seen[-1]["robot_1"]["steps"] == SPLIT.step_limit
+    for a in numeric.possible_agents:
+        stats = numeric.episode_stats(a)
+        assert stats["episode_id"] == seen[-1][a]["episode_id"] == given[a]["episode_id"]
+        assert numeric.direction_text(a) == given[a]["direction"]
+        assert list(SPLIT.directions)[seen[-1][a]["direction_index"]] == given[a]["direction_id"]
+        assert stats["return"] == seen[-1][a]["return"] and stats["bumps"] == seen[-1][a]["bumps"]
+    with pytest.raises(ValueError, match="finished must be one of"):
+        make(finished="linger")
+    with pytest.raises(ValueError, match="info must be one of"):
+        make(info="strings")
+
+
+def test_supersuits_vector_env_runs_on_the_fixed_agent_set():
+    ss = pytest.importorskip("supersuit")
+    env = ss.pettingzoo_env_to_vec_env_v1(make(finished="stay", info="numeric"))
+    env = ss.concat_vec_envs_v1(env, 2, num_cpus=0, base_class="gymnasium")
     env.reset(seed=0)
-    env.step({"robot_0": 0})
-    env.step({"robot_0": 0})
-    with pytest.raises(ValueError, match=r"robot_0: step after its episode ended \(action 1\)"):
-        env.step({"robot_0": 1})
+    for _ in range(100):  # forward: in round 0 robot_0 ends at step 5, its companions at 12
+        obs, rewards, terms, truncs, infos = env.step(np.ones(env.num_envs, dtype=np.int64))
+    assert obs["semantic"].shape[0] == env.num_envs == 6
+    leaving = ss.pettingzoo_env_to_vec_env_v1(make())  # the default: robots leave, SuperSuit refuses
+    leaving.reset(seed=0)
+    with pytest.raises(AssertionError, match="varying numbers of active agents"):
+        for _ in range(100):
+            leaving.step(np.ones(3, dtype=np.int64))  # forward: robot_0 of round 0 ends at step 5
 
 
 def test_integral_float_actions_are_accepted():

@@ -61,8 +61,22 @@ range(env.num_rounds): env.reset(options={"round": i})`` plays every episode exa
 ``round`` (an integer) is the only option: any other key (except ``options``, which PettingZoo's
 ``api_test`` passes to probe the signature: it is ignored), or a value that is not an integer in
 range, raises ``ValueError``. Each robot follows its own natural-language direction. A robot whose
-episode ends (terminated or truncated) leaves ``agents`` and the house: it no longer blocks anyone
-nor appears in views. ``reset(seed=s)`` is reproducible; an env never seeded starts from the
+episode ends (terminated or truncated) leaves the house: it no longer blocks anyone nor appears in
+views. What it does in ``agents`` is the ``finished`` argument's:
+
+- ``finished="leave"`` (default): it leaves ``agents`` at the step its done flag is set, PettingZoo's
+  own convention.
+- ``finished="stay"``, for libraries that need a fixed agent set (SuperSuit's vector envs, TorchRL,
+  Tianshou): it stays in ``agents`` until every robot of the round has finished, with a zero
+  observation, reward 0.0, info ``{}`` (or its numeric info, ``active`` 0) and its actions ignored;
+  the done flags of all robots are set together at the round's last step (each robot's own
+  ``terminated`` / ``truncated``), and ``agents`` is then emptied. This is SuperSuit's
+  ``black_death`` convention: PettingZoo's ``parallel_api_test`` wants a robot whose flag is set gone
+  from ``agents``, so a robot that stays cannot carry its flag early; its ``active`` info (numeric
+  mode) or ``env.finished(agent)`` says it has finished.
+
+In either mode an action for a robot whose episode has ended is ignored, as PettingZoo's own
+conversion wrappers ignore actions for agents that are done. ``reset(seed=s)`` is reproducible; an env never seeded starts from the
 split's seed (no clock-based seeds).
 
 ## Observations
@@ -70,17 +84,30 @@ split's seed (no clock-based seeds).
 First-person, from cached static views with the other robots drawn in (class ``robot``):
 ``semantic`` [H, W] semantic class ids (``envs.world.catalog.SEMANTIC_CLASSES``), ``depth`` [H, W] z-depth
 in metres, ``instruction`` [64] the direction's tokens (``envs.language``) padded with 0. Nothing
-privileged (pose, house, waypoints) is in an observation; the direction text is in the robot's
-info at reset (``info["direction"]``, also ``episode_id``, its index in the split, ``split``, the
-split's name, ``house`` and ``direction_id``). When a robot's episode ends its info holds
-``episode_stats`` (episode_id, return, steps, bumps, reached, path, outcome). The index is ``episode_id``, not
-``episode``, in every face's infos: ``episode`` is where Gymnasium's ``RecordEpisodeStatistics``
-wrappers put their statistics.
+privileged (pose, house, waypoints) is in an observation.
 
-``benchmark.evaluate`` gives an agent ``direction``, ``episode_id``, ``house`` and ``split`` too (the agent
-contract, ``agents/base.py``), but never ``direction_id``: under its language controls the text
-shown is not that direction's, so the id would give the true direction away. Training code may use
-``direction_id``; an agent meant for evaluation must not rely on it.
+## Infos
+
+``info="full"`` (default): the robot's info at reset holds the direction text (``direction``),
+``episode_id`` (its index in the split), ``split`` (the split's name), ``house`` and
+``direction_id``; during the episode it is ``{}``, and at its end it holds ``episode_stats``
+(episode_id, direction_id, start, waypoints, return, steps, bumps, reached, path, outcome). The
+index is ``episode_id``, not ``episode``, in every face's infos: ``episode`` is where Gymnasium's
+``RecordEpisodeStatistics`` wrappers put their statistics.
+
+``info="numeric"``, for libraries that batch infos into arrays (TorchRL, Tianshou, RLlib): every
+info of every step, reset included, has the same keys (:data:`NUMERIC_INFO`) and numbers only:
+``episode_id``, ``direction_index`` (the direction's index in ``split.directions``), ``active`` (1
+while the robot's episode runs, 0 once it has finished), ``return``, ``steps``, ``bumps``,
+``waypoints``, ``waypoints_reached`` and ``outcome`` (-1 while running; 0 none, 1 partial, 2 full).
+The text and the whole record are then methods: ``env.direction_text(agent)`` and
+``env.episode_stats(agent)`` (the ``episode_stats`` dict above, of the current or last episode).
+
+``benchmark.evaluate`` gives an agent less: only the direction's text and an opaque per-episode
+seed (the agent contract, ``agents/base.py``), never ``episode_id``, ``house``, ``split`` or
+``direction_id``, which would lead to the episode's waypoints in the public split files (and under
+its language controls to the true direction). Training code may use them; an agent meant for
+evaluation must not rely on them.
 
 ## State (centralised training)
 
@@ -95,8 +122,8 @@ reveals the waypoints: it is meant for a centralised critic, never for a policy.
 0 turn left 90 degrees, 1 move forward one node, 2 turn right 90 degrees. A forward move into a
 wall, furniture, or a node another robot holds (and does not leave) or also claims this step is
 refused (a bump); see ``envs.faces.engine``. Bad actions (outside {0, 1, 2}, non-integral floats, NaN,
-bools), unknown robot ids, missing actions of live robots and actions for robots whose episode
-ended raise ``ValueError`` naming the robot and the value.
+bools), unknown robot ids and missing actions of robots whose episode runs raise ``ValueError``
+naming the robot and the value; actions for robots whose episode has ended are ignored.
 
 ## Rewards
 
@@ -106,7 +133,8 @@ episode terminates at the final waypoint; it is truncated after the split's step
 
 ## Arguments
 
-``parallel_env(split, robots=None, render_mode=None, max_cycles=None, camera=None, vocabulary=None)``
+``parallel_env(split, robots=None, render_mode=None, max_cycles=None, camera=None, vocabulary=None,
+finished="leave", info="full")``
 
 - ``split``: a split name (table below) or an ``envs.tasks.episodes.Split``.
 - ``robots``: robots per house (default: the split's ``robots``).
@@ -115,6 +143,8 @@ episode terminates at the final waypoint; it is truncated after the split's step
 - ``max_cycles``: truncate episodes after this many steps (default: the split's step limit).
 - ``camera``: an ``envs.world.render.Camera`` (default 32 x 32 pixels, 90 degrees, 1 m high).
 - ``vocabulary``: an ``envs.language.Vocabulary`` (default: the shipped one).
+- ``finished``: ``"leave"`` or ``"stay"``, what a finished robot does in ``agents`` (above).
+- ``info``: ``"full"`` or ``"numeric"``, what the infos hold (above).
 
 ## Splits
 
@@ -122,8 +152,17 @@ episode terminates at the final waypoint; it is truncated after the split's step
 
 ## Version history
 
-- v0: initial release.
+- v0: initial release; ``finished`` and ``info`` added without changing the defaults' behaviour,
+  except that an action for a robot whose episode has ended is ignored (it raised ``ValueError``).
 """
+
+#: The keys of every info in ``info="numeric"`` mode, in order.
+NUMERIC_INFO = ("episode_id", "direction_index", "active", "return", "steps", "bumps", "waypoints",
+                "waypoints_reached", "outcome")
+#: ``outcome`` in numeric infos.
+OUTCOME_CODE = {"none": 0, "partial": 1, "full": 2}
+FINISHED_MODES = ("leave", "stay")
+INFO_MODES = ("full", "numeric")
 
 
 def _split_table() -> str:
@@ -151,9 +190,15 @@ class FollowNetParallelEnv(ParallelEnv):
     metadata = {"name": "follownet_v0", "render_modes": RENDER_MODES, "render_fps": 4, "is_parallelizable": True}
 
     def __init__(self, split: Any, robots: int | None = None, render_mode: str | None = None,
-                 max_cycles: int | None = None, camera: Any = None, vocabulary: Any = None) -> None:
+                 max_cycles: int | None = None, camera: Any = None, vocabulary: Any = None,
+                 finished: str = "leave", info: str = "full") -> None:
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be one of {RENDER_MODES} or None, got {render_mode!r}")
+        if finished not in FINISHED_MODES:
+            raise ValueError(f"finished must be one of {FINISHED_MODES}, got {finished!r}")
+        if info not in INFO_MODES:
+            raise ValueError(f"info must be one of {INFO_MODES}, got {info!r}")
+        self.finished_mode, self.info_mode = finished, info
         self.split = resolve_split(split)
         N = check_count("parallel_env", "robots", self.split.robots if robots is None else robots)
         self.camera = default_camera(camera)
@@ -255,11 +300,14 @@ class FollowNetParallelEnv(ParallelEnv):
                 [ep.index for ep in rnd])
         self.round = index
         self.agents = self.possible_agents[:n]
-        infos = {
-            a: {"direction": self.split.directions[ep.direction].text, "direction_id": ep.direction,
-                "episode_id": ep.index, "house": ep.house, "split": self.split.name}
-            for a, ep in zip(self.agents, rnd)
-        }
+        if self.info_mode == "numeric":
+            infos = {a: self._numeric_info(a) for a in self.agents}
+        else:
+            infos = {
+                a: {"direction": self.split.directions[ep.direction].text, "direction_id": ep.direction,
+                    "episode_id": ep.index, "house": ep.house, "split": self.split.name}
+                for a, ep in zip(self.agents, rnd)
+            }
         if self.render_mode == "human":
             self.render()
         return self._observations(self.agents), infos
@@ -271,32 +319,83 @@ class FollowNetParallelEnv(ParallelEnv):
         index = self._index
         return {a: {"semantic": sem[index[a]], "depth": dep[index[a]], "instruction": ins[index[a]]} for a in agents}
 
+    def finished(self, agent: str) -> bool:
+        """Whether ``agent``'s episode has ended (it may still be in ``agents`` with ``finished="stay"``)."""
+        return not bool(self.engine.active[self._index[agent]])
+
+    def direction_text(self, agent: str) -> str:
+        """The text of the direction ``agent`` follows (its info at reset in ``info="full"`` mode)."""
+        return self.engine.directions[self._played(agent)].text
+
+    def episode_stats(self, agent: str) -> dict[str, Any]:
+        """``agent``'s current or last episode as the ``episode_stats`` dict of ``info="full"`` mode."""
+        self._played(agent)
+        return dict(stats_dict(self.engine.stats(self._index[agent])))
+
+    def _played(self, agent: str) -> int:
+        if agent not in self._index:
+            raise ValueError(f"unknown robot id {agent!r}; robots are {self.possible_agents}")
+        d = int(self.engine.direction[self._index[agent]])
+        if d < 0:
+            raise ValueError(f"{agent} has not played an episode yet: call reset()")
+        return d
+
+    def _numeric_info(self, agent: str) -> dict[str, int | float]:
+        e, i = self.engine, self._index[agent]
+        d = int(e.direction[i])
+        waypoints = int(e.num_waypoints[d])
+        reached = int((e.reached[i, :waypoints] >= 0).sum())
+        running = bool(e.active[i])
+        if running:
+            outcome = -1
+        else:
+            outcome = OUTCOME_CODE["full" if reached == waypoints else "partial" if reached else "none"]
+        return {"episode_id": int(e.episode[i]), "direction_index": d, "active": int(running),
+                "return": float(e.ret[i]), "steps": int(e.steps[i]), "bumps": int(e.bumps[i]),
+                "waypoints": waypoints, "waypoints_reached": reached, "outcome": outcome}
+
     def step(self, actions: dict[str, Any]):
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict robot id -> action, got {type(actions).__name__} {actions!r}")
+        if not self.agents:
+            raise ValueError(f"step() after every robot's episode ended (actions {actions!r}): call reset()")
         e = self.engine
         act = np.zeros(e.num_robots, dtype=np.int64)
-        live = set(self.agents)
+        running = {a for a in self.agents if e.active[self._index[a]]}
         for agent, value in actions.items():
             if agent not in self._index:
                 raise ValueError(f"unknown robot id {agent!r} (action {value!r}); robots are {self.possible_agents}")
-            if agent not in live:
-                raise ValueError(f"{agent}: step after its episode ended (action {value!r}); call reset()")
-            act[self._index[agent]] = check_action(agent, value)
-        missing = [a for a in self.agents if a not in actions]
+            if agent in running:  # an action for a robot whose episode ended is ignored (PettingZoo's wrappers do so)
+                act[self._index[agent]] = check_action(agent, value)
+        missing = [a for a in self.agents if a in running and a not in actions]
         if missing:
-            raise ValueError(f"missing action for {', '.join(missing)} (every live robot acts each step)")
+            raise ValueError(f"missing action for {', '.join(missing)} (every robot whose episode runs acts each step)")
         acting = list(self.agents)
         reward, term, trunc = e.step(act)
         obs = self._observations(acting)
         rewards, terms, truncs, infos = {}, {}, {}, {}
         for a in acting:
             i = self._index[a]
-            rewards[a] = float(reward[i])
-            terms[a] = bool(term[i])
-            truncs[a] = bool(trunc[i])
-            infos[a] = {"episode_stats": dict(stats_dict(e.stats(i)))} if (term[i] or trunc[i]) else {}
-        self.agents = [a for a in acting if not (terms[a] or truncs[a])]
+            ended = a in running and bool(term[i] or trunc[i])
+            rewards[a] = float(reward[i]) if a in running else 0.0
+            terms[a] = bool(term[i]) if a in running else bool(e.terminated[i])
+            truncs[a] = bool(trunc[i]) if a in running else bool(e.truncated[i])
+            if self.info_mode == "numeric":
+                infos[a] = self._numeric_info(a)
+            else:
+                infos[a] = {"episode_stats": dict(stats_dict(e.stats(i)))} if ended else {}
+        if self.finished_mode == "stay":
+            for a in acting:
+                if a not in running:
+                    obs[a] = {key: np.zeros_like(value) for key, value in obs[a].items()}
+            if any(e.active[self._index[a]] for a in acting):  # the flags wait for the round's last robot
+                terms = dict.fromkeys(acting, False)
+                truncs = dict.fromkeys(acting, False)
+                self.agents = acting
+            else:
+                self.agents = []
+        else:
+            self.agents = [a for a in acting if not (terms[a] or truncs[a])]
         if self.render_mode == "human":
             self.render()
         return obs, rewards, terms, truncs, infos
@@ -327,10 +426,12 @@ def _copy_space(space: spaces.Dict) -> spaces.Dict:
 
 def parallel_env(split: Any, robots: int | None = None, render_mode: str | None = None, max_cycles: int | None = None,
                  camera: Any = None, **options: Any) -> FollowNetParallelEnv:
-    """The PettingZoo ParallelEnv of ``split``; ``options``: ``vocabulary``. See the module docstring."""
-    unknown = set(options) - {"vocabulary"}
+    """The PettingZoo ParallelEnv of ``split``; ``options``: ``vocabulary``, ``finished``, ``info``. See the
+    module docstring."""
+    known = ["finished", "info", "vocabulary"]
+    unknown = set(options) - set(known)
     if unknown:
-        raise TypeError(f"parallel_env() got unknown options {sorted(unknown)}; known: ['vocabulary']")
+        raise TypeError(f"parallel_env() got unknown options {sorted(unknown)}; known: {known}")
     return FollowNetParallelEnv(split, robots=robots, render_mode=render_mode, max_cycles=max_cycles, camera=camera, **options)
 
 
