@@ -15,8 +15,9 @@ from envs.language.directions import Direction, Step
 from envs.tasks.episodes import Episode, Split
 from envs.world.house import House
 
-#: What ``benchmark.evaluate`` gives an agent at reset (agents/base.py); the envs add ``direction_id``.
-EVALUATOR_KEYS = {"direction", "episode_id", "house", "split"}
+#: What the Gymnasium and PettingZoo envs' reset infos hold (``info="full"``); the evaluator gives an
+#: agent less (contract 2, agents/base.py: the direction and an opaque seed).
+RESET_KEYS = {"direction", "direction_id", "episode_id", "house", "split"}
 
 # 3 x 6 nodes. Room A (columns 0-3) and room B (columns 4-5) share a door between (1, 3) and (1, 4).
 # The lamp covers node (2, 0), which is not walkable.

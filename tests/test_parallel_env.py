@@ -9,9 +9,10 @@ import pytest
 
 from envs import testing
 from envs.faces import parallel
+from envs.faces.common import NUMERIC_INFO
 from envs.language import Vocabulary
 
-from helpers import EVALUATOR_KEYS, fixture_split, split_names
+from helpers import RESET_KEYS, fixture_split, split_names
 from helpers import registered as load_or_skip
 
 SPLIT = fixture_split()
@@ -72,7 +73,7 @@ def test_agents_leave_when_their_episode_ends_and_spaces_are_cached():
 def test_reset_infos_hold_the_evaluators_keys_and_the_split_name():
     env = parallel.parallel_env("paper-novel-v0")
     _, infos = env.reset(seed=0)
-    assert infos and all(EVALUATOR_KEYS <= set(info) for info in infos.values())
+    assert infos and all(RESET_KEYS == set(info) for info in infos.values())
     assert {info["split"] for info in infos.values()} == {"paper-novel-v0"}
     assert all(info["house"] == env.split.episodes[info["episode_id"]].house for info in infos.values())
 
@@ -162,7 +163,7 @@ def test_numeric_infos_have_the_same_keys_and_numbers_only_at_every_step():
     for step in seen:
         assert set(step) == {"robot_0", "robot_1", "robot_2"}
         for info in step.values():
-            assert tuple(info) == parallel.NUMERIC_INFO
+            assert tuple(info) == NUMERIC_INFO
             assert all(type(v) in (int, float) for v in info.values()), info
     assert [s["robot_0"]["active"] for s in seen[:7]] == [1, 1, 1, 1, 1, 0, 0]
     assert seen[5]["robot_0"]["outcome"] == 2 and seen[4]["robot_0"]["outcome"] == -1
@@ -175,7 +176,7 @@ def test_numeric_infos_have_the_same_keys_and_numbers_only_at_every_step():
         assert stats["return"] == seen[-1][a]["return"] and stats["bumps"] == seen[-1][a]["bumps"]
     with pytest.raises(ValueError, match="finished must be one of"):
         make(finished="linger")
-    with pytest.raises(ValueError, match="info must be one of"):
+    with pytest.raises(ValueError, match="parallel_env: info must be one of"):
         make(info="strings")
 
 

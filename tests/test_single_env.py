@@ -17,7 +17,7 @@ from envs.language import Vocabulary
 from envs.faces.parallel import parallel_env
 from envs.faces.single import FollowNetEnv
 
-from helpers import EVALUATOR_KEYS, fixture_split, per_split
+from helpers import RESET_KEYS, fixture_split, per_split
 from helpers import registered as load_or_skip
 
 SPLIT = fixture_split()
@@ -44,7 +44,7 @@ def test_gymnasium_make_and_check_env_on_every_split(name):
 
 def test_reset_info_names_the_split_and_matches_the_pettingzoo_face():
     _, info = gymnasium.make("FollowNet/paper-novel-v0").reset(seed=0)
-    assert EVALUATOR_KEYS <= set(info) and info["split"] == "paper-novel-v0"
+    assert RESET_KEYS == set(info) and info["split"] == "paper-novel-v0"
     _, infos = parallel_env(SPLIT, vocabulary=VOCAB).reset(seed=0)
     _, info = make().reset(seed=0)
     assert set(info) == set(infos["robot_0"]) and info["split"] == SPLIT.name
@@ -234,3 +234,32 @@ def test_a_refused_reset_leaves_the_generator_as_it_was():
         return [env.reset()[1]["episode_id"] for _ in range(5)]
 
     assert draws(refuse=True) == draws(refuse=False)
+
+
+def test_numeric_infos_batch_in_gymnasiums_vector_env_and_the_text_is_a_method():
+    from envs.faces.common import NUMERIC_INFO
+
+    env = make(info="numeric")
+    _, info = env.reset(seed=0)
+    infos = [info]
+    done = False
+    while not done:
+        _, _, term, trunc, info = env.step(1)
+        infos.append(info)
+        done = term or trunc
+    assert all(tuple(i) == NUMERIC_INFO and all(type(v) in (int, float) for v in i.values()) for i in infos)
+    assert infos[0]["active"] == 1 and infos[-1]["active"] == 0 and infos[-1]["outcome"] in (0, 1, 2)
+    stats = env.episode_stats()
+    assert (stats["episode_id"], stats["steps"], stats["return"]) == (
+        infos[-1]["episode_id"], infos[-1]["steps"], infos[-1]["return"])
+    assert env.direction_text() == SPLIT.directions[stats["direction_id"]].text
+    vector = gymnasium.vector.SyncVectorEnv([lambda: make(info="numeric")] * 2)
+    vector.reset(seed=0)
+    for _ in range(30):  # through autoresets: the same keys every step, batched as int and float arrays
+        _, _, _, _, batched = vector.step(np.ones(2, dtype=np.int64))
+        assert {k for k in batched if not k.startswith("_")} == set(NUMERIC_INFO)
+        assert batched["return"].dtype == np.float64 and batched["episode_id"].dtype == np.int64
+    with pytest.raises(ValueError, match="FollowNetEnv: info must be one of"):
+        make(info="text")
+    with pytest.raises(ValueError, match="no episode yet"):
+        make().episode_stats()

@@ -128,3 +128,32 @@ def render_house(engine: Engine, slot: int, robots: np.ndarray, mode: str | None
     if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg", "ps", "cairo", "template"):
         plt.pause(0.001)  # let an interactive window repaint; headless backends just draw
     return None, figure
+
+
+#: The keys of every info in ``info="numeric"`` mode (the Gymnasium and PettingZoo envs), in order:
+#: the episode's index in the split, its direction's index in ``split.directions``, 1 while the
+#: episode runs (0 once it has ended), the return, steps and bumps so far, the waypoints and how many
+#: were reached, and the outcome (:data:`OUTCOME_CODE`, -1 while running).
+NUMERIC_INFO = ("episode_id", "direction_index", "active", "return", "steps", "bumps", "waypoints",
+                "waypoints_reached", "outcome")
+OUTCOME_CODE = {"none": 0, "partial": 1, "full": 2}
+INFO_MODES = ("full", "numeric")
+
+
+def check_info_mode(face: str, info: Any) -> str:
+    """``info`` if it is one of :data:`INFO_MODES`, else ``ValueError`` naming the face."""
+    if info not in INFO_MODES:
+        raise ValueError(f"{face}: info must be one of {INFO_MODES}, got {info!r}")
+    return info
+
+
+def numeric_info(engine: Engine, b: int) -> dict[str, int | float]:
+    """Robot slot ``b``'s numeric info (:data:`NUMERIC_INFO`): plain ints and a float, the same keys always."""
+    d = int(engine.direction[b])
+    waypoints = int(engine.num_waypoints[d])
+    reached = int((engine.reached[b, :waypoints] >= 0).sum())
+    running = bool(engine.active[b])
+    outcome = -1 if running else OUTCOME_CODE["full" if reached == waypoints else "partial" if reached else "none"]
+    return {"episode_id": int(engine.episode[b]), "direction_index": d, "active": int(running),
+            "return": float(engine.ret[b]), "steps": int(engine.steps[b]), "bumps": int(engine.bumps[b]),
+            "waypoints": waypoints, "waypoints_reached": reached, "outcome": outcome}

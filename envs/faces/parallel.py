@@ -16,8 +16,10 @@ from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from envs.faces.common import (
     RENDER_MODES,
     check_count,
+    check_info_mode,
     check_seed,
     default_camera,
+    numeric_info,
     option_index,
     render_house,
     reset_options,
@@ -96,7 +98,7 @@ index is ``episode_id``, not ``episode``, in every face's infos: ``episode`` is 
 ``RecordEpisodeStatistics`` wrappers put their statistics.
 
 ``info="numeric"``, for libraries that batch infos into arrays (TorchRL, Tianshou, RLlib): every
-info of every step, reset included, has the same keys (:data:`NUMERIC_INFO`) and numbers only:
+info of every step, reset included, has the same keys (``envs.faces.common.NUMERIC_INFO``) and numbers only:
 ``episode_id``, ``direction_index`` (the direction's index in ``split.directions``), ``active`` (1
 while the robot's episode runs, 0 once it has finished), ``return``, ``steps``, ``bumps``,
 ``waypoints``, ``waypoints_reached`` and ``outcome`` (-1 while running; 0 none, 1 partial, 2 full).
@@ -156,13 +158,7 @@ finished="leave", info="full")``
   except that an action for a robot whose episode has ended is ignored (it raised ``ValueError``).
 """
 
-#: The keys of every info in ``info="numeric"`` mode, in order.
-NUMERIC_INFO = ("episode_id", "direction_index", "active", "return", "steps", "bumps", "waypoints",
-                "waypoints_reached", "outcome")
-#: ``outcome`` in numeric infos.
-OUTCOME_CODE = {"none": 0, "partial": 1, "full": 2}
 FINISHED_MODES = ("leave", "stay")
-INFO_MODES = ("full", "numeric")
 
 
 def _split_table() -> str:
@@ -196,9 +192,7 @@ class FollowNetParallelEnv(ParallelEnv):
             raise ValueError(f"render_mode must be one of {RENDER_MODES} or None, got {render_mode!r}")
         if finished not in FINISHED_MODES:
             raise ValueError(f"finished must be one of {FINISHED_MODES}, got {finished!r}")
-        if info not in INFO_MODES:
-            raise ValueError(f"info must be one of {INFO_MODES}, got {info!r}")
-        self.finished_mode, self.info_mode = finished, info
+        self.finished_mode, self.info_mode = finished, check_info_mode("parallel_env", info)
         self.split = resolve_split(split)
         N = check_count("parallel_env", "robots", self.split.robots if robots is None else robots)
         self.camera = default_camera(camera)
@@ -341,18 +335,7 @@ class FollowNetParallelEnv(ParallelEnv):
         return d
 
     def _numeric_info(self, agent: str) -> dict[str, int | float]:
-        e, i = self.engine, self._index[agent]
-        d = int(e.direction[i])
-        waypoints = int(e.num_waypoints[d])
-        reached = int((e.reached[i, :waypoints] >= 0).sum())
-        running = bool(e.active[i])
-        if running:
-            outcome = -1
-        else:
-            outcome = OUTCOME_CODE["full" if reached == waypoints else "partial" if reached else "none"]
-        return {"episode_id": int(e.episode[i]), "direction_index": d, "active": int(running),
-                "return": float(e.ret[i]), "steps": int(e.steps[i]), "bumps": int(e.bumps[i]),
-                "waypoints": waypoints, "waypoints_reached": reached, "outcome": outcome}
+        return numeric_info(self.engine, self._index[agent])
 
     def step(self, actions: dict[str, Any]):
         if not isinstance(actions, dict):

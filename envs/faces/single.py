@@ -15,12 +15,15 @@ truncated at the split's step limit. ``info`` at reset: ``direction`` (text), ``
 index), ``split`` (the split's name), ``house``, ``direction_id``; at the end of an episode also
 ``episode_stats`` (episode_id, return, steps, bumps, reached, path, outcome). No info holds the key
 ``episode``: Gymnasium's ``RecordEpisodeStatistics`` wrappers (``stats_key="episode"``) add their
-own there, and refuse an info that already has it.
+own there, and refuse an info that already has it. ``gymnasium.make(id, info="numeric")`` gives
+instead, at reset and every step, the same keys with numbers only (``envs.faces.common.NUMERIC_INFO``:
+episode_id, direction_index, active, return, steps, bumps, waypoints, waypoints_reached, outcome),
+for libraries that batch infos into arrays; the text and the record are then
+``env.unwrapped.direction_text()`` and ``env.unwrapped.episode_stats()``.
 
-``benchmark.evaluate`` gives an agent ``direction``, ``episode_id``, ``house`` and ``split`` too (the agent
-contract, ``agents/base.py``), but never ``direction_id`` (under its language controls the text
-shown is not that direction's): training code may use ``direction_id``, an agent meant for
-evaluation must not rely on it.
+``benchmark.evaluate`` gives an agent only the direction's text and an opaque per-episode seed (the
+agent contract, ``agents/base.py``): training code may use ``episode_id``, ``house``, ``split`` and
+``direction_id``, an agent meant for evaluation must not rely on them.
 
 Step limit: the split fixes it, and each id is registered with it (``gymnasium.make(id).spec.max_episode_steps``
 is the split's ``step_limit``). ``gymnasium.make(id, step_limit=n)`` truncates inside the env after
@@ -45,7 +48,9 @@ from gymnasium.utils import seeding
 from envs.faces.common import (
     RENDER_MODES,
     check_count,
+    check_info_mode,
     default_camera,
+    numeric_info,
     option_index,
     render_house,
     reset_options,
@@ -66,10 +71,11 @@ class FollowNetEnv(gymnasium.Env):
     metadata = {"render_modes": RENDER_MODES, "render_fps": 4}
 
     def __init__(self, split: Any, render_mode: str | None = None, camera: Any = None,
-                 vocabulary: Any = None, step_limit: int | None = None) -> None:
+                 vocabulary: Any = None, step_limit: int | None = None, info: str = "full") -> None:
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be one of {RENDER_MODES} or None, got {render_mode!r}")
         self.split = resolve_split(split)
+        self.info_mode = check_info_mode("FollowNetEnv", info)
         self.camera = default_camera(camera)
         limit = self.split.step_limit if step_limit is None else \
             min(self.split.step_limit, check_count("FollowNetEnv", "step_limit", step_limit))
@@ -105,9 +111,25 @@ class FollowNetEnv(gymnasium.Env):
         if self.render_mode == "human":
             self.render()
         self._episode = episode
+        if self.info_mode == "numeric":
+            return self._obs(), numeric_info(engine, 0)
         info = {"direction": self.split.directions[episode.direction].text, "direction_id": episode.direction,
                 "episode_id": episode.index, "house": episode.house, "split": self.split.name}
         return self._obs(), info
+
+    def direction_text(self) -> str:
+        """The text of the current (or last) episode's direction (its info at reset in ``info="full"`` mode)."""
+        self._require_started()
+        return self.split.directions[self._episode.direction].text
+
+    def episode_stats(self) -> dict[str, Any]:
+        """The current (or last) episode's statistics, the ``episode_stats`` dict of ``info="full"`` mode."""
+        self._require_started()
+        return dict(stats_dict(self.engine.stats(0)))
+
+    def _require_started(self) -> None:
+        if not self._started:
+            raise ValueError("robot_0: no episode yet; call reset()")
 
     def step(self, action: Any):
         if not self._started:
@@ -117,7 +139,9 @@ class FollowNetEnv(gymnasium.Env):
         a = check_action("robot_0", action)
         reward, term, trunc = self.engine.step(np.array([a], dtype=np.int64))
         info: dict[str, Any] = {}
-        if term[0] or trunc[0]:
+        if self.info_mode == "numeric":
+            info = numeric_info(self.engine, 0)
+        elif term[0] or trunc[0]:
             info["episode_stats"] = dict(stats_dict(self.engine.stats(0)))
         if self.render_mode == "human":
             self.render()
