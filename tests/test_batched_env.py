@@ -23,7 +23,7 @@ def make(houses=2, robots=3, mode="train", seed=0, step_limit=12, **kw):
 def test_contract_shapes_spaces_and_metadata():
     env = make()
     assert env.num_envs == 6
-    assert env.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    assert env.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP == env.autoreset_mode  # as SyncVectorEnv names it
     obs, infos = env.reset()
     assert obs["semantic"].shape == (6, 32, 32) and obs["semantic"].dtype == np.uint8
     assert obs["depth"].shape == (6, 32, 32) and obs["depth"].dtype == np.float32

@@ -129,6 +129,11 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
+    @property
+    def autoreset_mode(self) -> AutoresetMode:
+        """``AutoresetMode.SAME_STEP``, as Gymnasium's own vector envs name theirs (TorchRL reads it)."""
+        return self.metadata["autoreset_mode"]
+
     def __init__(self, split: Any, houses: int = 1, robots: int | None = None, seed: int | None = 0,
                  mode: str = "train", camera: Any = None, vocabulary: Any = None, copy: bool = True) -> None:
         if mode not in MODES:
