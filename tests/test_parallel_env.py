@@ -107,7 +107,7 @@ def test_bad_input_names_the_robot_and_value(actions, message):
         env.step(actions)
 
 
-def test_actions_for_finished_robots_are_ignored_and_a_step_after_the_round_is_an_error():
+def test_actions_for_finished_robots_are_ignored():
     env = make()
     env.reset(options={"round": 0})  # episodes 0, 1, 2: robot_0 walks east to its goal in 5 forwards
     for _ in range(5):
@@ -120,8 +120,7 @@ def test_actions_for_finished_robots_are_ignored_and_a_step_after_the_round_is_a
     done.reset(seed=0)
     done.step({"robot_0": 0})
     done.step({"robot_0": 0})
-    with pytest.raises(ValueError, match=r"step\(\) after every robot's episode ended .*call reset\(\)"):
-        done.step({"robot_0": 1})
+    assert done.agents == [] and done.step({"robot_0": 1}) == ({}, {}, {}, {}, {})  # as black_death steps it
 
 
 @pytest.mark.parametrize("finished", ["leave", "stay"])

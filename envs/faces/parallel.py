@@ -78,7 +78,8 @@ views. What it does in ``agents`` is the ``finished`` argument's:
   mode) or ``env.finished(agent)`` says it has finished.
 
 In either mode an action for a robot whose episode has ended is ignored, as PettingZoo's own
-conversion wrappers ignore actions for agents that are done. ``reset(seed=s)`` is reproducible; an env never seeded starts from the
+conversion wrappers ignore actions for agents that are done; a step after every robot has finished
+returns empty dicts (SuperSuit's ``black_death`` makes such steps). ``reset(seed=s)`` is reproducible; an env never seeded starts from the
 split's seed (no clock-based seeds).
 
 ## Observations
@@ -340,8 +341,6 @@ class FollowNetParallelEnv(ParallelEnv):
     def step(self, actions: dict[str, Any]):
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict robot id -> action, got {type(actions).__name__} {actions!r}")
-        if not self.agents:
-            raise ValueError(f"step() after every robot's episode ended (actions {actions!r}): call reset()")
         e = self.engine
         act = np.zeros(e.num_robots, dtype=np.int64)
         running = {a for a in self.agents if e.active[self._index[a]]}
