@@ -21,6 +21,10 @@ infos and the ``finished`` / ``info`` modes of the env underneath are untouched.
 
     from envs.wrappers import ParallelFlatObservation
     robots = ParallelFlatObservation(envs.parallel_env("gen-train-v0", finished="stay"))
+
+For Stable-Baselines3, ``envs.wrappers.SB3VecEnv`` (the batched env's robots as SB3's vectorised envs)
+and ``envs.wrappers.FollowNetExtractor`` (a features extractor for the Dict observation) live in
+:mod:`envs.sb3`, imported only when asked for (it needs ``stable-baselines3``).
 """
 
 from __future__ import annotations
@@ -37,13 +41,23 @@ from envs.world.catalog import NUM_CLASSES
 
 __all__ = [
     "ChannelAxis",
+    "FollowNetExtractor",
     "FlatObservation",
     "OneHotSemantic",
     "ParallelChannelAxis",
     "ParallelFlatObservation",
     "ParallelOneHotSemantic",
+    "SB3VecEnv",
     "unflatten",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name in ("SB3VecEnv", "FollowNetExtractor"):  # they need stable-baselines3: imported when asked for
+        from envs import sb3
+
+        return getattr(sb3, name)
+    raise AttributeError(f"module 'envs.wrappers' has no attribute {name!r}")
 
 _KEYS = ("semantic", "depth", "instruction")
 
