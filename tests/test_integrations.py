@@ -69,3 +69,16 @@ def test_supersuit_recipe_runs_where_robots_finish_apart(flat):
     pytest.importorskip("supersuit")
     result = example("supersuit_vec").main(["--split", "gen-steps1-v0", "--steps", "300"] + (["--flat"] if flat else []))
     assert result["envs"] == 6 and result["steps"] == 300
+
+
+@pytest.mark.parametrize("finished", ["stay", "leave"])
+def test_torchrl_recipe_checks_specs_and_rolls_out(finished):
+    pytest.importorskip("torchrl")
+    rollout = example("torchrl_pettingzoo").main(["--steps", "300", "--finished", finished])
+    assert rollout.batch_size[0] == 300
+
+
+def test_tianshou_recipe_collects_through_episode_ends():
+    pytest.importorskip("tianshou")
+    stats = example("tianshou_collector").main(["--steps", "600"])
+    assert stats.n_collected_steps == 600 and stats.n_collected_episodes >= 2
