@@ -82,3 +82,21 @@ def test_tianshou_recipe_collects_through_episode_ends():
     pytest.importorskip("tianshou")
     stats = example("tianshou_collector").main(["--steps", "600"])
     assert stats.n_collected_steps == 600 and stats.n_collected_episodes >= 2
+
+
+def test_ids_resolve_in_fresh_worker_processes():
+    """``envs:FollowNet/<split>`` imports the package that registers the ids, so a worker started by
+    spawn (Gymnasium's AsyncVectorEnv here; RLlib's remote runners likewise) finds them."""
+    import os
+    import subprocess
+
+    code = ("import gymnasium\n"
+            "v = gymnasium.make_vec('envs:FollowNet/gen-steps1-v0', num_envs=2, vectorization_mode='async',"
+            " vector_kwargs={'context': 'spawn'}, info='numeric')\n"
+            "obs, infos = v.reset(seed=0)\n"
+            "print(obs['depth'].shape, sorted(k for k in infos if not k.startswith('_'))[:2])\n"
+            "v.close()\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=240,
+                         env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "(2, 32, 32) ['active', 'bumps']"
