@@ -301,3 +301,27 @@ def test_assigning_np_random_replaces_the_generator_drawn_from():
     assert _episodes(env) == _episodes(make(seed=123, step_limit=4)) != _episodes(make(seed=0, step_limit=4))
     with pytest.raises(TypeError, match="np_random must be a numpy.random.Generator, got int 5"):
         env.np_random = 5
+
+
+def test_numeric_infos_hold_the_same_numeric_keys_at_every_step():
+    env = batched_env(fixture_split(), houses=2, robots=3, seed=0, mode="train", info="numeric")
+    _, infos = env.reset(seed=0)
+    reset_keys, keys, final_keys, ended = sorted(infos), None, None, 0
+    for _ in range(30):
+        _, _, _, _, infos = env.step(np.ones(6, dtype=np.int64))
+        keys = keys or sorted(infos)
+        assert sorted(infos) == keys and set(reset_keys) <= set(keys)  # a step adds the four final_* keys
+        final = infos["final_info"]
+        final_keys = final_keys or sorted(final)
+        assert sorted(final) == final_keys
+        arrays = [v for v in infos.values() if isinstance(v, np.ndarray)] + list(final.values())
+        assert all(a.dtype != object and a.dtype.kind in "biuf" for a in arrays)
+        mask = infos["_final_info"]
+        ended += int(mask.sum())
+        assert (final["outcome"][~mask] == -1).all() and set(final["outcome"][mask].tolist()) <= {0, 1, 2}
+    assert ended > 0 and "direction_index" in keys and "robot_id" not in keys
+    assert final_keys == ["bumps", "episode_id", "outcome", "return", "steps", "waypoints", "waypoints_reached"]
+    text = env.direction_text(0)
+    assert text == list(env.split.directions.values())[int(infos["direction_index"][0])].text
+    with pytest.raises(ValueError, match="batched_env: info must be one of"):
+        batched_env(fixture_split(), info="words")

@@ -78,6 +78,12 @@ def test_torchrl_recipe_checks_specs_and_rolls_out(finished):
     assert rollout.batch_size[0] == 300
 
 
+def test_torchrl_gym_wrapper_takes_the_numeric_batched_env():
+    pytest.importorskip("torchrl")
+    rollout = example("torchrl_pettingzoo").main(["--face", "batched", "--houses", "2", "--steps", "100"])
+    assert tuple(rollout.batch_size) == (6, 100)  # every robot of two houses, 100 steps
+
+
 def test_tianshou_recipe_collects_through_episode_ends():
     pytest.importorskip("tianshou")
     stats = example("tianshou_collector").main(["--steps", "600"])

@@ -34,6 +34,13 @@ poses, start included; the env's to keep). No key is ``episode``: that is
 the default ``stats_key`` of ``gymnasium.wrappers.vector.RecordEpisodeStatistics``, which adds
 ``infos["episode"]`` (``r``, ``l``, ``t``) and refuses infos that already hold it.
 
+``info="numeric"``, for libraries that stack infos (TorchRL's ``GymWrapper``, Tianshou): the same
+keys at every step, numbers only. ``infos`` holds ``active``, ``episode_start``, ``episode_id`` and
+``direction_index`` (the direction's index in ``split.directions``, -1 when idle; its text is
+``env.direction_text(b)``); ``infos["final_info"]`` holds ``episode_id``, ``return``, ``steps``,
+``bumps``, ``waypoints``, ``waypoints_reached`` and ``outcome`` (0 none, 1 partial, 2 full; -1 where
+no episode ended), with no per-pose path.
+
 Idle slots. A slot is idle (``infos["active"]`` False) when it holds no episode: in eval mode the
 unfilled slots of a short round, a robot whose episode ended before its round's companions (its house
 slot takes the next round only when all its robots are done), and every slot once the rounds run out;
@@ -71,7 +78,15 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from envs.faces.common import check_count, check_seed, default_camera, reset_options, robot_observation_space
+from envs.faces.common import (
+    OUTCOME_CODE,
+    check_count,
+    check_info_mode,
+    check_seed,
+    default_camera,
+    reset_options,
+    robot_observation_space,
+)
 from envs.faces.engine import NUM_ACTIONS, Engine, check_action_array, outcome_of
 from envs.tasks.splits import resolve_split
 
@@ -135,9 +150,11 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
         return self.metadata["autoreset_mode"]
 
     def __init__(self, split: Any, houses: int = 1, robots: int | None = None, seed: int | None = 0,
-                 mode: str = "train", camera: Any = None, vocabulary: Any = None, copy: bool = True) -> None:
+                 mode: str = "train", camera: Any = None, vocabulary: Any = None, copy: bool = True,
+                 info: str = "full") -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        self.info_mode = check_info_mode("batched_env", info)
         self.split = resolve_split(split)
         self.mode = mode
         self.camera = default_camera(camera)
@@ -327,9 +344,18 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
     def _observe(self) -> dict[str, np.ndarray]:
         return dict(self.engine.observe(out=self._obs_pool.get(reuse=not self.copy)))
 
+    def direction_text(self, b: int) -> str:
+        """The text of the direction slot ``b`` follows now ("" when idle): ``infos["direction"][b]`` of
+        ``info="full"`` mode."""
+        return str(self._dir_text[self._slot_dir[int(b)]])
+
     def _infos(self) -> dict[str, Any]:
         e = self.engine
         active = e.active.copy()
+        if self.info_mode == "numeric":
+            index = np.where(active, self._slot_dir, -1)
+            return {"active": active, "episode_start": self._started.copy(),
+                    "episode_id": np.where(active, e.episode, -1), "direction_index": index}
         return {
             "active": active,
             "episode_start": self._started.copy(),
@@ -358,10 +384,21 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
         steps[ended] = e.steps[ended]
         bumps = np.zeros(B, dtype=np.int64)
         bumps[ended] = e.bumps[ended]
+        nw = self._wp[e.direction[ended]]
+        if self.info_mode == "numeric":
+            waypoints = np.zeros(B, dtype=np.int64)
+            waypoints[ended] = nw
+            hit = np.zeros(B, dtype=np.int64)
+            code = np.full(B, -1, dtype=np.int64)
+            for b, n in zip(ended.tolist(), nw.tolist()):
+                hit[b] = int((e.reached[b, :n] >= 0).sum())
+                code[b] = OUTCOME_CODE[outcome_of(int(hit[b]), n)]
+            final_info = {"episode_id": episode, "return": ret, "steps": steps, "bumps": bumps,
+                          "waypoints": waypoints, "waypoints_reached": hit, "outcome": code}
+            return {"final_obs": final_obs, "_final_obs": mask, "final_info": final_info, "_final_info": mask.copy()}
         outcome = np.full(B, None, dtype=object)
         reached = np.full(B, None, dtype=object)
         path = np.full(B, None, dtype=object)
-        nw = self._wp[e.direction[ended]]
         for b, n in zip(ended.tolist(), nw.tolist()):
             r = e.reached[b, :n]
             reached[b] = [int(x) if x >= 0 else None for x in r]
