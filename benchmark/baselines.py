@@ -46,15 +46,16 @@ def check_arguments(agents: Sequence[str], splits: Sequence[str] | None, jobs: i
 
 def run_baselines(results: str | Path = "results", agents: Sequence[str] = BASELINES,
                   splits: Sequence[str] | None = None, seed: int = 0, progress: bool = True,
-                  jobs: int = 1) -> list[tuple[str, str, dict, float]]:
+                  jobs: int = 1, ray: str | None = None) -> list[tuple[str, str, dict, float]]:
     """Evaluate ``agents`` on ``splits`` (default: every split) and store their compressed logs.
 
     Returns ``(agent, split, summary, seconds)`` per run, split by split in the order asked. The
     arguments are checked first (:func:`check_arguments`), so a bad name overwrites no log. With
     ``jobs`` > 1 the runs are played in that many worker processes (without progress bars): each
-    run is seeded on its own, so its log is byte for byte the one ``jobs=1`` writes.
+    run is seeded on its own, so its log is byte for byte the one ``jobs=1`` writes; with ``ray`` (an
+    address, ``"local"`` or ``"auto"``) each run is a Ray task (:mod:`benchmark.grid`).
     """
-    return _play(results, agents, check_arguments(agents, splits, jobs), seed, progress, jobs)
+    return _play(results, agents, check_arguments(agents, splits, jobs), seed, progress, jobs, ray)
 
 
 def _play_one(results: str | Path, agent: str, split: str, seed: int, progress: bool) -> tuple[str, str, dict, float]:
@@ -70,23 +71,14 @@ def _play_one(results: str | Path, agent: str, split: str, seed: int, progress: 
 
 
 def _play(results: str | Path, agents: Sequence[str], splits: Sequence[str], seed: int,
-          progress: bool, jobs: int = 1) -> list[tuple[str, str, dict, float]]:
-    """:func:`run_baselines` on arguments already checked."""
-    runs = [(agent, split) for split in splits for agent in agents]
-    if jobs == 1 or len(runs) == 1:
-        return [_play_one(results, agent, split, seed, progress) for agent, split in runs]
-    import multiprocessing
-    from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+          progress: bool, jobs: int = 1, ray: str | None = None) -> list[tuple[str, str, dict, float]]:
+    """:func:`run_baselines` on arguments already checked (the grid: :func:`benchmark.grid.run_grid`)."""
+    from benchmark.grid import run_grid
 
-    # spawn, not fork: a forked copy of a parent that has started torch's threads can hang.
-    with ProcessPoolExecutor(min(jobs, len(runs)), mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = [pool.submit(_play_one, results, agent, split, seed, False) for agent, split in runs]
-        wait(futures, return_when=FIRST_EXCEPTION)
-        failed = [f for f in futures if f.done() and not f.cancelled() and f.exception() is not None]
-        if failed:  # the first run to fail stops the others: those not started are dropped
-            pool.shutdown(wait=True, cancel_futures=True)
-            raise failed[0].exception()
-        return [future.result() for future in futures]
+    runs = [(agent, split) for split in splits for agent in agents]
+    alone = jobs == 1 and ray is None
+    return run_grid([(_play_one, (str(results), agent, split, seed, progress and alone)) for agent, split in runs],
+                    jobs=jobs, ray=ray)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -94,6 +86,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import argparse
 
     from benchmark.evaluate import summary_row
+    from benchmark.grid import add_grid_arguments
 
     parser = argparse.ArgumentParser(prog="python -m benchmark baselines", description=__doc__.split("\n\n")[0])
     parser.add_argument("--agents", nargs="+", default=list(BASELINES),
@@ -105,16 +98,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed (given to the env and seeded agents)")
     parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                         help="show a progress bar on stderr (default: shown; --no-progress hides it)")
-    parser.add_argument("--jobs", type=int, default=1,
-                        help="play the (agent, split) runs in this many processes, without progress bars; "
-                             "the logs are the same as with 1 (default: 1)")
+    add_grid_arguments(parser)
     args = parser.parse_args(argv)
     try:  # only the arguments' checks: an error while playing keeps its traceback
         splits = check_arguments(args.agents, args.splits, args.jobs)
     except ValueError as error:  # a bad --jobs, an unknown split, an agent spec that does not load
         print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
         return 2
-    for agent, split, s, seconds in _play(args.results, args.agents, splits, args.seed, args.progress, args.jobs):
+    from benchmark.grid import RayUnavailableError
+
+    try:
+        rows = _play(args.results, args.agents, splits, args.seed, args.progress, args.jobs, args.ray)
+    except RayUnavailableError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    for agent, split, s, seconds in rows:
         print(summary_row(split, agent, s, seconds), flush=True)
     return 0
 

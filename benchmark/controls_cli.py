@@ -13,13 +13,14 @@ from agents.base import REFERENCE_AGENTS
 from benchmark.controls import CONTROL_SPLITS, LANGUAGE_CONTROLS, check_control
 from benchmark.evaluate import summary_row
 from benchmark.experiments import DEFAULT
+from benchmark.grid import RayUnavailableError, add_grid_arguments
 from benchmark.reference import run_reference
 
 
 def run_controls(results: str | Path = "results", splits: Sequence[str] | None = None, family: str = "paper",
                  languages: Sequence[str] = ("swap", "shuffle"), agents: Sequence[str] | None = None,
-                 seeds: Sequence[int] | None = None, progress: bool = False, experiments: Any = None
-                 ) -> Iterator[tuple[str, int, str, str, dict, float]]:
+                 seeds: Sequence[int] | None = None, progress: bool = False, experiments: Any = None,
+                 jobs: int = 1, ray: str | None = None) -> Iterator[tuple[str, int, str, str, dict, float]]:
     """Evaluate the reference checkpoints of ``family`` (as on the leaderboard: epsilon 0.05, greedy for the
     imitation family) under
     each control of ``languages`` on ``splits`` (default :data:`CONTROL_SPLITS`), storing each log at
@@ -29,7 +30,8 @@ def run_controls(results: str | Path = "results", splits: Sequence[str] | None =
     if "given" in languages:
         raise ValueError("the given language is the leaderboard's: python -m benchmark reference plays it")
     runs = [(language, run_reference(results, CONTROL_SPLITS if splits is None else splits, family, progress,
-                                     agents=agents, seeds=seeds, language=language, experiments=experiments))
+                                     agents=agents, seeds=seeds, language=language, experiments=experiments,
+                                     jobs=jobs, ray=ray))
             for language in languages]
     return ((name, seed, split, language, summary, seconds)
             for language, rows in runs for name, seed, split, summary, seconds in rows)
@@ -49,16 +51,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--results", default="results")
     parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=False,
                         help="show a progress bar on stderr (default: hidden; --progress shows it)")
+    add_grid_arguments(parser)
     args = parser.parse_args(argv)
     try:  # only the arguments' checks: an error while playing keeps its traceback
         rows = run_controls(args.results, args.splits, args.family, args.languages, args.agents, args.seeds,
-                            args.progress, args.experiments)
+                            args.progress, args.experiments, args.jobs, args.ray)
     except (FileNotFoundError, ValueError, KeyError) as error:
         message = error.args[0] if isinstance(error, KeyError) and error.args else error
         print(f"error: {' '.join(str(message).split())}", file=sys.stderr)
         return 2
-    for name, seed, split, language, summary, seconds in rows:
-        print(summary_row(split, f"{name} s{seed} {language}", summary, seconds), flush=True)
+    try:
+        for name, seed, split, language, summary, seconds in rows:
+            print(summary_row(split, f"{name} s{seed} {language}", summary, seconds), flush=True)
+    except RayUnavailableError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     return 0
 
 

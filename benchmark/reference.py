@@ -25,6 +25,7 @@ from typing import Any
 from agents.base import REFERENCE_AGENTS
 from benchmark.controls import check_control, controlled_out, reference_log
 from benchmark.experiments import DEFAULT, Experiments, load_experiments
+from benchmark.grid import add_grid_arguments
 
 def reference_checkpoints(directory: str | Path | None = None, family: str = "paper",
                           experiments: Experiments | None = None) -> list[tuple[str, int, Path]]:
@@ -47,8 +48,8 @@ def reference_checkpoints(directory: str | Path | None = None, family: str = "pa
 def run_reference(results: str | Path = "results", splits: Sequence[str] | None = None, family: str = "paper",
                   progress: bool = False, directory: str | Path | None = None, agents: Sequence[str] | None = None,
                   seeds: Sequence[int] | None = None, epsilon: float | None = None, language: str = "given",
-                  deadlock_rule: bool = True, experiments: Experiments | str | Path | None = None
-                  ) -> Iterator[tuple[str, int, str, dict, float]]:
+                  deadlock_rule: bool = True, experiments: Experiments | str | Path | None = None,
+                  jobs: int = 1, ray: str | None = None) -> Iterator[tuple[str, int, str, dict, float]]:
     """Evaluate every per-seed checkpoint (of ``agents`` and ``seeds``, default all) on ``splits``
     (default: all), yielding ``(name, seed, split, summary, seconds)`` as each log is written.
 
@@ -59,6 +60,8 @@ def run_reference(results: str | Path = "results", splits: Sequence[str] | None 
     what they are shown (:mod:`benchmark.controls`); a control's logs go to
     ``results/logs/controls/<control>/``, apart from the leaderboard's. The arguments are checked
     (and a ``ValueError`` or ``FileNotFoundError`` raised) when this is called, before anything is played.
+    ``jobs`` > 1 or ``ray`` plays each (checkpoint, split) as a task of :func:`benchmark.grid.run_grid`
+    (local processes, or Ray tasks), without progress bars; the logs are the same as one by one.
     """
     from agents.follownet import EVAL_EPSILON
     from envs.tasks.splits import list_splits
@@ -89,6 +92,10 @@ def run_reference(results: str | Path = "results", splits: Sequence[str] | None 
             f"{'any' if agents is None else list(agents)} and seeds {'any' if seeds is None else list(seeds)}")
     if not deadlock_rule and not imitation:
         raise ValueError(f"deadlock_rule=False applies to the imitation family only, not {family!r}")
+    if not (isinstance(jobs, int) and not isinstance(jobs, bool) and jobs >= 1):
+        raise ValueError(f"--jobs must be a positive integer, got {jobs!r}")
+    if jobs > 1 or ray is not None:
+        return _play_grid(results, splits, experiments, family, checkpoints, eps, language, deadlock_rule, jobs, ray)
     return _play(results, splits, experiments, family, progress, checkpoints, eps, language, deadlock_rule)
 
 
@@ -111,12 +118,13 @@ def _policy(experiments: Experiments, agent: str, family: str, seed: int, path: 
 
 def _play(results: Path, splits: list[str], experiments: Experiments, family: str, progress: bool,
           checkpoints: list[tuple[str, int, Path]], eps: float, language: str,
-          deadlock_rule: bool) -> Iterator[tuple[str, int, str, dict, float]]:
+          deadlock_rule: bool, policy: Any = None) -> Iterator[tuple[str, int, str, dict, float]]:
     from benchmark.evaluate import evaluate
     from benchmark.records import write_records
 
     for agent, seed, path in checkpoints:
-        policy = _policy(experiments, agent, family, seed, path, eps, deadlock_rule)
+        if policy is None or len(checkpoints) > 1:
+            policy = _policy(experiments, agent, family, seed, path, eps, deadlock_rule)
         name = policy.name
         for split in splits:
             start = time.perf_counter()
@@ -125,6 +133,24 @@ def _play(results: Path, splits: list[str], experiments: Experiments, family: st
                               overwrite=True)  # scratch: a rerun replaces it
             write_records(reference_log(results, language, name, split, seed), report.records)
             yield name, seed, split, report.summary, time.perf_counter() - start
+
+
+def _play_one(results: Path, experiments: Experiments, family: str, agent: str, seed: int, path: Path, eps: float,
+              language: str, deadlock_rule: bool, split: str) -> tuple[str, int, str, dict, float]:
+    """One checkpoint on one split, as :func:`_play` plays it (a grid task: importable, its own policy)."""
+    policy = _policy(experiments, agent, family, seed, path, eps, deadlock_rule)
+    return next(_play(results, [split], experiments, family, False, [(agent, seed, path)], eps, language, deadlock_rule,
+                      policy=policy))
+
+
+def _play_grid(results: Path, splits: list[str], experiments: Experiments, family: str,
+               checkpoints: list[tuple[str, int, Path]], eps: float, language: str, deadlock_rule: bool, jobs: int,
+               ray: str | None) -> Iterator[tuple[str, int, str, dict, float]]:
+    from benchmark.grid import run_grid
+
+    tasks = [(_play_one, (results, experiments, family, agent, seed, path, eps, language, deadlock_rule, split))
+             for agent, seed, path in checkpoints for split in splits]
+    yield from run_grid(tasks, jobs=jobs, ray=ray)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -146,17 +172,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--results", default="results")
     parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=False,
                         help="show a progress bar on stderr (default: hidden; --progress shows it)")
+    add_grid_arguments(parser)
     args = parser.parse_args(argv)
     try:  # only the arguments' checks: an error while playing keeps its traceback
         rows = run_reference(args.results, args.splits, args.family, args.progress, agents=args.agents,
                              seeds=args.seeds, epsilon=args.epsilon, deadlock_rule=args.deadlock_rule,
-                             experiments=args.experiments)
+                             experiments=args.experiments, jobs=args.jobs, ray=args.ray)
     except (FileNotFoundError, ValueError, KeyError) as error:  # no checkpoint / family / experiments file, a bad split
         message = error.args[0] if isinstance(error, KeyError) and error.args else error
         print(f"error: {message}", file=sys.stderr)
         return 1
-    for agent, seed, split, summary, seconds in rows:
-        print(summary_row(split, f"{agent} s{seed}", summary, seconds), flush=True)
+    from benchmark.grid import RayUnavailableError
+
+    try:
+        for agent, seed, split, summary, seconds in rows:
+            print(summary_row(split, f"{agent} s{seed}", summary, seconds), flush=True)
+    except RayUnavailableError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     return 0
 
 

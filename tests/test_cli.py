@@ -206,7 +206,7 @@ def _progress_of(module, monkeypatch):
         return seen, ev.main, ["--agent", "random", "--split", "paper-novel-v0"]
     if module == "baselines":
         monkeypatch.setattr(baselines, "_play",
-                            lambda results, agents, splits, seed, progress, jobs: seen.append(progress) or [])
+                            lambda results, agents, splits, seed, progress, jobs, ray: seen.append(progress) or [])
         return seen, baselines.main, ["--agents", "random", "--splits", "paper-novel-v0"]
     if module == "reference":
         monkeypatch.setattr(reference, "run_reference", lambda *args, **kwargs: seen.append(args[3]) or [])

@@ -1,0 +1,88 @@
+"""benchmark.grid: the evaluation grids in order, in local processes or as Ray tasks, with the same logs."""
+
+from __future__ import annotations
+
+import builtins
+import sys
+
+import pytest
+
+from benchmark.grid import RayUnavailableError, run_grid
+
+
+def square(x: int) -> int:
+    return x * x
+
+
+def fail_on(x: int, bad: int) -> int:
+    if x == bad:
+        raise ValueError(f"task {x} failed")
+    return x
+
+
+def _logs(root):
+    return {p.relative_to(root): p.read_bytes() for p in sorted((root / "logs").rglob("*.gz"))}
+
+
+def test_local_grids_keep_the_tasks_order_and_raise_the_first_failure():
+    tasks = [(square, (i,)) for i in range(5)]
+    assert run_grid(tasks) == run_grid(tasks, jobs=2) == [0, 1, 4, 9, 16]
+    with pytest.raises(ValueError, match="task 2 failed"):
+        run_grid([(fail_on, (i, 2)) for i in range(4)], jobs=2)
+
+
+def test_a_reference_grid_writes_the_logs_one_by_one_writes(tmp_path):
+    from benchmark.reference import run_reference
+
+    splits = ["paper-table1-v0", "gen-steps1-v0"]
+    one = list(run_reference(tmp_path / "one", splits, family="il", seeds=[0], agents=["follownet"]))
+    two = list(run_reference(tmp_path / "two", splits, family="il", seeds=[0], agents=["follownet"], jobs=2))
+    assert [row[:3] for row in one] == [row[:3] for row in two]
+    assert _logs(tmp_path / "one") == _logs(tmp_path / "two") and len(_logs(tmp_path / "one")) == 2
+
+
+def test_without_ray_the_grid_says_how_to_install_it(monkeypatch):
+    real_import = builtins.__import__
+
+    def no_ray(name, *args, **kwargs):
+        if name == "ray":
+            raise ImportError("No module named 'ray'")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.delitem(sys.modules, "ray", raising=False)
+    monkeypatch.setattr(builtins, "__import__", no_ray)
+    with pytest.raises(RayUnavailableError, match=r"--ray needs Ray: pip install -c constraints.txt 'follownet-bench\[ray\]'"):
+        run_grid([(square, (1,))], ray="local")
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield ray
+    ray.shutdown()
+
+
+def test_baselines_as_ray_tasks_write_the_logs_jobs_1_writes(tmp_path, local_ray):
+    from benchmark.baselines import run_baselines
+
+    splits = ["paper-table1-v0", "gen-steps1-v0"]
+    serial = run_baselines(tmp_path / "one", agents=["random", "turn-at-wall"], splits=splits, progress=False)
+    remote = run_baselines(tmp_path / "two", agents=["random", "turn-at-wall"], splits=splits, ray="auto")
+    assert [row[:3] for row in remote] == [row[:3] for row in serial]
+    assert _logs(tmp_path / "one") == _logs(tmp_path / "two") and len(_logs(tmp_path / "two")) == 4
+
+
+def test_the_first_failing_ray_task_stops_the_grid_with_its_own_error(tmp_path, local_ray):
+    from benchmark.baselines import run_baselines
+    from benchmark.evaluate import AgentError
+
+    # A task's function must be importable where it runs: builtins here (the tests are no package)
+    assert run_grid([(pow, (i, 2)) for i in range(4)], ray="auto") == [0, 1, 4, 9]
+    with pytest.raises(ValueError, match="invalid literal for int"):
+        run_grid([(int, ("1",)), (int, ("one",)), (int, ("3",))], ray="auto")
+    bad = tmp_path / "bad.py"
+    bad.write_text("class Bad:\n    def reset(self, infos): pass\n    def act(self, observations):\n"
+                   "        return {rid: 7 for rid in observations}\n")
+    with pytest.raises(AgentError, match=r"an action outside \{0, 1, 2\}, 7 \(int\)"):
+        run_baselines(tmp_path, agents=[f"{bad}:Bad", "forward"], splits=["paper-table1-v0"], ray="auto")
