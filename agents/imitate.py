@@ -43,7 +43,7 @@ from torch.nn import functional as F
 
 from agents.base import episode_seed
 from agents.imitation import IL_AGENTS, ILConfig, RecurrentAgent, RecurrentFollowNet, describe, save_il_checkpoint
-from agents.imitation_data import Episodes, collect, training_stream
+from agents.imitation_data import Episodes, collect, collect_sharded, training_stream
 from agents.runs import Logger, ResumeRefused, dataclass_parser, progress_bar, restore_rng, rng_state
 
 STATE_FORMAT = "follownet-imitate-state-v1"
@@ -79,6 +79,12 @@ class Args:
     log_every: int = field(default=20_000, metadata={"help": "frames between log rows"})
     checkpoint_every: int = field(default=250_000, metadata={"help": "frames between resumable checkpoints"})
     threads: int = field(default=1, metadata={"help": "torch threads"})
+    workers: int = field(default=0, metadata={
+        "help": "oracle (and DAgger) collection in this many shards, each in a process of its own or a Ray task "
+                "(0: here, in this process; a run is reproducible for a given count)"})
+    ray: str = field(default="", metadata={
+        "help": "run the --workers shards as Ray tasks: local (a Ray started here), auto (the cluster of `ray start`) "
+                "or an address"})
     out: str = field(default="", metadata={"help": "run directory (default runs/<agent>-s<seed>)"})
     data_dir: str = field(default="", metadata={
         "help": "where the oracle data is cached, by a digest of the options it depends on (default: --out); "
@@ -96,9 +102,11 @@ class Args:
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(self, name)}")
         for name in ("new_houses", "per_new_house", "per_train_house", "per_paper_house", "paper_repeats",
-                     "dagger_rounds", "eval_every", "eval_episodes"):
+                     "dagger_rounds", "eval_every", "eval_episodes", "workers"):
             if getattr(self, name) < 0:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(self, name)}")
+        if self.ray and self.workers < 1:
+            raise ValueError(f"--ray needs --workers N (the shards to run as Ray tasks), got --workers {self.workers}")
         if self.phrasing not in ("v1", "wide"):
             raise ValueError(f"--phrasing must be v1 or wide, got {self.phrasing!r}")
         if not 0.0 <= self.noise <= 1.0:
@@ -113,10 +121,10 @@ def parse_args(argv: list[str] | None = None) -> Args:
 
 #: The options the oracle data depends on (its cache file's digest).
 DATA_ARGS = ("seed", "new_houses", "per_new_house", "per_train_house", "per_paper_house", "paper_repeats", "passes",
-             "noise", "phrasing")
+             "noise", "phrasing", "workers")
 #: The options a resumed run must share with the saved one (the others may change: logging, threads).
 FIXED = ("agent", "seed", "new_houses", "per_new_house", "per_train_house", "per_paper_house", "paper_repeats",
-         "phrasing", "passes", "noise",
+         "phrasing", "passes", "noise", "workers",
          "dagger_rounds", "batch_episodes", "learning_rate", "max_grad_norm", "memory")
 
 
@@ -140,8 +148,13 @@ def oracle_data(args: Args, splits: list[Any], progress: bool) -> Episodes:
                    file=sys.stderr, dynamic_ncols=True, mininterval=1.0)
     for p in range(args.passes):
         for i, split in enumerate(splits):
-            parts.append(collect(split, seed=args.seed * 1000 + 10 * p + i, noise=0.0 if p == 0 else args.noise,
-                                 progress=bar))
+            seed, noise = args.seed * 1000 + 10 * p + i, 0.0 if p == 0 else args.noise
+            if args.workers:
+                parts.append(collect_sharded(split, args.workers, seed, noise, ray=args.ray or None))
+                if bar is not None:
+                    bar.update(len(split.episodes))
+            else:
+                parts.append(collect(split, seed=seed, noise=noise, progress=bar))
     if bar is not None:
         bar.close()
     return Episodes.concatenate(parts)
@@ -154,7 +167,8 @@ def data_path(args: Args, splits: list[Any]) -> Path:
 
     from envs.tasks.splits import split_digest
 
-    key = {name: getattr(args, name) for name in DATA_ARGS} | {"splits": [split_digest(s) for s in splits]}
+    key = {name: getattr(args, name) for name in DATA_ARGS if name != "workers" or args.workers} | {
+        "splits": [split_digest(s) for s in splits]}  # workers only when sharded: the one-process digests stay
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:12]
     return Path(args.data_dir or args.out) / f"data-bc-{digest}.npz"
 
@@ -406,8 +420,13 @@ def train(args: Args, stop_at: int | None = None, splits: list[Any] | None = Non
             learner.model.load_state_dict(model.state_dict())
             learner.model.eval()
             beta = 0.5 ** (dagger_done + 1)
-            new = Episodes.concatenate([collect(s, seed=args.seed * 1000 + 500 + 10 * dagger_done + i,
-                                                learner=learner, beta=beta) for i, s in enumerate(splits)])
+            seeds = [args.seed * 1000 + 500 + 10 * dagger_done + i for i in range(len(splits))]
+            if args.workers:
+                new = Episodes.concatenate([collect_sharded(s, args.workers, seed, learner=learner, beta=beta,
+                                                            ray=args.ray or None) for s, seed in zip(splits, seeds)])
+            else:
+                new = Episodes.concatenate([collect(s, seed=seed, learner=learner, beta=beta)
+                                            for s, seed in zip(splits, seeds)])
             _save_data(out / f"data-dagger{dagger_done}.npz", new)
             data = Episodes.concatenate([data, new])
             batches = Batches(data.length, args.batch_episodes)

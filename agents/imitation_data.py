@@ -372,3 +372,53 @@ def collect(split: Any, robots: int | None = None, houses: int = 32, seed: int =
         prev=np.concatenate(prev_parts), bump=np.concatenate(bump_parts),
         start=np.concatenate([[0], np.cumsum(length)[:-1]]).astype(np.int64), length=length,
         tokens=np.stack(toks).astype(np.int64), outcome=np.asarray(outcomes), episode_id=np.asarray(episode_ids))
+
+
+def shard_rounds(split: Any, shards: int) -> list[list[Any]]:
+    """``split``'s rounds dealt to ``shards`` workers in turn (round ``i`` to shard ``i % shards``). Dealing
+    by house instead, so that each worker renders only its own houses, measured slower (1.26 against
+    1.64 x one process, ``bench imitate --workers 2``). A shard can be empty (fewer rounds than shards)."""
+    rounds = split.rounds(split.robots)
+    return [list(rounds[k::shards]) for k in range(shards)]
+
+
+def collect_shard(split: Any, shard: int, shards: int, seed: int, noise: float = 0.0,
+                  learner_state: tuple[dict[str, Any], dict[str, Any]] | None = None, beta: float = 1.0) -> Episodes:
+    """:func:`collect` of shard ``shard`` of ``shards`` of ``split``'s rounds (:func:`shard_rounds`), seeded by
+    ``(seed, shard)``: one worker's part of :func:`collect_sharded` (a module-level function, so that a
+    worker process or a Ray task can import it). ``learner_state`` is the DAgger learner as ``(config
+    dict, state dict)`` of a :class:`agents.imitation.RecurrentFollowNet`, or None."""
+    from agents.imitation import ILConfig, RecurrentAgent, RecurrentFollowNet
+    from envs.tasks.episodes import fixed_rounds
+
+    rounds = shard_rounds(split, shards)[shard]
+    learner = None
+    if learner_state is not None:
+        config, weights = learner_state
+        model = RecurrentFollowNet(ILConfig.from_dict(config))
+        model.load_state_dict(weights)
+        learner = RecurrentAgent(model=model.eval())
+    part_seed = int(np.random.SeedSequence([int(seed), int(shard), int(shards)]).generate_state(1)[0])
+    return collect(fixed_rounds(split, rounds), seed=part_seed, noise=noise, learner=learner, beta=beta)
+
+
+def collect_sharded(split: Any, shards: int, seed: int, noise: float = 0.0, learner: Any = None, beta: float = 1.0,
+                    ray: str | None = None) -> Episodes:
+    """:func:`collect` of ``split`` by ``shards`` workers (local processes, or Ray tasks with ``ray``), each
+    playing the rounds of its houses (:func:`shard_rounds`, :func:`collect_shard`), concatenated shard by
+    shard.
+
+    A round is played among the same companions wherever it runs, so with no noise and no learner each
+    episode's frames are the ones :func:`collect` records (in another order); the draws (noise, who
+    drives under DAgger) come from ``(seed, shard)``, so a run is reproducible for a given ``shards``.
+    ``learner`` is a :class:`agents.imitation.RecurrentAgent` (its weights go to the workers).
+    """
+    from agents.grid import run_grid
+
+    state = None
+    if learner is not None:
+        model = learner.model
+        state = (model.config.to_dict(), {k: v.detach().clone() for k, v in model.state_dict().items()})
+    parts = shard_rounds(split, shards)
+    tasks = [(collect_shard, (split, k, shards, seed, noise, state, beta)) for k in range(shards) if parts[k]]
+    return Episodes.concatenate(run_grid(tasks, jobs=shards, ray=ray))

@@ -1,6 +1,7 @@
 """Imitation speed benchmark: oracle-labelled robot-steps per second, BC frames per second, projection.
 
     python -m benchmark bench imitate [--agent follownet-il] [--threads 1] [--episodes 600] [--updates 30]
+        [--workers N [--ray ADDRESS]]
 
 Prints, measured in this process on this machine:
 
@@ -37,6 +38,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=1, help="torch threads of the updates")
     parser.add_argument("--episodes", type=int, default=600, help="gen-train-v0 episodes to collect")
     parser.add_argument("--updates", type=int, default=30, help="BC updates to time")
+    parser.add_argument("--workers", type=int, default=0,
+                        help="also collect the same episodes in this many shards, each in a process of its own "
+                             "(agents.imitation_data.collect_sharded, as --workers of the trainer), and print the "
+                             "speed-up over one process (0: skip)")
+    parser.add_argument("--shard-episodes", type=int, default=6000,
+                        help="episodes of the default stream that --workers collects, alone and in shards")
+    parser.add_argument("--ray", default=None, metavar="ADDRESS",
+                        help="run those shards as Ray tasks (local, auto or an address) instead of local processes")
     parser.add_argument("--no-stream", dest="stream", action="store_false",
                         help="skip building the default stream (no projection)")
     args = parser.parse_args(argv)
@@ -50,6 +59,24 @@ def main(argv: list[str] | None = None) -> int:
     print(f"collect (oracle labels and drives, 3 robots per house): {data.frames} robot-steps of {len(data)} episodes, "
           f"{label_rate:,.0f} labelled robot-steps/s; the env alone with random actions: {env_rate:,.0f} robot-steps/s "
           f"(the oracle is {100 * (1 - label_rate / env_rate):.0f}% of collection)")
+    if args.workers:
+        from agents.imitation_data import collect_sharded, training_stream
+
+        # A workload the size of one of the trainer's collections, so that each worker's start-up (its
+        # imports, the houses' view tables) weighs as it does in a run: the default stream's generated
+        # houses, their first --shard-episodes episodes.
+        stream = training_stream(seed=0, family="gen")
+        work = dataclasses.replace(stream, episodes=stream.episodes[: args.shard_episodes])
+        start = time.perf_counter()
+        alone = collect(work, seed=0)
+        one = alone.frames / (time.perf_counter() - start)
+        start = time.perf_counter()
+        sharded = collect_sharded(work, args.workers, seed=0, ray=args.ray)
+        rate = sharded.frames / (time.perf_counter() - start)
+        where = f"Ray tasks ({args.ray})" if args.ray else "local processes"
+        print(f"collect of {len(work.episodes)} stream episodes ({alone.frames} robot-steps): one process "
+              f"{one:,.0f} labelled robot-steps/s; {args.workers} shards in {where}, start-up included, "
+              f"{rate:,.0f} = {rate / one:.2f} x one process")
     defaults = Args(agent=args.agent)
     torch.manual_seed(0)
     model = RecurrentFollowNet(model_config(defaults))

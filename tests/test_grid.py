@@ -86,3 +86,13 @@ def test_the_first_failing_ray_task_stops_the_grid_with_its_own_error(tmp_path, 
                    "        return {rid: 7 for rid in observations}\n")
     with pytest.raises(AgentError, match=r"an action outside \{0, 1, 2\}, 7 \(int\)"):
         run_baselines(tmp_path, agents=[f"{bad}:Bad", "forward"], splits=["paper-table1-v0"], ray="auto")
+
+
+def test_the_trainers_collection_as_ray_tasks_equals_local_processes(local_ray):
+    from agents.imitation_data import collect_sharded
+    from helpers import fixture_split
+
+    split = fixture_split(step_limit=30)
+    local, remote = collect_sharded(split, 2, seed=4), collect_sharded(split, 2, seed=4, ray="auto")
+    for key in ("semantic", "depth", "label", "prev", "bump", "start", "length", "episode_id"):
+        assert (getattr(local, key) == getattr(remote, key)).all(), key

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,7 @@ import torch
 from helpers import fixture_split
 
 from agents.imitate import Args, Batches, batch_tensors, bc_update, train
+from agents.runs import ResumeRefused
 from agents.imitation import (
     ILConfig,
     RecurrentAgent,
@@ -446,3 +448,31 @@ def test_the_wide_phrasing_stream_says_what_the_v1_stream_cannot():
     assert any(not in_reach(t) for t in texts)  # some step only the wide lexicon can say
     with pytest.raises(ValueError, match="phrasing must be one of"):
         training_stream(seed=5, new_houses=1, family="gen", phrasing="poetic")
+
+
+def test_sharded_collection_records_each_episode_as_one_process_does():
+    """Two workers (local processes) play every other round each: every episode's views, labels (the
+    oracle's actions), previous actions and bumps are the ones one process records."""
+    from agents.imitation_data import collect_sharded
+
+    split = fixture_split(step_limit=30)
+    one, two = collect(split, seed=4), collect_sharded(split, 2, seed=4)
+
+    def by_episode(data):
+        return {int(data.episode_id[i]): tuple(getattr(data, key)[s:s + n].tobytes()
+                                                for key in ("semantic", "depth", "label", "prev", "bump"))
+                for i, (s, n) in enumerate(zip(data.start, data.length))}
+
+    assert by_episode(one) == by_episode(two) and len(two) == len(split.episodes)
+    assert by_episode(collect_sharded(split, 2, seed=4)) == by_episode(two)  # reproducible for a count
+    assert pickle.loads(pickle.dumps(split)).rounds() == split.rounds()  # a split crosses to a worker
+
+
+def test_the_trainer_with_workers_collects_and_runs_dagger_in_worker_processes(tmp_path):
+    splits = [fixture_split(step_limit=30)]
+    result = train(_args(tmp_path / "w", workers=2, dagger_rounds=1, frames=800), splits=splits)
+    assert result["frames"] >= 800 and (tmp_path / "w" / "data-dagger0.npz").exists()
+    with pytest.raises(ValueError, match="--ray needs --workers N"):
+        _args(tmp_path, ray="auto")
+    with pytest.raises(ResumeRefused, match="--workers"):  # the data depend on the shards
+        train(_args(tmp_path / "w", workers=3, dagger_rounds=1, frames=800), splits=splits)

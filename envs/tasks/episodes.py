@@ -7,6 +7,7 @@ import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import Any
 
 from envs.language.directions import Direction, Pose
 from envs.world.house import House
@@ -39,6 +40,14 @@ class Split:
     seed: int = 0
     description: str = ""
     metadata: Mapping[str, object] = field(default_factory=lambda: MappingProxyType({}))
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickled with its read-only mappings as plain dicts, read back as read-only mappings: a split can
+        go to a worker process or a Ray task (``copy.deepcopy`` too)."""
+        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        for key in ("houses", "directions", "metadata"):
+            fields[key] = dict(fields[key])
+        return (_rebuild_split, (type(self), fields))
 
     def direction_of(self, episode: Episode) -> Direction:
         return self.directions[episode.direction]
@@ -89,3 +98,9 @@ def fixed_rounds(split: Split, rounds: Sequence[Sequence[Episode]]) -> Split:
     values = {f.name: getattr(split, f.name) for f in dataclasses.fields(split)}
     values["episodes"] = tuple(e for r in fixed for e in r)
     return _FixedRounds(**values)
+
+
+def _rebuild_split(cls: type, fields: dict[str, Any]) -> Split:
+    for key in ("houses", "directions", "metadata"):
+        fields[key] = MappingProxyType(fields[key])
+    return cls(**fields)
