@@ -15,7 +15,8 @@ function) and returns their results in the tasks' order:
 
 Every task is seeded on its own and writes its own files (or returns its result), so what it makes is
 byte for byte what ``jobs=1`` makes, wherever it ran. The first task to fail stops the rest (those not started are
-dropped, those running are cancelled) and its exception is raised here.
+dropped; on Ray those running are cancelled, in local processes they finish first) and its exception
+is raised here.
 """
 
 from __future__ import annotations

@@ -405,7 +405,7 @@ def collect_shard(split: Any, shard: int, shards: int, seed: int, noise: float =
 def collect_sharded(split: Any, shards: int, seed: int, noise: float = 0.0, learner: Any = None, beta: float = 1.0,
                     ray: str | None = None) -> Episodes:
     """:func:`collect` of ``split`` by ``shards`` workers (local processes, or Ray tasks with ``ray``), each
-    playing the rounds of its houses (:func:`shard_rounds`, :func:`collect_shard`), concatenated shard by
+    playing the rounds dealt to it (:func:`shard_rounds`, :func:`collect_shard`), concatenated shard by
     shard.
 
     A round is played among the same companions wherever it runs, so with no noise and no learner each

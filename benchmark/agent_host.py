@@ -21,9 +21,9 @@ from typing import Any
 
 import numpy as np
 
-#: Pairs described in a reply that is not a plain list of valid actions: enough for the evaluator to
-#: name the first unknown or missing robot, however many entries the agent returned.
-EXTRA_PAIRS = 16
+#: Pairs a reply that is not a plain list of valid actions describes at most: the step's robots first,
+#: then the agent's other keys (a robot it acted for before is no error in-process either).
+MAX_PAIRS = 4096
 
 
 def _align(offset: int) -> int:
@@ -60,10 +60,19 @@ def encode_actions(result: Any, ids: list[str]) -> bytes:
     if not isinstance(result, Mapping):
         return b"J" + json.dumps({"ok": {"foreign": _describe(result)}}).encode()
     pairs = []
-    for key, value in list(result.items())[: len(ids) + EXTRA_PAIRS]:
+    keys: list[Any] = [robot_id for robot_id in ids if robot_id in result]
+    first = set(keys)
+    keys += [key for key in result if not (isinstance(key, str) and key in first)]
+    for key in keys[:MAX_PAIRS]:
+        value = result[key]
         key_out: Any = key if isinstance(key, str) else _describe(key)
-        integer = (isinstance(value, int) and not isinstance(value, bool)) or isinstance(value, np.integer)
-        pairs.append([key_out, int(value) if integer else _describe(value)])
+        if type(value) is int:
+            value_out: Any = value
+        elif isinstance(value, np.integer):  # its numpy type goes along, so that a message names it as in-process
+            value_out = dict(_describe(value), integer=int(value))
+        else:
+            value_out = _describe(value)
+        pairs.append([key_out, value_out])
     return b"J" + json.dumps({"ok": {"pairs": pairs}}).encode()
 
 
@@ -130,11 +139,12 @@ def serve(inbox: Connection, outbox: Connection, shared_fd: int) -> int:
             elif kind == "act":
                 ids, size, (n, height, width, tokens) = message[1], message[2], message[3]
                 if mapped is None or len(mapped) != size:
-                    mapped = mmap.mmap(shared_fd, size)  # the old map lives on while the agent holds views of it
+                    mapped = mmap.mmap(shared_fd, size, access=mmap.ACCESS_READ)  # its descriptor is read-only
                 depth_at, instruction_at, _ = layout(n, height, width, tokens)
-                semantic = np.ndarray((n, height, width), np.uint8, mapped, 0)
-                depth = np.ndarray((n, height, width), np.float32, mapped, depth_at)
-                instruction = np.ndarray((n, tokens), np.int64, mapped, instruction_at)
+                # copied out of the read-only buffer: the agent's views are writable, as in-process
+                semantic = np.ndarray((n, height, width), np.uint8, mapped, 0).copy()
+                depth = np.ndarray((n, height, width), np.float32, mapped, depth_at).copy()
+                instruction = np.ndarray((n, tokens), np.int64, mapped, instruction_at).copy()
                 observations = {robot_id: {"semantic": semantic[i], "depth": depth[i], "instruction": instruction[i]}
                                 for i, robot_id in enumerate(ids)}
                 reply = encode_actions(agent.act(observations), ids)

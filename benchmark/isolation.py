@@ -34,12 +34,14 @@ import json
 import mmap
 import os
 import pickle
+import select
+import struct
 import subprocess
 import sys
 import tempfile
+import time
 import types
 from collections.abc import Mapping, Sequence
-from multiprocessing.connection import Connection
 from typing import Any
 
 import numpy as np
@@ -111,13 +113,76 @@ def describe_value(value: Any) -> tuple[str, str]:
 
 
 def _shared_file() -> int:
-    """A file descriptor of anonymous shared memory (memfd on Linux, an unlinked temporary file elsewhere)."""
+    """A file descriptor of anonymous shared memory (memfd on Linux, an unlinked temporary file elsewhere).
+
+    On Linux the file is sealed against shrinking: a file cut short under the parent's mapping would
+    kill the parent with SIGBUS at its next write, and the child is not trusted.
+    """
     if hasattr(os, "memfd_create"):
-        return os.memfd_create("follownet-observations", 0)  # not MFD_CLOEXEC: the child inherits it
+        fd = os.memfd_create("follownet-observations", getattr(os, "MFD_ALLOW_SEALING", 0))
+        import fcntl
+
+        if hasattr(fcntl, "F_ADD_SEALS"):
+            fcntl.fcntl(fd, fcntl.F_ADD_SEALS, fcntl.F_SEAL_SHRINK)
+        return fd
     handle = tempfile.TemporaryFile()
     fd = os.dup(handle.fileno())
     handle.close()
     return fd
+
+
+def _read_only(fd: int) -> int:
+    """A read-only descriptor of the file ``fd`` is open on (the child's view of the shared buffer)."""
+    path = f"/proc/self/fd/{fd}"
+    if os.path.exists(path):
+        return os.open(path, os.O_RDONLY)
+    return os.dup(fd)  # no /proc: the seal (where there is one) still keeps the file from shrinking
+
+
+class _Deadline:
+    """Seconds left until a moment (None: no limit), for the reads and writes of one request."""
+
+    def __init__(self, seconds: float | None) -> None:
+        self.end = None if seconds is None else time.monotonic() + seconds
+
+    def left(self) -> float | None:
+        return None if self.end is None else max(0.0, self.end - time.monotonic())
+
+
+def _write_frame(fd: int, payload: bytes, deadline: _Deadline) -> None:
+    """``payload`` framed as ``multiprocessing.connection`` frames it (what the child reads), written by
+    the deadline: a child that stops reading cannot block the evaluator."""
+    header = struct.pack("!i", len(payload)) if len(payload) < 0x7FFFFFFF else struct.pack("!iQ", -1, len(payload))
+    view = memoryview(header + payload)
+    while view:
+        _, ready, _ = select.select([], [fd], [], deadline.left())
+        if not ready:
+            raise AgentTimeout()
+        view = view[os.write(fd, view[: 1 << 16]):]
+
+
+def _read_exactly(fd: int, n: int, deadline: _Deadline) -> bytes:
+    parts, got = [], 0
+    while got < n:
+        ready, _, _ = select.select([fd], [], [], deadline.left())
+        if not ready:
+            raise AgentTimeout()
+        chunk = os.read(fd, min(n - got, 1 << 20))
+        if not chunk:
+            raise EOFError
+        parts.append(chunk)
+        got += len(chunk)
+    return b"".join(parts)
+
+
+def _read_frame(fd: int, deadline: _Deadline) -> bytes:
+    """One frame the child sent, whole, by the deadline (a reply that starts and stalls times out too)."""
+    (size,) = struct.unpack("!i", _read_exactly(fd, 4, deadline))
+    if size == -1:
+        (size,) = struct.unpack("!Q", _read_exactly(fd, 8, deadline))
+    if not 0 <= size <= MAX_REPLY:
+        raise ValueError(f"a reply of {size} bytes")
+    return _read_exactly(fd, size, deadline)
 
 
 #: glibc malloc settings for the child, unless the environment sets them: keep freed memory for reuse
@@ -152,15 +217,20 @@ class IsolatedAgent:
         self._map: mmap.mmap | None = None
         to_child_r, to_child_w = os.pipe()
         from_child_r, from_child_w = os.pipe()
+        child_shm = _read_only(self._shm_fd)
         try:
             self._proc = subprocess.Popen(
-                [sys.executable, "-m", "benchmark.agent_host", str(to_child_r), str(from_child_w), str(self._shm_fd)],
-                pass_fds=(to_child_r, from_child_w, self._shm_fd), close_fds=True, env=child_environment())
+                [sys.executable, "-m", "benchmark.agent_host", str(to_child_r), str(from_child_w), str(child_shm)],
+                pass_fds=(to_child_r, from_child_w, child_shm), close_fds=True, env=child_environment())
+        except BaseException:
+            for fd in (to_child_w, from_child_r, self._shm_fd):
+                os.close(fd)
+            self._shm_fd = -1
+            raise
         finally:
-            os.close(to_child_r)
-            os.close(from_child_w)
-        self._out = Connection(to_child_w, readable=False)
-        self._in = Connection(from_child_r, writable=False)
+            for fd in (to_child_r, from_child_w, child_shm):
+                os.close(fd)
+        self._out, self._in = to_child_w, from_child_r
         self.name = "agent"
         self.privileged = False
         torch_threads = sys.modules["torch"].get_num_threads() if "torch" in sys.modules else None
@@ -232,15 +302,16 @@ class IsolatedAgent:
         timeout; None: no limit)."""
         if self._proc is None:
             raise RemoteFailure("was called after its process was closed")
+        deadline = _Deadline(self.timeout if timeout is _STEP else timeout)
         try:
-            self._out.send_bytes(pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL))
-            if not self._in.poll(self.timeout if timeout is _STEP else timeout):
-                self.close()
-                raise AgentTimeout()
-            data = self._in.recv_bytes(MAX_REPLY)
+            _write_frame(self._out, pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL), deadline)
+            data = _read_frame(self._in, deadline)
+        except AgentTimeout:
+            self.close()
+            raise
         except (EOFError, BrokenPipeError, ConnectionResetError):
             raise self._died() from None
-        except OSError as error:  # a reply longer than MAX_REPLY
+        except (OSError, ValueError) as error:  # a reply longer than MAX_REPLY
             self.close()
             raise RemoteFailure(f"sent a malformed reply from its process ({error})") from None
         return self._decode(data, actions)
@@ -288,7 +359,7 @@ class IsolatedAgent:
             return {_key(k): _value(v) for k, v in result["pairs"]}
         except (RemoteFailure, AgentSpecError):
             raise
-        except (KeyError, TypeError, ValueError, AttributeError):
+        except Exception:  # anything else the child's bytes made json.loads or the checks raise (RecursionError too)
             self.close()
             raise RemoteFailure("sent a malformed reply from its process") from None
 
@@ -297,8 +368,8 @@ class IsolatedAgent:
         proc, self._proc = self._proc, None
         if proc is not None:
             try:
-                self._out.send_bytes(pickle.dumps(("close",)))
-            except OSError:
+                _write_frame(self._out, pickle.dumps(("close",)), _Deadline(CLOSE_GRACE))
+            except (OSError, AgentTimeout):
                 pass
             try:
                 proc.wait(timeout=CLOSE_GRACE)
@@ -306,7 +377,7 @@ class IsolatedAgent:
                 proc.kill()
                 proc.wait()
             for end in (self._out, self._in):
-                end.close()
+                os.close(end)
         self._map = None  # closed when the last view of it is gone
         if self._shm_fd >= 0:
             os.close(self._shm_fd)
@@ -339,7 +410,19 @@ def _key(value: Any) -> Any:
     return value if isinstance(value, str) else _foreign(value)
 
 
+#: numpy integer types a reply may name (anything else stays a :class:`Foreign`).
+_NUMPY_INTEGERS = {name: getattr(np, name) for name in
+                   ("int8", "int16", "int32", "int64", "uint8", "uint16", "uint32", "uint64", "intc", "uintc")}
+
+
 def _value(value: Any) -> Any:
     if isinstance(value, bool):
         raise TypeError("a bool is sent as a foreign value")
-    return value if isinstance(value, int) else _foreign(value)
+    if isinstance(value, int):
+        return value
+    if isinstance(value.get("integer"), int) and value.get("type") in _NUMPY_INTEGERS:
+        kind = _NUMPY_INTEGERS[value["type"]]
+        info = np.iinfo(kind)
+        if info.min <= value["integer"] <= info.max:
+            return kind(value["integer"])
+    return _foreign(value)

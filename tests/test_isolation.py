@@ -342,3 +342,89 @@ def test_the_childs_environment_is_the_evaluators_with_malloc_settings_it_does_n
     env = child_environment()
     assert env["FOLLOWNET_MARK"] == "x" and env["MALLOC_TOP_PAD_"] == "123"
     assert env["MALLOC_MMAP_THRESHOLD_"] == CHILD_MALLOC["MALLOC_MMAP_THRESHOLD_"]
+
+
+HOSTILE = textwrap.dedent(
+    """
+    import os
+    import struct
+    import sys
+    import time
+
+    import numpy as np
+
+    class Hostile:
+        '''Misbehaves in its 2nd act, as HOSTILE says.'''
+        name = "hostile"
+
+        def __init__(self):
+            self.calls, self.known = 0, set()
+
+        def reset(self, infos):
+            self.known |= set(infos)
+
+        def act(self, observations):
+            self.calls += 1
+            mode = os.environ["HOSTILE"]
+            out = {rid: 1 for rid in observations}
+            if self.calls == 2:
+                if mode == "shrink":  # cut the shared buffer short under the evaluator's mapping
+                    try:
+                        os.ftruncate(int(sys.argv[3]), 0)
+                    except OSError as error:
+                        raise RuntimeError(f"cannot shrink: {error.strerror}")
+                elif mode == "stall":  # a reply that starts and never ends
+                    os.write(int(sys.argv[2]), struct.pack("!i", 100) + b"J")
+                    time.sleep(60)
+                elif mode == "nested":  # JSON nested far too deep
+                    body = b"J" + b"[" * 100000 + b"]" * 100000
+                    os.write(int(sys.argv[2]), struct.pack("!i", len(body)) + body)
+                elif mode == "numpy":
+                    out = {rid: np.int64(7) for rid in observations}
+                elif mode == "write":  # observations are the agent's to scribble on, as in-process
+                    for obs in observations.values():
+                        obs["depth"][...] = 0.0
+            if mode == "all-known":  # actions for every robot it has seen, not only those acting now
+                out = {rid: 1 for rid in sorted(self.known)}
+            return out
+    """
+)
+
+
+@pytest.mark.parametrize("mode, message", [
+    ("shrink", "raised RuntimeError in act() at "),
+    ("stall", "did not return from act() within 2 s"),
+    ("nested", "sent a malformed reply from its process in act()"),
+    ("numpy", "returned an action outside {0, 1, 2}, np.int64(7) (int64), for robot"),
+])
+def test_a_hostile_agent_process_cannot_crash_or_hang_the_evaluator(tmp_path, monkeypatch, mode, message):
+    path = tmp_path / "hostile.py"
+    path.write_text(HOSTILE)
+    monkeypatch.setenv("HOSTILE", mode)
+    with pytest.raises(AgentError) as caught:
+        evaluate(f"{path}:Hostile", fixture_split(), robots=1, houses=1, out=tmp_path / "run", progress=False,
+                 step_timeout=2)
+    assert message in str(caught.value) and "\n" not in str(caught.value), str(caught.value)
+
+
+def test_an_isolated_agent_is_judged_as_in_process(tmp_path, monkeypatch):
+    path = tmp_path / "hostile.py"
+    path.write_text(HOSTILE)
+
+    def both(mode):
+        monkeypatch.setenv("HOSTILE", mode)
+        out = []
+        for isolation in ("auto", "in-process"):
+            try:
+                out.append(evaluate(f"{path}:Hostile", fixture_split(), robots=1, out=tmp_path / mode / isolation,
+                                    progress=False, isolation=isolation).records)
+            except AgentError as error:
+                out.append(str(error))
+        return out
+
+    # observations are the agent's to scribble on: the same episodes either way
+    apart, inside = both("write")
+    assert [r["path"] for r in apart] == [r["path"] for r in inside]
+    # an action for a robot that is not acting now is refused alike, naming the same robot
+    apart, inside = both("all-known")
+    assert apart == inside and "for unknown robot 'h0/robot_0', which is not in an episode" in apart

@@ -42,8 +42,9 @@ class Split:
     metadata: Mapping[str, object] = field(default_factory=lambda: MappingProxyType({}))
 
     def __reduce__(self) -> tuple[Any, ...]:
-        """Pickled with its read-only mappings as plain dicts, read back as read-only mappings: a split can
-        go to a worker process or a Ray task (``copy.deepcopy`` too)."""
+        """Pickled with its read-only mappings as plain dicts, read back as read-only mappings: a split
+        (not a :func:`fixed_rounds` copy, whose class is made on the fly) can go to a worker process or a
+        Ray task; ``copy.deepcopy`` works on both."""
         fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         for key in ("houses", "directions", "metadata"):
             fields[key] = dict(fields[key])
