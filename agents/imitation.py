@@ -403,9 +403,7 @@ class RecurrentAgent:
         turn = LEFT if logits[LEFT] >= logits[RIGHT] else RIGHT
         if not robot_ahead:
             return turn
-        rng = state.get("rng")
-        if rng is None:
-            rng = state["rng"] = np.random.default_rng(self.seed)
+        rng = state["rng"]  # the episode's, set by reset (act resets a robot it has not seen)
         if rng.random() < self.BACK_OFF:
             state["retreat"] = {"turn": turn, "turns": 1, "steps": int(rng.integers(1, self.RETREAT + 1))}
             return turn

@@ -21,8 +21,9 @@ from typing import Any
 
 import numpy as np
 
-#: Pairs a reply that is not a plain list of valid actions describes at most: the step's robots first,
-#: then the agent's other keys (a robot it acted for before is no error in-process either).
+#: Pairs a reply that is not a plain list of valid actions describes at most: the step's robots first
+#: (so that a missing one is named as in-process), then the agent's other keys in its own order (the
+#: first of them is the unknown robot the evaluator names, as in-process).
 MAX_PAIRS = 4096
 
 

@@ -25,10 +25,10 @@ def check_arguments(agents: Sequence[str], splits: Sequence[str] | None, jobs: i
     ``ValueError`` naming the first bad one (:class:`agents.registry.AgentSpecError` for an agent)
     before anything is played."""
     from agents.registry import AgentSpecError, load_agent
+    from benchmark.grid import check_jobs
     from envs.tasks.splits import list_splits
 
-    if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
-        raise ValueError(f"--jobs must be a positive integer, got {jobs!r}")
+    check_jobs(jobs)
     known = list_splits()
     splits = known if splits is None else list(splits)
     unknown = [s for s in splits if s not in known]

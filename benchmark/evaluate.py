@@ -461,11 +461,13 @@ def evaluate(
     elif isolation == "process":
         raise EvaluateArgumentError("isolation 'process' needs an agent spec (a registered name, path/to/file.py:Name, "
                                     "package.module:name or path/to/model.pt), not an agent object")
-    else:  # an IsolatedAgent object plays apart; any other object here
-        trusted = isinstance(agent, IsolatedAgent) or _project_agent(agent)
+    else:
+        trusted = _project_agent(agent)
+    # The records' mark: an agent that is not the project's, played here (an IsolatedAgent plays apart)
+    mark = None if trusted or isinstance(agent, IsolatedAgent) else "in-process"
     try:
         return _evaluate(agent, _load_split(split), robots, episodes, seed, out, resume, houses, progress, language, overwrite,
-                         step_timeout, fingerprint, None if trusted or isinstance(agent, IsolatedAgent) else "in-process")
+                         step_timeout, fingerprint, mark)
     finally:
         if built and isinstance(agent, IsolatedAgent):
             agent.close()

@@ -8,7 +8,14 @@ from typing import Any
 
 from agents.grid import RayUnavailableError, run_grid
 
-__all__ = ["RayUnavailableError", "add_grid_arguments", "run_grid"]
+__all__ = ["RayUnavailableError", "add_grid_arguments", "check_jobs", "run_grid"]
+
+
+def check_jobs(jobs: Any) -> int:
+    """``jobs`` when it is a positive integer (``--jobs``), else ``ValueError`` saying so."""
+    if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
+        raise ValueError(f"--jobs must be a positive integer, got {jobs!r}")
+    return jobs
 
 
 def add_grid_arguments(parser: Any) -> None:

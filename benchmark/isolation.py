@@ -9,15 +9,17 @@ buffer:
   of contract 2 (``direction`` and ``seed``; a privileged agent's infos too), ``act`` with the robot
   ids of the step, and ``observe_privileged``. The observations of an ``act`` are written into a
   shared memory file (``memfd``) as three blocks, semantic ``uint8 [n, H, W]``, depth
-  ``float32 [n, H, W]`` and instruction ``int64 [n, L]``, which the child reads as views: one copy,
-  not a pickle, per step.
+  ``float32 [n, H, W]`` and instruction ``int64 [n, L]``. The child maps it read-only (the file is
+  sealed against shrinking) and copies the blocks out, so the agent's arrays are writable as
+  in-process: two copies, no pickle, per step.
 - **From the child** (never unpickled: a hostile child could run code in the evaluator through a
   pickle): the actions as ``n`` bytes in the order of the ids when they are all valid, else JSON
   describing what the agent returned (keys and values as ints, strings or their ``repr`` and type),
   so that the evaluator's checks give the same one-line errors as in-process. Errors are JSON too:
   what the agent raised (type, ``file:line``, message) or its ``sys.exit`` code.
 
-Every reply is awaited at most ``timeout`` seconds (``--step-timeout``); then the child is killed,
+Every request is written and its reply read within ``timeout`` seconds (``--step-timeout``; loading
+the agent gets at least :data:`LOAD_TIMEOUT`); then the child is killed,
 and so it is when it sends a malformed reply, dies, or the run ends. The child ignores SIGINT, so a
 Ctrl-C reaches the evaluator alone, which stops the child.
 
@@ -234,16 +236,15 @@ class IsolatedAgent:
         self.name = "agent"
         self.privileged = False
         torch_threads = sys.modules["torch"].get_num_threads() if "torch" in sys.modules else None
+        load_timeout = None if self.timeout is None else max(self.timeout, LOAD_TIMEOUT)
         try:
-            reply = self._request(("load", spec, seed, list(sys.path), torch_threads), "load",
-                                  timeout=None if self.timeout is None else max(self.timeout, LOAD_TIMEOUT))
+            reply = self._request(("load", spec, seed, list(sys.path), torch_threads), "load", timeout=load_timeout)
             if not (isinstance(reply, dict) and isinstance(reply.get("name"), str)
                     and isinstance(reply.get("privileged"), bool) and isinstance(reply.get("observe_privileged"), bool)):
                 raise RemoteFailure("sent a malformed reply from its process")
         except AgentTimeout:
             self.close()
-            raise AgentSpecError(f"agent spec {spec!r}: loading it took longer than "
-                                 f"{max(self.timeout or 0, LOAD_TIMEOUT):g} s") from None
+            raise AgentSpecError(f"agent spec {spec!r}: loading it took longer than {load_timeout:g} s") from None
         except RemoteFailure as failure:
             self.close()
             raise AgentSpecError(f"agent spec {spec!r}: the agent {failure.what} while loading") from None

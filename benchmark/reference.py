@@ -25,7 +25,7 @@ from typing import Any
 from agents.base import REFERENCE_AGENTS
 from benchmark.controls import check_control, controlled_out, reference_log
 from benchmark.experiments import DEFAULT, Experiments, load_experiments
-from benchmark.grid import add_grid_arguments
+from benchmark.grid import add_grid_arguments, check_jobs
 
 def reference_checkpoints(directory: str | Path | None = None, family: str = "paper",
                           experiments: Experiments | None = None) -> list[tuple[str, int, Path]]:
@@ -92,8 +92,7 @@ def run_reference(results: str | Path = "results", splits: Sequence[str] | None 
             f"{'any' if agents is None else list(agents)} and seeds {'any' if seeds is None else list(seeds)}")
     if not deadlock_rule and not imitation:
         raise ValueError(f"deadlock_rule=False applies to the imitation family only, not {family!r}")
-    if not (isinstance(jobs, int) and not isinstance(jobs, bool) and jobs >= 1):
-        raise ValueError(f"--jobs must be a positive integer, got {jobs!r}")
+    check_jobs(jobs)
     if jobs > 1 or ray is not None:
         return _play_grid(results, splits, experiments, family, checkpoints, eps, language, deadlock_rule, jobs, ray)
     return _play(results, splits, experiments, family, progress, checkpoints, eps, language, deadlock_rule)
@@ -118,29 +117,33 @@ def _policy(experiments: Experiments, agent: str, family: str, seed: int, path: 
 
 def _play(results: Path, splits: list[str], experiments: Experiments, family: str, progress: bool,
           checkpoints: list[tuple[str, int, Path]], eps: float, language: str,
-          deadlock_rule: bool, policy: Any = None) -> Iterator[tuple[str, int, str, dict, float]]:
+          deadlock_rule: bool) -> Iterator[tuple[str, int, str, dict, float]]:
+    for agent, seed, path in checkpoints:
+        policy = _policy(experiments, agent, family, seed, path, eps, deadlock_rule)
+        for split in splits:
+            yield _play_split(results, policy, seed, split, language, progress)
+
+
+def _play_split(results: Path, policy: Any, seed: int, split: str, language: str,
+                progress: bool) -> tuple[str, int, str, dict, float]:
+    """``policy`` (one checkpoint's agent) on ``split``, its log stored: ``(name, seed, split, summary, seconds)``."""
     from benchmark.evaluate import evaluate
     from benchmark.records import write_records
 
-    for agent, seed, path in checkpoints:
-        if policy is None or len(checkpoints) > 1:
-            policy = _policy(experiments, agent, family, seed, path, eps, deadlock_rule)
-        name = policy.name
-        for split in splits:
-            start = time.perf_counter()
-            report = evaluate(policy, split, seed=seed, out=results / "runs" / f"{name}-s{seed}" /
-                              controlled_out(split, language), progress=progress, language=language,
-                              overwrite=True)  # scratch: a rerun replaces it
-            write_records(reference_log(results, language, name, split, seed), report.records)
-            yield name, seed, split, report.summary, time.perf_counter() - start
+    name = policy.name
+    start = time.perf_counter()
+    report = evaluate(policy, split, seed=seed, out=results / "runs" / f"{name}-s{seed}" /
+                      controlled_out(split, language), progress=progress, language=language,
+                      overwrite=True)  # scratch: a rerun replaces it
+    write_records(reference_log(results, language, name, split, seed), report.records)
+    return name, seed, split, report.summary, time.perf_counter() - start
 
 
 def _play_one(results: Path, experiments: Experiments, family: str, agent: str, seed: int, path: Path, eps: float,
               language: str, deadlock_rule: bool, split: str) -> tuple[str, int, str, dict, float]:
     """One checkpoint on one split, as :func:`_play` plays it (a grid task: importable, its own policy)."""
     policy = _policy(experiments, agent, family, seed, path, eps, deadlock_rule)
-    return next(_play(results, [split], experiments, family, False, [(agent, seed, path)], eps, language, deadlock_rule,
-                      policy=policy))
+    return _play_split(results, policy, seed, split, language, False)
 
 
 def _play_grid(results: Path, splits: list[str], experiments: Experiments, family: str,

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from envs.faces.engine import Engine
+from envs.faces.engine import Engine, outcome_of
 from envs.world.catalog import NUM_CLASSES
 
 RENDER_MODES = ["rgb_array", "human"]
@@ -153,7 +153,7 @@ def numeric_info(engine: Engine, b: int) -> dict[str, int | float]:
     waypoints = int(engine.num_waypoints[d])
     reached = int((engine.reached[b, :waypoints] >= 0).sum())
     running = bool(engine.active[b])
-    outcome = -1 if running else OUTCOME_CODE["full" if reached == waypoints else "partial" if reached else "none"]
+    outcome = -1 if running else OUTCOME_CODE[outcome_of(reached, waypoints)]
     return {"episode_id": int(engine.episode[b]), "direction_index": d, "active": int(running),
             "return": float(engine.ret[b]), "steps": int(engine.steps[b]), "bumps": int(engine.bumps[b]),
             "waypoints": waypoints, "waypoints_reached": reached, "outcome": outcome}

@@ -359,9 +359,9 @@ class FollowNetParallelEnv(ParallelEnv):
         for a in acting:
             i = self._index[a]
             ended = a in running and bool(term[i] or trunc[i])
-            rewards[a] = float(reward[i]) if a in running else 0.0
-            terms[a] = bool(term[i]) if a in running else bool(e.terminated[i])
-            truncs[a] = bool(trunc[i]) if a in running else bool(e.truncated[i])
+            rewards[a] = float(reward[i])  # 0 for a robot that had finished (the engine's rule)
+            terms[a] = bool(e.terminated[i])  # its episode's flags, set this step or at its end
+            truncs[a] = bool(e.truncated[i])
             if self.info_mode == "numeric":
                 infos[a] = self._numeric_info(a)
             else:
