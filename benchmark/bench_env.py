@@ -6,10 +6,12 @@ random actions (one env, one agent: one step is one robot-step):
 
 - the batched env (``envs.batched_env``) at 1 x 1, 64 x 4 and 1024 x 4 houses x robots (train mode,
   random actions, default ``copy=True``, and ``copy=False`` at 1024 x 4);
-- the PettingZoo ParallelEnv with 3 robots (random actions, reset when all robots are done).
+- the PettingZoo ParallelEnv with 3 robots (random actions, reset when all robots are done);
+- the Gymnasium env of one robot, as ``gymnasium.make`` wraps it (random actions).
 
 The bare gather (:func:`gather_rate`) is the physical ceiling of the 1024 x 4 setting: the same
-observation bytes moved by ``np.take`` alone; the batched rows at 1024 x 4 print their share of it.
+observation bytes (from the same tables) moved by ``np.take`` alone; the batched rows at 1024 x 4
+print their share of it.
 
 The BabyAI reference needs MiniGrid, which is in the ``dev`` extra only
 (``pip install -c constraints.txt '.[dev]'``); without it the command stops with that advice, and
@@ -87,26 +89,55 @@ def batched_rate(split, houses: int, robots: int, steps: int, repeats: int, copy
     return _median_rate(run, repeats)
 
 
-def gather_rate(split, robots: int, steps: int, repeats: int) -> float:
-    """The physical ceiling of the batched env at ``robots`` robots: observations per second of a bare
-    ``np.take`` of the same bytes (semantic uint8 and depth float32 views of the split's first house,
-    gathered by random view indices into preallocated buffers, as the engine's observe does), and
-    nothing else: no rules, no sprites, no infos."""
-    from envs.world.views import view_table
+def gather_rate(split, houses: int, robots: int, steps: int, repeats: int) -> float:
+    """The physical ceiling of the batched env at ``houses`` x ``robots``: observations per second of a
+    bare ``np.take`` of the same observation bytes (the semantic, depth and instruction rows of the
+    env's own engine tables, gathered by random view and direction indices into preallocated
+    buffers, as the engine's observe does), and nothing else: no rules, no sprites, no infos."""
+    from envs.faces.batched import batched_env
 
-    table = view_table(next(iter(split.houses.values())))
-    semantic = table.semantic.reshape(-1, *table.semantic.shape[-2:])
-    depth = table.depth.reshape(-1, *table.depth.shape[-2:])
-    out_s = np.empty((robots, *semantic.shape[1:]), dtype=semantic.dtype)
-    out_d = np.empty((robots, *depth.shape[1:]), dtype=depth.dtype)
+    engine = batched_env(split, houses=houses, robots=robots, seed=0).engine
+    semantic, depth, tokens = engine._semantic_table, engine._depth_table, engine._tokens
+    m = houses * robots
+    out_s = np.empty((m, *semantic.shape[1:]), dtype=semantic.dtype)
+    out_d = np.empty((m, *depth.shape[1:]), dtype=depth.dtype)
+    out_i = np.empty((m, tokens.shape[1]), dtype=tokens.dtype)
     rng = np.random.default_rng(0)
 
     def run() -> int:
-        index = rng.integers(0, semantic.shape[0], size=(steps, robots))
-        for row in index:
+        views = rng.integers(0, semantic.shape[0], size=(steps, m))
+        directions = rng.integers(0, tokens.shape[0], size=(steps, m))
+        for row, direction in zip(views, directions):
             np.take(semantic, row, axis=0, out=out_s, mode="clip")
             np.take(depth, row, axis=0, out=out_d, mode="clip")
-        return steps * robots
+            np.take(tokens, direction, axis=0, out=out_i, mode="clip")
+        return steps * m
+
+    run()
+    return _median_rate(run, repeats)
+
+
+def single_rate(split, steps: int, repeats: int) -> float:
+    """Steps per second of the Gymnasium env as ``gymnasium.make("FollowNet/<split>")`` builds it (its
+    default wrappers; random actions, reset at each episode's end)."""
+    import gymnasium
+
+    import envs  # noqa: F401  (registers the ids)
+    from envs.faces.single import FollowNetEnv
+
+    try:
+        env = gymnasium.make(f"FollowNet/{split.name}")
+    except gymnasium.error.Error:  # a split without an id: make's own wrappers by hand
+        env = gymnasium.wrappers.PassiveEnvChecker(gymnasium.wrappers.OrderEnforcing(FollowNetEnv(split)))
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+
+    def run() -> int:
+        for a in rng.integers(0, 3, size=steps).tolist():
+            _, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                env.reset()
+        return steps
 
     run()
     return _median_rate(run, repeats)
@@ -185,9 +216,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     for houses, robots, steps, copy in settings:
         label = f"batched {houses} x {robots}" + ("" if copy else " (copy=False)")
         rows.append((label, batched_rate(split, houses, robots, steps, args.repeats, copy=copy)))
-    ceiling = gather_rate(split, 1024 * 4, args.steps, args.repeats)
+    ceiling = gather_rate(split, 1024, 4, args.steps, args.repeats)
     rows.append(("bare gather of 4096 observations (ceiling)", ceiling))
-    rows.append(("PettingZoo parallel_env, 3 robots", parallel_rate(split, 3, 1000, args.repeats)))
+    rows.append(("PettingZoo parallel_env, 3 robots", parallel_rate(split, 3, 2000, args.repeats)))
+    rows.append(("Gymnasium env, 1 robot", single_rate(split, 2000, args.repeats)))
     width = max(len(label) for label, _ in rows)
     print(f"{'setting':<{width}}  {'robot-steps/s':>14}" + ("" if base is None else f"  {'x BabyAI':>9}")
           + f"  {'of ceiling':>10}")

@@ -19,10 +19,21 @@ from helpers import fixture_split
 L, F, R = 0, 1, 2
 
 
-def make_engine(slots: int = 1, robots: int = 4, step_limit: int = 12, sprites="default") -> Engine:
+KERNEL = "auto"
+
+
+@pytest.fixture(autouse=True, params=["vector", "scalar"])
+def kernel(request, monkeypatch):
+    """Every rule test of this module runs on both kernels (make_engine's default)."""
+    monkeypatch.setattr(__import__(__name__), "KERNEL", request.param)
+    return request.param
+
+
+def make_engine(slots: int = 1, robots: int = 4, step_limit: int = 12, sprites="default", kernel=None) -> Engine:
     split = fixture_split(step_limit=step_limit)
     vocab = Vocabulary.from_corpus(d.text for d in split.directions.values())
-    return Engine.from_split(split, slots, robots, vocabulary=vocab, sprites=sprites)
+    return Engine.from_split(split, slots, robots, vocabulary=vocab, sprites=sprites,
+                             kernel=KERNEL if kernel is None else kernel)
 
 
 def place(engine: Engine, poses, direction: str = "d0", slot: int = 0) -> None:
@@ -324,3 +335,15 @@ def test_fast_compositing_equals_the_reference_composite_robots():
         part = e.observe(sub)
         assert (part["semantic"] == sem[sub]).all() and (part["depth"] == dep[sub]).all()
     assert (sem == ROBOT).any()  # robots were in sight
+
+
+def test_kernel_is_checked_and_switchable():
+    with pytest.raises(ValueError, match="kernel must be one of"):
+        make_engine(kernel="fast")
+    e = make_engine(kernel="auto")
+    assert e.kernel == "auto" and e._scalar_step  # 4 robots: the scalar kernel steps
+    assert not make_engine(slots=3, kernel="auto")._scalar_step  # 12 robots: the vectorised one
+    e.kernel = "vector"
+    assert not e._scalar_step
+    with pytest.raises(ValueError, match="kernel must be one of"):
+        e.kernel = None

@@ -21,10 +21,12 @@ DR = np.array([d[0] for d in DELTAS])
 DC = np.array([d[1] for d in DELTAS])
 
 
-def fuzz(split, houses: int, robots: int, steps: int, seed: int = 0, vocabulary=None, check_every: int = 7) -> int:
-    """Run random actions; assert the invariants; return the number of robot-steps taken."""
+def fuzz(split, houses: int, robots: int, steps: int, seed: int = 0, vocabulary=None, check_every: int = 7,
+         kernel: str = "auto") -> int:
+    """Run random actions on the engine's ``kernel``; assert the invariants; return the number of robot-steps taken."""
     env = batched_env(split, houses=houses, robots=robots, seed=seed, vocabulary=vocabulary)
     e = env.engine
+    e.kernel = kernel
     rng = np.random.default_rng(seed + 1)
     # independent region table: [direction, waypoint, house cell] -> bool
     regions = {}
@@ -87,15 +89,18 @@ def fuzz(split, houses: int, robots: int, steps: int, seed: int = 0, vocabulary=
     return taken
 
 
-def test_fuzz_fixture_short():
+@pytest.mark.parametrize("kernel", ["vector", "scalar"])
+def test_fuzz_fixture_short(kernel):
     split = fixture_split(step_limit=15)
     vocab = Vocabulary.from_corpus(d.text for d in split.directions.values())
-    assert fuzz(split, houses=8, robots=4, steps=600, vocabulary=vocab) >= 8 * 4 * 550
+    assert fuzz(split, houses=8, robots=4, steps=600, vocabulary=vocab, kernel=kernel) >= 8 * 4 * 550
 
 
 @pytest.mark.slow
-def test_fuzz_a_million_robot_steps():
+@pytest.mark.parametrize("kernel", ["vector", "scalar"])
+def test_fuzz_a_million_robot_steps(kernel):
     """Crowded: 4 robots in a 17-node house, 64 houses, ~4000 steps."""
     split = fixture_split(step_limit=20)
     vocab = Vocabulary.from_corpus(d.text for d in split.directions.values())
-    assert fuzz(split, houses=64, robots=4, steps=4000, seed=5, vocabulary=vocab, check_every=50) >= 1_000_000
+    assert fuzz(split, houses=64, robots=4, steps=4000, seed=5, vocabulary=vocab, check_every=50,
+                kernel=kernel) >= 1_000_000

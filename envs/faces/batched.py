@@ -29,8 +29,8 @@ inactive slots are ignored), ``episode_start`` bool (this obs is the first of an
 ``direction`` object (the current episode's direction text), ``split`` str (the split's name);
 ``infos["final_info"]`` holds ``episode_id`` int64, ``return`` float64, ``steps`` and ``bumps`` int64,
 ``outcome`` object (``"full"``, ``"partial"``, ``"none"``), ``reached`` object (per waypoint the step
-it was reached at, or None) and ``path`` object (an int64 array [steps + 1, 3] of the ``[r, c, h]``
-poses, start included; the env's to keep). No key is ``episode``: that is
+it was reached at, or None) and ``path`` object (an int16 array [steps + 1, 3] of the ``[r, c, h]``
+poses, start included; the caller's to keep: the env never writes it again). No key is ``episode``: that is
 the default ``stats_key`` of ``gymnasium.wrappers.vector.RecordEpisodeStatistics``, which adds
 ``infos["episode"]`` (``r``, ``l``, ``t``) and refuses infos that already hold it.
 
@@ -87,11 +87,12 @@ from envs.faces.common import (
     reset_options,
     robot_observation_space,
 )
-from envs.faces.engine import NUM_ACTIONS, Engine, check_action_array, outcome_of
+from envs.faces.engine import NUM_ACTIONS, Engine, check_action_array
 from envs.tasks.splits import resolve_split
 
 MODES = ("train", "eval")
 _START_TRIES = 16
+_OUTCOME_NAMES = np.asarray(sorted(OUTCOME_CODE, key=OUTCOME_CODE.get), dtype=object)  # code -> "none" | ...
 RESET_MASK_REFUSAL = (
     "autoreset is SAME_STEP (metadata['autoreset_mode']): in the step a slot's episode ends, the slot starts "
     "its next episode (train mode) or goes idle until its house slot takes the next round (eval mode, every "
@@ -384,26 +385,31 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
         steps[ended] = e.steps[ended]
         bumps = np.zeros(B, dtype=np.int64)
         bumps[ended] = e.bumps[ended]
+        # the records of the episodes that ended, as arrays over them (no Python work per pose)
         nw = self._wp[e.direction[ended]]
+        reached_at = e.reached[ended]  # [E, max waypoints], -1 where not reached
+        hit = ((reached_at >= 0) & (np.arange(reached_at.shape[1]) < nw[:, None])).sum(axis=1)
+        code = np.where(hit >= nw, OUTCOME_CODE["full"], np.where(hit > 0, OUTCOME_CODE["partial"], OUTCOME_CODE["none"]))
         if self.info_mode == "numeric":
             waypoints = np.zeros(B, dtype=np.int64)
             waypoints[ended] = nw
-            hit = np.zeros(B, dtype=np.int64)
-            code = np.full(B, -1, dtype=np.int64)
-            for b, n in zip(ended.tolist(), nw.tolist()):
-                hit[b] = int((e.reached[b, :n] >= 0).sum())
-                code[b] = OUTCOME_CODE[outcome_of(int(hit[b]), n)]
+            reached_count = np.zeros(B, dtype=np.int64)
+            reached_count[ended] = hit
+            outcome_code = np.full(B, -1, dtype=np.int64)
+            outcome_code[ended] = code
             final_info = {"episode_id": episode, "return": ret, "steps": steps, "bumps": bumps,
-                          "waypoints": waypoints, "waypoints_reached": hit, "outcome": code}
+                          "waypoints": waypoints, "waypoints_reached": reached_count, "outcome": outcome_code}
             return {"final_obs": final_obs, "_final_obs": mask, "final_info": final_info, "_final_info": mask.copy()}
         outcome = np.full(B, None, dtype=object)
         reached = np.full(B, None, dtype=object)
         path = np.full(B, None, dtype=object)
-        for b, n in zip(ended.tolist(), nw.tolist()):
-            r = e.reached[b, :n]
-            reached[b] = [int(x) if x >= 0 else None for x in r]
-            outcome[b] = outcome_of(int((r >= 0).sum()), n)
-            path[b] = e.path[b, : e.steps[b] + 1].copy()  # an array: a list per pose would cost every step
+        if ended.size:
+            outcome[ended] = _OUTCOME_NAMES[code]
+            poses = e.path[ended, : int(steps[ended].max()) + 1]  # one copy; each record is a view of it
+            for i, (b, n, row, length) in enumerate(zip(ended.tolist(), nw.tolist(), reached_at.tolist(),
+                                                        (steps[ended] + 1).tolist())):
+                reached[b] = [x if x >= 0 else None for x in row[:n]]
+                path[b] = poses[i, :length]
         final_info = {"episode_id": episode, "return": ret, "steps": steps, "bumps": bumps, "outcome": outcome,
                       "reached": reached, "path": path}
         return {"final_obs": final_obs, "_final_obs": mask, "final_info": final_info, "_final_info": mask.copy()}

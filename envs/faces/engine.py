@@ -35,6 +35,14 @@ Rules (one call to :meth:`Engine.step`, all active robots simultaneously):
 4. The episode terminates when the final waypoint counts, and is truncated when the robot has taken
    ``step_limit`` actions without terminating. Either way the robot leaves the house.
 
+Kernels. The rules are carried out by one of two kernels that give the same states, rewards and
+views bit for bit (``tests/test_engine.py`` drives both with the same actions and compares every
+array; the fuzz test checks the rules above on each): a vectorised one, whose every test is a set
+operation over all robots at once, and a scalar one in plain Python, for the few robots of the
+PettingZoo and Gymnasium faces, where numpy's cost per call outweighs the work. ``kernel="auto"``
+(the default) steps with the scalar kernel when the engine has at most :data:`SCALAR_MAX` robots and
+observes with it when at most that many views are asked for; ``"vector"`` and ``"scalar"`` force one.
+
 Statistics per robot: return, steps, bumps, step number at which each waypoint counted (-1 when not
 reached), the path of poses (start included) and the outcome (``"full"``: all waypoints,
 ``"partial"``: some, ``"none"``).
@@ -59,6 +67,10 @@ NUM_ACTIONS = 3
 INTERMEDIATE_REWARD = 0.05
 FINAL_REWARD = 1.0
 OUTCOMES = ("none", "partial", "full")
+KERNELS = ("auto", "vector", "scalar")
+#: ``kernel="auto"``: engines of at most this many robots step, and observations of at most this many
+#: robots are drawn, by the scalar kernel (see the module docstring).
+SCALAR_MAX = 8
 
 _DR = np.asarray([d[0] for d in DELTAS], dtype=np.int64)
 _DC = np.asarray([d[1] for d in DELTAS], dtype=np.int64)
@@ -176,6 +188,7 @@ class Engine:
         view_tables: Sequence[Any] | None = None,
         sprites: Any = "default",
         camera: Any = None,
+        kernel: str = "auto",
     ) -> None:
         if slots < 1 or robots < 1:
             raise ValueError(f"need at least one house slot and one robot, got slots={slots}, robots={robots}")
@@ -185,6 +198,7 @@ class Engine:
         self.directions: tuple[Direction, ...] = tuple(directions)
         self.slots, self.robots, self.step_limit = int(slots), int(robots), int(step_limit)
         self.num_robots = B = self.slots * self.robots
+        self.kernel = kernel
         house_index = {house.name: i for i, house in enumerate(self.houses)}
         if len(house_index) != len(self.houses):
             raise ValueError(f"house names are not unique: {[h.name for h in self.houses]}")
@@ -287,6 +301,14 @@ class Engine:
         # the robots of each robot's house: others[b] = [k * N, ..., k * N + N - 1]
         self._all = np.arange(B)
         self._others = (self._slot_of * self.robots)[:, None] + np.arange(self.robots)[None, :]
+        # the scalar kernel's copies of the static tables as Python values (one element read of a
+        # numpy array costs as much as a small Python loop step)
+        self._cols_py = self._cols.tolist()
+        self._cell_offset_py = self._cell_offset.tolist()
+        self._pose_offset_py = self._pose_offset.tolist()
+        self._nw_py = self.num_waypoints.tolist()
+        self._wp_offset_py = self._wp_offset.tolist()
+        self._dr_py, self._dc_py = _DR.tolist(), _DC.tolist()
 
     def _build_sprite_tables(self) -> None:
         """Sparse sprites (pixel lists) and per-view column depth maxima, for fast compositing.
@@ -311,44 +333,88 @@ class Engine:
         with np.errstate(invalid="ignore"):
             self._sp_near = np.where(self._sp_len > 0, np.where(masks, depths, np.inf).min(axis=1), np.inf).astype(np.float32)
         self._sp_nl = n_l
-        self._view_colmax = self._depth_table.max(axis=1)  # [V + 1, W]
+        # the occlusion cull's range maxima: _colmax[v, k, c] is the farthest static depth of view v in
+        # columns c .. c + 2**k - 1 (a sparse table), so the farthest depth over a sprite's columns
+        # (a contiguous run c0 .. c1) is the larger of two look-ups
+        level = self._depth_table.max(axis=1)  # [V + 1, W]
+        levels = [level]
+        while (1 << len(levels)) <= W:
+            half = 1 << (len(levels) - 1)
+            level = level.copy()
+            level[:, :W - half] = np.maximum(level[:, :W - half], level[:, half:])
+            levels.append(level)
+        self._colmax = np.ascontiguousarray(np.stack(levels, axis=1))  # [V + 1, levels, W]
+        cols = self._sp_cols
+        c0 = np.where(cols.any(axis=1), cols.argmax(axis=1), 0)
+        c1 = np.where(cols.any(axis=1), W - 1 - cols[:, ::-1].argmax(axis=1), 0)
+        k = np.floor(np.log2(c1 - c0 + 1)).astype(np.int64)
+        # flat offsets into one view's [levels, W] block of the two look-ups (an empty sprite has
+        # near = inf and is never kept, whatever they read)
+        self._sp_far_a = k * W + c0
+        self._sp_far_b = k * W + c1 - (1 << k) + 1
+        self._colmax_flat = self._colmax.reshape(-1)
+        self._colmax_stride = len(levels) * W
+        # _sprite_at[(h * span + d_r) * span + d_c + key0]: the sprite of a robot (d_r, d_c) nodes from a
+        # viewer heading h (|d_r|, |d_c| <= reach), or -1 when it is behind, out of reach or invisible
+        reach = sp.reach
+        span = 2 * reach + 1
+        d_r, d_c = np.meshgrid(np.arange(-reach, reach + 1), np.arange(-reach, reach + 1), indexing="ij")
+        table = np.full((4, span, span), -1, dtype=np.int32)
+        for h in range(4):
+            f = d_r * _DR[h] + d_c * _DC[h]
+            lat = d_r * _DR[(h + 1) & 3] + d_c * _DC[(h + 1) & 3]
+            inside = (f >= 0) & (f <= reach) & (np.abs(lat) <= reach)
+            fi, li = np.where(inside, f, 0), np.where(inside, lat + reach, 0)
+            table[h] = np.where(inside & np.asarray(sp.visible)[fi, li], fi * n_l + li, -1)
+        self._sprite_at = table.reshape(-1)
+        self._sprite_span = span
+        self._sprite_key0 = reach * span + reach
+        self._arange_n = np.arange(self.robots)[None, :]
 
     def _composite(self, out: dict[str, np.ndarray], vidx: np.ndarray, row: np.ndarray, sprite: np.ndarray) -> None:
         """Draw sprite ``sprite[p]`` onto output row ``row[p]`` (static view ``vidx[row[p]]``), depth-tested."""
-        cm = self._view_colmax[vidx[row]]  # [P, W]
-        far = np.where(self._sp_cols[sprite], cm, -np.inf).max(axis=1)
-        keep = far > self._sp_near[sprite]
+        base = vidx[row] * self._colmax_stride
+        far = np.maximum(self._colmax_flat[base + self._sp_far_a[sprite]], self._colmax_flat[base + self._sp_far_b[sprite]])
+        keep = far > self._sp_near[sprite]  # else wholly behind the static view: nothing to draw
         if not keep.any():
             return
         row, sprite = row[keep], sprite[keep]
         hw = self.height * self.width
         depth = out["depth"].reshape(-1)
         semantic = out["semantic"].reshape(-1)
-        # pairs sharing an output row are drawn in successive rounds so that every round's pixel
-        # indices are distinct (a plain fancy assignment is then exact)
-        order = np.argsort(row, kind="stable")
-        row, sprite = row[order], sprite[order]
-        first = np.r_[True, row[1:] != row[:-1]]
-        rank = np.arange(row.size) - np.maximum.accumulate(np.where(first, np.arange(row.size), 0))
-        for k in range(int(rank.max()) + 1):
-            m = rank == k
-            r_k, s_k = row[m], sprite[m]
-            lens = self._sp_len[s_k]
-            total = int(lens.sum())
-            if total == 0:
-                continue
-            ends = np.cumsum(lens)
-            elem = np.arange(total) - np.repeat(ends - lens - self._sp_start[s_k], lens)
-            target = np.repeat(r_k * hw, lens) + self._sp_pix[elem]
-            d = self._sp_dep[elem]
-            nearer = d < depth[target]
-            target = target[nearer]
-            depth[target] = d[nearer]
-            semantic[target] = ROBOT
+        # Every sprite pixel is ROBOT, so drawing the pairs one after the other (nearer than what is
+        # there, then written) leaves, per pixel, the least of the static depth and the sprites'
+        # depths, and ROBOT wherever a sprite is nearer than the static view: order-free, one pass.
+        lens = self._sp_len[sprite]
+        total = int(lens.sum())
+        if total == 0:
+            return
+        ends = np.cumsum(lens)
+        elem = np.arange(total) - np.repeat(ends - lens - self._sp_start[sprite], lens)
+        target = np.repeat(row * hw, lens) + self._sp_pix[elem]
+        d = self._sp_dep[elem]
+        nearer = d < depth[target]
+        target = target[nearer]
+        np.minimum.at(depth, target, d[nearer])
+        semantic[target] = ROBOT
+
+    @property
+    def kernel(self) -> str:
+        """Which kernel carries out the rules: ``"auto"``, ``"vector"`` or ``"scalar"`` (module docstring);
+        settable at any time, since both give the same results."""
+        return self._kernel
+
+    @kernel.setter
+    def kernel(self, value: str) -> None:
+        if value not in KERNELS:
+            raise ValueError(f"kernel must be one of {KERNELS}, got {value!r}")
+        self._kernel = value
+        self._scalar_step = value == "scalar" or (value == "auto" and self.num_robots <= SCALAR_MAX)
 
     @classmethod
     def from_split(cls, split: Any, slots: int, robots: int, step_limit: int | None = None,
-                   camera: Any = None, vocabulary: Any = None, sprites: Any = "default") -> Engine:
+                   camera: Any = None, vocabulary: Any = None, sprites: Any = "default",
+                   kernel: str = "auto") -> Engine:
         """An engine over every house and direction of ``split`` (houses and directions in split order).
 
         ``engine.house_index[name]`` / ``engine.direction_index[id]`` map names to indices.
@@ -358,7 +424,8 @@ class Engine:
         houses = list(split.houses.values())
         directions = list(split.directions.values())
         engine = cls(houses, directions, slots, robots, split.step_limit if step_limit is None else step_limit,
-                     encode=lambda d: vocab.encode(d.text, name=d.id), sprites=sprites, camera=camera)
+                     encode=lambda d: vocab.encode(d.text, name=d.id), sprites=sprites, camera=camera,
+                     kernel=kernel)
         engine.vocabulary = vocab
         return engine
 
@@ -492,6 +559,8 @@ class Engine:
         become inactive.
         """
         act = np.asarray(actions)
+        if self._scalar_step:
+            return self._step_scalar(act)
         live = np.nonzero(self.active)[0]
         reward = self._reward
         reward[:] = 0.0
@@ -598,6 +667,8 @@ class Engine:
             b = np.asarray(robots, dtype=np.int64).reshape(-1)
             full = False
         m = b.size
+        if self._kernel == "scalar" or (self._kernel == "auto" and m <= SCALAR_MAX):
+            return self._observe_scalar(b.tolist(), include_inactive, out)
         if out is None:
             out = {
                 "semantic": np.empty((m, self.height, self.width), dtype=np.uint8),
@@ -617,34 +688,201 @@ class Engine:
         instr[~has_dir] = 0
         if self.sprites is None or self.robots == 1:
             return out
-        # cheap visibility pre-test, as [viewer, other-robot-of-its-house] matrices: only pairs whose
-        # grid offset has a visible sprite reach the (pixel) compositing
+        # cheap visibility pre-test, as [viewer, other-robot-of-its-house] matrices: the sprite of each
+        # pair's grid offset, seen from the viewer's heading, by one table look-up (-1: out of reach or
+        # invisible); only pairs with a sprite reach the (pixel) compositing
         n = self.robots
-        if full:
+        pose32 = self.pose.astype(np.int32)  # the pre-test's arithmetic at half the bytes
+        if full:  # every robot: its house-mates by a reshape, [K, viewer, other] -> [B, n]
             others = self._others
-            vpose = self.pose
+            vpose = pose32
+            house = pose32.reshape(self.slots, n, 3)
+            d_r = (house[:, None, :, 0] - house[:, :, None, 0]).reshape(-1, n)
+            d_c = (house[:, None, :, 1] - house[:, :, None, 1]).reshape(-1, n)
         else:
-            others = (self._slot_of[b] * n)[:, None] + np.arange(n)[None, :]
-            vpose = self.pose[b]
-        opose = self.pose[others]  # [m, n, 3]
-        h = vpose[:, 2]
-        d_r = opose[:, :, 0] - vpose[:, 0:1]
-        d_c = opose[:, :, 1] - vpose[:, 1:2]
-        f = d_r * _DR[h][:, None] + d_c * _DC[h][:, None]
-        r1 = (h + 1) & 3
-        lat = d_r * _DR[r1][:, None] + d_c * _DC[r1][:, None]
-        reach = self.sprites.reach
-        ok = self.active[others] & seen[:, None] & (others != b[:, None])
-        ok &= (f >= 0) & (f <= reach) & (lat <= reach) & (lat >= -reach)
+            others = (self._slot_of[b] * n)[:, None] + self._arange_n
+            vpose = pose32[b]
+            opose = pose32[others]  # [m, n, 3]
+            d_r = opose[:, :, 0] - vpose[:, 0:1]
+            d_c = opose[:, :, 1] - vpose[:, 1:2]
+        span = self._sprite_span
+        near = (np.abs(d_r) <= self.sprites.reach) & (np.abs(d_c) <= self.sprites.reach)
+        key = (vpose[:, 2:3] * span + d_r) * span + d_c + self._sprite_key0
+        sprite = self._sprite_at[np.where(near, key, 0)]
+        ok = near & (sprite >= 0) & self.active[others] & seen[:, None] & (others != b[:, None])
         row, col = np.nonzero(ok)
         if row.size == 0:
             return out
-        f, lat = f[row, col], lat[row, col]
-        vis = self.sprites.visible[f, lat + reach]
-        row, f, lat = row[vis], f[vis], lat[vis]
-        if row.size == 0:
+        self._composite(out, vidx, row, sprite[row, col].astype(np.int64))
+        return out
+
+    # ------------------------------------------------------------------------------- scalar kernel
+    def _step_scalar(self, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`step` in plain Python, robot by robot (the rules of the module docstring; the same
+        results as the vectorised kernel, bit for bit)."""
+        B = self.num_robots
+        reward = np.zeros(B, dtype=np.float64)
+        term = np.zeros(B, dtype=bool)
+        trunc = np.zeros(B, dtype=bool)
+        live = [b for b, on in enumerate(self.active.tolist()) if on]
+        if not live:
+            return reward, term, trunc
+        acts = act.tolist()
+        pose = self.pose.tolist()
+        fwd = []
+        for b in live:  # rule 1: turns
+            a = acts[b]
+            if a == FORWARD:
+                fwd.append(b)
+            else:
+                pose[b][2] = (pose[b][2] + (a - 1)) & 3
+        if fwd:
+            self._move_scalar(fwd, pose)
+        cols, wp_offset, wp_flat, nw_of = self._cols_py, self._wp_offset_py, self._wp_flat, self._nw_py
+        slot_house = self.slot_house.tolist()
+        steps_all, direction, next_wp = self.steps, self.direction, self.next_waypoint
+        ended = []
+        for b in live:  # rules 3 and 4: waypoints, rewards, the episode's end
+            r, c, h = pose[b]
+            self.pose[b] = (r, c, h)
+            steps = int(steps_all[b]) + 1
+            steps_all[b] = steps
+            self.path[b, steps] = (r, c, h)
+            cell = r * cols[slot_house[b // self.robots]] + c
+            d = int(direction[b])
+            nw = nw_of[d]
+            j = int(next_wp[b])
+            paid = 0.0
+            while j < nw and wp_flat[wp_offset[d][j] + cell]:
+                paid += FINAL_REWARD if j + 1 >= nw else INTERMEDIATE_REWARD
+                self.reached[b, j] = steps
+                j += 1
+            next_wp[b] = j
+            reward[b] = paid
+            self.ret[b] += paid
+            if j >= nw:
+                term[b] = self.terminated[b] = True
+                ended.append(b)
+            elif steps >= self.step_limit:
+                trunc[b] = self.truncated[b] = True
+                ended.append(b)
+        for b in ended:
+            r, c, _ = pose[b]
+            self._occ[(b // self.robots) * self._max_cells + r * cols[slot_house[b // self.robots]] + c] = -1
+            self.active[b] = False
+        return reward, term, trunc
+
+    def _move_scalar(self, fwd: list[int], pose: list[list[int]]) -> None:
+        """:meth:`_move` robot by robot on ``pose`` (Python lists, updated in place; rule 2)."""
+        n, max_cells = self.robots, self._max_cells
+        cols, pose_offset = self._cols_py, self._pose_offset_py
+        slot_house = self.slot_house.tolist()
+        blocked, occ, bumps = self._blocked, self._occ, self.bumps
+        movers, source, target, claims = [], [], [], {}
+        for b in fwd:
+            r, c, h = pose[b]
+            house = slot_house[b // n]
+            if blocked[pose_offset[house] + (r * cols[house] + c) * 4 + h]:
+                bumps[b] += 1
+                continue
+            base = (b // n) * max_cells
+            key = base + (r + self._dr_py[h]) * cols[house] + c + self._dc_py[h]
+            movers.append(b)
+            source.append(base + r * cols[house] + c)
+            target.append(key)
+            claims[key] = claims.get(key, 0) + 1
+        if not movers:
+            return
+        holder = [int(occ[key]) for key in target]
+        sole = [claims[key] == 1 for key in target]
+        # least fixed point: a move into a held node succeeds once its holder's move has
+        ok = [s and h < 0 for s, h in zip(sole, holder)]
+        moved: set[int] = set()
+        while True:
+            moved.update(b for b, go in zip(movers, ok) if go)
+            new_ok = [s and (h < 0 or h in moved) for s, h in zip(sole, holder)]
+            if new_ok == ok:
+                break
+            ok = new_ok
+        for b, go, key in zip(movers, ok, source):
+            if go:
+                occ[key] = -1
+            else:
+                bumps[b] += 1
+        for b, go, key in zip(movers, ok, target):
+            if go:
+                h = pose[b][2]
+                pose[b][0] += self._dr_py[h]
+                pose[b][1] += self._dc_py[h]
+                occ[key] = b
+
+    def _observe_scalar(self, robots: list[int], include_inactive: bool,
+                        out: dict[str, np.ndarray] | None) -> dict[str, np.ndarray]:
+        """:meth:`observe` of a few robots, one by one (the same arrays as the vectorised kernel)."""
+        m = len(robots)
+        if out is None:
+            out = {
+                "semantic": np.empty((m, self.height, self.width), dtype=np.uint8),
+                "depth": np.empty((m, self.height, self.width), dtype=np.float32),
+                "instruction": np.empty((m, self.max_tokens), dtype=np.int64),
+            }
+        semantic, depth, instruction = out["semantic"], out["depth"], out["instruction"]
+        n = self.robots
+        cols, pose_offset = self._cols_py, self._pose_offset_py
+        views, seen = [], []
+        for i, b in enumerate(robots):
+            d = int(self.direction[b])
+            on = d >= 0 if include_inactive else bool(self.active[b])
+            v = self.blank_view
+            r = c = h = 0
+            if on:
+                r, c, h = self.pose[b].tolist()
+                house = int(self.slot_house[b // n])
+                v = int(self._view_of_pose[pose_offset[house] + (r * cols[house] + c) * 4 + h])
+            semantic[i] = self._semantic_table[v]
+            depth[i] = self._depth_table[v]
+            if on and d >= 0:
+                instruction[i] = self._tokens[d]
+            else:
+                instruction[i] = 0
+            views.append(v)
+            seen.append((on, r, c, h))
+        if self.sprites is None or n == 1:
             return out
-        self._composite(out, vidx, row, f * self._sp_nl + lat + reach)
+        active = self.active
+        reach = self.sprites.reach
+        visible = self.sprites.visible
+        hw = self.height * self.width
+        flat_depth, flat_semantic = depth.reshape(-1), semantic.reshape(-1)
+        for i, b in enumerate(robots):
+            on, r, c, h = seen[i]
+            if not on:
+                continue
+            r1 = (h + 1) & 3
+            first = (b // n) * n
+            for o in range(first, first + n):  # the others of its house, in slot order (as the vectorised kernel draws)
+                if o == b or not active[o]:
+                    continue
+                orow, ocol, _ = self.pose[o].tolist()
+                d_r, d_c = orow - r, ocol - c
+                f = d_r * self._dr_py[h] + d_c * self._dc_py[h]
+                lat = d_r * self._dr_py[r1] + d_c * self._dc_py[r1]
+                if not (0 <= f <= reach and -reach <= lat <= reach) or not visible[f, lat + reach]:
+                    continue
+                sprite = f * self._sp_nl + lat + reach
+                base = views[i] * self._colmax_stride
+                far = max(self._colmax_flat[base + self._sp_far_a[sprite]], self._colmax_flat[base + self._sp_far_b[sprite]])
+                if not far > self._sp_near[sprite]:
+                    continue
+                start, length = int(self._sp_start[sprite]), int(self._sp_len[sprite])
+                if length == 0:
+                    continue
+                target = i * hw + self._sp_pix[start:start + length]
+                d = self._sp_dep[start:start + length]
+                nearer = d < flat_depth[target]
+                target = target[nearer]
+                flat_depth[target] = d[nearer]
+                flat_semantic[target] = ROBOT
         return out
 
     # ------------------------------------------------------------------------------- records

@@ -1,0 +1,64 @@
+"""The two kernels of the engine (``envs.faces.engine``: vectorised and scalar) agree bit for bit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from envs.faces.engine import Engine
+from envs.language import Vocabulary
+from envs.world.catalog import ROBOT
+
+from helpers import fixture_split
+
+
+
+def _state(e: Engine) -> dict[str, np.ndarray]:
+    return {name: getattr(e, name).copy() for name in
+            ("active", "pose", "steps", "bumps", "ret", "terminated", "truncated", "reached", "path",
+             "next_waypoint", "_occ")}
+
+
+@pytest.mark.parametrize("slots, robots", [(1, 1), (1, 4), (3, 4), (2, 6)])
+def test_the_scalar_and_vectorised_kernels_agree_bit_for_bit(slots, robots):
+    """The same actions give the same states, rewards, flags and views under both kernels, crowded
+    (4 or 6 robots in the 17-node fixture house: swaps, chains, contested nodes, finished robots)."""
+    split = fixture_split(step_limit=9)
+    vocab = Vocabulary.from_corpus(d.text for d in split.directions.values())
+    engines = [Engine.from_split(split, slots, robots, vocabulary=vocab, kernel=k) for k in ("vector", "scalar")]
+    rng = np.random.default_rng(slots * 10 + robots)
+    free = [tuple(int(x) for x in n) for n in np.argwhere(engines[0].houses[0].walkable)]
+    directions = len(engines[0].directions)
+    crowded = bumps = paid = 0
+    for t in range(600):
+        idle = np.nonzero(~engines[0].active)[0]
+        if idle.size and t % 3 == 0:  # restart idle robots on free nodes
+            held = {tuple(int(x) for x in engines[0].pose[b, :2]) + (b // robots,) for b in np.nonzero(engines[0].active)[0]}
+            starts, robots_now = [], []
+            for b in idle:
+                options = [n for n in free if n + (b // robots,) not in held]
+                node = options[int(rng.integers(len(options)))]
+                held.add(node + (b // robots,))
+                starts.append((*node, int(rng.integers(4))))
+                robots_now.append(b)
+            d = rng.integers(directions, size=len(robots_now))
+            for e in engines:
+                e.start(np.asarray(robots_now), d, np.asarray(starts), np.arange(len(robots_now)))
+        actions = rng.choice(3, size=slots * robots, p=[0.2, 0.6, 0.2])
+        before = engines[0].bumps.copy()
+        out = [e.step(actions) for e in engines]
+        paid += int((out[0][0] > 0).sum())
+        bumps += int((engines[0].bumps > before).sum())
+        for a, b in zip(out[0], out[1]):
+            assert a.dtype == b.dtype and np.array_equal(a, b), t
+        states = [_state(e) for e in engines]
+        for name in states[0]:
+            assert np.array_equal(states[0][name], states[1][name]), (t, name)
+        for include_inactive in (False, True):
+            views = [e.observe(include_inactive=include_inactive) for e in engines]
+            for key in views[0]:
+                assert views[0][key].dtype == views[1][key].dtype and np.array_equal(views[0][key], views[1][key]), (t, key)
+        crowded += int((views[0]["semantic"] == ROBOT).any())
+    if robots > 1:
+        assert crowded > 100  # robots were in view often
+    assert bumps > 50 and paid > 10  # moves were refused, waypoints reached
