@@ -42,6 +42,15 @@ def test_sb3_ppo_recipe_trains(face):
         assert model.env.num_envs == 2 * 3
 
 
+def test_cleanrl_style_loop_trains_on_the_batched_env():
+    """examples/cleanrl_ppo_batched.py: rollouts across episode ends and idle slots, finite losses, and
+    its counts of robot-steps and ended episodes are the env's."""
+    result = example("cleanrl_ppo_batched").main(["--split", "gen-steps1-v0", "--houses", "2", "--updates", "4",
+                                                  "--rollout", "64"])
+    assert result["robot_steps"] == 4 * 64 * 2 * 3 and result["episodes"] >= 1
+    assert np.isfinite(result["last_loss"]) and 0.0 <= result["mean_return"] <= 1.0
+
+
 def test_sb3_vec_env_keeps_sb3s_conventions():
     pytest.importorskip("stable_baselines3")
     import envs
