@@ -45,6 +45,7 @@ from agents.base import episode_seed
 from agents.imitation import IL_AGENTS, ILConfig, RecurrentAgent, RecurrentFollowNet, describe, save_il_checkpoint
 from agents.imitation_data import Episodes, collect, collect_sharded, training_stream
 from agents.runs import Logger, ResumeRefused, dataclass_parser, progress_bar, restore_rng, rng_state
+from envs.faces.engine import LEFT, RIGHT
 
 STATE_FORMAT = "follownet-imitate-state-v1"
 #: Held-out splits of the curve (their first ``--eval-episodes`` episodes each).
@@ -69,6 +70,8 @@ class Args:
         "help": "times the stream is played by the oracle (the later ones with --noise)"})
     noise: float = field(default=0.1, metadata={"help": "chance of a random action in passes after the first"})
     dagger_rounds: int = field(default=0, metadata={"help": "DAgger rounds (learner drives, oracle labels) after BC"})
+    mirror: float = field(default=0.0, metadata={
+        "help": "chance that a batch's episode is seen mirrored: views flipped, left and right swapped in words and actions"})
     frames: int = field(default=4_000_000, metadata={"help": "frames (robot-steps) to train on, repeats included"})
     batch_episodes: int = field(default=48, metadata={"help": "episodes per update"})
     learning_rate: float = field(default=1e-3, metadata={"help": "Adam learning rate"})
@@ -111,6 +114,8 @@ class Args:
             raise ValueError(f"--phrasing must be v1 or wide, got {self.phrasing!r}")
         if not 0.0 <= self.noise <= 1.0:
             raise ValueError(f"--noise must be in [0, 1], got {self.noise}")
+        if not 0.0 <= self.mirror <= 1.0:
+            raise ValueError(f"--mirror must be in [0, 1], got {self.mirror}")
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
@@ -125,7 +130,7 @@ DATA_ARGS = ("seed", "new_houses", "per_new_house", "per_train_house", "per_pape
 #: The options a resumed run must share with the saved one (the others may change: logging, threads).
 FIXED = ("agent", "seed", "new_houses", "per_new_house", "per_train_house", "per_paper_house", "paper_repeats",
          "phrasing", "passes", "noise", "workers",
-         "dagger_rounds", "batch_episodes", "learning_rate", "max_grad_norm", "memory")
+         "dagger_rounds", "batch_episodes", "learning_rate", "max_grad_norm", "memory", "mirror")
 
 
 # ------------------------------------------------------------------------------------------- data
@@ -230,23 +235,48 @@ class Batches:
         self.queue = [q.numpy().astype(np.int64) for q in state["queue"]]
 
 
-def batch_tensors(data: Episodes, episodes: np.ndarray) -> dict[str, torch.Tensor]:
+def batch_tensors(data: Episodes, episodes: np.ndarray, mirrored: np.ndarray | None = None,
+                  swap_tokens: tuple[int, int] | None = None) -> dict[str, torch.Tensor]:
     """The padded tensors of ``episodes``: views' frame indices and masks [E, T], labels, previous
-    actions (0 none, 1 + action), bumps, token rows."""
+    actions (0 none, 1 + action), bumps, token rows.
+
+    ``mirrored`` (bool [E]): those episodes as in the mirror image of their house, which is a house
+    too, with the same camera (its pixel columns are symmetric): every view flipped left to right,
+    the oracle's and the previous actions' turns swapped, and the direction's ``swap_tokens`` (the
+    ids of "left" and "right") swapped, so that it stays true of the mirrored route.
+    """
     lengths = data.length[episodes]
     T = int(lengths.max())
     steps = np.arange(T)
     valid = steps[None, :] < lengths[:, None]
     frame = np.where(valid, data.start[episodes][:, None] + steps[None, :], 0)
     flat = frame[valid]
+    semantic, depth = data.semantic[flat], data.depth[flat].astype(np.float32)
+    label = np.where(valid, data.label[frame], 0).astype(np.int64)
+    prev = np.where(valid, data.prev[frame] + 1, 0).astype(np.int64)
+    tokens = data.tokens[episodes]
+    if mirrored is not None and mirrored.any():
+        if swap_tokens is None:
+            raise ValueError("batch_tensors: mirrored episodes need swap_tokens (the ids of 'left' and 'right')")
+        rows = np.broadcast_to(mirrored[:, None], valid.shape)[valid]  # frames of mirrored episodes
+        semantic[rows] = semantic[rows, :, ::-1]
+        depth[rows] = depth[rows, :, ::-1]
+        for table, offset in ((label, 0), (prev, 1)):  # prev is 1 + action (0: none)
+            part = table[mirrored]
+            table[mirrored] = np.where(part == LEFT + offset, RIGHT + offset,
+                                       np.where(part == RIGHT + offset, LEFT + offset, part))
+        left, right = swap_tokens
+        part = tokens[mirrored]
+        tokens = tokens.copy()
+        tokens[mirrored] = np.where(part == left, right, np.where(part == right, left, part))
     return {
-        "semantic": torch.from_numpy(data.semantic[flat]),
-        "depth": torch.from_numpy(data.depth[flat].astype(np.float32)),
+        "semantic": torch.from_numpy(np.ascontiguousarray(semantic)),
+        "depth": torch.from_numpy(np.ascontiguousarray(depth)),
         "valid": torch.from_numpy(valid),
-        "label": torch.from_numpy(np.where(valid, data.label[frame], 0).astype(np.int64)),
-        "prev": torch.from_numpy(np.where(valid, data.prev[frame] + 1, 0).astype(np.int64)),
+        "label": torch.from_numpy(label),
+        "prev": torch.from_numpy(prev),
         "bump": torch.from_numpy(np.where(valid, data.bump[frame], False).astype(np.float32)),
-        "tokens": torch.from_numpy(data.tokens[episodes]),
+        "tokens": torch.from_numpy(tokens),
     }
 
 
@@ -386,6 +416,7 @@ def train(args: Args, stop_at: int | None = None, splits: list[Any] | None = Non
         batches.lengths = data.length
     logger = Logger(out, int(state["csv_bytes"]) if state is not None else None, args.tensorboard)
     vocabulary = list(load_vocabulary().tokens)
+    swap_tokens = (vocabulary.index("left"), vocabulary.index("right"))
     total = args.frames if stop_at is None else min(args.frames, stop_at)
     share = args.frames // (args.dagger_rounds + 1)
     bar = progress_bar(args.progress, total=args.frames, initial=frames, desc=f"{args.agent} s{args.seed}",
@@ -434,7 +465,8 @@ def train(args: Args, stop_at: int | None = None, splits: list[Any] | None = Non
             logger.log(frames, updates, {"charts/dagger_round": dagger_done, "charts/dagger_beta": beta,
                                          "charts/episodes": len(data)})
         episodes = batches.next(rng)
-        batch = batch_tensors(data, episodes)
+        mirrored = rng.random(episodes.size) < args.mirror if args.mirror else None  # no draw by default
+        batch = batch_tensors(data, episodes, mirrored, swap_tokens)
         loss, accuracy = bc_update(model, optimizer, batch, args.max_grad_norm)
         n = int(batch["valid"].sum())
         frames += n

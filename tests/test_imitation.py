@@ -476,3 +476,76 @@ def test_the_trainer_with_workers_collects_and_runs_dagger_in_worker_processes(t
         _args(tmp_path, ray="auto")
     with pytest.raises(ResumeRefused, match="--workers"):  # the data depend on the shards
         train(_args(tmp_path / "w", workers=3, dagger_rounds=1, frames=800), splits=splits)
+
+
+# -- mirrored episodes (--mirror) ------------------------------------------------------------------
+def _mirror_house(house):
+    """The house seen in a mirror: column c becomes C - 1 - c (x becomes C - x)."""
+    from envs.world.house import House
+
+    d = house.to_dict()
+    C = house.grid_shape[1]
+    assert not d["walls"]  # the generated houses below have none (their format need not be mirrored here)
+    d["name"] += "-mirror"
+    d["room_map"] = [row[::-1] for row in d["room_map"]]
+    d["doors"] = [{**door, "cells": [[r, C - 1 - c] for r, c in door["cells"]]} for door in d["doors"]]
+    d["furniture"] = [{**f, "footprint": [C - f["footprint"][2], f["footprint"][1], C - f["footprint"][0],
+                                          f["footprint"][3]]} for f in d["furniture"]]
+    return House.from_dict(d)
+
+
+def test_a_flipped_view_is_the_view_in_the_mirrored_house():
+    """What --mirror relies on: the camera's pixel columns are symmetric, so the view from (r, c, h)
+    flipped left to right is the view from (r, C - 1 - c, -h) in the mirrored house (up to the
+    raycaster's ties on a few edge pixels)."""
+    from envs.world.generate import generate_house
+
+    house = generate_house(np.random.default_rng(3), rows=10, cols=12, name="mirror-test")
+    mirrored = _mirror_house(house)
+    a, b = view_table(house), view_table(mirrored)
+    R, C = house.grid_shape
+    r, c = np.nonzero(house.walkable)
+    for h in range(4):
+        flipped_s, flipped_d = a.semantic[r, c, h][:, :, ::-1], a.depth[r, c, h][:, :, ::-1]
+        seen_s, seen_d = b.semantic[r, C - 1 - c, (-h) % 4], b.depth[r, C - 1 - c, (-h) % 4]
+        assert (flipped_s == seen_s).mean() > 0.9999
+        assert (np.abs(flipped_d - seen_d) < 1e-4).mean() > 0.9999
+
+
+def test_batch_tensors_mirrors_the_chosen_episodes_only():
+    split = fixture_split(step_limit=30)
+    data = collect(split, houses=2, seed=0, noise=0.3)
+    vocabulary = list(load_vocabulary().tokens)
+    swap = (vocabulary.index("left"), vocabulary.index("right"))
+    episodes = np.arange(len(data))
+    mirrored = np.zeros(len(data), dtype=bool)
+    mirrored[::2] = True
+    data.tokens[0, :2] = swap  # make sure a mirrored direction holds both words
+    plain = batch_tensors(data, episodes)
+    seen = batch_tensors(data, episodes, mirrored, swap)
+    rows = np.broadcast_to(mirrored[:, None], plain["valid"].shape)[plain["valid"].numpy()]
+    assert torch.equal(seen["semantic"][~rows], plain["semantic"][~rows])
+    assert torch.equal(seen["semantic"][rows], plain["semantic"][rows].flip(-1))
+    assert torch.equal(seen["depth"][rows], plain["depth"][rows].flip(-1))
+    swapped = torch.tensor([2, 1, 0])
+    assert torch.equal(seen["label"][~mirrored], plain["label"][~mirrored])
+    valid = plain["valid"][mirrored]
+    assert torch.equal(seen["label"][mirrored][valid], swapped[plain["label"][mirrored][valid]])
+    prev = torch.tensor([0, 3, 2, 1])  # 0: none, 1 + action
+    assert torch.equal(seen["prev"][mirrored], prev[plain["prev"][mirrored]])
+    assert seen["tokens"][0, :2].tolist() == [swap[1], swap[0]] and torch.equal(seen["tokens"][1], plain["tokens"][1])
+    assert (plain["label"][mirrored][valid] != 1).any()  # turns were there to swap
+    assert torch.equal(seen["bump"], plain["bump"]) and torch.equal(seen["valid"], plain["valid"])
+    with pytest.raises(ValueError, match="swap_tokens"):
+        batch_tensors(data, episodes, mirrored)
+
+
+def test_mirror_is_checked_and_changes_what_is_learnt(tmp_path):
+    with pytest.raises(ValueError, match="--mirror must be in"):
+        _args(tmp_path, mirror=1.5)
+    splits = [fixture_split(step_limit=30)]
+    a = train(_args(tmp_path / "a", frames=400), splits=splits)
+    b = train(_args(tmp_path / "b", frames=400, mirror=0.5), splits=splits)
+    assert a["frames"] > 0 and b["frames"] > 0
+    wa, wb = (load_il_checkpoint(tmp_path / d / "model.pt")[0].state_dict() for d in "ab")
+    assert any(not torch.equal(wa[k], wb[k]) for k in wa)  # mirrored batches changed what was learnt
