@@ -2,6 +2,7 @@
 
     python -m agents.imitate --agent follownet-il --seed 0
     python -m agents.imitate --agent no-attention-il --seed 0 --frames 1000000
+    python -m agents.imitate --agent follownet-il --seeds 0 1 2 --ray auto    # one run per seed on a cluster
 
 One file, top to bottom: arguments, data, the update, evaluation, checkpoints, the loop.
 
@@ -118,10 +119,57 @@ class Args:
             raise ValueError(f"--mirror must be in [0, 1], got {self.mirror}")
 
 
-def parse_args(argv: list[str] | None = None) -> Args:
-    """An argparse parser built from :class:`Args` (help from each field's metadata)."""
+def _parser() -> Any:
     parser = dataclass_parser(Args, "python -m agents.imitate", __doc__.split("\n\n")[0])
-    return Args(**vars(parser.parse_args(argv)))
+    parser.add_argument("--seeds", type=int, nargs="+", default=None, metavar="SEED",
+                        help="train one run per seed (instead of --seed), each in its own --out (default "
+                             "runs/<agent>-s<seed>; a given --out must hold {seed}) and resumable from it, one after "
+                             "the other here, in --jobs local processes, or each as a task on --ray")
+    parser.add_argument("--jobs", type=int, default=None,
+                        help="with --seeds: the runs in this many local processes at once (default 1)")
+    return parser
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    """One run's :class:`Args` from the command line (an argparse parser built from its fields, help from
+    each field's metadata); ``--seeds`` is :func:`parse_runs`'s."""
+    runs, _, _ = parse_runs(argv)
+    if len(runs) != 1:
+        raise ValueError("parse_args: --seeds gives several runs; use parse_runs")
+    return runs[0]
+
+
+def parse_runs(argv: list[str] | None = None) -> tuple[list[Args], int, str]:
+    """``(runs, jobs, ray)``: one :class:`Args` per ``--seeds`` seed (or the one run), how many local
+    processes play them, and the Ray address that places them ("" for none). ``ValueError`` for options
+    that do not go together."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    options = vars(_parser().parse_args(argv))
+    seeds, jobs = options.pop("seeds"), options.pop("jobs")
+    if seeds is None:
+        if jobs is not None:
+            raise ValueError("--jobs needs --seeds (it says how many of the seeds' runs play at once)")
+        return [Args(**options)], 1, ""
+    if any(a == "--seed" or a.startswith("--seed=") for a in argv):
+        raise ValueError("give --seed or --seeds, not both")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"--seeds repeat: {seeds}")
+    jobs = 1 if jobs is None else jobs
+    if jobs < 1:
+        raise ValueError(f"--jobs must be positive, got {jobs}")
+    del options["seed"]
+    template = options.pop("out")
+    if template and "{seed}" not in template:
+        raise ValueError(f"--out {template!r} would hold every seed's run: put {{seed}} in it (runs/il-s{{seed}})")
+    placement = options["ray"]
+    if placement and jobs != 1:
+        raise ValueError("give --jobs or --ray, not both: --ray places the seeds' runs on the cluster")
+    if not options["workers"]:
+        options["ray"] = ""  # --ray places the runs; with --workers it also takes each run's collection shards
+    progress = options.pop("progress") and jobs == 1 and not placement  # one bar per process would interleave
+    runs = [Args(**options, seed=seed, out=template.format(seed=seed) if template else "", progress=progress)
+            for seed in seeds]
+    return runs, jobs, placement
 
 
 #: The options the oracle data depends on (its cache file's digest).
@@ -494,18 +542,42 @@ def train(args: Args, stop_at: int | None = None, splits: list[Any] | None = Non
             "episodes": len(data), "unique_frames": data.frames}
 
 
+def train_runs(runs: list[Args], jobs: int = 1, ray: str = "", splits: list[Any] | None = None) -> list[dict[str, Any]]:
+    """:func:`train` of every run, one after the other, in ``jobs`` local processes or each as a Ray task
+    (``ray`` an address, asking for the run's ``--threads`` CPUs); each writes its own ``--out`` only, so
+    each is what it would be alone, and the same command resumes each from its folder (on a cluster,
+    put ``--out`` on a file system every node sees). The first run to fail stops the rest
+    (:func:`agents.grid.run_grid`)."""
+    from agents.grid import run_grid
+
+    tasks = [(_train_run, (args, splits)) for args in runs]
+    return run_grid(tasks, jobs=jobs, ray=ray or None, cpus=max(args.threads for args in runs))
+
+
+def _train_run(args: Args, splits: list[Any] | None) -> dict[str, Any]:
+    return {**train(args, splits=splits), "out": args.out, "seed": args.seed, "agent": args.agent}
+
+
 def main(argv: list[str] | None = None) -> int:
     """CLI entry point: ``python -m agents.imitate --help``. Bad options print one ``error:`` line, exit 2."""
+    from agents.grid import GridWorkerDied, RayUnavailableError
+
     try:
-        args = parse_args(argv)
-        saved_state(args)  # refused before anything is built or written
+        runs, jobs, placement = parse_runs(argv)
+        for args in runs:
+            saved_state(args)  # refused before anything is built or written
     except ValueError as error:
         print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
         return 2
-    result = train(args)
-    print(f"trained {args.agent} s{args.seed} on {result['frames']} frames ({result['updates']} updates, "
-          f"{result['episodes']} episodes of {result['unique_frames']} frames) in {result['wall_time'] / 60:.1f} min; "
-          f"model at {Path(args.out) / 'model.pt'}")
+    try:
+        results = train_runs(runs, jobs, placement) if len(runs) > 1 or placement else [_train_run(runs[0], None)]
+    except (GridWorkerDied, RayUnavailableError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    for result in results:
+        print(f"trained {result['agent']} s{result['seed']} on {result['frames']} frames ({result['updates']} updates, "
+              f"{result['episodes']} episodes of {result['unique_frames']} frames) in {result['wall_time'] / 60:.1f} min; "
+              f"model at {Path(result['out']) / 'model.pt'}")
     return 0
 
 

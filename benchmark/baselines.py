@@ -105,13 +105,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as error:  # a bad --jobs, an unknown split, an agent spec that does not load
         print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
         return 2
-    from benchmark.grid import RayUnavailableError
+    from benchmark.grid import GridWorkerDied, RayUnavailableError
 
     try:
         rows = _play(args.results, args.agents, splits, args.seed, args.progress, args.jobs, args.ray)
     except RayUnavailableError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    except GridWorkerDied as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
     for agent, split, s, seconds in rows:
         print(summary_row(split, agent, s, seconds), flush=True)
     return 0

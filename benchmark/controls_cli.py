@@ -13,7 +13,7 @@ from agents.base import REFERENCE_AGENTS
 from benchmark.controls import CONTROL_SPLITS, LANGUAGE_CONTROLS, check_control
 from benchmark.evaluate import summary_row
 from benchmark.experiments import DEFAULT
-from benchmark.grid import RayUnavailableError, add_grid_arguments
+from benchmark.grid import GridWorkerDied, RayUnavailableError, add_grid_arguments
 from benchmark.reference import run_reference
 
 
@@ -66,6 +66,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RayUnavailableError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    except GridWorkerDied as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
     return 0
 
 

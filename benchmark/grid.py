@@ -6,9 +6,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from agents.grid import RayUnavailableError, run_grid
+from agents.grid import GridWorkerDied, RayUnavailableError, run_grid
 
-__all__ = ["RayUnavailableError", "add_grid_arguments", "check_jobs", "run_grid"]
+__all__ = ["GridWorkerDied", "RayUnavailableError", "add_grid_arguments", "check_jobs", "run_grid"]
 
 
 def check_jobs(jobs: Any) -> int:

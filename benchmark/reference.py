@@ -185,7 +185,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         message = error.args[0] if isinstance(error, KeyError) and error.args else error
         print(f"error: {message}", file=sys.stderr)
         return 1
-    from benchmark.grid import RayUnavailableError
+    from benchmark.grid import GridWorkerDied, RayUnavailableError
 
     try:
         for agent, seed, split, summary, seconds in rows:
@@ -193,6 +193,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RayUnavailableError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    except GridWorkerDied as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
     return 0
 
 

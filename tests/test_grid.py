@@ -96,3 +96,66 @@ def test_the_trainers_collection_as_ray_tasks_equals_local_processes(local_ray):
     local, remote = collect_sharded(split, 2, seed=4), collect_sharded(split, 2, seed=4, ray="auto")
     for key in ("semantic", "depth", "label", "prev", "bump", "start", "length", "episode_id"):
         assert (getattr(local, key) == getattr(remote, key)).all(), key
+
+
+def die(x: int) -> int:
+    """A task whose process dies under it (as if killed) when x == 2."""
+    import os
+    import time
+
+    if x == 2:
+        os._exit(3)
+    time.sleep(0.2)
+    return x
+
+
+def test_a_worker_that_dies_stops_a_local_grid_with_one_line():
+    from benchmark.grid import GridWorkerDied
+
+    with pytest.raises(GridWorkerDied, match=r"a worker process died \(killed or out of memory\?\) with tasks "
+                                             r"[1-4, ]+ of 4 unfinished, the first die\([0-3]\); the grid stopped") as info:
+        run_grid([(die, (i,)) for i in range(4)], jobs=2)
+    assert "\n" not in str(info.value)
+
+
+def test_a_ray_worker_that_dies_stops_the_grid_with_one_line(local_ray):
+    import os
+
+    from benchmark.grid import GridWorkerDied
+
+    with pytest.raises(GridWorkerDied, match=r"the Ray worker running task 2 of 3, _exit\(3\), died \(WorkerCrashedError\); the grid stopped") as info:
+        run_grid([(pow, (2, 2)), (os._exit, (3,)), (pow, (3, 2))], ray="auto")
+    assert "\n" not in str(info.value)
+
+
+def test_the_cli_prints_one_line_when_a_grid_worker_dies(monkeypatch, capsys):
+    import benchmark.baselines as baselines
+    from benchmark.grid import GridWorkerDied
+
+    def dead(*args, **kwargs):
+        raise GridWorkerDied("a worker process died while running task 1 of 2, _play_one(...)")
+
+    monkeypatch.setattr(baselines, "_play", dead)
+    assert baselines.main(["--agents", "random", "--splits", "gen-steps1-v0", "--jobs", "2"]) == 1
+    assert capsys.readouterr().err == "error: a worker process died while running task 1 of 2, _play_one(...)\n"
+
+
+def test_runs_of_several_seeds_as_ray_tasks_are_what_each_makes_alone(tmp_path, local_ray):
+    import torch
+
+    from agents.imitate import Args, train, train_runs
+    from agents.imitation import load_il_checkpoint
+    from helpers import fixture_split
+
+    splits = [fixture_split(step_limit=30)]
+
+    def args(name: str, seed: int) -> Args:
+        return Args(seed=seed, frames=300, batch_episodes=3, checkpoint_every=400, log_every=300, eval_every=0,
+                    noise=0.3, progress=False, tensorboard=False, out=str(tmp_path / f"{name}-{seed}"))
+
+    alone = [train(args("alone", seed), splits=splits) for seed in (1, 2)]
+    remote = train_runs([args("ray", seed) for seed in (1, 2)], ray="auto", splits=splits)
+    assert [r["frames"] for r in remote] == [a["frames"] for a in alone]
+    for seed in (1, 2):
+        a, b = (load_il_checkpoint(tmp_path / f"{kind}-{seed}" / "model.pt")[0].state_dict() for kind in ("alone", "ray"))
+        assert all(torch.equal(a[k], b[k]) for k in a)

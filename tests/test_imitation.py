@@ -549,3 +549,37 @@ def test_mirror_is_checked_and_changes_what_is_learnt(tmp_path):
     assert a["frames"] > 0 and b["frames"] > 0
     wa, wb = (load_il_checkpoint(tmp_path / d / "model.pt")[0].state_dict() for d in "ab")
     assert any(not torch.equal(wa[k], wb[k]) for k in wa)  # mirrored batches changed what was learnt
+
+
+# -- several seeds (--seeds) -----------------------------------------------------------------------
+def test_seeds_give_one_run_each_and_refuse_what_does_not_go_together(tmp_path):
+    from agents.imitate import main, parse_runs
+
+    runs, jobs, ray = parse_runs(["--seeds", "2", "0", "--jobs", "2", "--frames", "500"])
+    assert [r.seed for r in runs] == [2, 0] and [r.out for r in runs] == ["runs/follownet-il-s2", "runs/follownet-il-s0"]
+    assert jobs == 2 and ray == "" and all(r.frames == 500 and not r.progress for r in runs)
+    runs, _, ray = parse_runs(["--seeds", "1", "--out", str(tmp_path / "il-{seed}"), "--ray", "auto"])
+    assert runs[0].out == str(tmp_path / "il-1") and ray == "auto" and runs[0].ray == ""  # no --workers: placement only
+    runs, _, _ = parse_runs(["--seeds", "1", "--ray", "auto", "--workers", "2"])
+    assert runs[0].ray == "auto"  # with --workers the collection shards are Ray tasks too
+    for argv, message in [(["--seeds", "1", "1"], "--seeds repeat"), (["--seed", "3", "--seeds", "1"], "not both"),
+                          (["--seeds", "1", "2", "--out", "runs/x"], "put {seed} in it"),
+                          (["--jobs", "2"], "--jobs needs --seeds"), (["--seeds", "1", "--jobs", "0"], "positive"),
+                          (["--seeds", "1", "--jobs", "2", "--ray", "auto"], "--jobs or --ray")]:
+        with pytest.raises(ValueError, match=message):
+            parse_runs(argv)
+        assert main(argv) == 2
+
+
+def test_runs_of_several_seeds_in_processes_are_what_each_makes_alone(tmp_path):
+    from agents.imitate import train_runs
+
+    splits = [fixture_split(step_limit=30)]
+    alone = [train(_args(tmp_path / f"alone-{seed}", seed=seed, frames=300), splits=splits) for seed in (1, 2)]
+    runs = [_args(tmp_path / f"grid-{seed}", seed=seed, frames=300) for seed in (1, 2)]
+    results = train_runs(runs, jobs=2, splits=splits)
+    assert [r["frames"] for r in results] == [a["frames"] for a in alone] and [r["seed"] for r in results] == [1, 2]
+    for seed in (1, 2):
+        a, b = (load_il_checkpoint(tmp_path / f"{kind}-{seed}" / "model.pt")[0].state_dict() for kind in ("alone", "grid"))
+        assert all(torch.equal(a[k], b[k]) for k in a)
+        assert _rows(tmp_path / f"alone-{seed}" / "metrics.csv") == _rows(tmp_path / f"grid-{seed}" / "metrics.csv")
