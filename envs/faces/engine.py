@@ -36,7 +36,7 @@ Rules (one call to :meth:`Engine.step`, all active robots simultaneously):
    ``step_limit`` actions without terminating. Either way the robot leaves the house.
 
 Kernels. The rules are carried out by one of two kernels that give the same states, rewards and
-views bit for bit (``tests/test_engine.py`` drives both with the same actions and compares every
+views bit for bit (``tests/test_kernels.py`` drives both with the same actions and compares every
 array; the fuzz test checks the rules above on each): a vectorised one, whose every test is a set
 operation over all robots at once, and a scalar one in plain Python, for the few robots of the
 PettingZoo and Gymnasium faces, where numpy's cost per call outweighs the work. ``kernel="auto"``
@@ -304,7 +304,6 @@ class Engine:
         # the scalar kernel's copies of the static tables as Python values (one element read of a
         # numpy array costs as much as a small Python loop step)
         self._cols_py = self._cols.tolist()
-        self._cell_offset_py = self._cell_offset.tolist()
         self._pose_offset_py = self._pose_offset.tolist()
         self._nw_py = self.num_waypoints.tolist()
         self._wp_offset_py = self._wp_offset.tolist()
