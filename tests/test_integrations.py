@@ -80,6 +80,16 @@ def test_supersuit_recipe_runs_where_robots_finish_apart(flat):
     assert result["envs"] == 6 and result["steps"] == 300
 
 
+@pytest.mark.parametrize("flat", [False, True])
+def test_sb3_ppo_trains_on_the_pettingzoo_env_through_supersuit(flat):
+    """SB3 on the PettingZoo env: SuperSuit's vector env with SB3's base class, past robots' episode ends."""
+    pytest.importorskip("supersuit")
+    pytest.importorskip("stable_baselines3")
+    result = example("supersuit_vec").main(["--split", "gen-steps1-v0", "--steps", "400", "--sb3"]
+                                           + (["--flat"] if flat else []))
+    assert result["envs"] == 6 and result["steps"] >= 400
+
+
 @pytest.mark.parametrize("finished", ["stay", "leave"])
 def test_torchrl_recipe_checks_specs_and_rolls_out(finished):
     pytest.importorskip("torchrl")
