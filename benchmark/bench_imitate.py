@@ -21,9 +21,19 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import time
+from typing import Any
 
 import numpy as np
 import torch
+
+
+def _timed_shard(split: Any, shard: int, shards: int) -> tuple[int, float]:
+    """(labelled robot-steps, seconds) of one shard's collection, timed inside its worker."""
+    from agents.imitation_data import collect_shard
+
+    start = time.perf_counter()
+    data = collect_shard(split, shard, shards, 0, 0.0, None, 1.0)
+    return data.frames, time.perf_counter() - start
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -73,10 +83,19 @@ def main(argv: list[str] | None = None) -> int:
         start = time.perf_counter()
         sharded = collect_sharded(work, args.workers, seed=0, ray=args.ray)
         rate = sharded.frames / (time.perf_counter() - start)
+        # the rollout part alone: the same shards, each timed inside its worker (no start-up, no imports)
+        from agents.grid import run_grid
+        from agents.imitation_data import shard_rounds
+
+        parts = shard_rounds(work, args.workers)
+        timed = run_grid([(_timed_shard, (work, k, args.workers)) for k in range(args.workers) if parts[k]],
+                         jobs=args.workers, ray=args.ray)
+        rollout = sum(frames for frames, _ in timed) / max(seconds for _, seconds in timed)
         where = f"Ray tasks ({args.ray})" if args.ray else "local processes"
         print(f"collect of {len(work.episodes)} stream episodes ({alone.frames} robot-steps): one process "
               f"{one:,.0f} labelled robot-steps/s; {args.workers} shards in {where}, start-up included, "
-              f"{rate:,.0f} = {rate / one:.2f} x one process")
+              f"{rate:,.0f} = {rate / one:.2f} x one process; the rollouts alone (each shard timed in its worker, "
+              f"the slowest counted) {rollout:,.0f} = {rollout / one:.2f} x")
     defaults = Args(agent=args.agent)
     torch.manual_seed(0)
     model = RecurrentFollowNet(model_config(defaults))

@@ -421,6 +421,15 @@ def test_bench_imitate_prints_the_labelling_and_update_rates(capsys):
     assert "labelled robot-steps/s" in out and "frames/s" in out and "projected" not in out
 
 
+@pytest.mark.slow
+def test_bench_imitate_prints_the_sharded_collections_rates(capsys):
+    from benchmark.bench_imitate import main
+
+    assert main(["--episodes", "30", "--updates", "2", "--no-stream", "--workers", "2", "--shard-episodes", "90"]) == 0
+    out = capsys.readouterr().out
+    assert "2 shards in local processes, start-up included" in out and "the rollouts alone" in out
+
+
 def test_the_trainers_held_out_play_gives_the_evaluators_outcomes(tmp_path):
     """agents.imitate.play (no benchmark import) and benchmark.evaluate agree episode by episode."""
     from agents.follownet import CHECKPOINT_DIR
