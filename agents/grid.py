@@ -18,8 +18,9 @@ Every task is seeded on its own and writes its own files (or returns its result)
 byte for byte what ``jobs=1`` makes, wherever it ran. The first task to fail stops the rest (those not started are
 dropped; on Ray those running are cancelled, in local processes they finish first) and its exception
 is raised here. A worker that dies under a task (killed, out of memory, its node lost) is not
-replaced: the grid stops with :class:`GridWorkerDied`, whose one-line message names the task, and
-no task is retried (a rerun of the command resumes what can be resumed: each task's files are its
+replaced: the grid stops with :class:`GridWorkerDied`, whose one-line message names the task (on Ray)
+or the unfinished tasks (a local pool fails them all alike, so which one's process died is not known),
+and no task is retried (a rerun of the command resumes what can be resumed: each task's files are its
 own).
 """
 
@@ -38,12 +39,19 @@ class RayUnavailableError(RuntimeError):
 
 
 class GridWorkerDied(RuntimeError):
-    """The process (or Ray worker or node) running a task died under it; the message names the task."""
+    """The process (or Ray worker or node) running a task died under it, or Ray killed it for memory; the
+    one-line message names the task, or in a local pool the unfinished tasks."""
 
 
 def _describe(tasks: Sequence[Task], index: int) -> str:
     function, args = tasks[index]
-    shown = ", ".join(repr(a) if len(repr(a)) <= 40 else f"<{type(a).__name__}>" for a in args)
+
+    def show(value: Any) -> str:
+        if hasattr(value, "seed") and hasattr(value, "out"):  # a trainer's run: which one
+            return f"<{type(value).__name__} seed={value.seed} out={value.out}>"
+        return repr(value) if len(repr(value)) <= 40 else f"<{type(value).__name__}>"
+
+    shown = ", ".join(show(a) for a in args)
     return f"{getattr(function, '__name__', function)}({shown})"
 
 
@@ -95,8 +103,9 @@ def _run_ray(tasks: list[Task], address: str, cpus: int = 1) -> list[Any]:
         remote = ray_module.remote(num_cpus=cpus, max_retries=0)(_call)
         refs = [remote.remote(function, args) for function, args in tasks]
         pending = list(refs)
-        died = (ray_module.exceptions.WorkerCrashedError, ray_module.exceptions.NodeDiedError,
-                ray_module.exceptions.ObjectLostError)
+        died = tuple(getattr(ray_module.exceptions, name) for name in
+                     ("WorkerCrashedError", "NodeDiedError", "ObjectLostError", "OutOfMemoryError", "LocalRayletDiedError")
+                     if hasattr(ray_module.exceptions, name))
         while pending:
             done, pending = ray_module.wait(pending, num_returns=1)
             try:

@@ -159,7 +159,7 @@ def parse_runs(argv: list[str] | None = None) -> tuple[list[Args], int, str]:
         raise ValueError(f"--jobs must be positive, got {jobs}")
     del options["seed"]
     template = options.pop("out")
-    if template and "{seed}" not in template:
+    if template and not _has_seed_field(template, "--out"):
         raise ValueError(f"--out {template!r} would hold every seed's run: put {{seed}} in it (runs/il-s{{seed}})")
     placement = options["ray"]
     if placement and jobs != 1:
@@ -167,9 +167,29 @@ def parse_runs(argv: list[str] | None = None) -> tuple[list[Args], int, str]:
     if not options["workers"]:
         options["ray"] = ""  # --ray places the runs; with --workers it also takes each run's collection shards
     progress = options.pop("progress") and jobs == 1 and not placement  # one bar per process would interleave
-    runs = [Args(**options, seed=seed, out=template.format(seed=seed) if template else "", progress=progress)
-            for seed in seeds]
+    data_dir = options.pop("data_dir")
+    _has_seed_field(data_dir, "--data-dir")  # may hold {seed}, or be shared (the data's digest holds the seed)
+    runs = []
+    for seed in seeds:
+        out = template.format(seed=seed) if template else f"runs/{options['agent']}-s{seed}"
+        data = data_dir.format(seed=seed)
+        if placement:  # a Ray task runs in its node's own working directory: give it this one's paths
+            out, data = str(Path(out).resolve()), str(Path(data).resolve()) if data else ""
+        runs.append(Args(**options, seed=seed, out=out, data_dir=data, progress=progress))
     return runs, jobs, placement
+
+
+def _has_seed_field(template: str, flag: str) -> bool:
+    """Whether ``template`` names ``{seed}`` (with or without a format spec); ``ValueError`` naming ``flag``
+    for a malformed template or another field."""
+    import string
+
+    try:
+        names = {name for _, name, _, _ in string.Formatter().parse(template) if name is not None}
+        template.format(seed=0)
+    except (ValueError, KeyError, IndexError, AttributeError) as error:
+        raise ValueError(f"{flag} {template!r}: only {{seed}} may be filled in ({type(error).__name__}: {error})") from None
+    return "seed" in names
 
 
 #: The options the oracle data depends on (its cache file's digest).
@@ -291,7 +311,9 @@ def batch_tensors(data: Episodes, episodes: np.ndarray, mirrored: np.ndarray | N
     ``mirrored`` (bool [E]): those episodes as in the mirror image of their house, which is a house
     too, with the same camera (its pixel columns are symmetric): every view flipped left to right,
     the oracle's and the previous actions' turns swapped, and the direction's ``swap_tokens`` (the
-    ids of "left" and "right") swapped, so that it stays true of the mirrored route.
+    ids of "left" and "right") swapped, so that it stays true of the mirrored route. A swapped label
+    is an optimal action of the mirrored episode, not always the one the oracle would pick there:
+    its ties break forward, left, right, so its U-turn (left, left) mirrors to right, right.
     """
     lengths = data.length[episodes]
     T = int(lengths.max())
@@ -571,7 +593,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         results = train_runs(runs, jobs, placement) if len(runs) > 1 or placement else [_train_run(runs[0], None)]
-    except (GridWorkerDied, RayUnavailableError) as error:
+    except RayUnavailableError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    except GridWorkerDied as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
     for result in results:

@@ -6,6 +6,8 @@ Map (3 x 6): room A is columns 0-3, room B columns 4-5, a door joins (1, 3) and 
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 
@@ -25,7 +27,7 @@ KERNEL = "auto"
 @pytest.fixture(autouse=True, params=["vector", "scalar"])
 def kernel(request, monkeypatch):
     """Every rule test of this module runs on both kernels (make_engine's default)."""
-    monkeypatch.setattr(__import__(__name__), "KERNEL", request.param)
+    monkeypatch.setattr(sys.modules[__name__], "KERNEL", request.param)
     return request.param
 
 

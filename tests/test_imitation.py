@@ -571,10 +571,15 @@ def test_seeds_give_one_run_each_and_refuse_what_does_not_go_together(tmp_path):
     assert runs[0].out == str(tmp_path / "il-1") and ray == "auto" and runs[0].ray == ""  # no --workers: placement only
     runs, _, _ = parse_runs(["--seeds", "1", "--ray", "auto", "--workers", "2"])
     assert runs[0].ray == "auto"  # with --workers the collection shards are Ray tasks too
+    assert Path(runs[0].out).is_absolute()  # a Ray task runs in its node's own working directory
+    runs, _, _ = parse_runs(["--seeds", "1", "7", "--out", "runs/il-{seed:02d}", "--data-dir", "data/{seed}"])
+    assert [(r.out, r.data_dir) for r in runs] == [("runs/il-01", "data/1"), ("runs/il-07", "data/7")]
     for argv, message in [(["--seeds", "1", "1"], "--seeds repeat"), (["--seed", "3", "--seeds", "1"], "not both"),
                           (["--seeds", "1", "2", "--out", "runs/x"], "put {seed} in it"),
                           (["--jobs", "2"], "--jobs needs --seeds"), (["--seeds", "1", "--jobs", "0"], "positive"),
-                          (["--seeds", "1", "--jobs", "2", "--ray", "auto"], "--jobs or --ray")]:
+                          (["--seeds", "1", "--jobs", "2", "--ray", "auto"], "--jobs or --ray"),
+                          (["--seeds", "1", "--out", "runs/{agent}-{seed}"], "only {seed} may be filled in"),
+                          (["--seeds", "1", "--data-dir", "d/{seed"], "only {seed} may be filled in")]:
         with pytest.raises(ValueError, match=message):
             parse_runs(argv)
         assert main(argv) == 2

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from envs.faces.engine import Engine
+from envs.faces.engine import SCALAR_MAX, Engine
 from envs.language import Vocabulary
 from envs.world.catalog import ROBOT
 
@@ -62,3 +62,62 @@ def test_the_scalar_and_vectorised_kernels_agree_bit_for_bit(slots, robots):
     if robots > 1:
         assert crowded > 100  # robots were in view often
     assert bumps > 50 and paid > 10  # moves were refused, waypoints reached
+
+
+def test_the_kernels_agree_across_houses_subsets_and_switches():
+    """paper-train-v0's two houses (different widths) changing per slot, observations of random
+    subsets (repeats included) into given buffers, the engine's kernel switched at random mid-run, a
+    short-sighted wide camera (robots at the sprites' reach), and a direction whose waypoint regions
+    overlap (several count in one step)."""
+    from envs.faces.engine import KERNELS
+    from envs.language.directions import Direction, Step
+    from envs.tasks.splits import load_split
+    from envs.world.render import Camera
+
+    split = load_split("paper-train-v0")
+    houses = list(split.houses.values())
+    assert len({h.grid_shape[1] for h in houses}) > 1
+    free = {h.name: [tuple(int(x) for x in n) for n in np.argwhere(h.walkable)] for h in houses}
+    directions = []
+    for h in houses:
+        a, b, c = free[h.name][:3]
+        directions.append(Direction(f"{h.name}/overlap", h.name, (Step("go.", frozenset({a, b})), Step("on.", frozenset({b})),
+                                    Step("stop.", frozenset({b, c}))), start_region=((*a, 0),)))
+        directions.append(Direction(f"{h.name}/far", h.name, (Step("go.", frozenset({free[h.name][-1]})),),
+                                    start_region=((*a, 0),)))
+    engines = [Engine(houses, directions, slots=3, robots=3, step_limit=25, encode=lambda d: np.arange(64) % 7,
+                      camera=Camera(max_depth=3.0, hfov=170.0), kernel=k) for k in ("vector", "scalar")]
+    rng = np.random.default_rng(7)
+    B, n = engines[0].num_robots, engines[0].robots
+    multi = drawn = 0
+    for t in range(500):
+        for k in range(engines[0].slots):
+            robots = np.arange(k * n, (k + 1) * n)
+            if engines[0].slot_idle(k):
+                house = int(rng.integers(len(houses)))
+                nodes = rng.choice(len(free[houses[house].name]), size=n, replace=False)
+                starts = np.asarray([(*free[houses[house].name][i], int(rng.integers(4))) for i in nodes])
+                dirs = np.asarray([2 * house + int(rng.integers(2)) for _ in range(n)])
+                for e in engines:
+                    e.set_house(k, house)
+                    e.start(robots, dirs, starts, robots)
+        engines[1].kernel = str(rng.choice(KERNELS))
+        actions = rng.choice(3, size=B, p=[0.2, 0.6, 0.2])
+        before = engines[0].next_waypoint.copy()
+        out = [e.step(actions) for e in engines]
+        multi += int((engines[0].next_waypoint - before >= 2).any())
+        for a, b in zip(out[0], out[1]):
+            assert a.dtype == b.dtype and np.array_equal(a, b), t
+        for name, value in _state(engines[0]).items():
+            assert np.array_equal(value, getattr(engines[1], name)), (t, name)
+        subset = rng.integers(B, size=int(rng.integers(1, 2 * SCALAR_MAX)))
+        include = bool(rng.integers(2))
+        buffers = [{"semantic": np.full((subset.size, e.height, e.width), 99, np.uint8),
+                    "depth": np.full((subset.size, e.height, e.width), -1, np.float32),
+                    "instruction": np.full((subset.size, e.max_tokens), -1, np.int64)} for e in engines]
+        views = [e.observe(subset, include_inactive=include, out=buf) for e, buf in zip(engines, buffers)]
+        for key in views[0]:
+            assert views[0][key] is buffers[0][key] and views[1][key] is buffers[1][key]
+            assert np.array_equal(views[0][key], views[1][key]), (t, key)
+        drawn += int((views[0]["semantic"] == ROBOT).any())
+    assert multi > 0 and drawn > 20

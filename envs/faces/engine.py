@@ -310,11 +310,12 @@ class Engine:
         self._dr_py, self._dc_py = _DR.tolist(), _DC.tolist()
 
     def _build_sprite_tables(self) -> None:
-        """Sparse sprites (pixel lists) and per-view column depth maxima, for fast compositing.
+        """Sparse sprites (pixel lists), the sprite of each grid offset and heading, and per-view range
+        maxima of the column depths, for fast compositing.
 
         A robot is drawn only where it is nearer than the view; a sprite whose nearest point lies
-        beyond the farthest static depth of every column it touches is wholly occluded (walls are
-        full height) and is skipped before any pixel is touched.
+        beyond the farthest static depth over the span of columns it touches is wholly occluded
+        (walls are full height) and is skipped before any pixel is touched.
         """
         sp = self.sprites
         n_f, n_l = sp.mask.shape[:2]
@@ -859,7 +860,7 @@ class Engine:
                 continue
             r1 = (h + 1) & 3
             first = (b // n) * n
-            for o in range(first, first + n):  # the others of its house, in slot order (as the vectorised kernel draws)
+            for o in range(first, first + n):  # the others of its house (the drawing is order-free)
                 if o == b or not active[o]:
                     continue
                 orow, ocol, _ = self.pose[o].tolist()
