@@ -74,7 +74,11 @@ FLAKY = textwrap.dedent(
 # Runs the CLI in a fresh interpreter on the fixture split (no shipped data needed).
 DRIVER = textwrap.dedent(
     """
+    import signal
     import sys
+    # Ctrl-C raises KeyboardInterrupt, as under a terminal, even when the tests run as a background job
+    # (whose shell starts them with SIGINT ignored, which Python then keeps)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     sys.path.insert(0, {tests!r})
     from helpers import fixture_split
     import benchmark.evaluate  # noqa: F401  (puts the module in sys.modules)
