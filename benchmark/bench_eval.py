@@ -4,9 +4,11 @@ Each (agent, split) is evaluated end to end (env, agent, records, oracle shortes
 into a temporary folder, ``--repeats`` times; the median wall time gives episodes per second.
 
 ``--isolation both`` also plays each agent in a child process of its own (:mod:`benchmark.isolation`,
-how submitted agents play) and prints its episodes per second as a share of the in-process figure of
-the same run: the cost of isolation. The child is started and the agent loaded once, before the
-timed runs (that start-up, printed as ``load s``, is paid once per evaluation, not per episode)::
+how submitted agents play) and prints its episodes per second as a share of the in-process figure:
+the cost of isolation. The two are timed in turn, one in-process evaluation then one isolated, so
+that a machine whose speed drifts over the run weighs on both alike; the share is the median of the
+pairs' ratios, with their range. The child is started and the agent loaded once, before the timed
+runs (that start-up, printed as ``load s``, is paid once per evaluation, not per episode)::
 
     python -m benchmark bench eval --agents turn-at-wall follownet --splits paper-novel-v0 --isolation both
 """
@@ -26,26 +28,58 @@ SPLITS = ("paper-novel-v0", "gen-unseen-v0")
 AGENTS = ("oracle", "random")
 
 
-def measure(agent: Any, split: str, repeats: int = 3, episodes: int | None = None) -> tuple[int, float]:
-    """``(episodes, median seconds)`` of evaluating ``agent`` (a spec, or an agent object such as an
-    :class:`~benchmark.isolation.IsolatedAgent`) on ``split`` (its first ``episodes``, at most all of
-    them: one count serves splits of different sizes)."""
+def _timed(agent: Any, loaded: Any, episodes: int | None) -> tuple[int, float]:
+    """``(episodes, seconds)`` of one evaluation of ``agent`` on the loaded split, into a temporary folder."""
+    from benchmark.evaluate import evaluate
+
+    with tempfile.TemporaryDirectory() as out:
+        start = time.perf_counter()
+        report = evaluate(agent, loaded, episodes=episodes, out=out, progress=False)
+        return report.summary["episodes"], time.perf_counter() - start
+
+
+def _prepare(split: str, episodes: int | None, agents: Sequence[Any]) -> tuple[Any, int | None]:
+    """The loaded split and the episode count to play, after one short evaluation of each agent
+    (which warms the caches: rendered views, shortest paths, the agent's own)."""
     from benchmark.evaluate import evaluate
     from envs.tasks.splits import load_split
 
     loaded = load_split(split)
     if episodes is not None:
         episodes = min(episodes, len(loaded.episodes))
-    with tempfile.TemporaryDirectory() as warm:  # warm the caches
-        evaluate(agent, loaded, episodes=min(4, len(loaded.episodes)), out=warm, progress=False)
-    times, count = [], 0
-    for _ in range(repeats):
-        with tempfile.TemporaryDirectory() as out:
-            start = time.perf_counter()
-            report = evaluate(agent, loaded, episodes=episodes, out=out, progress=False)
-            times.append(time.perf_counter() - start)
-            count = report.summary["episodes"]
-    return count, statistics.median(times)
+    for agent in agents:
+        with tempfile.TemporaryDirectory() as warm:
+            evaluate(agent, loaded, episodes=min(4, len(loaded.episodes)), out=warm, progress=False)
+    return loaded, episodes
+
+
+def measure(agent: Any, split: str, repeats: int = 3, episodes: int | None = None) -> tuple[int, float]:
+    """``(episodes, median seconds)`` of evaluating ``agent`` (a spec, or an agent object such as an
+    :class:`~benchmark.isolation.IsolatedAgent`) on ``split`` (its first ``episodes``, at most all of
+    them: one count serves splits of different sizes)."""
+    loaded, episodes = _prepare(split, episodes, [agent])
+    runs = [_timed(agent, loaded, episodes) for _ in range(repeats)]
+    return runs[-1][0], statistics.median(seconds for _, seconds in runs)
+
+
+def measure_both(agent: str, split: str, repeats: int = 3,
+                 episodes: int | None = None) -> tuple[int, list[float], list[float], float]:
+    """``(episodes, in-process seconds, isolated seconds, load seconds)`` of ``agent`` evaluated on
+    ``split`` in the evaluator's process and in a child process of its own, in turn, ``repeats``
+    times each: the i-th seconds of both lists are a pair timed back to back."""
+    from benchmark.isolation import IsolatedAgent
+
+    start = time.perf_counter()
+    with IsolatedAgent(agent, seed=0) as isolated:
+        load = time.perf_counter() - start
+        loaded, episodes = _prepare(split, episodes, [agent, isolated])
+        here, apart, count = [], [], 0
+        for _ in range(repeats):
+            count, seconds = _timed(agent, loaded, episodes)
+            here.append(seconds)
+            _, seconds = _timed(isolated, loaded, episodes)
+            apart.append(seconds)
+    return count, here, apart, load
 
 
 def measure_isolated(agent: str, split: str, repeats: int = 3, episodes: int | None = None) -> tuple[int, float, float]:
@@ -95,17 +129,22 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"{'load s':>7} {'of in-process':>13}")
     for split in args.splits:
         for agent in args.agents:
-            rate = None
-            if args.isolation in ("in-process", "both"):
+            if args.isolation == "both":
+                n, here, apart, load = measure_both(agent, split, args.repeats, args.episodes)
+                shares = sorted(100 * h / a for h, a in zip(here, apart))
+                for played, times, extra in (("in-process", here, f"{'':>7} {'':>13}"),
+                                             ("process", apart, f"{load:>7.2f} {statistics.median(shares):>12.1f}%")):
+                    seconds = statistics.median(times)
+                    print(f"{split:<18} {agent:<14} {played:<10} {n:>8} {seconds:>9.3f} {n / seconds:>11.1f} {extra}",
+                          flush=True)
+                print(f"{'':<18} {'':<14} the {len(shares)} pairs' shares: {shares[0]:.1f} to {shares[-1]:.1f}%", flush=True)
+            elif args.isolation == "in-process":
                 n, seconds = measure(agent, split, args.repeats, args.episodes)
-                rate = n / seconds
-                print(f"{split:<18} {agent:<14} {'in-process':<10} {n:>8} {seconds:>9.3f} {rate:>11.1f} {'':>7} "
-                      f"{'':>13}", flush=True)
-            if args.isolation in ("process", "both"):
+                print(f"{split:<18} {agent:<14} {'in-process':<10} {n:>8} {seconds:>9.3f} {n / seconds:>11.1f}", flush=True)
+            else:
                 n, seconds, load = measure_isolated(agent, split, args.repeats, args.episodes)
-                share = f"{100 * n / seconds / rate:12.1f}%" if rate else ""
-                print(f"{split:<18} {agent:<14} {'process':<10} {n:>8} {seconds:>9.3f} {n / seconds:>11.1f} "
-                      f"{load:>7.2f} {share:>13}", flush=True)
+                print(f"{split:<18} {agent:<14} {'process':<10} {n:>8} {seconds:>9.3f} {n / seconds:>11.1f} {load:>7.2f}",
+                      flush=True)
     return 0
 
 

@@ -120,6 +120,30 @@ def test_bench_eval_plays_at_most_each_splits_episodes(monkeypatch):
     assert asked[-1] == ("paper-novel-v0", 100)
 
 
+def test_bench_eval_both_times_in_process_and_isolated_runs_in_turn(monkeypatch, capsys):
+    # pairs timed back to back, so that a machine's drift weighs on both sides of each ratio alike
+    from benchmark import bench_eval
+    from benchmark.isolation import IsolatedAgent
+
+    order = []
+
+    def timed(agent, loaded, episodes):
+        isolated = isinstance(agent, IsolatedAgent)
+        order.append("process" if isolated else "in-process")
+        return episodes, (2.0 if isolated else 1.0) * len(order)
+
+    monkeypatch.setattr(bench_eval, "_timed", timed)
+    count, here, apart, load = bench_eval.measure_both("random", "paper-novel-v0", repeats=3, episodes=2)
+    assert order == ["in-process", "process"] * 3
+    assert count == 2 and here == [1.0, 3.0, 5.0] and apart == [4.0, 8.0, 12.0] and load > 0
+    order.clear()
+    assert bench_eval.main(["--agents", "random", "--splits", "paper-novel-v0", "--episodes", "2",
+                            "--repeats", "2", "--isolation", "both"]) == 0
+    out = capsys.readouterr().out
+    # the pairs' shares are 1/4 and 3/8 of the in-process rate: their median and range are printed
+    assert "31.2%" in out and "the 2 pairs' shares: 25.0 to 37.5%" in out, out
+
+
 @pytest.mark.parametrize("argv, expected", [
     (["--houses", "nosuch"], ["--houses: unknown house 'nosuch'", "paper-house1", "paper-house2"]),
     (["--houses", "paper-house1", "no/such/house.json"], ["no/such/house.json", "shipped houses: paper-house1"]),
