@@ -140,12 +140,12 @@ def serve(inbox: Connection, outbox: Connection, shared_fd: int) -> int:
             elif kind == "act":
                 ids, size, (n, height, width, tokens) = message[1], message[2], message[3]
                 if mapped is None or len(mapped) != size:
-                    mapped = mmap.mmap(shared_fd, size, access=mmap.ACCESS_READ)  # its descriptor is read-only
+                    mapped = mmap.mmap(shared_fd, size)  # the parent grew it (the old one lives on in old views)
                 depth_at, instruction_at, _ = layout(n, height, width, tokens)
-                # copied out of the read-only buffer: the agent's views are writable, as in-process
-                semantic = np.ndarray((n, height, width), np.uint8, mapped, 0).copy()
-                depth = np.ndarray((n, height, width), np.float32, mapped, depth_at).copy()
-                instruction = np.ndarray((n, tokens), np.int64, mapped, instruction_at).copy()
+                # views of the shared buffer, writable and overwritten at the next step, as in-process
+                semantic = np.ndarray((n, height, width), np.uint8, mapped, 0)
+                depth = np.ndarray((n, height, width), np.float32, mapped, depth_at)
+                instruction = np.ndarray((n, tokens), np.int64, mapped, instruction_at)
                 observations = {robot_id: {"semantic": semantic[i], "depth": depth[i], "instruction": instruction[i]}
                                 for i, robot_id in enumerate(ids)}
                 reply = encode_actions(agent.act(observations), ids)

@@ -9,9 +9,13 @@ buffer:
   of contract 2 (``direction`` and ``seed``; a privileged agent's infos too), ``act`` with the robot
   ids of the step, and ``observe_privileged``. The observations of an ``act`` are written into a
   shared memory file (``memfd``) as three blocks, semantic ``uint8 [n, H, W]``, depth
-  ``float32 [n, H, W]`` and instruction ``int64 [n, L]``. The child maps it read-only (the file is
-  sealed against shrinking) and copies the blocks out, so the agent's arrays are writable as
-  in-process: two copies, no pickle, per step.
+  ``float32 [n, H, W]`` and instruction ``int64 [n, L]``. The child maps it writable and hands the
+  agent views of the blocks, as the evaluator hands an in-process agent views of its batch buffers
+  (writable, overwritten at the next step): one copy, no pickle, per step. The evaluator only ever
+  writes that file, never reads it, so what the child writes there reaches nothing but its own
+  next views; and the file is sealed against shrinking (a file cut short under the evaluator's
+  mapping would kill it with SIGBUS) and against further seals (one against growing would stop
+  the evaluator's next, larger step).
 - **From the child** (never unpickled: a hostile child could run code in the evaluator through a
   pickle): the actions as ``n`` bytes in the order of the ids when they are all valid, else JSON
   describing what the agent returned (keys and values as ints, strings or their ``repr`` and type),
@@ -117,28 +121,22 @@ def describe_value(value: Any) -> tuple[str, str]:
 def _shared_file() -> int:
     """A file descriptor of anonymous shared memory (memfd on Linux, an unlinked temporary file elsewhere).
 
-    On Linux the file is sealed against shrinking: a file cut short under the parent's mapping would
-    kill the parent with SIGBUS at its next write, and the child is not trusted.
+    On Linux the file is sealed against shrinking (a file cut short under the parent's mapping would
+    kill the parent with SIGBUS at its next write, and the child is not trusted) and against further
+    seals (the child's ``F_SEAL_GROW`` would make the parent's next ``ftruncate`` fail); the parent
+    can still grow it.
     """
     if hasattr(os, "memfd_create"):
         fd = os.memfd_create("follownet-observations", getattr(os, "MFD_ALLOW_SEALING", 0))
         import fcntl
 
         if hasattr(fcntl, "F_ADD_SEALS"):
-            fcntl.fcntl(fd, fcntl.F_ADD_SEALS, fcntl.F_SEAL_SHRINK)
+            fcntl.fcntl(fd, fcntl.F_ADD_SEALS, fcntl.F_SEAL_SHRINK | fcntl.F_SEAL_SEAL)
         return fd
     handle = tempfile.TemporaryFile()
     fd = os.dup(handle.fileno())
     handle.close()
     return fd
-
-
-def _read_only(fd: int) -> int:
-    """A read-only descriptor of the file ``fd`` is open on (the child's view of the shared buffer)."""
-    path = f"/proc/self/fd/{fd}"
-    if os.path.exists(path):
-        return os.open(path, os.O_RDONLY)
-    return os.dup(fd)  # no /proc: the seal (where there is one) still keeps the file from shrinking
 
 
 class _Deadline:
@@ -219,7 +217,7 @@ class IsolatedAgent:
         self._map: mmap.mmap | None = None
         to_child_r, to_child_w = os.pipe()
         from_child_r, from_child_w = os.pipe()
-        child_shm = _read_only(self._shm_fd)
+        child_shm = os.dup(self._shm_fd)
         try:
             self._proc = subprocess.Popen(
                 [sys.executable, "-m", "benchmark.agent_host", str(to_child_r), str(from_child_w), str(child_shm)],

@@ -373,6 +373,12 @@ HOSTILE = textwrap.dedent(
                         os.ftruncate(int(sys.argv[3]), 0)
                     except OSError as error:
                         raise RuntimeError(f"cannot shrink: {error.strerror}")
+                elif mode == "seal":  # seal the shared buffer against the evaluator growing it
+                    import fcntl
+                    try:
+                        fcntl.fcntl(int(sys.argv[3]), fcntl.F_ADD_SEALS, fcntl.F_SEAL_GROW)
+                    except OSError as error:
+                        raise RuntimeError(f"cannot seal: {error.strerror}")
                 elif mode == "stall":  # a reply that starts and never ends
                     os.write(int(sys.argv[2]), struct.pack("!i", 100) + b"J")
                     time.sleep(60)
@@ -384,6 +390,12 @@ HOSTILE = textwrap.dedent(
                 elif mode == "write":  # observations are the agent's to scribble on, as in-process
                     for obs in observations.values():
                         obs["depth"][...] = 0.0
+            if mode == "scribble":  # the whole shared buffer overwritten after every act
+                import mmap
+                shared = mmap.mmap(int(sys.argv[3]), os.fstat(int(sys.argv[3])).st_size)
+                shared[:] = b"\\xff" * len(shared)
+                shared.close()
+                out = {rid: 1 for rid in observations}
             if mode == "all-known":  # actions for every robot it has seen, not only those acting now
                 out = {rid: 1 for rid in sorted(self.known)}
             return out
@@ -393,6 +405,7 @@ HOSTILE = textwrap.dedent(
 
 @pytest.mark.parametrize("mode, message", [
     ("shrink", "raised RuntimeError in act() at "),
+    ("seal", "raised RuntimeError in act() at "),
     ("stall", "did not return from act() within 2 s"),
     ("nested", "sent a malformed reply from its process in act()"),
     ("numpy", "returned an action outside {0, 1, 2}, np.int64(7) (int64), for robot"),
@@ -425,6 +438,14 @@ def test_an_isolated_agent_is_judged_as_in_process(tmp_path, monkeypatch):
     # observations are the agent's to scribble on: the same episodes either way
     apart, inside = both("write")
     assert [r["path"] for r in apart] == [r["path"] for r in inside]
+    # what the child writes in the shared buffer reaches only its own next views: the evaluator
+    # never reads it (an agent that overwrites all of it after every act plays as one that does not)
+    monkeypatch.setenv("HOSTILE", "scribble")
+    scribbled = evaluate(f"{path}:Hostile", fixture_split(), robots=1, out=tmp_path / "scribble",
+                         progress=False).records
+    monkeypatch.setenv("HOSTILE", "none")
+    plain = evaluate(f"{path}:Hostile", fixture_split(), robots=1, out=tmp_path / "none", progress=False).records
+    assert [(r["path"], r["outcome"]) for r in scribbled] == [(r["path"], r["outcome"]) for r in plain]
     # an action for a robot that is not acting now is refused alike, naming the same robot
     apart, inside = both("all-known")
     assert apart == inside and "for unknown robot 'h0/robot_0', which is not in an episode" in apart
