@@ -76,6 +76,8 @@ class Args:
     frames: int = field(default=4_000_000, metadata={"help": "frames (robot-steps) to train on, repeats included"})
     batch_episodes: int = field(default=48, metadata={"help": "episodes per update"})
     learning_rate: float = field(default=1e-3, metadata={"help": "Adam learning rate"})
+    anneal_lr: bool = field(default=False, metadata={
+        "help": "anneal the learning rate linearly from --learning-rate to 0 over --frames"})
     max_grad_norm: float = field(default=1.0, metadata={"help": "gradient clipping (global L2 norm)"})
     memory: int = field(default=64, metadata={"help": "size of the recurrent state"})
     eval_every: int = field(default=500_000, metadata={"help": "frames between held-out evaluations (0: none)"})
@@ -198,7 +200,7 @@ DATA_ARGS = ("seed", "new_houses", "per_new_house", "per_train_house", "per_pape
 #: The options a resumed run must share with the saved one (the others may change: logging, threads).
 FIXED = ("agent", "seed", "new_houses", "per_new_house", "per_train_house", "per_paper_house", "paper_repeats",
          "phrasing", "passes", "noise", "workers",
-         "dagger_rounds", "batch_episodes", "learning_rate", "max_grad_norm", "memory", "mirror")
+         "dagger_rounds", "batch_episodes", "learning_rate", "anneal_lr", "max_grad_norm", "memory", "mirror")
 
 
 # ------------------------------------------------------------------------------------------- data
@@ -454,6 +456,14 @@ def saved_state(args: Args) -> dict[str, Any] | None:
 
 
 # --------------------------------------------------------------------------------------------- loop
+def learning_rate(args: Args, frames: int) -> float:
+    """The learning rate of the update after ``frames`` frames: ``--learning-rate``, or with
+    ``--anneal-lr`` that rate times the share of ``--frames`` still to train (CleanRL's linear anneal)."""
+    if not args.anneal_lr:
+        return args.learning_rate
+    return args.learning_rate * max(0.0, 1.0 - frames / args.frames)
+
+
 def train(args: Args, stop_at: int | None = None, splits: list[Any] | None = None) -> dict[str, Any]:
     """Train (or continue) the run in ``args.out``; ``stop_at`` stops after that many frames, and
     ``splits`` replaces the training stream (both for tests and experiments)."""
@@ -537,6 +547,9 @@ def train(args: Args, stop_at: int | None = None, splits: list[Any] | None = Non
         episodes = batches.next(rng)
         mirrored = rng.random(episodes.size) < args.mirror if args.mirror else None  # no draw by default
         batch = batch_tensors(data, episodes, mirrored, swap_tokens)
+        if args.anneal_lr:  # from the frames done alone, so that a resumed run anneals as a straight one
+            for group in optimizer.param_groups:
+                group["lr"] = learning_rate(args, frames)
         loss, accuracy = bc_update(model, optimizer, batch, args.max_grad_norm)
         n = int(batch["valid"].sum())
         frames += n
@@ -547,9 +560,11 @@ def train(args: Args, stop_at: int | None = None, splits: list[Any] | None = Non
         bar.update(n)
         if frames // args.log_every != (frames - n) // args.log_every:
             now = time.perf_counter()
-            logger.log(frames, updates, {"losses/bc_loss": float(np.mean(window_loss)),
-                                         "charts/accuracy": float(np.mean(window_acc)),
-                                         "charts/SPS": window_frames / max(now - window_start, 1e-9)})
+            row = {"losses/bc_loss": float(np.mean(window_loss)), "charts/accuracy": float(np.mean(window_acc)),
+                   "charts/SPS": window_frames / max(now - window_start, 1e-9)}
+            if args.anneal_lr:
+                row["charts/learning_rate"] = optimizer.param_groups[0]["lr"]
+            logger.log(frames, updates, row)
             window_loss, window_acc, window_frames, window_start = [], [], 0, now
         if args.eval_every and frames // args.eval_every != (frames - n) // args.eval_every:
             values = held_out(model, args.eval_episodes, out)

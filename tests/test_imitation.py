@@ -347,18 +347,34 @@ def _rows(path: Path) -> list[tuple]:
         return [(r["env_step"], r["updates"], r["key"], r["value"]) for r in rows if r["key"] != "charts/SPS"]
 
 
-def test_a_resumed_run_continues_bit_for_bit(tmp_path):
+@pytest.mark.parametrize("anneal_lr", [False, True])
+def test_a_resumed_run_continues_bit_for_bit(tmp_path, anneal_lr):
     splits = [fixture_split(step_limit=30)]
-    straight = train(_args(tmp_path / "a"), splits=splits)
-    train(_args(tmp_path / "b"), stop_at=500, splits=splits)
+    straight = train(_args(tmp_path / "a", anneal_lr=anneal_lr), splits=splits)
+    train(_args(tmp_path / "b", anneal_lr=anneal_lr), stop_at=500, splits=splits)
     stopped = load_il_checkpoint(tmp_path / "b" / "model.pt")[1]["metadata"]["frames"]
     assert 500 <= stopped < straight["frames"]
-    resumed = train(_args(tmp_path / "b"), splits=splits)
+    resumed = train(_args(tmp_path / "b", anneal_lr=anneal_lr), splits=splits)
     assert resumed["frames"] == straight["frames"] and resumed["updates"] == straight["updates"]
     a, b = (load_il_checkpoint(tmp_path / d / "model.pt")[0].state_dict() for d in "ab")
     assert all(torch.equal(a[k], b[k]) for k in a)
     assert _rows(tmp_path / "a" / "metrics.csv") == _rows(tmp_path / "b" / "metrics.csv")
     assert any(k == "losses/bc_loss" for _, _, k, _ in _rows(tmp_path / "a" / "metrics.csv"))
+
+
+def test_anneal_lr_lowers_the_learning_rate_linearly_to_zero(tmp_path):
+    from agents.imitate import learning_rate
+
+    args = _args(tmp_path, anneal_lr=True, learning_rate=1e-3)
+    assert learning_rate(args, 0) == 1e-3 and learning_rate(args, 600) == pytest.approx(5e-4)
+    assert learning_rate(args, 1200) == 0.0 and learning_rate(args, 5000) == 0.0
+    assert learning_rate(_args(tmp_path), 600) == 1e-3  # off by default: the shipped recipe's constant rate
+    train(args, splits=[fixture_split(step_limit=30)])
+    logged = [(int(f), float(v)) for f, _, k, v in _rows(tmp_path / "metrics.csv") if k == "charts/learning_rate"]
+    assert len(logged) >= 3
+    # each row's rate is that of the window's last update, made after fewer frames than the row's
+    assert all(1e-3 * (1 - f / 1200) < v < 1e-3 for f, v in logged)
+    assert [v for _, v in logged] == sorted((v for _, v in logged), reverse=True)
 
 
 def test_a_resume_with_other_options_is_refused(tmp_path):
