@@ -11,6 +11,11 @@ reach its goal is put in one class by its last :data:`WINDOW` steps:
 - ``turning``: the robot did not leave its node (it turned in place);
 - ``wandering``: it moved on but never reached the goal.
 
+``--by-direction N`` also says how the failures of each split fall over its directions (records of
+every seed and start of one direction together): in how many directions, the fewest directions that
+hold half of them, how many directions failed in every episode and how many in none, and the ``N``
+directions that failed most, with their text.
+
 Pure over the records and the split's houses (no env is run).
 """
 
@@ -21,7 +26,7 @@ from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
-__all__ = ["KINDS", "failure_kind", "failure_shares"]
+__all__ = ["KINDS", "by_direction", "failure_kind", "failure_shares"]
 
 WINDOW = 20
 ROBOT_BUMPS = 3
@@ -63,6 +68,34 @@ def failure_shares(records: Iterable[Mapping[str, Any]], houses: Mapping[str, An
     return {"episodes": n, "failed": sum(counts.values()), **{k: counts[k] for k in KINDS}}
 
 
+def by_direction(records: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
+    """How the failed episodes of ``records`` fall over their directions (``record["direction"]``):
+    ``{"directions": d, "failed": f, "half": k, "always": a, "never": v, "worst": [(direction, text,
+    failed, episodes), ...]}``, where ``half`` is the fewest directions holding at least half of the
+    failures, ``always`` the directions failed in every episode and ``never`` those failed in none;
+    ``worst`` is every direction with a failure, the most failed first (ties by name)."""
+    episodes: Counter[str] = Counter()
+    failed: Counter[str] = Counter()
+    text: dict[str, str] = {}
+    for record in records:
+        direction = record["direction"]
+        episodes[direction] += 1
+        text.setdefault(direction, record.get("text", ""))
+        if record["outcome"] != "full":
+            failed[direction] += 1
+    worst = sorted(failed, key=lambda d: (-failed[d], d))
+    total, held, half = sum(failed.values()), 0, 0
+    for direction in worst:
+        if 2 * held >= total:
+            break
+        held += failed[direction]
+        half += 1
+    return {"directions": len(episodes), "failed": total, "half": half,
+            "always": sum(failed[d] == episodes[d] for d in episodes),
+            "never": sum(failed[d] == 0 for d in episodes),
+            "worst": [(d, text[d], failed[d], episodes[d]) for d in worst]}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from pathlib import Path
 
@@ -74,7 +107,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="leaderboard names: every seed's log in results/logs/<agent>/")
     parser.add_argument("--splits", nargs="+", default=None, help="default: every split with a log")
     parser.add_argument("--results", default="results")
+    parser.add_argument("--by-direction", type=int, default=0, metavar="N",
+                        help="also how each split's failures fall over its directions, and its N most failed ones")
     args = parser.parse_args(argv)
+    if args.by_direction < 0:
+        parser.error(f"--by-direction must be at least 0, got {args.by_direction}")
+    spread: list[tuple[str, str, dict[str, Any]]] = []
     print("| agent | split | episodes | failed | " + " | ".join(KINDS) + " |")
     print("|---|---|---|---|" + "---|" * len(KINDS))
     for agent in args.agents:
@@ -90,6 +128,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             failed = max(shares["failed"], 1)
             cells = " | ".join(f"{shares[k]} ({100 * shares[k] / failed:.0f}%)" for k in KINDS)
             print(f"| {agent} | {split_name} | {shares['episodes']} | {shares['failed']} | {cells} |")
+            if args.by_direction:
+                spread.append((agent, split_name, by_direction(by_split[split_name])))
+    for agent, split_name, d in spread:
+        print(f"\n{agent} on {split_name}: {d['failed']} failed episodes in {d['directions'] - d['never']} of its "
+              f"{d['directions']} directions, half of them in {d['half']}; {d['always']} directions failed in every "
+              f"episode, {d['never']} in none. The most failed:")
+        for direction, text, failed, episodes in d["worst"][:args.by_direction]:
+            print(f"  {failed}/{episodes}  {direction}: {text}")
     return 0
 
 

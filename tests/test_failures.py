@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from helpers import fixture_house
 
-from benchmark.failures import failure_kind, failure_shares
+from benchmark.failures import by_direction, failure_kind, failure_shares
 
 
 def _record(path, outcome="none"):
@@ -29,3 +29,29 @@ def test_shares_count_each_failed_episode_once():
     records = [_record([(1, 0, 3)] * 6), _record([(1, 1, 1)] * 6), _record([(1, 1, 1)] * 2, "full")]
     assert failure_shares(records, {"fixture-house": house}) == {
         "episodes": 3, "failed": 2, "robots": 1, "walls": 1, "turning": 0, "wandering": 0}
+
+
+def test_by_direction_says_where_the_failures_fall():
+    def rec(direction, outcome):
+        return {"direction": direction, "text": f"text of {direction}", "outcome": outcome}
+
+    records = ([rec("a", "none")] * 3 + [rec("b", "partial"), rec("b", "full"), rec("b", "none")]
+               + [rec("c", "full")] * 2 + [rec("d", "none"), rec("d", "full")])
+    spread = by_direction(records)
+    assert spread["directions"] == 4 and spread["failed"] == 6
+    # a holds 3 of the 6 failures: half of them in one direction
+    assert spread["half"] == 1 and spread["always"] == 1 and spread["never"] == 1
+    assert spread["worst"] == [("a", "text of a", 3, 3), ("b", "text of b", 2, 3), ("d", "text of d", 1, 2)]
+    assert by_direction([rec("a", "none"), rec("b", "none"), rec("c", "none")])["half"] == 2
+    assert by_direction([rec("a", "full")]) == {"directions": 1, "failed": 0, "half": 0, "always": 0, "never": 1,
+                                                "worst": []}
+
+
+def test_the_cli_prints_the_spread_over_directions(capsys):
+    from benchmark.failures import main
+
+    assert main(["--agents", "follownet-il", "--splits", "paper-novel-v0", "--by-direction", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "follownet-il on paper-novel-v0: 58 failed episodes in " in out
+    assert "half of them in 2" in out
+    assert len([line for line in out.splitlines() if line.startswith("  ")]) == 2
