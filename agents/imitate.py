@@ -80,6 +80,9 @@ class Args:
         "help": "anneal the learning rate linearly from --learning-rate to 0 over --frames"})
     max_grad_norm: float = field(default=1.0, metadata={"help": "gradient clipping (global L2 norm)"})
     memory: int = field(default=64, metadata={"help": "size of the recurrent state"})
+    stage_loss: float = field(default=0.0, metadata={
+        "help": "weight of an auxiliary loss: the memory tells how many of the direction's waypoints the robot has "
+                "reached (0: off)"})
     eval_every: int = field(default=500_000, metadata={"help": "frames between held-out evaluations (0: none)"})
     eval_episodes: int = field(default=60, metadata={"help": "episodes of each held-out split per evaluation"})
     log_every: int = field(default=20_000, metadata={"help": "frames between log rows"})
@@ -200,7 +203,10 @@ DATA_ARGS = ("seed", "new_houses", "per_new_house", "per_train_house", "per_pape
 #: The options a resumed run must share with the saved one (the others may change: logging, threads).
 FIXED = ("agent", "seed", "new_houses", "per_new_house", "per_train_house", "per_paper_house", "paper_repeats",
          "phrasing", "passes", "noise", "workers",
-         "dagger_rounds", "batch_episodes", "learning_rate", "anneal_lr", "max_grad_norm", "memory", "mirror")
+         "dagger_rounds", "batch_episodes", "learning_rate", "anneal_lr", "max_grad_norm", "memory", "mirror",
+         "stage_loss")
+#: Classes of the stage head (``--stage-loss``): 0 to STAGES - 2 waypoints reached, and "more".
+STAGES = 6
 
 
 # ------------------------------------------------------------------------------------------- data
@@ -244,6 +250,8 @@ def data_path(args: Args, splits: list[Any]) -> Path:
 
     key = {name: getattr(args, name) for name in DATA_ARGS if name != "workers" or args.workers} | {
         "splits": [split_digest(s) for s in splits]}  # workers only when sharded: the one-process digests stay
+    if args.stage_loss:  # data that keeps each frame's stage (older caches of the same options do not)
+        key["stage"] = True
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:12]
     return Path(args.data_dir or args.out) / f"data-bc-{digest}.npz"
 
@@ -259,7 +267,10 @@ def _save_data(path: Path, data: Episodes) -> None:
 
 def _load_data(path: Path) -> Episodes:
     with np.load(path, allow_pickle=False) as f:
-        return Episodes(**{k: f[k] for k in Episodes.__dataclass_fields__})
+        arrays = {k: f[k] for k in Episodes.__dataclass_fields__ if k in f.files}
+    if "stage" not in arrays:  # recorded before the stage was kept: unknown
+        arrays["stage"] = np.full(arrays["label"].shape, -1, dtype=np.int8)
+    return Episodes(**arrays)
 
 
 def cached(path: Path, make: Any) -> Episodes:
@@ -348,26 +359,43 @@ def batch_tensors(data: Episodes, episodes: np.ndarray, mirrored: np.ndarray | N
         "label": torch.from_numpy(label),
         "prev": torch.from_numpy(prev),
         "bump": torch.from_numpy(np.where(valid, data.bump[frame], False).astype(np.float32)),
+        "stage": torch.from_numpy(np.where(valid, data.stage[frame], -1).astype(np.int64)),
         "tokens": torch.from_numpy(tokens),
     }
 
 
 def bc_update(model: RecurrentFollowNet, optimizer: torch.optim.Optimizer, batch: dict[str, torch.Tensor],
-              max_grad_norm: float) -> tuple[float, float]:
-    """One behaviour-cloning step: ``(loss, accuracy)`` over the batch's real steps."""
+              max_grad_norm: float, stage_loss: float = 0.0) -> tuple[float, float, float]:
+    """One behaviour-cloning step: ``(loss, accuracy, stage loss)`` over the batch's real steps.
+
+    ``loss`` is the cross-entropy on the oracle's action. With ``stage_loss`` (and a model with a
+    stage head) the step also minimises that weight times the stage loss: the cross-entropy of the
+    stage head's reading of the memory after each step against the waypoints reached by then
+    (frames of unknown stage left out); it is reported unweighted (0.0 when off)."""
     valid = batch["valid"]
     views = model.encode_views(batch["semantic"], batch["depth"])
     padded = views.new_zeros(*valid.shape, views.shape[1])
     padded[valid] = views
-    logits = model.forward_sequences(padded, batch["tokens"], batch["prev"], batch["bump"])
+    staged = bool(stage_loss) and model.stage_head is not None
+    out = model.forward_sequences(padded, batch["tokens"], batch["prev"], batch["bump"], memories=staged)
+    logits, memories = out if staged else (out, None)
     real_logits, labels = logits[valid], batch["label"][valid]
-    loss = F.cross_entropy(real_logits, labels)
+    bc_term = F.cross_entropy(real_logits, labels)
+    loss, aux = bc_term, 0.0
+    if memories is not None:
+        # the memory after step t has seen the frame at t, taken before its action: the stage of frame t
+        stage = batch["stage"][valid].clamp(max=model.config.stages - 1)
+        known = stage >= 0
+        if bool(known.any()):
+            stage_term = F.cross_entropy(model.stage_head(memories[valid][known]), stage[known])
+            loss = loss + stage_loss * stage_term
+            aux = float(stage_term.detach())
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
     torch.nn.utils.clip_grad_norm_(model.parameters(), max_grad_norm)
     optimizer.step()
     accuracy = (real_logits.argmax(1) == labels).float().mean()
-    return float(loss.detach()), float(accuracy)
+    return float(bc_term.detach()), float(accuracy), aux
 
 
 # --------------------------------------------------------------------------------------- evaluation
@@ -424,7 +452,7 @@ def model_config(args: Args) -> ILConfig:
     from envs.world.catalog import NUM_CLASSES
 
     return ILConfig(vocab_size=len(load_vocabulary()), num_classes=NUM_CLASSES, attention=IL_AGENTS[args.agent],
-                    memory=args.memory)
+                    memory=args.memory, stages=STAGES if args.stage_loss else 0)
 
 
 def _metadata(args: Args, frames: int, updates: int, data: Episodes) -> dict[str, Any]:
@@ -512,17 +540,20 @@ def train(args: Args, stop_at: int | None = None, splits: list[Any] | None = Non
                    "csv_bytes": logger.tell(),
                    # the log window so far, so that the next row is the one a straight run writes
                    "window": {"loss": torch.tensor(window_loss, dtype=torch.float64),
-                              "accuracy": torch.tensor(window_acc, dtype=torch.float64), "frames": window_frames}}
+                              "accuracy": torch.tensor(window_acc, dtype=torch.float64),
+                              "stage": torch.tensor(window_stage, dtype=torch.float64), "frames": window_frames}}
         tmp = state_path.with_suffix(".tmp")
         torch.save(payload, tmp)
         tmp.replace(state_path)
 
     window_loss: list[float] = []
     window_acc: list[float] = []
+    window_stage: list[float] = []
     window_frames, window_start = 0, time.perf_counter()
     if state is not None and "window" in state:
         window_loss = state["window"]["loss"].tolist()
         window_acc = state["window"]["accuracy"].tolist()
+        window_stage = state["window"]["stage"].tolist() if "stage" in state["window"] else [0.0] * len(window_loss)
         window_frames = int(state["window"]["frames"])
     started = time.perf_counter()
     while frames < total:
@@ -550,12 +581,13 @@ def train(args: Args, stop_at: int | None = None, splits: list[Any] | None = Non
         if args.anneal_lr:  # from the frames done alone, so that a resumed run anneals as a straight one
             for group in optimizer.param_groups:
                 group["lr"] = learning_rate(args, frames)
-        loss, accuracy = bc_update(model, optimizer, batch, args.max_grad_norm)
+        loss, accuracy, stage_term = bc_update(model, optimizer, batch, args.max_grad_norm, args.stage_loss)
         n = int(batch["valid"].sum())
         frames += n
         updates += 1
         window_loss.append(loss)
         window_acc.append(accuracy)
+        window_stage.append(stage_term)
         window_frames += n
         bar.update(n)
         if frames // args.log_every != (frames - n) // args.log_every:
@@ -564,8 +596,10 @@ def train(args: Args, stop_at: int | None = None, splits: list[Any] | None = Non
                    "charts/SPS": window_frames / max(now - window_start, 1e-9)}
             if args.anneal_lr:
                 row["charts/learning_rate"] = optimizer.param_groups[0]["lr"]
+            if args.stage_loss:
+                row["losses/stage_loss"] = float(np.mean(window_stage))
             logger.log(frames, updates, row)
-            window_loss, window_acc, window_frames, window_start = [], [], 0, now
+            window_loss, window_acc, window_stage, window_frames, window_start = [], [], [], 0, now
         if args.eval_every and frames // args.eval_every != (frames - n) // args.eval_every:
             values = held_out(model, args.eval_episodes, out)
             logger.log(frames, updates, values)

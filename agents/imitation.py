@@ -64,6 +64,7 @@ class ILConfig:
     memory: int = 64  # the recurrent state over time
     policy_hidden: int = 64
     max_depth: float = 10.0
+    stages: int = 0  # classes of the auxiliary stage head (waypoints reached, the last class "or more"); 0: none
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (lists for tuples) that ``torch.load(weights_only=True)`` accepts."""
@@ -104,6 +105,8 @@ class RecurrentFollowNet(nn.Module):
         self.cell = nn.GRUCell(cfg.d_s + cfg.d_d + d_l + PREV_ACTIONS + 1, cfg.memory)
         self.policy = nn.Sequential(nn.Linear(cfg.memory + d_l, cfg.policy_hidden), nn.ELU(),
                                     nn.Linear(cfg.policy_hidden, 3))
+        # training only: the memory's reading of how far along the direction the robot is
+        self.stage_head = nn.Linear(cfg.memory, cfg.stages) if cfg.stages else None
 
     # -- pieces ---------------------------------------------------------------------------------
     def encode_views(self, semantic: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
@@ -148,8 +151,9 @@ class RecurrentFollowNet(nn.Module):
 
     # -- whole episodes -------------------------------------------------------------------------
     def forward_sequences(self, views: torch.Tensor, tokens: torch.Tensor, prev_action: torch.Tensor,
-                          bump: torch.Tensor) -> torch.Tensor:
-        """Logits [E, T, 3] of E episodes padded to T steps.
+                          bump: torch.Tensor, memories: bool = False) -> Any:
+        """Logits [E, T, 3] of E episodes padded to T steps (with ``memories``, also the memory after
+        each step [E, T, M], as a pair).
 
         ``views`` [E, T, d_S + d_D] (from :meth:`encode_views`, padding rows arbitrary), ``tokens``
         [E, L] (each episode's direction), ``prev_action`` int64 [E, T], ``bump`` float [E, T]. The
@@ -162,10 +166,13 @@ class RecurrentFollowNet(nn.Module):
         words = (outputs[inverse], final[inverse], mask[inverse])
         part = None if part is None else part[inverse]
         memory = views.new_zeros(views.shape[0], self.config.memory)
-        logits = []
+        logits, states = [], []
         for t in range(views.shape[1]):
             out, memory, _ = self.step(views[:, t], memory, words, part, prev_action[:, t], bump[:, t])
             logits.append(out)
+            states.append(memory)
+        if memories:
+            return torch.stack(logits, dim=1), torch.stack(states, dim=1)
         return torch.stack(logits, dim=1)
 
 

@@ -238,7 +238,8 @@ class Episodes:
 
     Per frame: ``semantic`` uint8 [F, H, W], ``depth`` float16 [F, H, W] (metres), ``label`` int8 [F]
     (the oracle's action), ``prev`` int8 [F] (the action taken at the step before, -1 at the first),
-    ``bump`` bool [F] (:func:`agents.imitation.bumped` of the two views). Per episode: ``start``
+    ``bump`` bool [F] (:func:`agents.imitation.bumped` of the two views), ``stage`` int8 [F] (the
+    direction's waypoints reached before the frame, -1 in data recorded before it was kept). Per episode: ``start``
     int64 [E] (first frame), ``length`` int64 [E], ``tokens`` int64 [E, L], ``outcome`` ("full" /
     "partial" / "none") and ``episode_id`` (the split episode).
     """
@@ -248,6 +249,7 @@ class Episodes:
     label: np.ndarray
     prev: np.ndarray
     bump: np.ndarray
+    stage: np.ndarray
     start: np.ndarray
     length: np.ndarray
     tokens: np.ndarray
@@ -270,7 +272,7 @@ class Episodes:
         return Episodes(
             semantic=np.concatenate([p.semantic for p in parts]), depth=np.concatenate([p.depth for p in parts]),
             label=np.concatenate([p.label for p in parts]), prev=np.concatenate([p.prev for p in parts]),
-            bump=np.concatenate([p.bump for p in parts]),
+            bump=np.concatenate([p.bump for p in parts]), stage=np.concatenate([p.stage for p in parts]),
             start=np.concatenate([p.start + o for p, o in zip(parts, offsets)]),
             length=np.concatenate([p.length for p in parts]), tokens=np.concatenate([p.tokens for p in parts]),
             outcome=np.concatenate([p.outcome for p in parts]),
@@ -307,7 +309,8 @@ def collect(split: Any, robots: int | None = None, houses: int = 32, seed: int =
     last_action = np.full(B, -1, dtype=np.int64)
     prev_sem = np.zeros_like(obs["semantic"])
     prev_dep = np.zeros_like(obs["depth"])
-    sem_parts, dep_parts, lab_parts, prev_parts, bump_parts = [], [], [], [], []
+    sem_parts, dep_parts, lab_parts, prev_parts, bump_parts, stage_parts = [], [], [], [], [], []
+    reached = env.engine.next_waypoint  # per slot: the waypoints its robot has reached
     lengths, toks, outcomes, episode_ids = [], [], [], []
     count = 0
     limit = (len(rounds) + 2) * (split.step_limit + 2) + 10
@@ -339,7 +342,7 @@ def collect(split: Any, robots: int | None = None, houses: int = 32, seed: int =
             actions[flip] = rng.integers(0, 3, size=int(flip.sum()))
         for b in np.flatnonzero(active):
             frames[b].append((obs["semantic"][b].copy(), obs["depth"][b].astype(np.float16), int(labels[b]),
-                              int(last_action[b]), bool(bump[b])))
+                              int(last_action[b]), bool(bump[b]), int(reached[b])))
         prev_sem, prev_dep = obs["semantic"].copy(), obs["depth"].copy()
         last_action = np.where(active, actions, -1)
         obs, _, _, _, infos = env.step(actions)
@@ -354,6 +357,7 @@ def collect(split: Any, robots: int | None = None, houses: int = 32, seed: int =
             lab_parts.append(np.asarray([f[2] for f in seq], dtype=np.int8))
             prev_parts.append(np.asarray([f[3] for f in seq], dtype=np.int8))
             bump_parts.append(np.asarray([f[4] for f in seq], dtype=bool))
+            stage_parts.append(np.asarray([f[5] for f in seq], dtype=np.int8))
             lengths.append(len(seq))
             toks.append(tokens[b])
             outcomes.append(str(infos["final_info"]["outcome"][b]))
@@ -369,7 +373,7 @@ def collect(split: Any, robots: int | None = None, houses: int = 32, seed: int =
     length = np.asarray(lengths, dtype=np.int64)
     return Episodes(
         semantic=np.concatenate(sem_parts), depth=np.concatenate(dep_parts), label=np.concatenate(lab_parts),
-        prev=np.concatenate(prev_parts), bump=np.concatenate(bump_parts),
+        prev=np.concatenate(prev_parts), bump=np.concatenate(bump_parts), stage=np.concatenate(stage_parts),
         start=np.concatenate([[0], np.cumsum(length)[:-1]]).astype(np.int64), length=length,
         tokens=np.stack(toks).astype(np.int64), outcome=np.asarray(outcomes), episode_id=np.asarray(episode_ids))
 

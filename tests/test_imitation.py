@@ -143,6 +143,14 @@ def test_collect_records_every_episode_with_labels_bumps_and_previous_actions():
     # Each episode's previous actions are its labels shifted by one (the oracle drove, no noise).
     for s, n in zip(data.start, data.length):
         assert (data.prev[s + 1:s + n] == data.label[s:s + n - 1]).all()
+    # Each frame's stage is the waypoints reached before it: 0 at the start, one more after each
+    # waypoint; the oracle reaches the last one by its last action, after the last frame.
+    waypoints = {e.index: len(split.directions[e.direction].waypoints) for e in split.episodes}
+    for s, n, eid in zip(data.start, data.length, data.episode_id):
+        stage = data.stage[s:s + n].astype(int)
+        assert stage[0] == 0 and (np.diff(stage) >= 0).all() and (np.diff(stage) <= 1).all()
+        assert stage[-1] == waypoints[int(eid)] - 1, (stage, waypoints[int(eid)])
+    assert data.stage.max() >= 1  # the fixture's directions have intermediate waypoints
     # With noise, some steps take another action than the label, and the next frame says which.
     noisy = collect(split, houses=2, seed=0, noise=0.5)
     inner = np.ones(noisy.frames, dtype=bool)
@@ -427,6 +435,48 @@ def test_bc_update_lowers_the_loss_on_a_fixed_batch():
     losses = [bc_update(model, optimizer, batch, 1.0)[0] for _ in range(40)]
     assert losses[-1] < 0.5 * losses[0]
     assert isinstance(Episodes.concatenate([data, data]), Episodes)
+
+
+def test_the_stage_loss_trains_a_head_on_the_memory_and_leaves_the_policy_as_it_was(tmp_path):
+    from agents.imitate import STAGES, _load_data, _save_data
+
+    split = fixture_split(step_limit=30)
+    data = collect(split, houses=2, seed=0)
+    batch = batch_tensors(data, np.arange(len(data)))
+    assert (batch["stage"][batch["valid"]] >= 0).all() and (batch["stage"][~batch["valid"]] == -1).all()
+    torch.manual_seed(0)
+    model = RecurrentFollowNet(ILConfig(vocab_size=len(load_vocabulary()), num_classes=NUM_CLASSES, stages=STAGES))
+    optimizer = torch.optim.Adam(model.parameters(), lr=3e-3)
+    _, _, off = bc_update(model, optimizer, batch, 1.0)  # weight 0: the head is not trained
+    assert off == 0.0 and model.stage_head.weight.grad is None
+    stage_losses = [bc_update(model, optimizer, batch, 1.0, stage_loss=1.0)[2] for _ in range(30)]
+    assert model.stage_head.weight.grad is not None and stage_losses[-1] < 0.5 * stage_losses[0]
+    # a model without the head (the registered ones) has no such parameters, whatever the weight
+    assert _model(True).stage_head is None and bc_update(_model(True), optimizer, batch, 1.0, stage_loss=1.0)[2] == 0.0
+    # data cached before the stage was kept reads back with the stage unknown (-1), which the loss leaves out
+    _save_data(tmp_path / "d.npz", data)
+    old = dict(np.load(tmp_path / "d.npz"))
+    del old["stage"]
+    np.savez(tmp_path / "old.npz", **old)
+    unknown = _load_data(tmp_path / "old.npz")
+    assert (unknown.stage == -1).all() and (unknown.label == data.label).all()
+    assert bc_update(model, optimizer, batch_tensors(unknown, np.arange(len(unknown))), 1.0, stage_loss=1.0)[2] == 0.0
+
+
+def test_a_run_with_the_stage_loss_logs_it_and_its_checkpoint_plays(tmp_path):
+    from agents.imitate import data_path
+
+    splits = [fixture_split(step_limit=30)]
+    assert data_path(_args(tmp_path, stage_loss=0.5), splits) != data_path(_args(tmp_path), splits)
+    train(_args(tmp_path, stage_loss=0.5), splits=splits)
+    rows = _rows(tmp_path / "metrics.csv")
+    assert any(k == "losses/stage_loss" and float(v) > 0 for _, _, k, v in rows)
+    agent = RecurrentAgent(tmp_path / "model.pt")
+    assert agent.model.config.stages > 0
+    from benchmark.evaluate import evaluate
+
+    report = evaluate(agent, splits[0], out=tmp_path / "eval", progress=False)
+    assert report.summary["episodes"] == len(splits[0].episodes)
 
 
 def test_bench_imitate_prints_the_labelling_and_update_rates(capsys):
