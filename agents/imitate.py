@@ -464,7 +464,8 @@ def _metadata(args: Args, frames: int, updates: int, data: Episodes) -> dict[str
 def _check_resume(saved: dict[str, Any], args: Args, path: Path) -> None:
     mine = asdict(args)
     defaults = {f.name: f.default for f in fields(Args)}  # options newer than the saved run: their default
-    for key in FIXED:
+    # with --anneal-lr the rate follows --frames, so a resume that changed it would not anneal as one run
+    for key in FIXED + (("frames",) if args.anneal_lr else ()):
         if saved.get(key, defaults[key]) != mine[key]:
             raise ResumeRefused(f"{path} was trained with --{key.replace('_', '-')} {saved.get(key)!r}, not "
                                 f"{mine[key]!r}; pass the same, another --out, or --no-resume")

@@ -28,13 +28,22 @@ SPLITS = ("paper-novel-v0", "gen-unseen-v0")
 AGENTS = ("oracle", "random")
 
 
+def _loaded(agent: Any) -> Any:
+    """``agent`` as an object: a spec is loaded here, once, so that no timed evaluation pays for
+    loading it (as the isolated side, loaded once in its child, does not) or plays it elsewhere."""
+    from agents.registry import load_agent
+
+    return load_agent(agent, seed=0) if isinstance(agent, str) else agent
+
+
 def _timed(agent: Any, loaded: Any, episodes: int | None) -> tuple[int, float]:
-    """``(episodes, seconds)`` of one evaluation of ``agent`` on the loaded split, into a temporary folder."""
+    """``(episodes, seconds)`` of one evaluation of the agent object ``agent`` on the loaded split, in
+    this process (an :class:`~benchmark.isolation.IsolatedAgent` plays in its own), into a temporary folder."""
     from benchmark.evaluate import evaluate
 
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
-        report = evaluate(agent, loaded, episodes=episodes, out=out, progress=False)
+        report = evaluate(agent, loaded, episodes=episodes, out=out, progress=False, isolation="in-process")
         return report.summary["episodes"], time.perf_counter() - start
 
 
@@ -49,7 +58,8 @@ def _prepare(split: str, episodes: int | None, agents: Sequence[Any]) -> tuple[A
         episodes = min(episodes, len(loaded.episodes))
     for agent in agents:
         with tempfile.TemporaryDirectory() as warm:
-            evaluate(agent, loaded, episodes=min(4, len(loaded.episodes)), out=warm, progress=False)
+            evaluate(agent, loaded, episodes=min(4, len(loaded.episodes)), out=warm, progress=False,
+                     isolation="in-process")
     return loaded, episodes
 
 
@@ -57,6 +67,7 @@ def measure(agent: Any, split: str, repeats: int = 3, episodes: int | None = Non
     """``(episodes, median seconds)`` of evaluating ``agent`` (a spec, or an agent object such as an
     :class:`~benchmark.isolation.IsolatedAgent`) on ``split`` (its first ``episodes``, at most all of
     them: one count serves splits of different sizes)."""
+    agent = _loaded(agent)
     loaded, episodes = _prepare(split, episodes, [agent])
     runs = [_timed(agent, loaded, episodes) for _ in range(repeats)]
     return runs[-1][0], statistics.median(seconds for _, seconds in runs)
@@ -69,17 +80,18 @@ def measure_both(agent: str, split: str, repeats: int = 3,
     times each: the i-th seconds of both lists are a pair timed back to back."""
     from benchmark.isolation import IsolatedAgent
 
+    here = _loaded(agent)
     start = time.perf_counter()
     with IsolatedAgent(agent, seed=0) as isolated:
         load = time.perf_counter() - start
-        loaded, episodes = _prepare(split, episodes, [agent, isolated])
-        here, apart, count = [], [], 0
+        loaded, episodes = _prepare(split, episodes, [here, isolated])
+        inside, apart, count = [], [], 0
         for _ in range(repeats):
-            count, seconds = _timed(agent, loaded, episodes)
-            here.append(seconds)
+            count, seconds = _timed(here, loaded, episodes)
+            inside.append(seconds)
             _, seconds = _timed(isolated, loaded, episodes)
             apart.append(seconds)
-    return count, here, apart, load
+    return count, inside, apart, load
 
 
 def measure_isolated(agent: str, split: str, repeats: int = 3, episodes: int | None = None) -> tuple[int, float, float]:

@@ -73,16 +73,26 @@ def by_direction(records: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     ``{"directions": d, "failed": f, "half": k, "always": a, "never": v, "worst": [(direction, text,
     failed, episodes), ...]}``, where ``half`` is the fewest directions holding at least half of the
     failures, ``always`` the directions failed in every episode and ``never`` those failed in none;
-    ``worst`` is every direction with a failure, the most failed first (ties by name)."""
+    ``worst`` is every direction with a failure, the most failed first (ties by name).
+
+    With records of several seeds (``record["seed"]``), also ``"agree"``: of the directions one
+    seed fails at least once, the share another seed fails too, and ``"base"``: the share of all
+    directions a seed fails, both averaged over the ordered pairs of seeds (None with one seed)."""
     episodes: Counter[str] = Counter()
     failed: Counter[str] = Counter()
     text: dict[str, str] = {}
+    by_seed: dict[Any, set[str]] = {}
     for record in records:
         direction = record["direction"]
         episodes[direction] += 1
         text.setdefault(direction, record.get("text", ""))
+        failures = by_seed.setdefault(record.get("seed"), set())
         if record["outcome"] != "full":
             failed[direction] += 1
+            failures.add(direction)
+    pairs = [(a, b) for a in by_seed for b in by_seed if a != b and by_seed[a]]
+    agree = sum(len(by_seed[a] & by_seed[b]) / len(by_seed[a]) for a, b in pairs) / len(pairs) if pairs else None
+    base = sum(len(by_seed[b]) / len(episodes) for _, b in pairs) / len(pairs) if pairs else None
     worst = sorted(failed, key=lambda d: (-failed[d], d))
     total, held, half = sum(failed.values()), 0, 0
     for direction in worst:
@@ -92,7 +102,7 @@ def by_direction(records: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
         half += 1
     return {"directions": len(episodes), "failed": total, "half": half,
             "always": sum(failed[d] == episodes[d] for d in episodes),
-            "never": sum(failed[d] == 0 for d in episodes),
+            "never": sum(failed[d] == 0 for d in episodes), "agree": agree, "base": base,
             "worst": [(d, text[d], failed[d], episodes[d]) for d in worst]}
 
 
@@ -133,7 +143,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     for agent, split_name, d in spread:
         print(f"\n{agent} on {split_name}: {d['failed']} failed episodes in {d['directions'] - d['never']} of its "
               f"{d['directions']} directions, half of them in {d['half']}; {d['always']} directions failed in every "
-              f"episode, {d['never']} in none. The most failed:")
+              f"episode, {d['never']} in none."
+              + ("" if d["agree"] is None else
+                 f" Of the directions one seed fails, another fails {100 * d['agree']:.0f}% (of all directions: "
+                 f"{100 * d['base']:.0f}%).") + " The most failed:")
         for direction, text, failed, episodes in d["worst"][:args.by_direction]:
             print(f"  {failed}/{episodes}  {direction}: {text}")
     return 0

@@ -13,9 +13,9 @@ buffer:
   agent views of the blocks, as the evaluator hands an in-process agent views of its batch buffers
   (writable, overwritten at the next step): one copy, no pickle, per step. The evaluator only ever
   writes that file, never reads it, so what the child writes there reaches nothing but its own
-  next views; and the file is sealed against shrinking (a file cut short under the evaluator's
-  mapping would kill it with SIGBUS) and against further seals (one against growing would stop
-  the evaluator's next, larger step).
+  next views; and on Linux the file is sealed against shrinking (a file cut short under the
+  evaluator's mapping would kill it with SIGBUS) and against further seals (one against growing
+  would stop the evaluator's next, larger step); see :func:`_shared_file`.
 - **From the child** (never unpickled: a hostile child could run code in the evaluator through a
   pickle): the actions as ``n`` bytes in the order of the ids when they are all valid, else JSON
   describing what the agent returned (keys and values as ints, strings or their ``repr`` and type),
@@ -123,8 +123,10 @@ def _shared_file() -> int:
 
     On Linux the file is sealed against shrinking (a file cut short under the parent's mapping would
     kill the parent with SIGBUS at its next write, and the child is not trusted) and against further
-    seals (the child's ``F_SEAL_GROW`` would make the parent's next ``ftruncate`` fail); the parent
-    can still grow it.
+    seals (the child's ``F_SEAL_GROW`` would make the parent's next growth fail). Either side can
+    grow it; the parent grows it with ``posix_fallocate``, which never shrinks a file the child made
+    larger. Elsewhere the temporary file has no seal: a hostile child can cut it short and kill the
+    evaluator with SIGBUS (it stops the run; it cannot change a score).
     """
     if hasattr(os, "memfd_create"):
         fd = os.memfd_create("follownet-observations", getattr(os, "MFD_ALLOW_SEALING", 0))
@@ -291,7 +293,11 @@ class IsolatedAgent:
         if size <= self._shm_size and self._map is not None:
             return
         size = max(size, 2 * self._shm_size, 1 << 16)
-        os.ftruncate(self._shm_fd, size)
+        if hasattr(os, "posix_fallocate"):
+            # never shrinks: a child that grew the file past ``size`` cannot make this an EPERM of the seal
+            os.posix_fallocate(self._shm_fd, 0, size)
+        else:
+            os.ftruncate(self._shm_fd, size)
         self._map = mmap.mmap(self._shm_fd, size)
         self._shm_size = size
 

@@ -125,16 +125,19 @@ def test_bench_eval_both_times_in_process_and_isolated_runs_in_turn(monkeypatch,
     from benchmark import bench_eval
     from benchmark.isolation import IsolatedAgent
 
-    order = []
+    order, inside = [], set()
 
     def timed(agent, loaded, episodes):
         isolated = isinstance(agent, IsolatedAgent)
         order.append("process" if isolated else "in-process")
+        if not isolated:
+            inside.add(id(agent))
+            assert not isinstance(agent, str)  # loaded once, before the timed runs, as the isolated one
         return episodes, (2.0 if isolated else 1.0) * len(order)
 
     monkeypatch.setattr(bench_eval, "_timed", timed)
     count, here, apart, load = bench_eval.measure_both("random", "paper-novel-v0", repeats=3, episodes=2)
-    assert order == ["in-process", "process"] * 3
+    assert order == ["in-process", "process"] * 3 and len(inside) == 1
     assert count == 2 and here == [1.0, 3.0, 5.0] and apart == [4.0, 8.0, 12.0] and load > 0
     order.clear()
     assert bench_eval.main(["--agents", "random", "--splits", "paper-novel-v0", "--episodes", "2",
@@ -142,6 +145,21 @@ def test_bench_eval_both_times_in_process_and_isolated_runs_in_turn(monkeypatch,
     out = capsys.readouterr().out
     # the pairs' shares are 1/4 and 3/8 of the in-process rate: their median and range are printed
     assert "31.2%" in out and "the 2 pairs' shares: 25.0 to 37.5%" in out, out
+
+
+def test_bench_eval_plays_a_file_agent_in_process_as_its_in_process_side(monkeypatch):
+    # the in-process figure is the agent in this process, not in a child of evaluate's own
+    from benchmark import bench_eval
+    from benchmark.isolation import IsolatedAgent
+
+    class Refused(IsolatedAgent):
+        def __init__(self, *args, **kwargs):
+            pytest.fail("the in-process side played in a child process")
+
+    monkeypatch.setattr("benchmark.evaluate.IsolatedAgent", Refused)
+    here = Path(__file__).parent
+    n, seconds = bench_eval.measure(f"{here / 'example_agent.py'}:ExampleAgent", "paper-novel-v0", repeats=1, episodes=2)
+    assert n == 2 and seconds > 0
 
 
 @pytest.mark.parametrize("argv, expected", [

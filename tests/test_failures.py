@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 from helpers import fixture_house
 
 from benchmark.failures import by_direction, failure_kind, failure_shares
@@ -44,7 +45,12 @@ def test_by_direction_says_where_the_failures_fall():
     assert spread["worst"] == [("a", "text of a", 3, 3), ("b", "text of b", 2, 3), ("d", "text of d", 1, 2)]
     assert by_direction([rec("a", "none"), rec("b", "none"), rec("c", "none")])["half"] == 2
     assert by_direction([rec("a", "full")]) == {"directions": 1, "failed": 0, "half": 0, "always": 0, "never": 1,
-                                                "worst": []}
+                                                "agree": None, "base": None, "worst": []}
+    # two seeds: seed 0 fails a and b, seed 1 fails a; of 0's failures 1 fails half, of 1's 0 fails all
+    seeded = [dict(rec(d, o), seed=k) for k, d, o in [(0, "a", "none"), (0, "b", "none"), (0, "c", "full"),
+                                                      (1, "a", "none"), (1, "b", "full"), (1, "c", "full")]]
+    spread = by_direction(seeded)
+    assert spread["agree"] == pytest.approx((1 / 2 + 1) / 2) and spread["base"] == pytest.approx((1 / 3 + 2 / 3) / 2)
 
 
 def test_the_cli_prints_the_spread_over_directions(capsys):

@@ -392,6 +392,10 @@ def test_a_resume_with_other_options_is_refused(tmp_path):
     train(_args(tmp_path, frames=200), splits=splits)
     with pytest.raises(ResumeRefused, match="--learning-rate"):
         train(_args(tmp_path, learning_rate=0.5), splits=splits)
+    # more frames continue a constant-rate run; an annealed one follows --frames, so it is refused there
+    train(_args(tmp_path / "anneal", frames=200, anneal_lr=True), splits=splits)
+    with pytest.raises(ResumeRefused, match="--frames 200, not 400"):
+        train(_args(tmp_path / "anneal", frames=400, anneal_lr=True), splits=splits)
     assert main(["--out", str(tmp_path), "--seed", "1", "--noise", "0.2"]) == 2
 
 

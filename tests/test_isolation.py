@@ -379,6 +379,8 @@ HOSTILE = textwrap.dedent(
                         fcntl.fcntl(int(sys.argv[3]), fcntl.F_ADD_SEALS, fcntl.F_SEAL_GROW)
                     except OSError as error:
                         raise RuntimeError(f"cannot seal: {error.strerror}")
+                elif mode == "grow":  # make the shared buffer far larger than the evaluator asked
+                    os.ftruncate(int(sys.argv[3]), 1 << 32)
                 elif mode == "stall":  # a reply that starts and never ends
                     os.write(int(sys.argv[2]), struct.pack("!i", 100) + b"J")
                     time.sleep(60)
@@ -449,3 +451,23 @@ def test_an_isolated_agent_is_judged_as_in_process(tmp_path, monkeypatch):
     # an action for a robot that is not acting now is refused alike, naming the same robot
     apart, inside = both("all-known")
     assert apart == inside and "for unknown robot 'h0/robot_0', which is not in an episode" in apart
+
+
+def test_a_child_that_grows_the_shared_buffer_does_not_stop_the_evaluators_next_growth(tmp_path, monkeypatch):
+    # growing past what the evaluator asked would turn its next, larger ftruncate into a shrink the
+    # seal refuses; the evaluator grows with posix_fallocate, which never shrinks
+    from benchmark.isolation import IsolatedAgent
+
+    path = tmp_path / "hostile.py"
+    path.write_text(HOSTILE)
+    monkeypatch.setenv("HOSTILE", "grow")
+
+    def observations(n):
+        return {"semantic": np.zeros((n, 32, 32), np.uint8), "depth": np.ones((n, 32, 32), np.float32),
+                "instruction": np.zeros((n, 8), np.int64)}
+
+    with IsolatedAgent(f"{path}:Hostile", timeout=30) as agent:
+        ids = [f"h0/robot_{i}" for i in range(64)]
+        agent.reset({rid: {"direction": "go", "seed": 0} for rid in ids})
+        for n in (1, 1, 64):  # the second act grows the file; the third needs more than the first buffer
+            assert agent.act_slots(observations(n), np.arange(n), ids[:n]) == {rid: 1 for rid in ids[:n]}
