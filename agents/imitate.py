@@ -80,6 +80,8 @@ class Args:
         "help": "anneal the learning rate linearly from --learning-rate to 0 over --frames"})
     max_grad_norm: float = field(default=1.0, metadata={"help": "gradient clipping (global L2 norm)"})
     memory: int = field(default=64, metadata={"help": "size of the recurrent state"})
+    view_features: int = field(default=32, metadata={"help": "features of each image tower (d_S = d_D)"})
+    policy_hidden: int = field(default=64, metadata={"help": "hidden units of the policy head"})
     stage_loss: float = field(default=0.0, metadata={
         "help": "weight of an auxiliary loss: the memory tells how many of the direction's waypoints the robot has "
                 "reached (0: off)"})
@@ -107,7 +109,8 @@ class Args:
             raise ValueError(f"--agent must be one of {sorted(IL_AGENTS)}, got {self.agent!r}")
         if not self.out:
             self.out = f"runs/{self.agent}-s{self.seed}"
-        for name in ("frames", "batch_episodes", "passes", "log_every", "checkpoint_every", "threads", "memory"):
+        for name in ("frames", "batch_episodes", "passes", "log_every", "checkpoint_every", "threads", "memory",
+                     "view_features", "policy_hidden"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(self, name)}")
         for name in ("new_houses", "per_new_house", "per_train_house", "per_paper_house", "paper_repeats",
@@ -204,7 +207,7 @@ DATA_ARGS = ("seed", "new_houses", "per_new_house", "per_train_house", "per_pape
 FIXED = ("agent", "seed", "new_houses", "per_new_house", "per_train_house", "per_paper_house", "paper_repeats",
          "phrasing", "passes", "noise", "workers",
          "dagger_rounds", "batch_episodes", "learning_rate", "anneal_lr", "max_grad_norm", "memory", "mirror",
-         "stage_loss")
+         "stage_loss", "view_features", "policy_hidden")
 #: Classes of the stage head (``--stage-loss``): 0 to STAGES - 2 waypoints reached, and "more".
 STAGES = 6
 
@@ -447,12 +450,13 @@ def held_out(model: RecurrentFollowNet, episodes: int, out: Path | None = None) 
 
 # -------------------------------------------------------------------------------------- checkpoints
 def model_config(args: Args) -> ILConfig:
-    """The network configuration of a run (its agent, memory size and the shipped vocabulary)."""
+    """The network configuration of a run (its agent, sizes and the shipped vocabulary)."""
     from envs.language import load_vocabulary
     from envs.world.catalog import NUM_CLASSES
 
     return ILConfig(vocab_size=len(load_vocabulary()), num_classes=NUM_CLASSES, attention=IL_AGENTS[args.agent],
-                    memory=args.memory, stages=STAGES if args.stage_loss else 0)
+                    memory=args.memory, d_s=args.view_features, d_d=args.view_features,
+                    policy_hidden=args.policy_hidden, stages=STAGES if args.stage_loss else 0)
 
 
 def _metadata(args: Args, frames: int, updates: int, data: Episodes) -> dict[str, Any]:

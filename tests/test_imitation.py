@@ -483,6 +483,20 @@ def test_a_run_with_the_stage_loss_logs_it_and_its_checkpoint_plays(tmp_path):
     assert report.summary["episodes"] == len(splits[0].episodes)
 
 
+def test_the_networks_sizes_are_options_and_travel_in_the_checkpoint(tmp_path):
+    from agents.imitate import model_config
+
+    assert (model_config(_args(tmp_path)).d_s, model_config(_args(tmp_path)).policy_hidden) == (32, 64)
+    args = _args(tmp_path, view_features=40, policy_hidden=96, frames=300)
+    config = model_config(args)
+    assert (config.d_s, config.d_d, config.policy_hidden) == (40, 40, 96)
+    train(args, splits=[fixture_split(step_limit=30)])
+    agent = RecurrentAgent(tmp_path / "model.pt")
+    assert agent.model.config == config and agent.model.policy[0].out_features == 96
+    with pytest.raises(ValueError, match="--view-features"):
+        Args(view_features=0)
+
+
 def test_bench_imitate_prints_the_labelling_and_update_rates(capsys):
     from benchmark.bench_imitate import main
 
