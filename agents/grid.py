@@ -29,7 +29,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
-__all__ = ["GridWorkerDied", "RayUnavailableError", "run_grid"]
+__all__ = ["GRID_FAILURES", "GridWorkerDied", "RayUnavailableError", "report_grid_failure", "run_grid"]
 
 Task = tuple[Callable[..., Any], tuple[Any, ...]]
 
@@ -41,6 +41,19 @@ class RayUnavailableError(RuntimeError):
 class GridWorkerDied(RuntimeError):
     """The process (or Ray worker or node) running a task died under it, or Ray killed it for memory; the
     one-line message names the task, or in a local pool the unfinished tasks."""
+
+
+#: What a grid raises of its own that a command-line tool reports in one line (:func:`report_grid_failure`).
+GRID_FAILURES = (RayUnavailableError, GridWorkerDied)
+
+
+def report_grid_failure(error: BaseException) -> int:
+    """Print one of :data:`GRID_FAILURES` as an ``error:`` line and return the command's exit status:
+    2 when Ray is missing (the command asked for what is not installed), 1 when a worker died."""
+    import sys
+
+    print(f"error: {error}", file=sys.stderr)
+    return 2 if isinstance(error, RayUnavailableError) else 1
 
 
 def _describe(tasks: Sequence[Task], index: int) -> str:

@@ -347,14 +347,10 @@ def batch_tensors(data: Episodes, episodes: np.ndarray, mirrored: np.ndarray | N
         rows = np.broadcast_to(mirrored[:, None], valid.shape)[valid]  # frames of mirrored episodes
         semantic[rows] = semantic[rows, :, ::-1]
         depth[rows] = depth[rows, :, ::-1]
-        for table, offset in ((label, 0), (prev, 1)):  # prev is 1 + action (0: none)
-            part = table[mirrored]
-            table[mirrored] = np.where(part == LEFT + offset, RIGHT + offset,
-                                       np.where(part == RIGHT + offset, LEFT + offset, part))
-        left, right = swap_tokens
-        part = tokens[mirrored]
+        label[mirrored] = _swapped(label[mirrored], LEFT, RIGHT)
+        prev[mirrored] = _swapped(prev[mirrored], LEFT + 1, RIGHT + 1)  # prev is 1 + action (0: none)
         tokens = tokens.copy()
-        tokens[mirrored] = np.where(part == left, right, np.where(part == right, left, part))
+        tokens[mirrored] = _swapped(tokens[mirrored], *swap_tokens)
     return {
         "semantic": torch.from_numpy(np.ascontiguousarray(semantic)),
         "depth": torch.from_numpy(np.ascontiguousarray(depth)),
@@ -365,6 +361,11 @@ def batch_tensors(data: Episodes, episodes: np.ndarray, mirrored: np.ndarray | N
         "stage": torch.from_numpy(np.where(valid, data.stage[frame], -1).astype(np.int64)),
         "tokens": torch.from_numpy(tokens),
     }
+
+
+def _swapped(values: np.ndarray, a: int, b: int) -> np.ndarray:
+    """``values`` with every ``a`` made ``b`` and every ``b`` made ``a``."""
+    return np.where(values == a, b, np.where(values == b, a, values))
 
 
 def bc_update(model: RecurrentFollowNet, optimizer: torch.optim.Optimizer, batch: dict[str, torch.Tensor],
@@ -636,7 +637,7 @@ def _train_run(args: Args, splits: list[Any] | None) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> int:
     """CLI entry point: ``python -m agents.imitate --help``. Bad options print one ``error:`` line, exit 2."""
-    from agents.grid import GridWorkerDied, RayUnavailableError
+    from agents.grid import GRID_FAILURES, report_grid_failure
 
     try:
         runs, jobs, placement = parse_runs(argv)
@@ -646,13 +647,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
         return 2
     try:
-        results = train_runs(runs, jobs, placement) if len(runs) > 1 or placement else [_train_run(runs[0], None)]
-    except RayUnavailableError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    except GridWorkerDied as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 1
+        results = train_runs(runs, jobs, placement)  # one run without --ray plays here, in this process
+    except GRID_FAILURES as error:
+        return report_grid_failure(error)
     for result in results:
         print(f"trained {result['agent']} s{result['seed']} on {result['frames']} frames ({result['updates']} updates, "
               f"{result['episodes']} episodes of {result['unique_frames']} frames) in {result['wall_time'] / 60:.1f} min; "

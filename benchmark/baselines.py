@@ -105,16 +105,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as error:  # a bad --jobs, an unknown split, an agent spec that does not load
         print(f"error: {' '.join(str(error).split())}", file=sys.stderr)
         return 2
-    from benchmark.grid import GridWorkerDied, RayUnavailableError
+    from benchmark.grid import GRID_FAILURES, report_grid_failure
 
     try:
         rows = _play(args.results, args.agents, splits, args.seed, args.progress, args.jobs, args.ray)
-    except RayUnavailableError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    except GridWorkerDied as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 1
+    except GRID_FAILURES as error:
+        return report_grid_failure(error)
     for agent, split, s, seconds in rows:
         print(summary_row(split, agent, s, seconds), flush=True)
     return 0

@@ -105,6 +105,12 @@ def measure_isolated(agent: str, split: str, repeats: int = 3, episodes: int | N
     return n, seconds, loaded
 
 
+def _row(split: str, agent: str, played: str, n: int, seconds: float, load: str = "", share: str = "") -> str:
+    """One line of the table: episodes, median seconds and episodes per second, then the start-up
+    and the share of in-process when there are some."""
+    return f"{split:<18} {agent:<14} {played:<10} {n:>8} {seconds:>9.3f} {n / seconds:>11.1f} {load:>7} {share:>13}".rstrip()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Print episodes per second for each agent and split.
 
@@ -144,19 +150,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             if args.isolation == "both":
                 n, here, apart, load = measure_both(agent, split, args.repeats, args.episodes)
                 shares = sorted(100 * h / a for h, a in zip(here, apart))
-                for played, times, extra in (("in-process", here, f"{'':>7} {'':>13}"),
-                                             ("process", apart, f"{load:>7.2f} {statistics.median(shares):>12.1f}%")):
-                    seconds = statistics.median(times)
-                    print(f"{split:<18} {agent:<14} {played:<10} {n:>8} {seconds:>9.3f} {n / seconds:>11.1f} {extra}",
-                          flush=True)
+                print(_row(split, agent, "in-process", n, statistics.median(here)), flush=True)
+                print(_row(split, agent, "process", n, statistics.median(apart), f"{load:.2f}",
+                           f"{statistics.median(shares):.1f}%"), flush=True)
                 print(f"{'':<18} {'':<14} the {len(shares)} pairs' shares: {shares[0]:.1f} to {shares[-1]:.1f}%", flush=True)
             elif args.isolation == "in-process":
                 n, seconds = measure(agent, split, args.repeats, args.episodes)
-                print(f"{split:<18} {agent:<14} {'in-process':<10} {n:>8} {seconds:>9.3f} {n / seconds:>11.1f}", flush=True)
+                print(_row(split, agent, "in-process", n, seconds), flush=True)
             else:
                 n, seconds, load = measure_isolated(agent, split, args.repeats, args.episodes)
-                print(f"{split:<18} {agent:<14} {'process':<10} {n:>8} {seconds:>9.3f} {n / seconds:>11.1f} {load:>7.2f}",
-                      flush=True)
+                print(_row(split, agent, "process", n, seconds, f"{load:.2f}"), flush=True)
     return 0
 
 

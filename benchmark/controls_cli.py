@@ -13,7 +13,7 @@ from agents.base import REFERENCE_AGENTS
 from benchmark.controls import CONTROL_SPLITS, LANGUAGE_CONTROLS, check_control
 from benchmark.evaluate import summary_row
 from benchmark.experiments import DEFAULT
-from benchmark.grid import GridWorkerDied, RayUnavailableError, add_grid_arguments
+from benchmark.grid import GRID_FAILURES, add_grid_arguments, report_grid_failure
 from benchmark.reference import run_reference
 
 
@@ -63,12 +63,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         for name, seed, split, language, summary, seconds in rows:
             print(summary_row(split, f"{name} s{seed} {language}", summary, seconds), flush=True)
-    except RayUnavailableError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    except GridWorkerDied as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 1
+    except GRID_FAILURES as error:
+        return report_grid_failure(error)
     return 0
 
 

@@ -6,9 +6,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from agents.grid import GridWorkerDied, RayUnavailableError, run_grid
+from agents.grid import GRID_FAILURES, GridWorkerDied, RayUnavailableError, report_grid_failure, run_grid
 
-__all__ = ["GridWorkerDied", "RayUnavailableError", "add_grid_arguments", "check_jobs", "run_grid"]
+__all__ = ["GRID_FAILURES", "GridWorkerDied", "RayUnavailableError", "add_grid_arguments", "check_jobs",
+           "report_grid_failure", "run_grid"]
 
 
 def check_jobs(jobs: Any) -> int:

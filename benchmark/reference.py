@@ -185,17 +185,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         message = error.args[0] if isinstance(error, KeyError) and error.args else error
         print(f"error: {message}", file=sys.stderr)
         return 1
-    from benchmark.grid import GridWorkerDied, RayUnavailableError
+    from benchmark.grid import GRID_FAILURES, report_grid_failure
 
     try:
         for agent, seed, split, summary, seconds in rows:
             print(summary_row(split, f"{agent} s{seed}", summary, seconds), flush=True)
-    except RayUnavailableError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    except GridWorkerDied as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 1
+    except GRID_FAILURES as error:
+        return report_grid_failure(error)
     return 0
 
 

@@ -389,6 +389,7 @@ class BatchedEnv(gymnasium.vector.VectorEnv):
         nw = self._wp[e.direction[ended]]
         reached_at = e.reached[ended]  # [E, max waypoints], -1 where not reached
         hit = ((reached_at >= 0) & (np.arange(reached_at.shape[1]) < nw[:, None])).sum(axis=1)
+        # engine.outcome_of's rule, over the ended episodes at once
         code = np.where(hit >= nw, OUTCOME_CODE["full"], np.where(hit > 0, OUTCOME_CODE["partial"], OUTCOME_CODE["none"]))
         if self.info_mode == "numeric":
             waypoints = np.zeros(B, dtype=np.int64)
