@@ -5,7 +5,9 @@ ids -- to three action values (turn left, forward, turn right):
 
 - semantic ids -> one-hot (``num_classes`` channels) -> conv 3 ch k1 s1 -> conv 8 ch k4 s2 ->
   conv 16 ch k3 s1 -> fully connected -> ``v_S``;
-- depth (divided by ``max_depth``) -> conv 8 ch k4 s2 -> conv 16 ch k3 s1 -> fully connected -> ``v_D``;
+- depth (divided by ``max_depth``) -> conv 8 ch k4 s2 -> conv 16 ch k3 s1 -> fully connected -> ``v_D``
+  (the channel counts are :class:`ModelConfig`'s ``class_channels`` and ``conv_channels``, the
+  paper's by default);
 - token ids -> word embeddings -> one-layer bidirectional GRU (32 units, zero initial state) ->
   outputs ``o_i`` and final states ``h_F``, ``h_B`` (packed, so padding changes neither);
 - attention: ``v_C = [v_S, v_D, h_B, h_F]``, ``e_i = FF_A(v_C, o_i)`` (16 hidden units),
@@ -64,6 +66,8 @@ class ModelConfig:
     attention_hidden: int = 16  # FF_A's hidden units (Fig. 2: 16)
     q_hidden: tuple[int, int] = (16, 8)  # FF_Q's hidden layers (Fig. 2: 16 and 8)
     max_depth: float = 10.0  # depth is divided by this (the camera's clipping distance)
+    class_channels: int = 3  # channels of the semantic tower's 1x1 layer over the class ids (Fig. 2: 3)
+    conv_channels: tuple[int, int] = (8, 16)  # channels of each tower's k4 s2 and k3 s1 layers (Fig. 2: 8, 16)
     # The paper does not name its nonlinearity. With layers this narrow (3 and 8 channels, 8 hidden
     # units) ReLU units die during DQN training: the ReLU runs kept ~6 of v_S's 32 units alive and
     # some lost all 8 of FF_Q's last hidden layer, leaving one constant action. ELU cannot die.
@@ -74,6 +78,7 @@ class ModelConfig:
         out = asdict(self)
         out["image_shape"] = list(self.image_shape)
         out["q_hidden"] = list(self.q_hidden)
+        out["conv_channels"] = list(self.conv_channels)
         return out
 
     @classmethod
@@ -82,6 +87,8 @@ class ModelConfig:
         data = dict(data)
         data["image_shape"] = tuple(data["image_shape"])
         data["q_hidden"] = tuple(data["q_hidden"])
+        if "conv_channels" in data:
+            data["conv_channels"] = tuple(data["conv_channels"])
         data.setdefault("activation", "relu")  # checkpoints written before the field existed
         return cls(**data)
 
@@ -458,16 +465,19 @@ class FollowNet(nn.Module):
         h3, w3 = _conv_out(h2, 3, 1), _conv_out(w2, 3, 1)
         if h3 < 1 or w3 < 1:
             raise ValueError(f"image_shape {cfg.image_shape} is too small for the convolutions (needs >= 7 x 7)")
-        flat = 16 * h3 * w3
+        c0, (c1, c2) = cfg.class_channels, cfg.conv_channels
+        if min(c0, c1, c2) < 1:
+            raise ValueError(f"class_channels and conv_channels must be positive, got {c0} and {cfg.conv_channels}")
+        flat = c2 * h3 * w3
         # Semantic tower. sem_conv1 is a real Conv2d (its weights are those of the 1x1 conv over the
         # one-hot image) but is evaluated as an embedding lookup unless ``naive`` is asked for.
-        self.sem_conv1 = nn.Conv2d(num_classes, 3, kernel_size=1, stride=1)
-        self.sem_conv2 = nn.Conv2d(3, 8, kernel_size=4, stride=2)
-        self.sem_conv3 = nn.Conv2d(8, 16, kernel_size=3, stride=1)
+        self.sem_conv1 = nn.Conv2d(num_classes, c0, kernel_size=1, stride=1)
+        self.sem_conv2 = nn.Conv2d(c0, c1, kernel_size=4, stride=2)
+        self.sem_conv3 = nn.Conv2d(c1, c2, kernel_size=3, stride=1)
         self.sem_fc = nn.Linear(flat, cfg.d_s)
         # Depth tower.
-        self.depth_conv1 = nn.Conv2d(1, 8, kernel_size=4, stride=2)
-        self.depth_conv2 = nn.Conv2d(8, 16, kernel_size=3, stride=1)
+        self.depth_conv1 = nn.Conv2d(1, c1, kernel_size=4, stride=2)
+        self.depth_conv2 = nn.Conv2d(c1, c2, kernel_size=3, stride=1)
         self.depth_fc = nn.Linear(flat, cfg.d_d)
         # Language.
         self.embedding = nn.Embedding(vocab_size, cfg.embed_dim, padding_idx=0)
@@ -496,7 +506,7 @@ class FollowNet(nn.Module):
             x = self.sem_conv1(onehot)
         else:
             # conv1x1(one_hot(id))[o] = W[o, id] + b[o]: a row lookup of (W^T + b), exactly; and
-            # act(table[id]) = act(table)[id], so the activation is applied to the 29 x 3 table.
+            # act(table[id]) = act(table)[id], so the activation is applied to the 29 x class_channels table.
             table = self.act(self.sem_conv1.weight[:, :, 0, 0].t() + self.sem_conv1.bias).contiguous()
             x = _ClassLookup.apply(table, ids)
         if naive:

@@ -82,6 +82,10 @@ class Args:
     memory: int = field(default=64, metadata={"help": "size of the recurrent state"})
     view_features: int = field(default=32, metadata={"help": "features of each image tower (d_S = d_D)"})
     policy_hidden: int = field(default=64, metadata={"help": "hidden units of the policy head"})
+    class_channels: int = field(default=3, metadata={
+        "help": "channels of the semantic tower's first layer, a learnt code of each pixel's class (FollowNet's 3)"})
+    tower_width: int = field(default=1, metadata={
+        "help": "times FollowNet's channels (8, 16) in both towers' other conv layers"})
     stage_loss: float = field(default=0.0, metadata={
         "help": "weight of an auxiliary loss: the memory tells how many of the direction's waypoints the robot has "
                 "reached (0: off)"})
@@ -110,7 +114,7 @@ class Args:
         if not self.out:
             self.out = f"runs/{self.agent}-s{self.seed}"
         for name in ("frames", "batch_episodes", "passes", "log_every", "checkpoint_every", "threads", "memory",
-                     "view_features", "policy_hidden"):
+                     "view_features", "policy_hidden", "class_channels", "tower_width"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(self, name)}")
         for name in ("new_houses", "per_new_house", "per_train_house", "per_paper_house", "paper_repeats",
@@ -207,7 +211,7 @@ DATA_ARGS = ("seed", "new_houses", "per_new_house", "per_train_house", "per_pape
 FIXED = ("agent", "seed", "new_houses", "per_new_house", "per_train_house", "per_paper_house", "paper_repeats",
          "phrasing", "passes", "noise", "workers",
          "dagger_rounds", "batch_episodes", "learning_rate", "anneal_lr", "max_grad_norm", "memory", "mirror",
-         "stage_loss", "view_features", "policy_hidden")
+         "stage_loss", "view_features", "policy_hidden", "class_channels", "tower_width")
 #: Classes of the stage head (``--stage-loss``): 0 to STAGES - 2 waypoints reached, and "more".
 STAGES = 6
 
@@ -457,7 +461,8 @@ def model_config(args: Args) -> ILConfig:
 
     return ILConfig(vocab_size=len(load_vocabulary()), num_classes=NUM_CLASSES, attention=IL_AGENTS[args.agent],
                     memory=args.memory, d_s=args.view_features, d_d=args.view_features,
-                    policy_hidden=args.policy_hidden, stages=STAGES if args.stage_loss else 0)
+                    policy_hidden=args.policy_hidden, stages=STAGES if args.stage_loss else 0,
+                    class_channels=args.class_channels, conv_channels=(8 * args.tower_width, 16 * args.tower_width))
 
 
 def _metadata(args: Args, frames: int, updates: int, data: Episodes) -> dict[str, Any]:

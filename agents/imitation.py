@@ -64,18 +64,23 @@ class ILConfig:
     memory: int = 64  # the recurrent state over time
     policy_hidden: int = 64
     max_depth: float = 10.0
+    class_channels: int = 3  # the semantic tower's 1x1 layer (FollowNet's 3)
+    conv_channels: tuple[int, int] = (8, 16)  # both towers' k4 s2 and k3 s1 layers (FollowNet's 8, 16)
     stages: int = 0  # classes of the auxiliary stage head (waypoints reached, the last class "or more"); 0: none
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (lists for tuples) that ``torch.load(weights_only=True)`` accepts."""
         out = asdict(self)
         out["image_shape"] = list(self.image_shape)
+        out["conv_channels"] = list(self.conv_channels)
         return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ILConfig:
         data = dict(data)
         data["image_shape"] = tuple(data["image_shape"])
+        if "conv_channels" in data:  # checkpoints older than the field have FollowNet's
+            data["conv_channels"] = tuple(data["conv_channels"])
         return cls(**data)
 
 
@@ -95,7 +100,8 @@ class RecurrentFollowNet(nn.Module):
         # The towers, embedding, bi-GRU and FF_L are FollowNet's own modules (and names).
         self.towers = FollowNet(cfg.vocab_size, cfg.num_classes, attention=False, image_shape=cfg.image_shape,
                                 embed_dim=cfg.embed_dim, gru_units=cfg.gru_units, d_s=cfg.d_s, d_d=cfg.d_d,
-                                max_depth=cfg.max_depth, activation="elu")
+                                max_depth=cfg.max_depth, activation="elu",
+                                class_channels=cfg.class_channels, conv_channels=cfg.conv_channels)
         del self.towers.q_net  # the DQN head is not used
         d_l = cfg.gru_units
         if cfg.attention:

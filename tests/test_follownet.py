@@ -13,6 +13,7 @@ from torch.nn import functional as F
 from agents.follownet import (
     FollowNet,
     FollowNetAgent,
+    ModelConfig,
     count_parameters,
     dqn_q_values,
     encode_instructions,
@@ -105,6 +106,27 @@ def test_embedding_lookup_equals_one_hot_conv_exactly():
     torch.testing.assert_close(
         model.encode_semantic(semantic), model.encode_semantic(semantic, naive=True), rtol=0, atol=1e-6
     )
+
+
+def test_the_towers_channel_counts_are_options_with_the_papers_as_default():
+    paper = _model()
+    assert [m.out_channels for m in (paper.sem_conv1, paper.sem_conv2, paper.sem_conv3)] == [3, 8, 16]
+    assert [m.out_channels for m in (paper.depth_conv1, paper.depth_conv2)] == [8, 16]
+    torch.manual_seed(0)
+    wide = FollowNet(VOCAB, CLASSES, class_channels=7, conv_channels=(10, 12))
+    assert [m.out_channels for m in (wide.sem_conv1, wide.sem_conv2, wide.sem_conv3)] == [7, 10, 12]
+    assert [m.out_channels for m in (wide.depth_conv1, wide.depth_conv2)] == [10, 12]
+    semantic, depth, instruction, _, _ = _batch()
+    assert wide(semantic, depth, instruction).shape == (B, 3)
+    # the class lookup stays the one-hot convolution at any width
+    torch.testing.assert_close(wide.encode_semantic(semantic), wide.encode_semantic(semantic, naive=True),
+                               rtol=0, atol=1e-6)
+    assert ModelConfig.from_dict(wide.config.to_dict()) == wide.config
+    old = paper.config.to_dict()
+    del old["class_channels"], old["conv_channels"]  # a checkpoint older than the fields
+    assert ModelConfig.from_dict(old) == paper.config
+    with pytest.raises(ValueError, match="conv_channels must be positive"):
+        FollowNet(VOCAB, CLASSES, conv_channels=(0, 16))
 
 
 @pytest.mark.parametrize("attention", [True, False])

@@ -487,14 +487,22 @@ def test_the_networks_sizes_are_options_and_travel_in_the_checkpoint(tmp_path):
     from agents.imitate import model_config
 
     assert (model_config(_args(tmp_path)).d_s, model_config(_args(tmp_path)).policy_hidden) == (32, 64)
-    args = _args(tmp_path, view_features=40, policy_hidden=96, frames=300)
+    assert (model_config(_args(tmp_path)).class_channels, model_config(_args(tmp_path)).conv_channels) == (3, (8, 16))
+    args = _args(tmp_path, view_features=40, policy_hidden=96, class_channels=5, tower_width=2, frames=300)
     config = model_config(args)
     assert (config.d_s, config.d_d, config.policy_hidden) == (40, 40, 96)
+    assert (config.class_channels, config.conv_channels) == (5, (16, 32))
     train(args, splits=[fixture_split(step_limit=30)])
     agent = RecurrentAgent(tmp_path / "model.pt")
     assert agent.model.config == config and agent.model.policy[0].out_features == 96
+    assert (agent.model.towers.sem_conv1.out_channels, agent.model.towers.depth_conv2.out_channels) == (5, 32)
+    old = config.to_dict()
+    del old["class_channels"], old["conv_channels"]  # a checkpoint older than the fields: FollowNet's
+    assert ILConfig.from_dict(old) == dataclasses.replace(config, class_channels=3, conv_channels=(8, 16))
     with pytest.raises(ValueError, match="--view-features"):
         Args(view_features=0)
+    with pytest.raises(ValueError, match="--tower-width"):
+        Args(tower_width=0)
 
 
 def test_bench_imitate_prints_the_labelling_and_update_rates(capsys):
