@@ -89,7 +89,7 @@ def fuzz(split, houses: int, robots: int, steps: int, seed: int = 0, vocabulary=
     return taken
 
 
-@pytest.mark.parametrize("kernel", ["vector", "scalar"])
+@pytest.mark.parametrize("kernel", ["vector", "scalar", "compiled"])
 def test_fuzz_fixture_short(kernel):
     split = fixture_split(step_limit=15)
     vocab = Vocabulary.from_corpus(d.text for d in split.directions.values())
@@ -97,7 +97,7 @@ def test_fuzz_fixture_short(kernel):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kernel", ["vector", "scalar"])
+@pytest.mark.parametrize("kernel", ["vector", "scalar", "compiled"])
 def test_fuzz_a_million_robot_steps(kernel):
     """Crowded: 4 robots in a 17-node house, 64 houses, ~4000 steps."""
     split = fixture_split(step_limit=20)

@@ -1,4 +1,5 @@
-"""The two kernels of the engine (``envs.faces.engine``: vectorised and scalar) agree bit for bit."""
+"""The engine's kernels (``envs.faces.engine``: vectorised, scalar, and the compiled drawing of
+``envs.faces.compiled``) agree bit for bit."""
 
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ def test_the_scalar_and_vectorised_kernels_agree_bit_for_bit(slots, robots):
     (4 or 6 robots in the 17-node fixture house: swaps, chains, contested nodes, finished robots)."""
     split = fixture_split(step_limit=9)
     vocab = Vocabulary.from_corpus(d.text for d in split.directions.values())
-    engines = [Engine.from_split(split, slots, robots, vocabulary=vocab, kernel=k) for k in ("vector", "scalar")]
+    engines = [Engine.from_split(split, slots, robots, vocabulary=vocab, kernel=k) for k in ("vector", "scalar", "compiled")]
     rng = np.random.default_rng(slots * 10 + robots)
     free = [tuple(int(x) for x in n) for n in np.argwhere(engines[0].houses[0].walkable)]
     directions = len(engines[0].directions)
@@ -49,15 +50,18 @@ def test_the_scalar_and_vectorised_kernels_agree_bit_for_bit(slots, robots):
         out = [e.step(actions) for e in engines]
         paid += int((out[0][0] > 0).sum())
         bumps += int((engines[0].bumps > before).sum())
-        for a, b in zip(out[0], out[1]):
-            assert a.dtype == b.dtype and np.array_equal(a, b), t
         states = [_state(e) for e in engines]
-        for name in states[0]:
-            assert np.array_equal(states[0][name], states[1][name]), (t, name)
+        for other in (1, 2):
+            for a, b in zip(out[0], out[other]):
+                assert a.dtype == b.dtype and np.array_equal(a, b), t
+            for name in states[0]:
+                assert np.array_equal(states[0][name], states[other][name]), (t, name)
         for include_inactive in (False, True):
             views = [e.observe(include_inactive=include_inactive) for e in engines]
-            for key in views[0]:
-                assert views[0][key].dtype == views[1][key].dtype and np.array_equal(views[0][key], views[1][key]), (t, key)
+            for other in (1, 2):
+                for key in views[0]:
+                    assert views[0][key].dtype == views[other][key].dtype, (t, key)
+                    assert np.array_equal(views[0][key], views[other][key]), (t, key, engines[other].kernel)
         crowded += int((views[0]["semantic"] == ROBOT).any())
     if robots > 1:
         assert crowded > 100  # robots were in view often
@@ -86,7 +90,7 @@ def test_the_kernels_agree_across_houses_subsets_and_switches():
         directions.append(Direction(f"{h.name}/far", h.name, (Step("go.", frozenset({free[h.name][-1]})),),
                                     start_region=((*a, 0),)))
     engines = [Engine(houses, directions, slots=3, robots=3, step_limit=25, encode=lambda d: np.arange(64) % 7,
-                      camera=Camera(max_depth=3.0, hfov=170.0), kernel=k) for k in ("vector", "scalar")]
+                      camera=Camera(max_depth=3.0, hfov=170.0), kernel=k) for k in ("vector", "scalar", "compiled")]
     rng = np.random.default_rng(7)
     B, n = engines[0].num_robots, engines[0].robots
     multi = drawn = 0
@@ -106,10 +110,11 @@ def test_the_kernels_agree_across_houses_subsets_and_switches():
         before = engines[0].next_waypoint.copy()
         out = [e.step(actions) for e in engines]
         multi += int((engines[0].next_waypoint - before >= 2).any())
-        for a, b in zip(out[0], out[1]):
-            assert a.dtype == b.dtype and np.array_equal(a, b), t
-        for name, value in _state(engines[0]).items():
-            assert np.array_equal(value, getattr(engines[1], name)), (t, name)
+        for e, result in zip(engines[1:], out[1:]):
+            for a, b in zip(out[0], result):
+                assert a.dtype == b.dtype and np.array_equal(a, b), t
+            for name, value in _state(engines[0]).items():
+                assert np.array_equal(value, getattr(e, name)), (t, name)
         subset = rng.integers(B, size=int(rng.integers(1, 2 * SCALAR_MAX)))
         include = bool(rng.integers(2))
         buffers = [{"semantic": np.full((subset.size, e.height, e.width), 99, np.uint8),
@@ -117,7 +122,45 @@ def test_the_kernels_agree_across_houses_subsets_and_switches():
                     "instruction": np.full((subset.size, e.max_tokens), -1, np.int64)} for e in engines]
         views = [e.observe(subset, include_inactive=include, out=buf) for e, buf in zip(engines, buffers)]
         for key in views[0]:
-            assert views[0][key] is buffers[0][key] and views[1][key] is buffers[1][key]
-            assert np.array_equal(views[0][key], views[1][key]), (t, key)
+            for i in range(len(engines)):
+                assert views[i][key] is buffers[i][key]
+                assert np.array_equal(views[0][key], views[i][key]), (t, key, engines[i].kernel)
         drawn += int((views[0]["semantic"] == ROBOT).any())
     assert multi > 0 and drawn > 20
+
+
+def test_the_compiled_drawing_is_built_here():
+    """CI has a C compiler: the compiled drawing must build, or the tests above compare numpy with itself."""
+    import subprocess
+    import sys
+
+    code = "from envs.faces import compiled; assert compiled.library() is not None, compiled.unavailable_reason()"
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr[-500:]
+
+
+def test_without_a_compiler_auto_draws_with_numpy_and_compiled_is_refused_with_the_reason(tmp_path):
+    import subprocess
+    import sys
+
+    code = """
+import numpy as np, pytest
+from envs.faces import compiled
+from envs.faces.engine import Engine
+from helpers import fixture_split
+from envs.language import Vocabulary
+split = fixture_split(step_limit=9)
+vocab = Vocabulary.from_corpus(d.text for d in split.directions.values())
+e = Engine.from_split(split, 4, 4, vocabulary=vocab)
+assert e.kernel == "auto" and not e._compiled_draw
+e.observe()
+with pytest.raises(ValueError, match="compiled drawing is unavailable .*failed"):
+    e.kernel = "compiled"
+print(compiled.unavailable_reason())
+"""
+    env = {**__import__("os").environ, "CC": "false", "FOLLOWNET_KERNEL_DIR": str(tmp_path)}
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                            cwd=str(__import__("pathlib").Path(__file__).parent))
+    assert result.returncode == 0, result.stderr[-800:]
+    assert "false" in result.stdout and "failed" in result.stdout
+    assert not list(tmp_path.glob("*.so"))  # nothing half-built is left

@@ -39,9 +39,13 @@ Kernels. The rules are carried out by one of two kernels that give the same stat
 views bit for bit (``tests/test_kernels.py`` drives both with the same actions and compares every
 array; the fuzz test checks the rules above on each): a vectorised one, whose every test is a set
 operation over all robots at once, and a scalar one in plain Python, for the few robots of the
-PettingZoo and Gymnasium faces, where numpy's cost per call outweighs the work. ``kernel="auto"``
-(the default) steps with the scalar kernel when the engine has at most :data:`SCALAR_MAX` robots and
-observes with it when at most that many views are asked for; ``"vector"`` and ``"scalar"`` force one.
+PettingZoo and Gymnasium faces, where numpy's cost per call outweighs the work. The views of many
+robots have a third way, the same drawing compiled (:mod:`envs.faces.compiled`: one C loop over the
+robots instead of thirty numpy passes over all of them; it changes no rule, only how views are
+drawn). ``kernel="auto"`` (the default) steps with the scalar kernel when the engine has at most
+:data:`SCALAR_MAX` robots, and observes with it when at most that many views are asked for, else with
+the compiled drawing when it could be built and numpy's otherwise; ``"vector"`` and ``"scalar"``
+force one kernel, and ``"compiled"`` the vectorised rules with the compiled drawing.
 
 Statistics per robot: return, steps, bumps, step number at which each waypoint counted (-1 when not
 reached), the path of poses (start included) and the outcome (``"full"``: all waypoints,
@@ -58,6 +62,7 @@ from typing import Any
 
 import numpy as np
 
+from envs.faces import compiled
 from envs.language.directions import Direction
 from envs.world.catalog import NUM_CLASSES, ROBOT
 from envs.world.house import DELTAS, House
@@ -67,7 +72,7 @@ NUM_ACTIONS = 3
 INTERMEDIATE_REWARD = 0.05
 FINAL_REWARD = 1.0
 OUTCOMES = ("none", "partial", "full")
-KERNELS = ("auto", "vector", "scalar")
+KERNELS = ("auto", "vector", "scalar", "compiled")
 #: ``kernel="auto"``: engines of at most this many robots step, and observations of at most this many
 #: robots are drawn, by the scalar kernel (see the module docstring).
 SCALAR_MAX = 8
@@ -400,7 +405,7 @@ class Engine:
 
     @property
     def kernel(self) -> str:
-        """Which kernel carries out the rules: ``"auto"``, ``"vector"`` or ``"scalar"`` (module docstring);
+        """Which kernel carries out the rules: ``"auto"``, ``"vector"``, ``"scalar"`` or ``"compiled"`` (module docstring);
         settable at any time, since both give the same results."""
         return self._kernel
 
@@ -408,7 +413,11 @@ class Engine:
     def kernel(self, value: str) -> None:
         if value not in KERNELS:
             raise ValueError(f"kernel must be one of {KERNELS}, got {value!r}")
+        if value == "compiled" and compiled.library() is None:
+            raise ValueError(f"kernel='compiled': the compiled drawing is unavailable ({compiled.unavailable_reason()}); "
+                             "use 'auto' or 'vector'")
         self._kernel = value
+        self._compiled_draw = value == "compiled" or (value == "auto" and compiled.library() is not None)
         self._scalar_step = value == "scalar" or (value == "auto" and self.num_robots <= SCALAR_MAX)
 
     @classmethod
@@ -676,9 +685,14 @@ class Engine:
                 "instruction": np.empty((m, self.max_tokens), dtype=np.int64),
             }
         # include_inactive: robots that played an episode (never-started slots stay blank)
-        seen = (self.direction[b] >= 0) if include_inactive else self.active[b]
+        direction = self.direction[b]
+        seen = (direction >= 0) if include_inactive else self.active[b]
         vidx = np.full(m, self.blank_view, dtype=np.int64)
         vidx[seen] = self._view_of_pose[self._pose_key(b[seen])]
+        if self._compiled_draw:
+            rows = np.where(b < 0, b + self.num_robots, b)  # the indexing above has checked the range
+            if compiled.observe(self, rows, vidx, seen, np.where(seen & (direction >= 0), direction, -1), out):
+                return out
         # mode="clip": with out= and the default mode="raise", numpy buffers the whole gather (3x slower)
         np.take(self._semantic_table, vidx, axis=0, out=out["semantic"], mode="clip")
         np.take(self._depth_table, vidx, axis=0, out=out["depth"], mode="clip")
