@@ -1,4 +1,4 @@
-"""The engine's kernels (``envs.faces.engine``: vectorised, scalar, and the compiled drawing of
+"""The engine's three kernels (``envs.faces.engine``: vectorised, scalar, and the compiled one of
 ``envs.faces.compiled``) agree bit for bit."""
 
 from __future__ import annotations
@@ -130,7 +130,7 @@ def test_the_kernels_agree_across_houses_subsets_and_switches():
 
 
 def test_the_compiled_drawing_is_built_here():
-    """CI has a C compiler: the compiled drawing must build, or the tests above compare numpy with itself."""
+    """CI has a C compiler: the compiled kernel must build, or the tests above compare numpy with itself."""
     import subprocess
     import sys
 
@@ -152,9 +152,9 @@ from envs.language import Vocabulary
 split = fixture_split(step_limit=9)
 vocab = Vocabulary.from_corpus(d.text for d in split.directions.values())
 e = Engine.from_split(split, 4, 4, vocabulary=vocab)
-assert e.kernel == "auto" and not e._compiled_draw
+assert e.kernel == "auto" and not e._compiled_draw and not e._compiled_step
 e.observe()
-with pytest.raises(ValueError, match="compiled drawing is unavailable .*failed"):
+with pytest.raises(ValueError, match="compiled kernel is unavailable .*failed"):
     e.kernel = "compiled"
 print(compiled.unavailable_reason())
 """

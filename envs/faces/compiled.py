@@ -1,10 +1,12 @@
-"""The engine's views drawn in one compiled pass: a C function, built on first use, loaded with ctypes.
+"""The engine's compiled kernel: the rules and the views in C, built on first use, loaded with ctypes.
 
-:meth:`envs.faces.engine.Engine.observe` over many robots costs about thirty numpy calls, each a pass
-over memory: the gathers of the static views and the instructions, the sprite pre-test over every
-pair of robots of a house, the occlusion cull and the drawing. :func:`observe` does all of it in one
-loop over the robots, each robot's view drawn while it is still in cache, with the same tables and
-the same arithmetic, so that it gives the same arrays bit for bit (``tests/test_kernels.py``).
+The vectorised kernel of :mod:`envs.faces.engine` pays a pass over memory for each of its numpy
+calls: about twenty for a step of the rules, thirty for the views (the gathers of the static views
+and the instructions, the sprite pre-test over every pair of robots of a house, the occlusion cull
+and the drawing). Here :func:`step` runs the scalar kernel's loops in C, house by house (a robot
+only meets its house-mates), and :func:`observe` draws each robot's view in one loop, while it is
+still in cache, with the same tables and the same arithmetic, so that both give the same arrays bit
+for bit as the other kernels (``tests/test_kernels.py``; the fuzz test checks the rules on each).
 
 The C source is below. It is compiled with the system's C compiler (``$CC``, else ``cc``) into a
 shared library in the user's cache (``$FOLLOWNET_KERNEL_DIR``, else ``$XDG_CACHE_HOME`` or
@@ -91,13 +93,125 @@ void follownet_observe(
         }
     }
 }
+
+/* One step of the rules (envs/faces/engine.py's module docstring, rules 1 to 4) for every house
+   slot: the scalar kernel's loops, house by house (a robot only meets the robots of its own house).
+   scratch holds 5 * robots int64. */
+void follownet_step(
+    int64_t slots, int64_t robots, const int64_t *act, uint8_t *active, int64_t *pose,
+    int64_t *steps, int16_t *path, int64_t path_stride, const int64_t *slot_house, const int64_t *cols,
+    const int64_t *pose_offset, int64_t max_cells, const uint8_t *blocked, int64_t *occ,
+    const int64_t *direction, int64_t *next_wp, const int64_t *num_wp, const int64_t *wp_offset,
+    int64_t wmax, const uint8_t *wp_flat, int64_t *reached, double *ret, int64_t *bumps,
+    uint8_t *terminated, uint8_t *truncated, int64_t step_limit, const int64_t *dr, const int64_t *dc,
+    double *reward, uint8_t *term, uint8_t *trunc, int64_t *scratch, int64_t forward,
+    double final_reward, double intermediate_reward)
+{
+    int64_t *mover = scratch, *target = scratch + robots, *source = scratch + 2 * robots;
+    int64_t *holder = scratch + 3 * robots, *ok = scratch + 4 * robots;
+    for (int64_t k = 0; k < slots; k++) {
+        int64_t b0 = k * robots, house = slot_house[k], C = cols[house], cbase = k * max_cells;
+        int64_t movers = 0, live = 0;
+        for (int64_t b = b0; b < b0 + robots; b++) {  /* rule 1: turns; rule 2a: walls */
+            if (!active[b])
+                continue;
+            live++;
+            int64_t *p = pose + 3 * b;
+            if (act[b] != forward) {
+                p[2] = (p[2] + (act[b] - 1)) & 3;
+                continue;
+            }
+            if (blocked[pose_offset[house] + (p[0] * C + p[1]) * 4 + p[2]]) {
+                bumps[b] += 1;
+                continue;
+            }
+            mover[movers] = b;
+            target[movers] = cbase + (p[0] + dr[p[2]]) * C + p[1] + dc[p[2]];
+            source[movers] = cbase + p[0] * C + p[1];
+            movers++;
+        }
+        if (live == 0)
+            continue;
+        /* rule 2b: a node claimed twice goes to nobody; 2c: into a held node iff its holder leaves
+           (the least fixed point) */
+        for (int64_t i = 0; i < movers; i++) {
+            int64_t claims = 0;
+            for (int64_t j = 0; j < movers; j++)
+                claims += target[j] == target[i];
+            holder[i] = claims == 1 ? occ[target[i]] : -2;  /* -2: contested */
+            ok[i] = holder[i] == -1;
+        }
+        for (int changed = 1; changed;) {
+            changed = 0;
+            for (int64_t i = 0; i < movers; i++) {
+                if (ok[i] || holder[i] < 0)
+                    continue;
+                for (int64_t j = 0; j < movers; j++) {
+                    if (mover[j] == holder[i] && ok[j]) {
+                        ok[i] = 1;
+                        changed = 1;
+                        break;
+                    }
+                }
+            }
+        }
+        for (int64_t i = 0; i < movers; i++) {
+            if (ok[i])
+                occ[source[i]] = -1;
+            else
+                bumps[mover[i]] += 1;
+        }
+        for (int64_t i = 0; i < movers; i++) {
+            if (!ok[i])
+                continue;
+            int64_t *p = pose + 3 * mover[i];
+            p[0] += dr[p[2]];
+            p[1] += dc[p[2]];
+            occ[target[i]] = mover[i];
+        }
+        for (int64_t b = b0; b < b0 + robots; b++) {  /* rules 3 and 4: waypoints, rewards, the end */
+            if (!active[b])
+                continue;
+            int64_t *p = pose + 3 * b;
+            int64_t t = ++steps[b];
+            int16_t *at = path + b * path_stride + 3 * t;
+            at[0] = (int16_t)p[0];
+            at[1] = (int16_t)p[1];
+            at[2] = (int16_t)p[2];
+            int64_t cell = p[0] * C + p[1], d = direction[b], nw = num_wp[d], j = next_wp[b];
+            double paid = 0.0;
+            while (j < nw && wp_flat[wp_offset[d * wmax + j] + cell]) {
+                paid += j + 1 >= nw ? final_reward : intermediate_reward;
+                reached[b * wmax + j] = t;
+                j++;
+            }
+            next_wp[b] = j;
+            reward[b] = paid;
+            ret[b] += paid;
+            if (j >= nw) {
+                term[b] = terminated[b] = 1;
+            } else if (t >= step_limit) {
+                trunc[b] = truncated[b] = 1;
+            } else {
+                continue;
+            }
+            occ[cbase + cell] = -1;
+            active[b] = 0;
+        }
+    }
+}
 """
 
 _P = ctypes.c_void_p
 _I = ctypes.c_int64
-#: The C function's argument types, in order.
-_ARGTYPES = [_I, _P, _P, _P, _P, _I, _I, _P, _P, _P, _P, _P, _P, _I, _P, _P, _I, _I, _I, _P, _P, _I, _P, _P,
-             _P, _P, _P, _P, _P, ctypes.c_uint8]
+_D = ctypes.c_double
+#: The C functions' argument types, in order.
+_ARGTYPES = {
+    "follownet_observe": [_I, _P, _P, _P, _P, _I, _I, _P, _P, _P, _P, _P, _P, _I, _P, _P, _I, _I, _I, _P, _P, _I,
+                          _P, _P, _P, _P, _P, _P, _P, ctypes.c_uint8],
+    "follownet_step": [_I, _I, _P, _P, _P, _P, _P, _I, _P, _P, _P, _I, _P, _P, _P, _P, _P, _P, _I, _P, _P, _P, _P,
+                       _P, _P, _I, _P, _P, _P, _P, _P, _P, _I, _D, _D],
+}
 
 _library: Any = None
 _reason = ""
@@ -135,7 +249,7 @@ def _build(path: Path) -> None:
 
 
 def library() -> Any:
-    """The compiled function (built on first use, then cached for the process), or None."""
+    """The compiled library (built on first use, then cached for the process), or None."""
     global _library, _reason
     if _library is None:
         _library = False
@@ -146,11 +260,12 @@ def library() -> Any:
                 path = library_path()
                 if not path.exists():
                     _build(path)
-                function = ctypes.CDLL(str(path)).follownet_observe
-                function.argtypes = _ARGTYPES
-                function.restype = None
-                _library = function
-            except (OSError, RuntimeError, subprocess.SubprocessError) as error:
+                lib = ctypes.CDLL(str(path))
+                for name, argtypes in _ARGTYPES.items():
+                    function = getattr(lib, name)
+                    function.argtypes, function.restype = argtypes, None
+                _library = lib
+            except (OSError, RuntimeError, AttributeError, subprocess.SubprocessError) as error:
                 _reason = f"{type(error).__name__}: {error}"
     return _library or None
 
@@ -168,8 +283,8 @@ def observe(engine: Any, rows: np.ndarray, vidx: np.ndarray, on: np.ndarray, dir
             out: dict[str, np.ndarray]) -> bool:
     """Draw the views of ``rows`` into ``out`` (C-contiguous arrays of the engine's dtypes) with the
     compiled pass; False (nothing written) when it is unavailable or ``out`` does not fit it."""
-    function = library()
-    if function is None:
+    lib = library()
+    if lib is None:
         return False
     semantic, depth, instruction = out["semantic"], out["depth"], out["instruction"]
     m = rows.size
@@ -186,7 +301,7 @@ def observe(engine: Any, rows: np.ndarray, vidx: np.ndarray, on: np.ndarray, dir
     pose = np.ascontiguousarray(e.pose, dtype=np.int64)
     active = e.active.view(np.uint8)
     null = None
-    function(m, _ptr(rows), _ptr(vidx), _ptr(on), _ptr(dir_row), e.height * e.width, e.max_tokens,
+    lib.follownet_observe(m, _ptr(rows), _ptr(vidx), _ptr(on), _ptr(dir_row), e.height * e.width, e.max_tokens,
              _ptr(e._semantic_table), _ptr(e._depth_table), _ptr(e._tokens),
              _ptr(semantic), _ptr(depth), _ptr(instruction),
              e.robots, _ptr(pose), _ptr(active),
@@ -198,3 +313,39 @@ def observe(engine: Any, rows: np.ndarray, vidx: np.ndarray, on: np.ndarray, dir
              _ptr(e._sp_len) if sprites else null, _ptr(e._sp_pix) if sprites else null,
              _ptr(e._sp_dep) if sprites else null, ROBOT)
     return True
+
+
+#: The engine's arrays the compiled step uses, with their dtypes.
+_STEP_ARRAYS = (("active", np.bool_), ("pose", np.int64), ("steps", np.int64), ("path", np.int16),
+                ("slot_house", np.int64), ("_cols", np.int64), ("_pose_offset", np.int64), ("_blocked", np.bool_),
+                ("_occ", np.int64), ("direction", np.int64), ("next_waypoint", np.int64),
+                ("num_waypoints", np.int64), ("_wp_offset", np.int64), ("_wp_flat", np.bool_),
+                ("reached", np.int64), ("ret", np.float64), ("bumps", np.int64), ("terminated", np.bool_),
+                ("truncated", np.bool_), ("_compiled_scratch", np.int64))
+
+
+def step(engine: Any, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`envs.faces.engine.Engine.step` (the rules) with the compiled loops: the same states and
+    returns as the other kernels. The caller has checked that :func:`library` is not None."""
+    from envs.faces.engine import _DC, _DR, FINAL_REWARD, FORWARD, INTERMEDIATE_REWARD
+
+    e = engine
+    B = e.num_robots
+    for name, dtype in _STEP_ARRAYS:  # what the C code reads and writes in place, as it expects it
+        array = getattr(e, name)
+        if array.dtype != dtype or not array.flags.c_contiguous:
+            raise TypeError(f"engine.{name} is {array.dtype}, contiguous {array.flags.c_contiguous}: the compiled "
+                            f"step needs a contiguous {np.dtype(dtype)} array")
+    act = np.ascontiguousarray(act, dtype=np.int64)
+    reward = np.zeros(B, dtype=np.float64)
+    term = np.zeros(B, dtype=bool)
+    trunc = np.zeros(B, dtype=bool)
+    scratch = e._compiled_scratch
+    library().follownet_step(
+        e.slots, e.robots, _ptr(act), _ptr(e.active), _ptr(e.pose), _ptr(e.steps), _ptr(e.path),
+        e.path.shape[1] * 3, _ptr(e.slot_house), _ptr(e._cols), _ptr(e._pose_offset), e._max_cells,
+        _ptr(e._blocked), _ptr(e._occ), _ptr(e.direction), _ptr(e.next_waypoint), _ptr(e.num_waypoints),
+        _ptr(e._wp_offset), e._wp_offset.shape[1], _ptr(e._wp_flat), _ptr(e.reached), _ptr(e.ret), _ptr(e.bumps),
+        _ptr(e.terminated), _ptr(e.truncated), e.step_limit, _ptr(_DR), _ptr(_DC),
+        _ptr(reward), _ptr(term), _ptr(trunc), _ptr(scratch), FORWARD, FINAL_REWARD, INTERMEDIATE_REWARD)
+    return reward, term, trunc

@@ -35,17 +35,18 @@ Rules (one call to :meth:`Engine.step`, all active robots simultaneously):
 4. The episode terminates when the final waypoint counts, and is truncated when the robot has taken
    ``step_limit`` actions without terminating. Either way the robot leaves the house.
 
-Kernels. The rules are carried out by one of two kernels that give the same states, rewards and
-views bit for bit (``tests/test_kernels.py`` drives both with the same actions and compares every
+Kernels. The rules are carried out by one of three kernels that give the same states, rewards and
+views bit for bit (``tests/test_kernels.py`` drives them with the same actions and compares every
 array; the fuzz test checks the rules above on each): a vectorised one, whose every test is a set
-operation over all robots at once, and a scalar one in plain Python, for the few robots of the
-PettingZoo and Gymnasium faces, where numpy's cost per call outweighs the work. The views of many
-robots have a third way, the same drawing compiled (:mod:`envs.faces.compiled`: one C loop over the
-robots instead of thirty numpy passes over all of them; it changes no rule, only how views are
-drawn). ``kernel="auto"`` (the default) steps with the scalar kernel when the engine has at most
-:data:`SCALAR_MAX` robots, and observes with it when at most that many views are asked for, else with
-the compiled drawing when it could be built and numpy's otherwise; ``"vector"`` and ``"scalar"``
-force one kernel, and ``"compiled"`` the vectorised rules with the compiled drawing.
+operation over all robots at once; a scalar one in plain Python, for the few robots of the
+PettingZoo and Gymnasium faces, where numpy's cost per call outweighs the work; and a compiled one
+(:mod:`envs.faces.compiled`: the scalar kernel's loops in C, house by house, and the views drawn in
+one loop over the robots instead of thirty numpy passes over all of them), built on first use where
+a C compiler is found. ``kernel="auto"`` (the default) steps with the scalar kernel when the engine
+has at most :data:`SCALAR_MAX` robots and observes with it when at most that many views are asked
+for; otherwise it uses the compiled kernel when it could be built and the vectorised one if not.
+``"vector"``, ``"scalar"`` and ``"compiled"`` force one (``"compiled"`` is refused, with the reason,
+where it cannot be built).
 
 Statistics per robot: return, steps, bumps, step number at which each waypoint counted (-1 when not
 reached), the path of poses (start included) and the outcome (``"full"``: all waypoints,
@@ -302,6 +303,7 @@ class Engine:
         self._claim = np.full(self.slots * self._max_cells, -1, dtype=np.int64)
         self._contested = np.zeros(self.slots * self._max_cells, dtype=bool)
         self._moved = np.zeros(B, dtype=bool)
+        self._compiled_scratch = np.zeros(5 * self.robots, dtype=np.int64)
         self._reward = np.zeros(B, dtype=np.float64)
         # the robots of each robot's house: others[b] = [k * N, ..., k * N + N - 1]
         self._all = np.arange(B)
@@ -406,7 +408,7 @@ class Engine:
     @property
     def kernel(self) -> str:
         """Which kernel carries out the rules: ``"auto"``, ``"vector"``, ``"scalar"`` or ``"compiled"`` (module docstring);
-        settable at any time, since both give the same results."""
+        settable at any time, since all give the same results."""
         return self._kernel
 
     @kernel.setter
@@ -414,11 +416,13 @@ class Engine:
         if value not in KERNELS:
             raise ValueError(f"kernel must be one of {KERNELS}, got {value!r}")
         if value == "compiled" and compiled.library() is None:
-            raise ValueError(f"kernel='compiled': the compiled drawing is unavailable ({compiled.unavailable_reason()}); "
+            raise ValueError(f"kernel='compiled': the compiled kernel is unavailable ({compiled.unavailable_reason()}); "
                              "use 'auto' or 'vector'")
         self._kernel = value
-        self._compiled_draw = value == "compiled" or (value == "auto" and compiled.library() is not None)
         self._scalar_step = value == "scalar" or (value == "auto" and self.num_robots <= SCALAR_MAX)
+        available = compiled.library() is not None
+        self._compiled_step = value == "compiled" or (value == "auto" and not self._scalar_step and available)
+        self._compiled_draw = value == "compiled" or (value == "auto" and available)
 
     @classmethod
     def from_split(cls, split: Any, slots: int, robots: int, step_limit: int | None = None,
@@ -570,6 +574,8 @@ class Engine:
         act = np.asarray(actions)
         if self._scalar_step:
             return self._step_scalar(act)
+        if self._compiled_step:
+            return compiled.step(self, act)
         live = np.nonzero(self.active)[0]
         reward = self._reward
         reward[:] = 0.0
