@@ -9,9 +9,11 @@ random actions (one env, one agent: one step is one robot-step):
 - the PettingZoo ParallelEnv with 3 robots (random actions, reset when all robots are done);
 - the Gymnasium env of one robot, as ``gymnasium.make`` wraps it (random actions).
 
-The bare gather (:func:`gather_rate`) is the physical ceiling of the 1024 x 4 setting: the same
-observation bytes (from the same tables) moved by ``np.take`` alone; the batched rows at 1024 x 4
-print their share of it.
+The bare gather (:func:`gather_runner`) is the physical ceiling of the 1024 x 4 setting: the same
+observation bytes (from the same tables) moved by ``np.take`` alone. The batched rows at 1024 x 4
+(the engine's default kernel, ``copy=False``, and the vectorised kernel when the compiled one is in
+use) print their share of it: the median over repeats of each run's rate against the ceiling's,
+timed just before it (:func:`against_ceiling`), with the range.
 
 The BabyAI reference needs MiniGrid, which is in the ``dev`` extra only
 (``pip install -c constraints.txt '.[dev]'``); without it the command stops with that advice, and
@@ -69,11 +71,14 @@ def babyai_rate(steps: int, repeats: int, seed: int = 0) -> float:
         return _median_rate(run, repeats)
 
 
-def batched_rate(split, houses: int, robots: int, steps: int, repeats: int, copy: bool = True) -> float:
-    """Robot-steps per second of the batched env (train mode, random actions)."""
+def batched_runner(split, houses: int, robots: int, steps: int, copy: bool = True,
+                   kernel: str = "auto") -> Callable[[], int]:
+    """A warmed-up run of ``steps`` steps of the batched env (train mode, random actions) that returns
+    the robot-steps it made; ``kernel`` is the engine's (:data:`envs.faces.engine.KERNELS`)."""
     from envs.faces.batched import batched_env
 
     env = batched_env(split, houses=houses, robots=robots, seed=0, copy=copy)
+    env.engine.kernel = kernel
     env.reset()
     rng = np.random.default_rng(0)
 
@@ -86,12 +91,18 @@ def batched_rate(split, houses: int, robots: int, steps: int, repeats: int, copy
         return done
 
     run()  # warm up (view tables, sprite tables, buffer pools)
-    return _median_rate(run, repeats)
+    return run
 
 
-def gather_rate(split, houses: int, robots: int, steps: int, repeats: int) -> float:
-    """The physical ceiling of the batched env at ``houses`` x ``robots``: observations per second of a
-    bare ``np.take`` of the same observation bytes (the semantic, depth and instruction rows of the
+def batched_rate(split, houses: int, robots: int, steps: int, repeats: int, copy: bool = True,
+                 kernel: str = "auto") -> float:
+    """Robot-steps per second of the batched env (train mode, random actions)."""
+    return _median_rate(batched_runner(split, houses, robots, steps, copy=copy, kernel=kernel), repeats)
+
+
+def gather_runner(split, houses: int, robots: int, steps: int) -> Callable[[], int]:
+    """The physical ceiling of the batched env at ``houses`` x ``robots``: a run of ``steps`` bare
+    ``np.take`` gathers of the same observation bytes (the semantic, depth and instruction rows of the
     env's own engine tables, gathered by random view and direction indices into preallocated
     buffers, as the engine's observe does), and nothing else: no rules, no sprites, no infos."""
     from envs.faces.batched import batched_env
@@ -114,7 +125,37 @@ def gather_rate(split, houses: int, robots: int, steps: int, repeats: int) -> fl
         return steps * m
 
     run()
-    return _median_rate(run, repeats)
+    return run
+
+
+def gather_rate(split, houses: int, robots: int, steps: int, repeats: int) -> float:
+    """Observations per second of :func:`gather_runner` (median over ``repeats``)."""
+    return _median_rate(gather_runner(split, houses, robots, steps), repeats)
+
+
+def against_ceiling(runs: dict[str, Callable[[], int]], ceiling: Callable[[], int],
+                    repeats: int) -> tuple[float, dict[str, tuple[float, float, float, float]]]:
+    """Each run timed right after the ceiling, ``repeats`` times, so that the machine's drift weighs
+    on both alike: the ceiling's median rate, and per run ``(median rate, median share of the
+    ceiling, least share, largest share)``, each share against the ceiling of its own repeat."""
+
+    def rate(run: Callable[[], int]) -> float:
+        start = time.perf_counter()
+        done = run()
+        return done / (time.perf_counter() - start)
+
+    ceilings: list[float] = []
+    rates: dict[str, list[float]] = {label: [] for label in runs}
+    shares: dict[str, list[float]] = {label: [] for label in runs}
+    for _ in range(repeats):
+        for label, run in runs.items():
+            top = rate(ceiling)
+            ceilings.append(top)
+            rates[label].append(rate(run))
+            shares[label].append(rates[label][-1] / top)
+    return statistics.median(ceilings), {
+        label: (statistics.median(rates[label]), statistics.median(shares[label]), min(shares[label]),
+                max(shares[label])) for label in runs}
 
 
 def single_rate(split, steps: int, repeats: int) -> float:
@@ -212,20 +253,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         base = babyai_rate(2000, args.repeats)
         rows.append(("BabyAI-GoToLocal-v0 (random actions)", base))
-    settings = [(1, 1, 2000, True), (64, 4, 200, True), (1024, 4, args.steps, True), (1024, 4, args.steps, False)]
-    for houses, robots, steps, copy in settings:
-        label = f"batched {houses} x {robots}" + ("" if copy else " (copy=False)")
-        rows.append((label, batched_rate(split, houses, robots, steps, args.repeats, copy=copy)))
-    ceiling = gather_rate(split, 1024, 4, args.steps, args.repeats)
+    for houses, robots, steps in ((1, 1, 2000), (64, 4, 200)):
+        rows.append((f"batched {houses} x {robots}", batched_rate(split, houses, robots, steps, args.repeats)))
+    from envs.faces import compiled
+
+    kernel = "compiled" if compiled.library() is not None else "vector"
+    print(f"batched 1024 x 4 kernel (auto): {kernel}"
+          + ("" if kernel == "compiled" else f" (the compiled kernel is unavailable: {compiled.unavailable_reason()})"))
+    big = {"batched 1024 x 4": batched_runner(split, 1024, 4, args.steps),
+           "batched 1024 x 4 (copy=False)": batched_runner(split, 1024, 4, args.steps, copy=False)}
+    if kernel == "compiled":
+        big["batched 1024 x 4 (kernel=vector)"] = batched_runner(split, 1024, 4, args.steps, kernel="vector")
+    ceiling, timed = against_ceiling(big, gather_runner(split, 1024, 4, args.steps), args.repeats)
+    shares = {}
+    for label, (rate, share, low, high) in timed.items():
+        rows.append((label, rate))
+        shares[label] = f"  {100 * share:>9.1f}%  ({100 * low:.0f} to {100 * high:.0f}%)"
     rows.append(("bare gather of 4096 observations (ceiling)", ceiling))
     rows.append(("PettingZoo parallel_env, 3 robots", parallel_rate(split, 3, 2000, args.repeats)))
     rows.append(("Gymnasium env, 1 robot", single_rate(split, 2000, args.repeats)))
     width = max(len(label) for label, _ in rows)
     print(f"{'setting':<{width}}  {'robot-steps/s':>14}" + ("" if base is None else f"  {'x BabyAI':>9}")
-          + f"  {'of ceiling':>10}")
+          + f"  {'of ceiling':>10}  (each repeat against the ceiling timed just before it)")
     for label, rate in rows:
-        share = f"  {100 * rate / ceiling:>9.1f}%" if label.startswith("batched 1024") else ""
-        print(f"{label:<{width}}  {rate:>14,.0f}" + ("" if base is None else f"  {rate / base:>9.1f}") + share)
+        print(f"{label:<{width}}  {rate:>14,.0f}" + ("" if base is None else f"  {rate / base:>9.1f}")
+              + shares.get(label, ""))
     return 0
 
 

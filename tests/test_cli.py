@@ -206,11 +206,34 @@ def test_bench_env_no_reference_measures_without_ratios(capsys, without_minigrid
 
     monkeypatch.setattr(bench_env, "babyai_rate", lambda *a, **k: pytest.fail("measured BabyAI"))
     monkeypatch.setattr(bench_env, "batched_rate", lambda *a, **k: 1000.0)
+    monkeypatch.setattr(bench_env, "batched_runner", lambda *a, **k: lambda: 10)
+    monkeypatch.setattr(bench_env, "gather_runner", lambda *a, **k: lambda: 20)
     monkeypatch.setattr(bench_env, "parallel_rate", lambda *a, **k: 10.0)
     assert dispatch.main(["bench", "env", "--no-reference", "--split", "paper-novel-v0", "--repeats", "1"]) == 0
     out = capsys.readouterr().out
     assert "BabyAI reference not measured (--no-reference)" in out and "x BabyAI" not in out
-    assert "batched 1024 x 4" in out and "1,000" in out
+    assert "batched 64 x 4" in out and "1,000" in out
+    assert "batched 1024 x 4 kernel (auto): compiled" in out and "batched 1024 x 4 (kernel=vector)" in out
+
+
+def test_against_ceiling_gives_each_run_its_share_of_the_ceiling_timed_before_it(monkeypatch):
+    from benchmark import bench_env
+
+    now = [0.0]
+    monkeypatch.setattr(bench_env.time, "perf_counter", lambda: now[0])
+    speeds = iter([100, 200, 100, 50])  # the ceiling's rate in each of four turns: the machine drifts
+
+    def work(steps: int, seconds: float | None = None):
+        def run() -> int:
+            now[0] += steps / next(speeds) if seconds is None else seconds
+            return steps
+        return run
+
+    ceiling, timed = bench_env.against_ceiling({"a": work(10, 0.2), "b": work(30, 0.2)}, work(100), repeats=2)
+    assert ceiling == pytest.approx(100)  # median of 100, 200, 100, 50
+    # a: 50 steps/s against 100 and 100; b: 150 against 200 and 50
+    assert timed["a"] == pytest.approx((50, 0.5, 0.5, 0.5))
+    assert timed["b"] == pytest.approx((150, (0.75 + 3.0) / 2, 0.75, 3.0))
 
 
 def test_bench_env_refuses_an_unknown_split(capsys, monkeypatch):
