@@ -44,7 +44,8 @@ PettingZoo and Gymnasium faces, where numpy's cost per call outweighs the work; 
 one loop over the robots instead of thirty numpy passes over all of them), built on first use where
 a C compiler is found. ``kernel="auto"`` (the default) steps with the scalar kernel when the engine
 has at most :data:`SCALAR_MAX` robots and observes with it when at most that many views are asked
-for; otherwise it uses the compiled kernel when it could be built and the vectorised one if not.
+for; otherwise it uses the compiled kernel when it could be built (and the engine has more than
+SCALAR_MAX robots: a small one never builds or loads it) and the vectorised one if not.
 ``"vector"``, ``"scalar"`` and ``"compiled"`` force one (``"compiled"`` is refused, with the reason,
 where it cannot be built).
 
@@ -420,7 +421,8 @@ class Engine:
                              "use 'auto' or 'vector'")
         self._kernel = value
         self._scalar_step = value == "scalar" or (value == "auto" and self.num_robots <= SCALAR_MAX)
-        available = compiled.library() is not None
+        # an engine of a few robots never needs the compiled kernel: do not build or load it
+        available = self.num_robots > SCALAR_MAX and compiled.library() is not None
         self._compiled_step = value == "compiled" or (value == "auto" and not self._scalar_step and available)
         self._compiled_draw = value == "compiled" or (value == "auto" and available)
 
