@@ -164,3 +164,21 @@ print(compiled.unavailable_reason())
     assert result.returncode == 0, result.stderr[-800:]
     assert "false" in result.stdout and "failed" in result.stdout
     assert not list(tmp_path.glob("*.so"))  # nothing half-built is left
+
+
+def test_every_kernel_reads_negative_robot_indices_as_numpy_does_and_refuses_out_of_range_ones():
+    split = fixture_split(step_limit=9)
+    vocab = Vocabulary.from_corpus(d.text for d in split.directions.values())
+    engines = [Engine.from_split(split, 3, 4, vocabulary=vocab, kernel=k) for k in ("vector", "scalar", "compiled")]
+    for e in engines:
+        e.start(np.arange(12), np.zeros(12, dtype=np.int64), np.asarray([(r, c, 0) for r, c in
+                np.argwhere(e.houses[0].walkable)[:4]] * 3), np.arange(12))
+    wanted = np.asarray([-1, -12, 3, 11, 0, 5, 6, 7, 8, 2])
+    reference = engines[0].observe(np.where(wanted < 0, wanted + 12, wanted))
+    for e in engines:
+        views = e.observe(wanted)
+        for key in views:
+            assert np.array_equal(views[key], reference[key]), (e.kernel, key)
+        for bad in ([12, 0, 1, 2, 3, 4, 5, 6, 7], [-13] * 9):
+            with pytest.raises(IndexError, match="out of bounds"):
+                e.observe(np.asarray(bad))

@@ -36,36 +36,44 @@ SOURCE = r"""
 #include <stdint.h>
 #include <string.h>
 
-/* Views of robots rows[0..m): the static view vidx[i] and instruction row dir_row[i] (-1: zeros),
-   then, for each robot with on[i], every other active robot of its house drawn in where its sprite
-   is nearer than what is there (the engine's _composite: cull by the column maxima, then a per-pixel
-   depth test; every sprite pixel is ROBOT, so the order of drawing does not matter). */
+/* Views of robots rows[0..m): which of them are seen (include_inactive: every robot that has
+   played an episode; else the active ones), the static view of each seen robot's pose (the blank
+   view otherwise) and its direction's tokens (zeros otherwise), then, for each seen robot, every
+   other active robot of its house drawn in where its sprite is nearer than what is there (the
+   engine's _composite: cull by the column maxima, then a per-pixel depth test; every sprite pixel
+   is ROBOT, so the order of drawing does not matter). */
 void follownet_observe(
-    int64_t m, const int64_t *rows, const int64_t *vidx, const uint8_t *on, const int64_t *dir_row,
-    int64_t hw, int64_t max_tokens,
+    int64_t m, const int64_t *rows, int64_t include_inactive, int64_t hw, int64_t max_tokens,
     const uint8_t *semantic_table, const float *depth_table, const int64_t *tokens,
     uint8_t *out_semantic, float *out_depth, int64_t *out_instruction,
-    int64_t robots, const int64_t *pose, const uint8_t *active,
+    int64_t robots, const int64_t *pose, const uint8_t *active, const int64_t *direction,
+    const int64_t *view_of_pose, const int64_t *pose_offset, const int64_t *slot_house, const int64_t *cols,
+    int64_t blank_view, int64_t draw,
     int64_t reach, int64_t span, int64_t key0, const int32_t *sprite_at,
     const float *colmax, int64_t colmax_stride, const int64_t *far_a, const int64_t *far_b,
     const float *near, const int64_t *sp_start, const int64_t *sp_len, const int64_t *sp_pix,
     const float *sp_dep, uint8_t robot_class)
 {
     for (int64_t i = 0; i < m; i++) {
-        int64_t v = vidx[i];
+        int64_t b = rows[i], d = direction[b];
+        int seen = include_inactive ? d >= 0 : active[b] != 0;
+        int64_t r = pose[3 * b], c = pose[3 * b + 1], h = pose[3 * b + 2];
+        int64_t v = blank_view;
+        if (seen) {
+            int64_t house = slot_house[b / robots];
+            v = view_of_pose[pose_offset[house] + (r * cols[house] + c) * 4 + h];
+        }
         uint8_t *sem = out_semantic + i * hw;
         float *dep = out_depth + i * hw;
         memcpy(sem, semantic_table + v * hw, (size_t)hw);
         memcpy(dep, depth_table + v * hw, (size_t)hw * sizeof(float));
         int64_t *ins = out_instruction + i * max_tokens;
-        if (dir_row[i] >= 0)
-            memcpy(ins, tokens + dir_row[i] * max_tokens, (size_t)max_tokens * sizeof(int64_t));
+        if (seen && d >= 0)
+            memcpy(ins, tokens + d * max_tokens, (size_t)max_tokens * sizeof(int64_t));
         else
             memset(ins, 0, (size_t)max_tokens * sizeof(int64_t));
-        if (!on[i] || robots < 2 || sprite_at == 0)
+        if (!seen || !draw)
             continue;
-        int64_t b = rows[i];
-        int64_t r = pose[3 * b], c = pose[3 * b + 1], h = pose[3 * b + 2];
         int64_t first = (b / robots) * robots;
         const float *cm = colmax + v * colmax_stride;
         for (int64_t o = first; o < first + robots; o++) {
@@ -207,10 +215,24 @@ _I = ctypes.c_int64
 _D = ctypes.c_double
 #: The C functions' argument types, in order.
 _ARGTYPES = {
-    "follownet_observe": [_I, _P, _P, _P, _P, _I, _I, _P, _P, _P, _P, _P, _P, _I, _P, _P, _I, _I, _I, _P, _P, _I,
-                          _P, _P, _P, _P, _P, _P, _P, ctypes.c_uint8],
+    "follownet_observe": [_I, _P, _I, _I, _I, _P, _P, _P, _P, _P, _P, _I, _P, _P, _P, _P, _P, _P, _P, _I, _I,
+                          _I, _I, _I, _P, _P, _I, _P, _P, _P, _P, _P, _P, _P, ctypes.c_uint8],
     "follownet_step": [_I, _I, _P, _P, _P, _P, _P, _I, _P, _P, _P, _I, _P, _P, _P, _P, _P, _P, _I, _P, _P, _P, _P,
                        _P, _P, _I, _P, _P, _P, _P, _P, _P, _I, _D, _D],
+}
+#: The engine's arrays the C code reads or writes in place, with the dtypes it expects (the sprite
+#: tables exist only in an engine that draws robots).
+ARRAYS = {
+    "active": np.bool_, "pose": np.int64, "steps": np.int64, "path": np.int16, "slot_house": np.int64,
+    "_cols": np.int64, "_pose_offset": np.int64, "_blocked": np.bool_, "_occ": np.int64, "direction": np.int64,
+    "next_waypoint": np.int64, "num_waypoints": np.int64, "_wp_offset": np.int64, "_wp_flat": np.bool_,
+    "reached": np.int64, "ret": np.float64, "bumps": np.int64, "terminated": np.bool_, "truncated": np.bool_,
+    "_compiled_scratch": np.int64, "_semantic_table": np.uint8, "_depth_table": np.float32, "_tokens": np.int64,
+    "_view_of_pose": np.int64,
+}
+SPRITE_ARRAYS = {
+    "_sprite_at": np.int32, "_colmax_flat": np.float32, "_sp_far_a": np.int64, "_sp_far_b": np.int64,
+    "_sp_near": np.float32, "_sp_start": np.int64, "_sp_len": np.int64, "_sp_pix": np.int64, "_sp_dep": np.float32,
 }
 
 _library: Any = None
@@ -275,53 +297,61 @@ def unavailable_reason() -> str:
     return _reason
 
 
-def _ptr(array: np.ndarray) -> int:
-    return array.ctypes.data
+class _Pointers:
+    """The addresses of an engine's arrays, checked once against :data:`ARRAYS` (a ``TypeError`` names
+    the first that is not as the C code expects); valid while the engine holds the same arrays."""
+
+    def __init__(self, engine: Any) -> None:
+        self.draws = engine.sprites is not None and engine.robots > 1
+        wanted = {**ARRAYS, **(SPRITE_ARRAYS if self.draws else {})}
+        self.arrays = {name: getattr(engine, name) for name in wanted}
+        for name, array in self.arrays.items():
+            if array.dtype != wanted[name] or not array.flags.c_contiguous:
+                raise TypeError(f"engine.{name} is a {'' if array.flags.c_contiguous else 'non-'}contiguous "
+                                f"{array.dtype} array: the compiled kernel needs a contiguous {np.dtype(wanted[name])} one")
+        self.at = {name: array.ctypes.data for name, array in self.arrays.items()}
+
+    def current(self, engine: Any) -> bool:
+        return all(getattr(engine, name) is array for name, array in self.arrays.items())
 
 
-def observe(engine: Any, rows: np.ndarray, vidx: np.ndarray, on: np.ndarray, dir_row: np.ndarray,
-            out: dict[str, np.ndarray]) -> bool:
-    """Draw the views of ``rows`` into ``out`` (C-contiguous arrays of the engine's dtypes) with the
-    compiled pass; False (nothing written) when it is unavailable or ``out`` does not fit it."""
+def _pointers(engine: Any) -> dict[str, int]:
+    cached = getattr(engine, "_compiled_pointers", None)
+    if cached is None or not cached.current(engine):
+        cached = engine._compiled_pointers = _Pointers(engine)
+    return cached.at
+
+
+def _fits(array: np.ndarray, dtype: Any, rows: int) -> bool:
+    return array.flags.c_contiguous and array.dtype == dtype and len(array) == rows
+
+
+def observe(engine: Any, rows: np.ndarray, include_inactive: bool, out: dict[str, np.ndarray]) -> bool:
+    """Draw the views of robots ``rows`` (valid indices, int64) into ``out`` with the compiled loop, as
+    :meth:`envs.faces.engine.Engine.observe` does; False (nothing written) when the kernel is
+    unavailable or ``out`` is not C-contiguous arrays of the engine's dtypes."""
     lib = library()
-    if lib is None:
-        return False
     semantic, depth, instruction = out["semantic"], out["depth"], out["instruction"]
     m = rows.size
-    if not (semantic.flags.c_contiguous and depth.flags.c_contiguous and instruction.flags.c_contiguous
-            and semantic.dtype == np.uint8 and depth.dtype == np.float32 and instruction.dtype == np.int64
-            and len(semantic) == len(depth) == len(instruction) == m):
+    if lib is None or not (_fits(semantic, np.uint8, m) and _fits(depth, np.float32, m)
+                           and _fits(instruction, np.int64, m)):
         return False
     e = engine
+    at = _pointers(e)
     rows = np.ascontiguousarray(rows, dtype=np.int64)
-    vidx = np.ascontiguousarray(vidx, dtype=np.int64)
-    on = np.ascontiguousarray(on, dtype=np.uint8)
-    dir_row = np.ascontiguousarray(dir_row, dtype=np.int64)
-    sprites = e.sprites is not None and e.robots > 1
-    pose = np.ascontiguousarray(e.pose, dtype=np.int64)
-    active = e.active.view(np.uint8)
-    null = None
-    lib.follownet_observe(m, _ptr(rows), _ptr(vidx), _ptr(on), _ptr(dir_row), e.height * e.width, e.max_tokens,
-             _ptr(e._semantic_table), _ptr(e._depth_table), _ptr(e._tokens),
-             _ptr(semantic), _ptr(depth), _ptr(instruction),
-             e.robots, _ptr(pose), _ptr(active),
-             e.sprites.reach if sprites else 0, e._sprite_span if sprites else 0, e._sprite_key0 if sprites else 0,
-             _ptr(e._sprite_at) if sprites else null,
-             _ptr(e._colmax_flat) if sprites else null, e._colmax_stride if sprites else 0,
-             _ptr(e._sp_far_a) if sprites else null, _ptr(e._sp_far_b) if sprites else null,
-             _ptr(e._sp_near) if sprites else null, _ptr(e._sp_start) if sprites else null,
-             _ptr(e._sp_len) if sprites else null, _ptr(e._sp_pix) if sprites else null,
-             _ptr(e._sp_dep) if sprites else null, ROBOT)
+    draw = e._compiled_pointers.draws
+    sprite = (lambda name: at[name]) if draw else (lambda name: None)
+    lib.follownet_observe(
+        m, rows.ctypes.data, int(include_inactive), e.height * e.width, e.max_tokens,
+        at["_semantic_table"], at["_depth_table"], at["_tokens"],
+        semantic.ctypes.data, depth.ctypes.data, instruction.ctypes.data,
+        e.robots, at["pose"], at["active"], at["direction"], at["_view_of_pose"], at["_pose_offset"],
+        at["slot_house"], at["_cols"], e.blank_view, int(draw),
+        e.sprites.reach if draw else 0, e._sprite_span if draw else 0, e._sprite_key0 if draw else 0,
+        sprite("_sprite_at"), sprite("_colmax_flat"), e._colmax_stride if draw else 0, sprite("_sp_far_a"),
+        sprite("_sp_far_b"), sprite("_sp_near"), sprite("_sp_start"), sprite("_sp_len"), sprite("_sp_pix"),
+        sprite("_sp_dep"), ROBOT)
     return True
-
-
-#: The engine's arrays the compiled step uses, with their dtypes.
-_STEP_ARRAYS = (("active", np.bool_), ("pose", np.int64), ("steps", np.int64), ("path", np.int16),
-                ("slot_house", np.int64), ("_cols", np.int64), ("_pose_offset", np.int64), ("_blocked", np.bool_),
-                ("_occ", np.int64), ("direction", np.int64), ("next_waypoint", np.int64),
-                ("num_waypoints", np.int64), ("_wp_offset", np.int64), ("_wp_flat", np.bool_),
-                ("reached", np.int64), ("ret", np.float64), ("bumps", np.int64), ("terminated", np.bool_),
-                ("truncated", np.bool_), ("_compiled_scratch", np.int64))
 
 
 def step(engine: Any, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -330,22 +360,17 @@ def step(engine: Any, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
     from envs.faces.engine import _DC, _DR, FINAL_REWARD, FORWARD, INTERMEDIATE_REWARD
 
     e = engine
+    at = _pointers(e)
     B = e.num_robots
-    for name, dtype in _STEP_ARRAYS:  # what the C code reads and writes in place, as it expects it
-        array = getattr(e, name)
-        if array.dtype != dtype or not array.flags.c_contiguous:
-            raise TypeError(f"engine.{name} is {array.dtype}, contiguous {array.flags.c_contiguous}: the compiled "
-                            f"step needs a contiguous {np.dtype(dtype)} array")
     act = np.ascontiguousarray(act, dtype=np.int64)
     reward = np.zeros(B, dtype=np.float64)
     term = np.zeros(B, dtype=bool)
     trunc = np.zeros(B, dtype=bool)
-    scratch = e._compiled_scratch
     library().follownet_step(
-        e.slots, e.robots, _ptr(act), _ptr(e.active), _ptr(e.pose), _ptr(e.steps), _ptr(e.path),
-        e.path.shape[1] * 3, _ptr(e.slot_house), _ptr(e._cols), _ptr(e._pose_offset), e._max_cells,
-        _ptr(e._blocked), _ptr(e._occ), _ptr(e.direction), _ptr(e.next_waypoint), _ptr(e.num_waypoints),
-        _ptr(e._wp_offset), e._wp_offset.shape[1], _ptr(e._wp_flat), _ptr(e.reached), _ptr(e.ret), _ptr(e.bumps),
-        _ptr(e.terminated), _ptr(e.truncated), e.step_limit, _ptr(_DR), _ptr(_DC),
-        _ptr(reward), _ptr(term), _ptr(trunc), _ptr(scratch), FORWARD, FINAL_REWARD, INTERMEDIATE_REWARD)
+        e.slots, e.robots, act.ctypes.data, at["active"], at["pose"], at["steps"], at["path"], e.path.shape[1] * 3,
+        at["slot_house"], at["_cols"], at["_pose_offset"], e._max_cells, at["_blocked"], at["_occ"],
+        at["direction"], at["next_waypoint"], at["num_waypoints"], at["_wp_offset"], e._wp_offset.shape[1],
+        at["_wp_flat"], at["reached"], at["ret"], at["bumps"], at["terminated"], at["truncated"], e.step_limit,
+        _DR.ctypes.data, _DC.ctypes.data, reward.ctypes.data, term.ctypes.data, trunc.ctypes.data,
+        at["_compiled_scratch"], FORWARD, FINAL_REWARD, INTERMEDIATE_REWARD)
     return reward, term, trunc

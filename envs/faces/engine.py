@@ -692,15 +692,18 @@ class Engine:
                 "depth": np.empty((m, self.height, self.width), dtype=np.float32),
                 "instruction": np.empty((m, self.max_tokens), dtype=np.int64),
             }
+        if self._compiled_draw:
+            B = self.num_robots
+            if not full and b.size and (b.min() < -B or b.max() >= B):
+                bad = int(b.min()) if b.min() < -B else int(b.max())
+                raise IndexError(f"index {bad} is out of bounds for axis 0 with size {B}")
+            rows = b if full else np.where(b < 0, b + B, b)
+            if compiled.observe(self, rows, include_inactive, out):
+                return out
         # include_inactive: robots that played an episode (never-started slots stay blank)
-        direction = self.direction[b]
-        seen = (direction >= 0) if include_inactive else self.active[b]
+        seen = (self.direction[b] >= 0) if include_inactive else self.active[b]
         vidx = np.full(m, self.blank_view, dtype=np.int64)
         vidx[seen] = self._view_of_pose[self._pose_key(b[seen])]
-        if self._compiled_draw:
-            rows = np.where(b < 0, b + self.num_robots, b)  # the indexing above has checked the range
-            if compiled.observe(self, rows, vidx, seen, np.where(seen & (direction >= 0), direction, -1), out):
-                return out
         # mode="clip": with out= and the default mode="raise", numpy buffers the whole gather (3x slower)
         np.take(self._semantic_table, vidx, axis=0, out=out["semantic"], mode="clip")
         np.take(self._depth_table, vidx, axis=0, out=out["depth"], mode="clip")
