@@ -182,3 +182,21 @@ def test_every_kernel_reads_negative_robot_indices_as_numpy_does_and_refuses_out
         for bad in ([12, 0, 1, 2, 3, 4, 5, 6, 7], [-13] * 9):
             with pytest.raises(IndexError, match="out of bounds"):
                 e.observe(np.asarray(bad))
+
+
+def test_a_cached_library_that_will_not_load_is_built_again(tmp_path):
+    import subprocess
+    import sys
+
+    code = """
+from envs.faces import compiled
+path = compiled.library_path()
+path.parent.mkdir(parents=True, exist_ok=True)
+path.write_bytes(b"not a shared library")
+assert compiled.library() is not None, compiled.unavailable_reason()
+print(path.stat().st_size)
+"""
+    env = {**__import__("os").environ, "FOLLOWNET_KERNEL_DIR": str(tmp_path)}
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert result.returncode == 0, result.stderr[-800:]
+    assert int(result.stdout) > 1000  # the damaged file was replaced by a real build

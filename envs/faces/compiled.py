@@ -10,11 +10,12 @@ for bit as the other kernels (``tests/test_kernels.py``; the fuzz test checks th
 
 The C source is below. It is compiled with the system's C compiler (``$CC``, else ``cc``) into a
 shared library in the user's cache (``$FOLLOWNET_KERNEL_DIR``, else ``$XDG_CACHE_HOME`` or
-``~/.cache``, then ``follownet-bench/``), named by a digest of the source and the compiler command,
-built in a temporary file and renamed into place, so that concurrent first uses never see half a
-library. :func:`library` returns None when there is no compiler or the build fails (the reason is in
-:func:`unavailable_reason`); the engine then draws with numpy, which gives the same arrays.
-``FOLLOWNET_COMPILED=0`` turns the compiled pass off.
+``~/.cache``, then ``follownet-bench/``), named by a digest of the source, the compiler command and
+the platform, built in a temporary file and renamed into place, so that concurrent first uses never
+see half a library (one that will not load is built again). :func:`library` returns None when there
+is no compiler or the build fails (the reason is in :func:`unavailable_reason`); the engine then
+uses its vectorised kernel, which gives the same arrays. ``FOLLOWNET_COMPILED=0`` turns the
+compiled kernel off.
 """
 
 from __future__ import annotations
@@ -22,8 +23,10 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
+import platform
 import shlex
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -252,8 +255,9 @@ def cache_directory() -> Path:
 
 
 def library_path() -> Path:
-    """The library's file, named by a digest of the source and the compiler command."""
-    digest = hashlib.sha256((SOURCE + "\0" + " ".join(_compiler())).encode()).hexdigest()[:16]
+    """The library's file, named by a digest of the source, the compiler command and the platform."""
+    key = "\0".join([SOURCE, " ".join(_compiler()), sys.platform, platform.machine()])
+    digest = hashlib.sha256(key.encode()).hexdigest()[:16]
     return cache_directory() / f"observe-{digest}.so"
 
 
@@ -282,7 +286,11 @@ def library() -> Any:
                 path = library_path()
                 if not path.exists():
                     _build(path)
-                lib = ctypes.CDLL(str(path))
+                try:
+                    lib = ctypes.CDLL(str(path))
+                except OSError:  # not loadable here (a damaged file, another machine's build): build it again
+                    _build(path)
+                    lib = ctypes.CDLL(str(path))
                 for name, argtypes in _ARGTYPES.items():
                     function = getattr(lib, name)
                     function.argtypes, function.restype = argtypes, None
