@@ -258,19 +258,21 @@ def library_path() -> Path:
     """The library's file, named by a digest of the source, the compiler command and the platform."""
     key = "\0".join([SOURCE, " ".join(_compiler()), sys.platform, platform.machine()])
     digest = hashlib.sha256(key.encode()).hexdigest()[:16]
-    return cache_directory() / f"observe-{digest}.so"
+    return cache_directory() / f"kernel-{digest}.so"
 
 
 def _build(path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=path.parent) as work:
-        source = Path(work) / "observe.c"
+        source = Path(work) / "kernel.c"
         source.write_text(SOURCE)
-        built = Path(work) / "observe.so"
-        command = [*_compiler(), "-O2", "-shared", "-fPIC", "-o", str(built), str(source)]
+        built = Path(work) / "kernel.so"
+        # no contraction of a * b + c into one rounding: the floating point of the other kernels
+        command = [*_compiler(), "-O2", "-ffp-contract=off", "-shared", "-fPIC", "-o", str(built), str(source)]
         result = subprocess.run(command, capture_output=True, text=True, timeout=120)
         if result.returncode != 0:
-            raise RuntimeError(f"{' '.join(command)} failed: {result.stderr.strip().splitlines()[-1:] or result.returncode}")
+            last = (result.stderr.strip().splitlines() or [f"exit status {result.returncode}"])[-1]
+            raise RuntimeError(f"{' '.join(command)} failed: {last}")
         os.replace(built, path)  # atomic: a concurrent user sees no library or a whole one
 
 
