@@ -364,11 +364,12 @@ def observe(engine: Any, rows: np.ndarray, include_inactive: bool, out: dict[str
     return True
 
 
-def step(engine: Any, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:meth:`envs.faces.engine.Engine.step` (the rules) with the compiled loops: the same states and
-    returns as the other kernels. The caller has checked that :func:`library` is not None."""
-    from envs.faces.engine import _DC, _DR, FINAL_REWARD, FORWARD, INTERMEDIATE_REWARD
-
+def step(engine: Any, act: np.ndarray, forward: int, final_reward: float, intermediate_reward: float,
+         dr: np.ndarray, dc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`envs.faces.engine.Engine.step` (the rules) with the compiled loops, given the engine's
+    constants (the forward action, the rewards, the row and column step of each heading as int64
+    arrays): the same states and returns as the other kernels. The caller has checked that
+    :func:`library` is not None."""
     e = engine
     at = _pointers(e)
     B = e.num_robots
@@ -381,6 +382,6 @@ def step(engine: Any, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
         at["slot_house"], at["_cols"], at["_pose_offset"], e._max_cells, at["_blocked"], at["_occ"],
         at["direction"], at["next_waypoint"], at["num_waypoints"], at["_wp_offset"], e._wp_offset.shape[1],
         at["_wp_flat"], at["reached"], at["ret"], at["bumps"], at["terminated"], at["truncated"], e.step_limit,
-        _DR.ctypes.data, _DC.ctypes.data, reward.ctypes.data, term.ctypes.data, trunc.ctypes.data,
-        at["_compiled_scratch"], FORWARD, FINAL_REWARD, INTERMEDIATE_REWARD)
+        dr.ctypes.data, dc.ctypes.data, reward.ctypes.data, term.ctypes.data, trunc.ctypes.data,
+        at["_compiled_scratch"], forward, final_reward, intermediate_reward)
     return reward, term, trunc

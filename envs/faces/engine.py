@@ -577,7 +577,7 @@ class Engine:
         if self._scalar_step:
             return self._step_scalar(act)
         if self._compiled_step:
-            return compiled.step(self, act)
+            return compiled.step(self, act, FORWARD, FINAL_REWARD, INTERMEDIATE_REWARD, _DR, _DC)
         live = np.nonzero(self.active)[0]
         reward = self._reward
         reward[:] = 0.0
