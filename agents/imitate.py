@@ -67,6 +67,9 @@ class Args:
         "help": "times paper-train-v0's episodes are in the stream (its 58 directions are the only hand-written ones)"})
     phrasing: str = field(default="v1", metadata={
         "help": "the grounded generator's lexicon for the stream's directions: v1 (the registered splits') or wide"})
+    gen_robots: int = field(default=3, metadata={
+        "help": "robots per generated house when the stream is played (the generated splits' 3; more: more "
+                "crowded states, where the oracle gives way)"})
     passes: int = field(default=2, metadata={
         "help": "times the stream is played by the oracle (the later ones with --noise)"})
     noise: float = field(default=0.1, metadata={"help": "chance of a random action in passes after the first"})
@@ -113,7 +116,7 @@ class Args:
             raise ValueError(f"--agent must be one of {sorted(IL_AGENTS)}, got {self.agent!r}")
         if not self.out:
             self.out = f"runs/{self.agent}-s{self.seed}"
-        for name in ("frames", "batch_episodes", "passes", "log_every", "checkpoint_every", "threads", "memory",
+        for name in ("frames", "batch_episodes", "passes", "log_every", "checkpoint_every", "threads", "memory", "gen_robots",
                      "view_features", "policy_hidden", "class_channels", "tower_width"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(self, name)}")
@@ -206,12 +209,12 @@ def _has_seed_field(template: str, flag: str) -> bool:
 
 #: The options the oracle data depends on (its cache file's digest).
 DATA_ARGS = ("seed", "new_houses", "per_new_house", "per_train_house", "per_paper_house", "paper_repeats", "passes",
-             "noise", "phrasing", "workers")
+             "noise", "phrasing", "workers")  # --gen-robots is in the splits' digests (Split.robots)
 #: The options a resumed run must share with the saved one (the others may change: logging, threads).
 FIXED = ("agent", "seed", "new_houses", "per_new_house", "per_train_house", "per_paper_house", "paper_repeats",
          "phrasing", "passes", "noise", "workers",
          "dagger_rounds", "batch_episodes", "learning_rate", "anneal_lr", "max_grad_norm", "memory", "mirror",
-         "stage_loss", "view_features", "policy_hidden", "class_channels", "tower_width")
+         "stage_loss", "view_features", "policy_hidden", "class_channels", "tower_width", "gen_robots")
 #: Classes of the stage head (``--stage-loss``): 0 to STAGES - 2 waypoints reached, and "more".
 STAGES = 6
 
@@ -222,7 +225,7 @@ def streams(args: Args) -> list[Any]:
     common = dict(seed=args.seed, new_houses=args.new_houses, per_new_house=args.per_new_house,
                   per_train_house=args.per_train_house, per_paper_house=args.per_paper_house,
                   paper_repeats=args.paper_repeats, phrasing=args.phrasing)
-    return [training_stream(family="gen", **common), training_stream(family="paper", **common)]
+    return [training_stream(family="gen", robots=args.gen_robots, **common), training_stream(family="paper", **common)]
 
 
 def oracle_data(args: Args, splits: list[Any], progress: bool) -> Episodes:

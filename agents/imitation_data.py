@@ -113,7 +113,8 @@ def check_training_stream(split: Any) -> None:
 
 def training_stream(seed: int = 0, new_houses: int = 48, per_new_house: int = 60, per_train_house: int = 60,
                     per_paper_house: int = 400, paper_repeats: int = 3, starts: tuple[int, int] = (2, 4),
-                    steps: tuple[int, int] = (1, 5), family: str = "all", phrasing: str = "v1") -> Any:
+                    steps: tuple[int, int] = (1, 5), family: str = "all", phrasing: str = "v1",
+                    robots: int | None = None) -> Any:
     """The imitation training split (see the module docstring), built from ``seed`` alone.
 
     ``family``: ``"gen"`` (generated houses: new ones and gen-train-v0's, the splits' 3 robots per
@@ -122,7 +123,8 @@ def training_stream(seed: int = 0, new_houses: int = 48, per_new_house: int = 60
     as in the evaluation splits; paper-train-v0's episodes are in it ``paper_repeats`` times (its 58
     directions are the only hand-written ones). ``phrasing`` names the generator's lexicon
     (:data:`envs.language.grounded.LEXICONS`: ``"v1"``, the registered splits', or ``"wide"``). The result
-    is checked with :func:`check_training_stream`.
+    is checked with :func:`check_training_stream`. ``robots``: robots per house when the stream is
+    played (default the evaluation splits' 2 in the paper houses, 3 elsewhere).
     """
     from envs.language import load_vocabulary, tokenize
     from envs.language.grounded import LEXICONS, generate_directions
@@ -193,7 +195,8 @@ def training_stream(seed: int = 0, new_houses: int = 48, per_new_house: int = 60
     kept_houses = MappingProxyType({k: v for k, v in houses.items() if k in used})
     split = Split(name=f"il-stream-{family}-s{seed}", houses=kept_houses,
                   directions=MappingProxyType(directions), episodes=episodes,
-                  step_limit=200 if family != "paper" else 120, robots=2 if family == "paper" else 3, seed=int(seed),
+                  step_limit=200 if family != "paper" else 120,
+                  robots=int(robots) if robots else 2 if family == "paper" else 3, seed=int(seed),
                   description="Imitation training stream (agents.imitation_data.training_stream).",
                   metadata=MappingProxyType({"role": "train"}))
     check_training_stream(split)

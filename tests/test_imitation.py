@@ -689,3 +689,17 @@ def test_runs_of_several_seeds_in_processes_are_what_each_makes_alone(tmp_path):
         a, b = (load_il_checkpoint(tmp_path / f"{kind}-{seed}" / "model.pt")[0].state_dict() for kind in ("alone", "grid"))
         assert all(torch.equal(a[k], b[k]) for k in a)
         assert _rows(tmp_path / f"alone-{seed}" / "metrics.csv") == _rows(tmp_path / f"grid-{seed}" / "metrics.csv")
+
+
+def test_gen_robots_crowds_the_generated_houses_of_the_stream_and_names_its_own_data(tmp_path):
+    from agents.imitate import data_path, streams
+
+    small = dict(new_houses=1, per_new_house=4, per_train_house=0, per_paper_house=1, paper_repeats=1)
+    gen, paper = streams(_args(tmp_path, **small))
+    assert (gen.robots, paper.robots) == (3, 2)  # the evaluation splits' defaults
+    crowded = streams(_args(tmp_path, gen_robots=4, **small))
+    assert (crowded[0].robots, crowded[1].robots) == (4, 2)
+    assert crowded[0].episodes == gen.episodes  # the same episodes, played four to a house
+    assert data_path(_args(tmp_path, gen_robots=4, **small), crowded) != data_path(_args(tmp_path, **small), [gen, paper])
+    with pytest.raises(ValueError, match="--gen-robots must be positive"):
+        Args(gen_robots=0)
