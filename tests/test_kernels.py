@@ -200,3 +200,31 @@ print(path.stat().st_size)
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert result.returncode == 0, result.stderr[-800:]
     assert int(result.stdout) > 1000  # the damaged file was replaced by a real build
+
+
+def test_a_copied_or_unpickled_engine_steps_on_its_own_arrays():
+    """The compiled kernel caches the arrays' addresses; a copy must not write into its original."""
+    import copy
+    import pickle
+
+    split = fixture_split(step_limit=9)
+    vocab = Vocabulary.from_corpus(d.text for d in split.directions.values())
+    original = Engine.from_split(split, 3, 4, vocabulary=vocab, kernel="compiled")
+    starts = np.asarray([(r, c, 0) for r, c in np.argwhere(original.houses[0].walkable)[:4]] * 3)
+    original.start(np.arange(12), np.zeros(12, dtype=np.int64), starts, np.arange(12))
+    original.step(np.ones(12, dtype=np.int64))  # the addresses are cached now
+    twins = [copy.deepcopy(original), pickle.loads(pickle.dumps(original))]
+    before = _state(original)
+    rng = np.random.default_rng(3)
+    for _ in range(6):
+        actions = rng.integers(0, 3, size=12)
+        results = [twin.step(actions) for twin in twins]
+        views = [twin.observe() for twin in twins]
+        for key in views[0]:
+            assert np.array_equal(views[0][key], views[1][key])
+        for a, b in zip(*results):
+            assert np.array_equal(a, b)
+    after = _state(original)
+    for name in before:
+        assert np.array_equal(before[name], after[name]), name  # the original was not touched
+    assert not np.array_equal(_state(twins[0])["steps"], before["steps"])

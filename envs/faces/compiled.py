@@ -324,6 +324,14 @@ class _Pointers:
     def current(self, engine: Any) -> bool:
         return all(getattr(engine, name) is array for name, array in self.arrays.items())
 
+    def __reduce__(self) -> tuple:
+        # a copied or unpickled engine holds other arrays at other addresses: it looks its own up
+        return (_none, ())
+
+
+def _none() -> None:
+    return None
+
 
 def _pointers(engine: Any) -> dict[str, int]:
     cached = getattr(engine, "_compiled_pointers", None)
