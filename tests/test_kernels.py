@@ -228,3 +228,35 @@ def test_a_copied_or_unpickled_engine_steps_on_its_own_arrays():
     for name in before:
         assert np.array_equal(before[name], after[name]), name  # the original was not touched
     assert not np.array_equal(_state(twins[0])["steps"], before["steps"])
+
+
+@pytest.mark.parametrize("slots, robots", [(4, 3), (12, 1)])
+def test_the_compiled_kernel_agrees_without_sprites_and_with_one_robot_a_house(slots, robots):
+    split = fixture_split(step_limit=9)
+    vocab = Vocabulary.from_corpus(d.text for d in split.directions.values())
+    engines = [Engine.from_split(split, slots, robots, vocabulary=vocab, kernel=k, sprites=None if robots > 1 else "default")
+               for k in ("vector", "compiled")]
+    free = [tuple(int(x) for x in n) for n in np.argwhere(engines[0].houses[0].walkable)]
+    rng = np.random.default_rng(robots)
+    B = slots * robots
+    for t in range(200):
+        idle = np.nonzero(~engines[0].active)[0]
+        if idle.size:
+            held = {tuple(int(x) for x in engines[0].pose[b, :2]) + (b // robots,) for b in np.nonzero(engines[0].active)[0]}
+            starts = []
+            for b in idle:
+                node = next(n for n in free[int(rng.integers(len(free))):] + free if n + (b // robots,) not in held)
+                held.add(node + (b // robots,))
+                starts.append((*node, int(rng.integers(4))))
+            starts = np.asarray(starts)
+            d = rng.integers(len(engines[0].directions), size=idle.size)
+            for e in engines:
+                e.start(idle, d, starts, idle)
+        actions = rng.integers(0, 3, size=B)
+        out = [e.step(actions) for e in engines]
+        for a, b in zip(*out):
+            assert np.array_equal(a, b), t
+        views = [e.observe(include_inactive=bool(t % 2)) for e in engines]
+        for key in views[0]:
+            assert np.array_equal(views[0][key], views[1][key]), (t, key)
+    assert engines[1]._compiled_step and engines[1]._compiled_draw
