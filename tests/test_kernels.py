@@ -130,7 +130,8 @@ def test_the_kernels_agree_across_houses_subsets_and_switches():
 
 
 def test_the_compiled_drawing_is_built_here():
-    """CI has a C compiler: the compiled kernel must build, or the tests above compare numpy with itself."""
+    """CI has a C compiler: the compiled kernel must build (without it the tests above that ask for
+    kernel="compiled" fail with the reason; this one says what is missing)."""
     import subprocess
     import sys
 
@@ -260,3 +261,76 @@ def test_the_compiled_kernel_agrees_without_sprites_and_with_one_robot_a_house(s
         for key in views[0]:
             assert np.array_equal(views[0][key], views[1][key]), (t, key)
     assert engines[1]._compiled_step and engines[1]._compiled_draw
+
+
+def _compiled_engine(robots: int = 4, slots: int = 3) -> Engine:
+    split = fixture_split(step_limit=9)
+    vocab = Vocabulary.from_corpus(d.text for d in split.directions.values())
+    e = Engine.from_split(split, slots, robots, vocabulary=vocab, kernel="compiled")
+    B = slots * robots
+    # along the top row, the first half facing the others (east), the rest facing them (west)
+    starts = np.asarray([(r, c, 1 if i < robots // 2 else 3)
+                         for i, (r, c) in enumerate(np.argwhere(e.houses[0].walkable)[:robots])] * slots)
+    e.start(np.arange(B), np.zeros(B, dtype=np.int64), starts, np.arange(B))
+    return e
+
+
+def test_what_the_compiled_kernel_cannot_be_handed_is_refused_before_it_runs():
+    e = _compiled_engine()
+    B, H, W, L = e.num_robots, e.height, e.width, e.max_tokens
+    fresh = _compiled_engine()
+    fresh.stop(np.arange(B))
+    with pytest.raises(ValueError, match="robot slots must be in 0..11"):
+        fresh.start(np.asarray([-1]), np.asarray([0]), np.asarray([[1, 0, 0]]))
+    with pytest.raises(ValueError, match="directions must be in 0.."):
+        fresh.start(np.asarray([0]), np.asarray([-3]), np.asarray([[1, 0, 0]]))
+    with pytest.raises(ValueError, match="robot slots must be in 0..11"):
+        fresh.stop(np.asarray([12]))
+    with pytest.raises(ValueError, match=r"one per robot, shape \(12,\)"):
+        e.step(np.ones(3, dtype=np.int64))
+    with pytest.raises(ValueError, match=r"one per robot"):
+        e.step(np.int64(1))
+    good = {"semantic": np.zeros((B, H, W), np.uint8), "depth": np.zeros((B, H, W), np.float32),
+            "instruction": np.zeros((B, L), np.int64)}
+    e.observe(out=good)
+    for key, bad in (("semantic", np.zeros((B, 1, 1), np.uint8)), ("depth", np.zeros((B, H * W), np.float32))):
+        with pytest.raises(ValueError):  # numpy's own error for a buffer of the wrong shape
+            e.observe(out={**good, key: bad})
+    frozen = {key: value.copy() for key, value in good.items()}
+    frozen["depth"].flags.writeable = False
+    with pytest.raises(ValueError, match="read-only"):
+        e.observe(out=frozen)
+    e.step_limit = e.path.shape[1]  # past the path table it was built with
+    with pytest.raises(ValueError, match="past its path table"):
+        e.step(np.ones(B, dtype=np.int64))
+
+
+def test_an_engine_whose_sprites_change_draws_with_the_new_ones():
+    e = _compiled_engine()
+    drawn = e.observe()
+    assert (drawn["semantic"] == ROBOT).any()
+    e.sprites = None
+    assert not (e.observe()["semantic"] == ROBOT).any()
+
+
+def test_an_engine_unpickled_where_the_kernel_is_not_built_steps_with_numpy(tmp_path):
+    import pickle
+    import subprocess
+    import sys
+
+    e = _compiled_engine()
+    e.step(np.ones(e.num_robots, dtype=np.int64))
+    (tmp_path / "engine.pkl").write_bytes(pickle.dumps(e))
+    reference = pickle.loads(pickle.dumps(e))
+    actions = np.random.default_rng(0).integers(0, 3, size=(20, e.num_robots))
+    expected = [reference.step(a)[0].tolist() for a in actions]
+    code = f"""
+import pickle, numpy as np, sys
+engine = pickle.loads(open({str(tmp_path / 'engine.pkl')!r}, 'rb').read())
+actions = np.random.default_rng(0).integers(0, 3, size=(20, engine.num_robots))
+print([engine.step(a)[0].tolist() for a in actions]); engine.observe()
+"""
+    env = {**__import__("os").environ, "FOLLOWNET_COMPILED": "0"}
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert result.returncode == 0, result.stderr[-800:]
+    assert result.stdout.strip() == str(expected)

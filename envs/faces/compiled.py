@@ -28,6 +28,7 @@ import shlex
 import subprocess
 import sys
 import tempfile
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -107,7 +108,7 @@ void follownet_observe(
 
 /* One step of the rules (envs/faces/engine.py's module docstring, rules 1 to 4) for every house
    slot: the scalar kernel's loops, house by house (a robot only meets the robots of its own house).
-   scratch holds 5 * robots int64. */
+   scratch holds 6 * robots int64. */
 void follownet_step(
     int64_t slots, int64_t robots, const int64_t *act, uint8_t *active, int64_t *pose,
     int64_t *steps, int16_t *path, int64_t path_stride, const int64_t *slot_house, const int64_t *cols,
@@ -119,7 +120,7 @@ void follownet_step(
     double final_reward, double intermediate_reward)
 {
     int64_t *mover = scratch, *target = scratch + robots, *source = scratch + 2 * robots;
-    int64_t *holder = scratch + 3 * robots, *ok = scratch + 4 * robots;
+    int64_t *holder = scratch + 3 * robots, *ok = scratch + 4 * robots, *sole = scratch + 5 * robots;
     for (int64_t k = 0; k < slots; k++) {
         int64_t b0 = k * robots, house = slot_house[k], C = cols[house], cbase = k * max_cells;
         int64_t movers = 0, live = 0;
@@ -149,13 +150,14 @@ void follownet_step(
             int64_t claims = 0;
             for (int64_t j = 0; j < movers; j++)
                 claims += target[j] == target[i];
-            holder[i] = claims == 1 ? occ[target[i]] : -2;  /* -2: contested */
-            ok[i] = holder[i] == -1;
+            sole[i] = claims == 1;
+            holder[i] = occ[target[i]];
+            ok[i] = sole[i] && holder[i] < 0;
         }
         for (int changed = 1; changed;) {
             changed = 0;
             for (int64_t i = 0; i < movers; i++) {
-                if (ok[i] || holder[i] < 0)
+                if (ok[i] || !sole[i] || holder[i] < 0)
                     continue;
                 for (int64_t j = 0; j < movers; j++) {
                     if (mover[j] == holder[i] && ok[j]) {
@@ -238,8 +240,13 @@ SPRITE_ARRAYS = {
     "_sp_near": np.float32, "_sp_start": np.int64, "_sp_len": np.int64, "_sp_pix": np.int64, "_sp_dep": np.float32,
 }
 
+#: How the library is compiled (no contraction of a * b + c into one rounding: the floating point of
+#: the other kernels).
+CFLAGS = ("-O2", "-ffp-contract=off", "-shared", "-fPIC")
+
 _library: Any = None
 _reason = ""
+_lock = threading.Lock()
 
 
 def _compiler() -> list[str]:
@@ -254,9 +261,19 @@ def cache_directory() -> Path:
     return Path(base) / "follownet-bench"
 
 
+def _compiler_version() -> str:
+    try:
+        result = subprocess.run([*_compiler(), "--version"], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return ""  # no compiler: the build says so
+    return (result.stdout.splitlines() or [""])[0]
+
+
 def library_path() -> Path:
-    """The library's file, named by a digest of the source, the compiler command and the platform."""
-    key = "\0".join([SOURCE, " ".join(_compiler()), sys.platform, platform.machine()])
+    """The library's file, named by a digest of the source, the compiler (command, flags, version) and
+    the platform."""
+    key = "\0".join([SOURCE, " ".join(_compiler()), " ".join(CFLAGS), _compiler_version(), sys.platform,
+                      platform.machine()])
     digest = hashlib.sha256(key.encode()).hexdigest()[:16]
     return cache_directory() / f"kernel-{digest}.so"
 
@@ -267,8 +284,7 @@ def _build(path: Path) -> None:
         source = Path(work) / "kernel.c"
         source.write_text(SOURCE)
         built = Path(work) / "kernel.so"
-        # no contraction of a * b + c into one rounding: the floating point of the other kernels
-        command = [*_compiler(), "-O2", "-ffp-contract=off", "-shared", "-fPIC", "-o", str(built), str(source)]
+        command = [*_compiler(), *CFLAGS, "-o", str(built), str(source)]
         result = subprocess.run(command, capture_output=True, text=True, timeout=120)
         if result.returncode != 0:
             last = (result.stderr.strip().splitlines() or [f"exit status {result.returncode}"])[-1]
@@ -280,26 +296,31 @@ def library() -> Any:
     """The compiled library (built on first use, then cached for the process), or None."""
     global _library, _reason
     if _library is None:
-        _library = False
-        if os.environ.get("FOLLOWNET_COMPILED", "1") == "0":
-            _reason = "FOLLOWNET_COMPILED=0"
-        else:
-            try:
-                path = library_path()
-                if not path.exists():
-                    _build(path)
-                try:
-                    lib = ctypes.CDLL(str(path))
-                except OSError:  # not loadable here (a damaged file, another machine's build): build it again
-                    _build(path)
-                    lib = ctypes.CDLL(str(path))
-                for name, argtypes in _ARGTYPES.items():
-                    function = getattr(lib, name)
-                    function.argtypes, function.restype = argtypes, None
-                _library = lib
-            except (OSError, RuntimeError, AttributeError, subprocess.SubprocessError) as error:
-                _reason = f"{type(error).__name__}: {error}"
+        with _lock:  # one thread builds; the others wait for its answer
+            if _library is None:
+                _library, _reason = _load()
     return _library or None
+
+
+def _load() -> tuple[Any, str]:
+    """(the library, "") or (False, why not)."""
+    if os.environ.get("FOLLOWNET_COMPILED", "1") == "0":
+        return False, "FOLLOWNET_COMPILED=0"
+    try:
+        path = library_path()
+        if not path.exists():
+            _build(path)
+        try:
+            lib = ctypes.CDLL(str(path))
+        except OSError:  # not loadable here (a damaged file, another machine's build): build it again
+            _build(path)
+            lib = ctypes.CDLL(str(path))
+        for name, argtypes in _ARGTYPES.items():
+            function = getattr(lib, name)
+            function.argtypes, function.restype = argtypes, None
+        return lib, ""
+    except (OSError, RuntimeError, AttributeError, subprocess.SubprocessError) as error:
+        return False, f"{type(error).__name__}: {error}"
 
 
 def unavailable_reason() -> str:
@@ -312,6 +333,7 @@ class _Pointers:
     the first that is not as the C code expects); valid while the engine holds the same arrays."""
 
     def __init__(self, engine: Any) -> None:
+        self.sprites = engine.sprites
         self.draws = engine.sprites is not None and engine.robots > 1
         wanted = {**ARRAYS, **(SPRITE_ARRAYS if self.draws else {})}
         self.arrays = {name: getattr(engine, name) for name in wanted}
@@ -322,7 +344,8 @@ class _Pointers:
         self.at = {name: array.ctypes.data for name, array in self.arrays.items()}
 
     def current(self, engine: Any) -> bool:
-        return all(getattr(engine, name) is array for name, array in self.arrays.items())
+        return engine.sprites is self.sprites and all(getattr(engine, name) is array
+                                                      for name, array in self.arrays.items())
 
     def __reduce__(self) -> tuple:
         # a copied or unpickled engine holds other arrays at other addresses: it looks its own up
@@ -340,21 +363,24 @@ def _pointers(engine: Any) -> dict[str, int]:
     return cached.at
 
 
-def _fits(array: np.ndarray, dtype: Any, rows: int) -> bool:
-    return array.flags.c_contiguous and array.dtype == dtype and len(array) == rows
+def _fits(array: np.ndarray, dtype: Any, shape: tuple[int, ...]) -> bool:
+    return (isinstance(array, np.ndarray) and array.flags.c_contiguous and array.flags.writeable
+            and array.dtype == dtype and array.shape == shape)
 
 
 def observe(engine: Any, rows: np.ndarray, include_inactive: bool, out: dict[str, np.ndarray]) -> bool:
     """Draw the views of robots ``rows`` (valid indices, int64) into ``out`` with the compiled loop, as
     :meth:`envs.faces.engine.Engine.observe` does; False (nothing written) when the kernel is
-    unavailable or ``out`` is not C-contiguous arrays of the engine's dtypes."""
+    unavailable or ``out`` is not writable C-contiguous arrays of the engine's dtypes and the
+    observation's shapes (the numpy path then writes them, or says what is wrong)."""
     lib = library()
+    e = engine
     semantic, depth, instruction = out["semantic"], out["depth"], out["instruction"]
     m = rows.size
-    if lib is None or not (_fits(semantic, np.uint8, m) and _fits(depth, np.float32, m)
-                           and _fits(instruction, np.int64, m)):
+    if lib is None or not (_fits(semantic, np.uint8, (m, e.height, e.width))
+                           and _fits(depth, np.float32, (m, e.height, e.width))
+                           and _fits(instruction, np.int64, (m, e.max_tokens))):
         return False
-    e = engine
     at = _pointers(e)
     rows = np.ascontiguousarray(rows, dtype=np.int64)
     draw = e._compiled_pointers.draws
@@ -376,16 +402,25 @@ def step(engine: Any, act: np.ndarray, forward: int, final_reward: float, interm
          dr: np.ndarray, dc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:meth:`envs.faces.engine.Engine.step` (the rules) with the compiled loops, given the engine's
     constants (the forward action, the rewards, the row and column step of each heading as int64
-    arrays): the same states and returns as the other kernels. The caller has checked that
-    :func:`library` is not None."""
+    arrays): the same states and returns as the other kernels; None (nothing done) when the kernel
+    is unavailable. ``ValueError`` for actions that are not one per robot, or a ``step_limit`` raised
+    past the engine's path table."""
+    lib = library()
+    if lib is None:
+        return None
     e = engine
-    at = _pointers(e)
     B = e.num_robots
+    if np.shape(act) != (B,):
+        raise ValueError(f"actions must be one per robot, shape ({B},), got shape {np.shape(act)}")
+    if not 0 < e.step_limit < e.path.shape[1]:
+        raise ValueError(f"engine.step_limit {e.step_limit} is past its path table ({e.path.shape[1] - 1} steps): "
+                         "give the step limit when the engine is built")
+    at = _pointers(e)
     act = np.ascontiguousarray(act, dtype=np.int64)
     reward = np.zeros(B, dtype=np.float64)
     term = np.zeros(B, dtype=bool)
     trunc = np.zeros(B, dtype=bool)
-    library().follownet_step(
+    lib.follownet_step(
         e.slots, e.robots, act.ctypes.data, at["active"], at["pose"], at["steps"], at["path"], e.path.shape[1] * 3,
         at["slot_house"], at["_cols"], at["_pose_offset"], e._max_cells, at["_blocked"], at["_occ"],
         at["direction"], at["next_waypoint"], at["num_waypoints"], at["_wp_offset"], e._wp_offset.shape[1],

@@ -1,4 +1,4 @@
-"""The rules of the world as plain numpy: K house slots x N robots, no API glue.
+"""The rules of the world: K house slots x N robots, no API glue.
 
 Every face of the benchmark (``envs.faces.parallel``, ``envs.faces.single``, ``envs.faces.batched``) drives one
 :class:`Engine`; the engine knows houses, directions, poses and views, never Gymnasium or PettingZoo.
@@ -304,7 +304,7 @@ class Engine:
         self._claim = np.full(self.slots * self._max_cells, -1, dtype=np.int64)
         self._contested = np.zeros(self.slots * self._max_cells, dtype=bool)
         self._moved = np.zeros(B, dtype=bool)
-        self._compiled_scratch = np.zeros(5 * self.robots, dtype=np.int64)
+        self._compiled_scratch = np.zeros(6 * self.robots, dtype=np.int64)
         self._reward = np.zeros(B, dtype=np.float64)
         # the robots of each robot's house: others[b] = [k * N, ..., k * N + N - 1]
         self._all = np.arange(B)
@@ -504,6 +504,11 @@ class Engine:
             raise ValueError("start: robots, directions, starts and episodes must have the same length")
         if robots.size == 0:
             return
+        B, D = self.num_robots, len(self.directions)
+        if robots.min() < 0 or robots.max() >= B:
+            raise ValueError(f"start: robot slots must be in 0..{B - 1}, got {robots.tolist()}")
+        if directions.min() < 0 or directions.max() >= D:
+            raise ValueError(f"start: directions must be in 0..{D - 1}, got {directions.tolist()}")
         if self.active[robots].any():
             b = int(robots[self.active[robots]][0])
             raise ValueError(f"robot slot {b} is still in an episode; it cannot start another")
@@ -548,6 +553,8 @@ class Engine:
     def stop(self, robots: np.ndarray) -> None:
         """Take robots out of their episodes (they leave the house) without terminating them."""
         robots = np.asarray(robots, dtype=np.int64).reshape(-1)
+        if robots.size and (robots.min() < 0 or robots.max() >= self.num_robots):
+            raise ValueError(f"stop: robot slots must be in 0..{self.num_robots - 1}, got {robots.tolist()}")
         robots = robots[self.active[robots]]
         self._occ[self._cell_key(robots)] = -1
         self.active[robots] = False
@@ -577,7 +584,9 @@ class Engine:
         if self._scalar_step:
             return self._step_scalar(act)
         if self._compiled_step:
-            return compiled.step(self, act, FORWARD, FINAL_REWARD, INTERMEDIATE_REWARD, _DR, _DC)
+            result = compiled.step(self, act, FORWARD, FINAL_REWARD, INTERMEDIATE_REWARD, _DR, _DC)
+            if result is not None:  # None: not built here (an engine unpickled where no compiler is)
+                return result
         live = np.nonzero(self.active)[0]
         reward = self._reward
         reward[:] = 0.0
