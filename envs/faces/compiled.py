@@ -356,11 +356,11 @@ def _none() -> None:
     return None
 
 
-def _pointers(engine: Any) -> dict[str, int]:
+def _pointers(engine: Any) -> _Pointers:
     cached = getattr(engine, "_compiled_pointers", None)
     if cached is None or not cached.current(engine):
         cached = engine._compiled_pointers = _Pointers(engine)
-    return cached.at
+    return cached
 
 
 def _fits(array: np.ndarray, dtype: Any, shape: tuple[int, ...]) -> bool:
@@ -381,9 +381,9 @@ def observe(engine: Any, rows: np.ndarray, include_inactive: bool, out: dict[str
                            and _fits(depth, np.float32, (m, e.height, e.width))
                            and _fits(instruction, np.int64, (m, e.max_tokens))):
         return False
-    at = _pointers(e)
+    pointers = _pointers(e)
+    at, draw = pointers.at, pointers.draws
     rows = np.ascontiguousarray(rows, dtype=np.int64)
-    draw = e._compiled_pointers.draws
     sprite = (lambda name: at[name]) if draw else (lambda name: None)
     lib.follownet_observe(
         m, rows.ctypes.data, int(include_inactive), e.height * e.width, e.max_tokens,
@@ -415,7 +415,7 @@ def step(engine: Any, act: np.ndarray, forward: int, final_reward: float, interm
     if not 0 < e.step_limit < e.path.shape[1]:
         raise ValueError(f"engine.step_limit {e.step_limit} is past its path table ({e.path.shape[1] - 1} steps): "
                          "give the step limit when the engine is built")
-    at = _pointers(e)
+    at = _pointers(e).at
     act = np.ascontiguousarray(act, dtype=np.int64)
     reward = np.zeros(B, dtype=np.float64)
     term = np.zeros(B, dtype=bool)
