@@ -248,7 +248,7 @@ def oracle_data(args: Args, splits: list[Any], progress: bool) -> Episodes:
                 parts.append(collect(split, seed=seed, noise=noise, progress=bar))
     if bar is not None:
         bar.close()
-    return Episodes.concatenate(parts)
+    return Episodes.concatenate(parts, release=True)
 
 
 def data_path(args: Args, splits: list[Any]) -> Path:
@@ -520,7 +520,7 @@ def train(args: Args, stop_at: int | None = None, splits: list[Any] | None = Non
     data = cached(data_path(args, splits), lambda: oracle_data(args, splits, args.progress))
     for r in range(args.dagger_rounds):  # rounds already played are read back from their cache
         if state is not None and r < int(state["dagger_done"]):
-            data = Episodes.concatenate([data, _load_data(out / f"data-dagger{r}.npz")])
+            data = Episodes.concatenate([data, _load_data(out / f"data-dagger{r}.npz")], release=True)
 
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
@@ -579,12 +579,13 @@ def train(args: Args, stop_at: int | None = None, splits: list[Any] | None = Non
             seeds = [args.seed * 1000 + 500 + 10 * dagger_done + i for i in range(len(splits))]
             if args.workers:
                 new = Episodes.concatenate([collect_sharded(s, args.workers, seed, learner=learner, beta=beta,
-                                                            ray=args.ray or None) for s, seed in zip(splits, seeds)])
+                                                            ray=args.ray or None) for s, seed in zip(splits, seeds)],
+                                           release=True)
             else:
                 new = Episodes.concatenate([collect(s, seed=seed, learner=learner, beta=beta)
-                                            for s, seed in zip(splits, seeds)])
+                                            for s, seed in zip(splits, seeds)], release=True)
             _save_data(out / f"data-dagger{dagger_done}.npz", new)
-            data = Episodes.concatenate([data, new])
+            data = Episodes.concatenate([data, new], release=True)
             batches = Batches(data.length, args.batch_episodes)
             dagger_done += 1
             logger.log(frames, updates, {"charts/dagger_round": dagger_done, "charts/dagger_beta": beta,

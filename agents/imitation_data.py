@@ -235,6 +235,57 @@ class OracleLabels:
         return out
 
 
+def _drain(arrays: list[np.ndarray]) -> np.ndarray:
+    """``np.concatenate(arrays)`` (the same array), emptying the list as it copies: the result is
+    allocated untouched and filled part by part, each part let go once copied, so that the peak memory
+    is about the result plus one part (where ``np.concatenate`` holds every part and the result)."""
+    if not arrays:
+        raise ValueError("no arrays to join")
+    out = np.empty((sum(len(a) for a in arrays),) + arrays[0].shape[1:], dtype=np.result_type(*arrays))
+    arrays.reverse()
+    at = 0
+    while arrays:
+        part = arrays.pop()
+        out[at:at + len(part)] = part
+        at += len(part)
+        del part
+    return out
+
+
+class _Frames:
+    """Rows of one shape and dtype, appended episode by episode into blocks of :attr:`BLOCK` rows and
+    joined once at the end. The blocks are large, so their memory goes back to the system as the join
+    lets each go: joining holds about one copy of the rows plus a block. (Many small per-episode arrays
+    return their memory to the allocator's heap instead, so a join of those peaks at two copies.)"""
+
+    BLOCK = 16384
+
+    def __init__(self, shape: tuple[int, ...], dtype: Any) -> None:
+        self.shape, self.dtype = tuple(shape), np.dtype(dtype)
+        self.blocks: list[np.ndarray] = []
+        self.used = self.BLOCK  # rows filled in the last block (a full one: none yet)
+
+    def extend(self, rows: np.ndarray) -> None:
+        at = 0
+        while at < len(rows):
+            if self.used == self.BLOCK:
+                self.blocks.append(np.empty((self.BLOCK,) + self.shape, dtype=self.dtype))
+                self.used = 0
+            n = min(len(rows) - at, self.BLOCK - self.used)
+            self.blocks[-1][self.used:self.used + n] = rows[at:at + n]
+            self.used += n
+            at += n
+
+    def join(self) -> np.ndarray:
+        """Every row in order (the store is left empty)."""
+        if not self.blocks:
+            return np.empty((0,) + self.shape, dtype=self.dtype)
+        blocks, self.blocks = self.blocks, []
+        blocks[-1] = blocks[-1][: self.used]
+        self.used = self.BLOCK
+        return _drain(blocks)
+
+
 @dataclass
 class Episodes:
     """Recorded robot-episodes, frames concatenated in episode order.
@@ -267,19 +318,26 @@ class Episodes:
         return int(self.start.size)
 
     @staticmethod
-    def concatenate(parts: Sequence[Episodes]) -> Episodes:
+    def concatenate(parts: Sequence[Episodes], release: bool = False) -> Episodes:
+        """The episodes of ``parts``, in order, as one :class:`Episodes`.
+
+        With ``release`` each part's arrays are dropped as they are copied (every part is left with no
+        episodes), so that the peak memory is about one copy of the frames plus the largest part, not
+        two copies: what lets a stream of millions of frames be gathered on this machine."""
         parts = [p for p in parts if len(p)]
         if not parts:
             raise ValueError("no episodes to concatenate")
         offsets = np.cumsum([0] + [p.frames for p in parts[:-1]])
-        return Episodes(
-            semantic=np.concatenate([p.semantic for p in parts]), depth=np.concatenate([p.depth for p in parts]),
-            label=np.concatenate([p.label for p in parts]), prev=np.concatenate([p.prev for p in parts]),
-            bump=np.concatenate([p.bump for p in parts]), stage=np.concatenate([p.stage for p in parts]),
-            start=np.concatenate([p.start + o for p, o in zip(parts, offsets)]),
-            length=np.concatenate([p.length for p in parts]), tokens=np.concatenate([p.tokens for p in parts]),
-            outcome=np.concatenate([p.outcome for p in parts]),
-            episode_id=np.concatenate([p.episode_id for p in parts]))
+        joined = {}
+        for name in Episodes.__dataclass_fields__:
+            arrays = [getattr(p, name) for p in parts]
+            if name == "start":
+                arrays = [a + o for a, o in zip(arrays, offsets)]
+            if release:
+                for p in parts:
+                    setattr(p, name, getattr(p, name)[:0].copy())
+            joined[name] = _drain(arrays)
+        return Episodes(**joined)
 
     def state(self) -> dict[str, np.ndarray]:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
@@ -312,7 +370,9 @@ def collect(split: Any, robots: int | None = None, houses: int = 32, seed: int =
     last_action = np.full(B, -1, dtype=np.int64)
     prev_sem = np.zeros_like(obs["semantic"])
     prev_dep = np.zeros_like(obs["depth"])
-    sem_parts, dep_parts, lab_parts, prev_parts, bump_parts, stage_parts = [], [], [], [], [], []
+    sem_store = _Frames(obs["semantic"].shape[1:], obs["semantic"].dtype)
+    dep_store = _Frames(obs["depth"].shape[1:], np.float16)
+    lab_parts, prev_parts, bump_parts, stage_parts = [], [], [], []
     reached = env.engine.next_waypoint  # per slot: the waypoints its robot has reached
     lengths, toks, outcomes, episode_ids = [], [], [], []
     count = 0
@@ -355,8 +415,8 @@ def collect(split: Any, robots: int | None = None, houses: int = 32, seed: int =
             frames[b] = []
             if not seq:
                 continue
-            sem_parts.append(np.stack([f[0] for f in seq]))
-            dep_parts.append(np.stack([f[1] for f in seq]))
+            sem_store.extend(np.stack([f[0] for f in seq]))
+            dep_store.extend(np.stack([f[1] for f in seq]))
             lab_parts.append(np.asarray([f[2] for f in seq], dtype=np.int8))
             prev_parts.append(np.asarray([f[3] for f in seq], dtype=np.int8))
             bump_parts.append(np.asarray([f[4] for f in seq], dtype=bool))
@@ -375,8 +435,8 @@ def collect(split: Any, robots: int | None = None, houses: int = 32, seed: int =
         raise ValueError(f"collect: split {split.name!r} gave no episodes")
     length = np.asarray(lengths, dtype=np.int64)
     return Episodes(
-        semantic=np.concatenate(sem_parts), depth=np.concatenate(dep_parts), label=np.concatenate(lab_parts),
-        prev=np.concatenate(prev_parts), bump=np.concatenate(bump_parts), stage=np.concatenate(stage_parts),
+        semantic=sem_store.join(), depth=dep_store.join(), label=_drain(lab_parts),
+        prev=_drain(prev_parts), bump=_drain(bump_parts), stage=_drain(stage_parts),
         start=np.concatenate([[0], np.cumsum(length)[:-1]]).astype(np.int64), length=length,
         tokens=np.stack(toks).astype(np.int64), outcome=np.asarray(outcomes), episode_id=np.asarray(episode_ids))
 
@@ -428,4 +488,4 @@ def collect_sharded(split: Any, shards: int, seed: int, noise: float = 0.0, lear
         state = (model.config.to_dict(), {k: v.detach().clone() for k, v in model.state_dict().items()})
     parts = shard_rounds(split, shards)
     tasks = [(collect_shard, (split, k, shards, seed, noise, state, beta)) for k in range(shards) if parts[k]]
-    return Episodes.concatenate(run_grid(tasks, jobs=shards, ray=ray))
+    return Episodes.concatenate(run_grid(tasks, jobs=shards, ray=ray), release=True)

@@ -438,7 +438,42 @@ def test_bc_update_lowers_the_loss_on_a_fixed_batch():
     batch = batch_tensors(data, np.arange(len(data)))
     losses = [bc_update(model, optimizer, batch, 1.0)[0] for _ in range(40)]
     assert losses[-1] < 0.5 * losses[0]
-    assert isinstance(Episodes.concatenate([data, data]), Episodes)
+
+
+@pytest.mark.parametrize("release", [False, True])
+def test_concatenate_is_numpys_concatenate_and_release_empties_the_parts(release):
+    split = fixture_split(step_limit=30)
+    one, two = collect(split, houses=2, seed=0), collect(split, houses=2, seed=1, noise=0.5)
+    expected = {k: np.concatenate([getattr(one, k), getattr(two, k)]) for k in Episodes.__dataclass_fields__}
+    expected["start"] = np.concatenate([one.start, two.start + one.frames])
+    frames = one.frames + two.frames
+    joined = Episodes.concatenate([one, two], release=release)
+    for name, want in expected.items():
+        got = getattr(joined, name)
+        assert got.dtype == want.dtype and np.array_equal(got, want), name
+    assert joined.frames == frames and len(joined) == len(expected["start"])
+    assert joined.start[-1] + joined.length[-1] == frames
+    for part in (one, two):  # released: no episodes left, every field still of its dtype and row shape
+        assert (len(part), part.frames) == ((0, 0) if release else (len(part), part.frames))
+        if release:
+            assert part.semantic.shape[1:] == joined.semantic.shape[1:] and part.outcome.dtype.kind == "U"
+    with pytest.raises(ValueError, match="no episodes"):
+        Episodes.concatenate([one, two] if release else [])
+
+
+def test_frames_store_joins_rows_across_blocks_in_order(monkeypatch):
+    from agents.imitation_data import _Frames
+
+    monkeypatch.setattr(_Frames, "BLOCK", 7)
+    store, rows = _Frames((2, 3), np.float16), []
+    rng = np.random.default_rng(0)
+    for n in (3, 7, 1, 0, 15, 4, 7):  # within a block, exactly one, spanning several, empty
+        part = rng.normal(size=(n, 2, 3)).astype(np.float16)
+        store.extend(part)
+        rows.append(part)
+    joined = store.join()
+    assert joined.dtype == np.float16 and np.array_equal(joined, np.concatenate(rows))
+    assert store.join().shape == (0, 2, 3)  # the store is left empty
 
 
 def test_the_stage_loss_trains_a_head_on_the_memory_and_leaves_the_policy_as_it_was(tmp_path):
@@ -703,3 +738,29 @@ def test_gen_robots_crowds_the_generated_houses_of_the_stream_and_names_its_own_
     assert data_path(_args(tmp_path, gen_robots=4, **small), crowded) != data_path(_args(tmp_path, **small), [gen, paper])
     with pytest.raises(ValueError, match="--gen-robots must be positive"):
         Args(gen_robots=0)
+
+
+def test_joining_the_frames_holds_about_one_copy_of_them():
+    # In a fresh process (ru_maxrss is a process's peak): 256 MB of frames recorded as many episodes,
+    # as collect records them, then joined. Many small per-episode arrays joined by np.concatenate
+    # peak at two copies (their memory stays in the allocator's heap); the blocks give theirs back.
+    import subprocess
+    import sys
+
+    code = """
+import resource, numpy as np
+from agents.imitation_data import _Frames
+rss = lambda: resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+rng, store, size = np.random.default_rng(0), _Frames((32, 32), np.float16), 0
+while size < 256 * 2 ** 20:
+    rows = np.full((int(rng.integers(5, 40)), 32, 32), 1.0, dtype=np.float16)
+    store.extend(rows)
+    size += rows.nbytes
+before = rss()
+joined = store.join()
+assert joined.nbytes == size and float(joined.min()) == 1.0
+print((rss() - before) / size)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=Path(__file__).resolve().parents[1])
+    assert float(out.stdout) < 0.35, out.stdout
