@@ -269,6 +269,9 @@ class RecurrentAgent:
     #: The deadlock rule's chance of backing off when blocked by a robot, and its longest retreat (nodes).
     BACK_OFF = 0.5
     RETREAT = 3
+    #: Count the bumps since the robot last moved (True), or in a row (False: a turn starts again;
+    #: the rule the committed logs were played with). See :meth:`rule`.
+    SINCE_MOVE = False
     #: The views' rule of thumb for "the next node is free": metres of depth straight ahead.
     FREE_DEPTH = 1.2
 
@@ -301,7 +304,8 @@ class RecurrentAgent:
     def _fresh() -> dict[str, Any]:
         """A robot's state at its episode's start: no memory or words yet (set at its first act), no
         previous action, view or bumps."""
-        return {"memory": None, "words": None, "prev": -1, "bumps": 0, "view": None, "rng": None, "retreat": None}
+        return {"memory": None, "words": None, "prev": -1, "bumps": 0, "bumped": False, "view": None, "rng": None,
+                "retreat": None}
 
     def reset(self, infos: dict[str, dict]) -> None:
         """Start a fresh memory for every robot in ``infos`` (its direction is read at its first act)."""
@@ -362,7 +366,11 @@ class RecurrentAgent:
             robot_ahead, free_ahead = self.ahead(semantic, depth)
         out: dict[str, int] = {}
         for i, (robot_id, s) in enumerate(zip(ids, states)):
-            s["bumps"] = s["bumps"] + 1 if bump[i] else 0
+            if bump[i]:
+                s["bumps"] += 1
+            elif s["prev"] == FORWARD or not self.SINCE_MOVE:
+                s["bumps"] = 0
+            s["bumped"] = bool(bump[i])
             action = int(actions[i])
             if self.deadlock_rule:
                 action = self.rule(s, logits_np[i], action, bool(robot_ahead[i]), bool(free_ahead[i]))
@@ -393,6 +401,11 @@ class RecurrentAgent:
 
         - After two bumps in a row (``state["bumps"]``) a forward into a wall or furniture becomes
           the turn with the larger logit.
+        - With :attr:`SINCE_MOVE` the bumps are counted since the robot last moved instead (a turn
+          keeps the count), which catches the loops where robots in a knot bump, turn away and turn
+          back, never bumping twice in a row. A forward towards a free node then stands unless the
+          robot bumped at the step before with the node still free ahead (another robot claims it at
+          the same steps): then it waits (the better turn) with chance :data:`BACK_OFF`, by a draw.
         - A forward into another robot after two bumps in a row draws from the episode's generator:
           with chance :data:`BACK_OFF` the robot backs off (it turns the better way until the next
           node is free, at most three turns, then moves forward 1 to :data:`RETREAT` nodes, drawn),
@@ -414,9 +427,14 @@ class RecurrentAgent:
         if action != FORWARD or state["bumps"] < 2:
             return action
         turn = LEFT if logits[LEFT] >= logits[RIGHT] else RIGHT
-        if not robot_ahead:
-            return turn
         rng = state["rng"]  # the episode's, set by reset (act resets a robot it has not seen)
+        if not robot_ahead:
+            if not self.SINCE_MOVE or not free_ahead:
+                return turn
+            if not state["bumped"]:  # turned towards a free node: try it
+                return action
+            # bumped with the node ahead free: another robot claims it each time; a draw says who waits
+            return turn if rng.random() < self.BACK_OFF else action
         if rng.random() < self.BACK_OFF:
             state["retreat"] = {"turn": turn, "turns": 1, "steps": int(rng.integers(1, self.RETREAT + 1))}
             return turn

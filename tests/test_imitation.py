@@ -264,6 +264,52 @@ def test_deadlock_rule_backs_off_from_a_robot_or_holds_by_the_episodes_draw():
     assert agent.rule(dict(wall, bumps=1), logits, FORWARD, robot_ahead=True) == FORWARD  # one bump: no rule
 
 
+def test_counted_since_the_last_move_the_bumps_survive_turns_and_a_move_resets_them():
+    from agents.base import FORWARD, RIGHT
+
+    model = _model(True)
+    with torch.no_grad():  # a policy that always says forward, then right over left
+        model.policy[-1].weight.zero_()
+        model.policy[-1].bias.copy_(torch.tensor([0.0, 5.0, 1.0]))
+    house = load_split("paper-train-v0").houses["paper-house1"]
+    table = view_table(house)
+    poses = [(r, c, h) for r, c in zip(*np.nonzero(house.walkable)) for h in range(4)]
+    wall_pose = next(p for p in poses if house.blocked[p])
+    free_poses = [p for p in poses if RecurrentAgent.ahead(table.semantic[p][None], table.depth[p][None])[1][0]]
+    words = np.pad(np.array([5, 6, 7]), (0, 61))
+
+    def view(pose):
+        return {"semantic": table.semantic[pose], "depth": table.depth[pose], "instruction": words}
+
+    wall, free, other = view(wall_pose), view(free_poses[0]), view(free_poses[-1])
+    # two bumps, the turn, the wall again after it, a free node, a move, then a wall: bumps 0 1 2 2 2 0 0 1
+    frames = [wall, wall, wall, wall, free, other, wall, wall]
+    for since_move, expected in ((False, [1, 1, 2, 1, 1, 1, 1, 1]), (True, [1, 1, 2, 2, 1, 1, 1, 1])):
+        agent = RecurrentAgent(model=model)
+        agent.SINCE_MOVE = since_move
+        agent.reset({"a": {}})
+        got, counts = [], []
+        for frame in frames:
+            got.append(agent.act({"a": frame})["a"])
+            counts.append(agent._state["a"]["bumps"])
+        assert got == expected, since_move
+        assert counts == ([0, 1, 2, 0, 0, 0, 0, 1] if not since_move else [0, 1, 2, 2, 2, 0, 0, 1]), since_move
+    # Bumped with the node ahead free (another robot claims it at the same step): a draw says who waits.
+    agent = RecurrentAgent(model=model)
+    agent.SINCE_MOVE = True
+    logits = np.array([0.0, 5.0, 1.0])
+    waits = 0
+    for seed in range(40):
+        agent.reset({"a": {"seed": seed}})
+        contest = dict(agent._state["a"], bumps=2, bumped=True)
+        action = agent.rule(contest, logits, FORWARD, robot_ahead=False, free_ahead=True)
+        assert action in (FORWARD, RIGHT) and contest["retreat"] is None
+        waits += action == RIGHT
+    assert 8 < waits < 32
+    turned = dict(agent._state["a"], bumps=2, bumped=False)  # turned to a free node since: it tries it
+    assert agent.rule(turned, logits, FORWARD, robot_ahead=False, free_ahead=True) == FORWARD
+
+
 def test_the_rules_view_of_what_is_ahead():
     from envs.world.catalog import ROBOT
 
