@@ -241,7 +241,8 @@ def _drain(arrays: list[np.ndarray]) -> np.ndarray:
     is about the result plus one part (where ``np.concatenate`` holds every part and the result)."""
     if not arrays:
         raise ValueError("no arrays to join")
-    out = np.empty((sum(len(a) for a in arrays),) + arrays[0].shape[1:], dtype=np.result_type(*arrays))
+    dtype = np.result_type(*{a.dtype for a in arrays})  # the distinct dtypes: few, however many arrays
+    out = np.empty((sum(len(a) for a in arrays),) + arrays[0].shape[1:], dtype=dtype)
     arrays.reverse()
     at = 0
     while arrays:
