@@ -59,11 +59,11 @@ class Args:
 
     agent: str = field(default="follownet-il", metadata={"help": f"network: {' or '.join(IL_AGENTS)}"})
     seed: int = field(default=0, metadata={"help": "seed of the stream, the network, the batches and the noise"})
-    new_houses: int = field(default=48, metadata={"help": "freshly generated houses in the stream"})
+    new_houses: int = field(default=192, metadata={"help": "freshly generated houses in the stream"})
     per_new_house: int = field(default=60, metadata={"help": "generated directions per new house"})
     per_train_house: int = field(default=60, metadata={"help": "more generated directions per gen-train-v0 house"})
-    per_paper_house: int = field(default=400, metadata={"help": "generated directions per paper house"})
-    paper_repeats: int = field(default=3, metadata={
+    per_paper_house: int = field(default=1200, metadata={"help": "generated directions per paper house"})
+    paper_repeats: int = field(default=9, metadata={
         "help": "times paper-train-v0's episodes are in the stream (its 58 directions are the only hand-written ones)"})
     phrasing: str = field(default="v1", metadata={
         "help": "the grounded generator's lexicon for the stream's directions: v1 (the registered splits') or wide"})
@@ -76,7 +76,7 @@ class Args:
     dagger_rounds: int = field(default=0, metadata={"help": "DAgger rounds (learner drives, oracle labels) after BC"})
     mirror: float = field(default=0.0, metadata={
         "help": "chance that a batch's episode is seen mirrored: views flipped, left and right swapped in words and actions"})
-    frames: int = field(default=4_000_000, metadata={"help": "frames (robot-steps) to train on, repeats included"})
+    frames: int = field(default=15_000_000, metadata={"help": "frames (robot-steps) to train on, repeats included"})
     batch_episodes: int = field(default=48, metadata={"help": "episodes per update"})
     learning_rate: float = field(default=1e-3, metadata={"help": "Adam learning rate"})
     anneal_lr: bool = field(default=False, metadata={

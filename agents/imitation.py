@@ -16,9 +16,11 @@ bi-GRU, attention over the words) with a memory over time, which the DQN FollowN
 - policy: ``logits = FF_pi([m_t, v_L])`` over (turn left, forward, turn right).
 
 The agent acts greedily. Its policy includes one hand-written rule, on by default and documented
-as part of it (``deadlock_rule``): after two bumps in a row, a greedy *forward* is replaced by the
-better of the two turns. Two robots that face each other in a corridor otherwise push forever;
-``deadlock_rule=False`` is the network alone (``follownet-il-norule``), reported beside it.
+as part of it (``deadlock_rule``, :meth:`RecurrentAgent.rule`): after two bumps since the robot
+last moved, a greedy *forward* into a wall becomes the better of the two turns, and one into
+another robot backs off or holds by the episode's draw. Robots that face each other in a corridor,
+or bump, turn away and turn back in a knot, otherwise push forever; ``deadlock_rule=False`` is the
+network alone (``follownet-il-norule``), reported beside it.
 
 Everything the agent reads is in the observations of the agent contract; nothing privileged.
 """
@@ -256,22 +258,22 @@ class RecurrentAgent:
     """A recurrent FollowNet policy implementing the agent contract; greedy, deterministic.
 
     Per robot it keeps the memory, the encoded direction, the previous action and view (for
-    :func:`bumped`), the count of bumps in a row and a generator seeded by the episode
+    :func:`bumped`), the count of bumps since it last moved and a generator seeded by the episode
     (:func:`agents.base.episode_rng`); :meth:`reset` clears them for the robots whose episode
     begins. All robots of one :meth:`act` call go through one batched step. With ``deadlock_rule``
     (default) the network's greedy action passes through :meth:`rule`, which is part of the
-    registered agents' policy: after two bumps in a row a forward into a wall becomes the better
-    turn, and one into another robot (two robots facing each other in a corridor) backs off or
-    holds by a draw. ``last_attention`` holds each robot's attention weights of the last step
+    registered agents' policy: after two bumps since the robot last moved a forward into a wall
+    becomes the better turn, and one into another robot (two robots facing each other in a
+    corridor) backs off or holds by a draw. ``last_attention`` holds each robot's attention weights of the last step
     (attention models).
     """
 
     #: The deadlock rule's chance of backing off when blocked by a robot, and its longest retreat (nodes).
     BACK_OFF = 0.5
     RETREAT = 3
-    #: Count the bumps since the robot last moved (True), or in a row (False: a turn starts again;
-    #: the rule the committed logs were played with). See :meth:`rule`.
-    SINCE_MOVE = False
+    #: Count the bumps since the robot last moved (True: the registered rule), or in a row (False: a
+    #: turn starts the count again; the ablation of docs/results.md). See :meth:`rule`.
+    SINCE_MOVE = True
     #: The views' rule of thumb for "the next node is free": metres of depth straight ahead.
     FREE_DEPTH = 1.2
 
@@ -399,14 +401,16 @@ class RecurrentAgent:
              free_ahead: bool = True) -> int:
         """The deadlock rule, part of the registered agents' policy (``-norule``: the network alone).
 
-        - After two bumps in a row (``state["bumps"]``) a forward into a wall or furniture becomes
-          the turn with the larger logit.
-        - With :attr:`SINCE_MOVE` the bumps are counted since the robot last moved instead (a turn
+        - ``state["bumps"]`` counts the bumps since the robot last moved (:attr:`SINCE_MOVE`; a turn
           keeps the count), which catches the loops where robots in a knot bump, turn away and turn
-          back, never bumping twice in a row. A forward towards a free node then stands unless the
-          robot bumped at the step before with the node still free ahead (another robot claims it at
-          the same steps): then it waits (the better turn) with chance :data:`BACK_OFF`, by a draw.
-        - A forward into another robot after two bumps in a row draws from the episode's generator:
+          back, never bumping twice in a row. With ``SINCE_MOVE = False`` (the ablation) it counts
+          them in a row: a turn starts it again.
+        - After two, a forward into a wall or furniture becomes the turn with the larger logit.
+        - A forward towards a node that looks free stands unless the robot bumped at the step before
+          with the node still free ahead (another robot claims it at the same steps): then it waits
+          (the better turn) with chance :data:`BACK_OFF`, by a draw. (With the count in a row such a
+          forward becomes the turn, as into a wall.)
+        - A forward into another robot after two bumps draws from the episode's generator:
           with chance :data:`BACK_OFF` the robot backs off (it turns the better way until the next
           node is free, at most three turns, then moves forward 1 to :data:`RETREAT` nodes, drawn),
           else it holds (the forward stands: it waits, facing the other robot). Two robots that

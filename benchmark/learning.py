@@ -268,6 +268,21 @@ def read_il_logs(folder: str | Path) -> dict[str, dict[int, dict[str, list]]]:
     return dict(out)
 
 
+def aligned(runs: Sequence[Sequence[tuple[float, float]]]) -> tuple[np.ndarray, np.ndarray]:
+    """``(steps, values[run, step])``: runs logged at their own frame counts (an imitation run logs
+    when an update passes the mark, so seeds differ by a few hundred frames), each interpolated
+    linearly at the first run's points inside the range every run covers, give or take half the
+    first run's median gap (held at its end value there). Empty if a run is."""
+    if not runs or not all(runs):
+        return np.zeros(0), np.zeros((len(runs), 0))
+    series = [np.array(sorted(r), dtype=np.float64) for r in runs]
+    first = series[0][:, 0]
+    slack = float(np.median(np.diff(first))) / 2 if len(first) > 1 else 0.0
+    low, high = max(r[0, 0] for r in series) - slack, min(r[-1, 0] for r in series) + slack
+    steps = first[(first >= low) & (first <= high)]
+    return steps, np.array([np.interp(steps, r[:, 0], r[:, 1]) for r in series]).reshape(len(series), len(steps))
+
+
 def fig4a_il(logs: Mapping[str, dict[int, dict[str, list]]], path: Path) -> Path:
     """The imitation runs against frames trained: held-out full success (greedy, the deadlock rule on,
     with the evaluator), and the training accuracy and loss; per agent the mean over seeds with the
@@ -276,11 +291,9 @@ def fig4a_il(logs: Mapping[str, dict[int, dict[str, list]]], path: Path) -> Path
     fig, axes = plt.subplots(1, len(IL_CURVES), figsize=(3.6 * len(IL_CURVES), 3.0), squeeze=False)
     for ax, (key, label) in zip(axes[0], IL_CURVES):
         for agent in sorted(logs):
-            runs = [dict(s.get(key, [])) for s in logs[agent].values()]
-            steps = sorted(set.intersection(*(set(r) for r in runs))) if runs else []
-            if not steps:
+            steps, values = aligned([s.get(key, []) for s in logs[agent].values()])
+            if not len(steps):
                 continue
-            values = np.array([[r[t] for t in steps] for r in runs])
             color = COLORS.get(agent.removesuffix("-il"))
             smoothing = 1 if key.startswith("eval/") else SMOOTHING
             ax.plot(steps, smooth(values.mean(0), smoothing), color=color,

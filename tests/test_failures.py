@@ -58,6 +58,6 @@ def test_the_cli_prints_the_spread_over_directions(capsys):
 
     assert main(["--agents", "follownet-il", "--splits", "paper-novel-v0", "--by-direction", "2"]) == 0
     out = capsys.readouterr().out
-    assert "follownet-il on paper-novel-v0: 58 failed episodes in " in out
+    assert "follownet-il on paper-novel-v0: 62 failed episodes in " in out
     assert "half of them in 2" in out
     assert len([line for line in out.splitlines() if line.startswith("  ")]) == 2

@@ -15,6 +15,7 @@ from helpers import fixture_split
 from agents.imitate import Args, Batches, batch_tensors, bc_update, train
 from agents.runs import ResumeRefused
 from agents.imitation import (
+    IL_AGENTS,
     ILConfig,
     RecurrentAgent,
     RecurrentFollowNet,
@@ -220,14 +221,18 @@ def test_deadlock_rule_turns_a_forward_after_two_bumps_into_the_better_turn():
                    if split.houses["paper-house1"].blocked[r, c, h])
     wall = {"semantic": table.semantic[r, c, h], "depth": table.depth[r, c, h],
             "instruction": np.pad(np.array([5, 6, 7]), (0, 61))}
-    # Steps 2 and 3 see bumps; at the second in a row the forward becomes a turn; the turn resets the count.
-    for rule, expected in ((True, [1, 1, 2, 1, 1]), (False, [1, 1, 1, 1, 1])):
+    # Steps 2 and 3 see bumps; at the second the forward becomes a turn. Counted since the last move
+    # (the registered rule) the turn keeps the count, so with the wall still ahead it turns again; in a
+    # row (the ablation) the turn starts the count again.
+    for rule, since_move, expected in ((True, True, [1, 1, 2, 2, 2]), (True, False, [1, 1, 2, 1, 1]),
+                                       (False, True, [1, 1, 1, 1, 1])):
         agent = RecurrentAgent(model=model, deadlock_rule=rule)
+        agent.SINCE_MOVE = since_move
         agent.reset({"a": {}})
         got = []
         for _ in range(5):  # facing the wall (shown again after a turn too): each forward bumps
             got.append(agent.act({"a": wall})["a"])
-        assert got == expected, rule
+        assert got == expected, (rule, since_move)
     assert RecurrentAgent(model=model, deadlock_rule=False).name == "follownet-il-norule"
 
 
@@ -812,30 +817,27 @@ print((rss() - before) / size)
     assert float(out.stdout) < 0.35, out.stdout
 
 
-def test_every_candidate_checkpoint_is_a_finished_run_of_its_recipe():
-    """results/training/candidates/: each <agent>-s<seed>.pt loads with weights_only, was trained with
-    the README's recipe for that agent and seed, to its frames, and its log ends where it did."""
+def test_every_shipped_checkpoint_is_a_finished_run_of_the_trainers_defaults():
+    """agents/checkpoints/<agent>-s<seed>.pt of the il family: each loads with weights_only, was
+    trained by ``python -m agents.imitate --agent AGENT --seed SEED`` (the defaults are the recipe),
+    to its frames, and its log results/training/<agent>-s<seed>.csv ends where it did."""
     import re
-    import shlex
 
+    from agents.follownet import CHECKPOINT_DIR
     from agents.imitate import parse_args
 
-    folder = Path(__file__).resolve().parents[1] / "results" / "training" / "candidates"
-    command = re.search(r"^\| il-h192p \| `python -m agents\.imitate (.*)` \|$", (folder / "README.md").read_text(),
-                        re.MULTILINE)
-    assert command, "README.md names no recipe"
-    checkpoints = sorted(folder.glob("*.pt"))
-    assert {p.suffix for p in folder.iterdir()} <= {".pt", ".csv", ".md"}
-    assert sorted(p.stem for p in folder.glob("*.csv")) == [p.stem for p in checkpoints]
+    root = Path(__file__).resolve().parents[1]
+    checkpoints = sorted(p for agent in IL_AGENTS for p in Path(CHECKPOINT_DIR).glob(f"{agent}-s*.pt"))
+    assert [p.stem for p in checkpoints] == [f"{a}-s{s}" for a in sorted(IL_AGENTS) for s in range(3)]
     for path in checkpoints:
         agent, seed = re.fullmatch(r"(.+)-s(\d+)", path.stem).groups()
         assert is_il_checkpoint(path), path.name
         model, data = load_il_checkpoint(path)
         meta = data["metadata"]
-        wanted = dataclasses.asdict(parse_args(shlex.split(command[1].replace("AGENT", agent).replace("SEED", seed))))
+        wanted = dataclasses.asdict(parse_args(["--agent", agent, "--seed", seed]))
         assert meta["args"] == {k: wanted[k] for k in meta["args"]}, path.name
         assert (meta["agent"], meta["seed"]) == (agent, int(seed)) and meta["frames"] >= wanted["frames"]
         assert model.config.attention == (agent == "follownet-il")
-        with open(path.with_suffix(".csv")) as f:
+        with open(root / "results" / "training" / f"{path.stem}.csv") as f:
             rows = list(csv.reader(f))
         assert rows[0][0] == "env_step" and int(rows[-1][0]) == meta["frames"], path.name

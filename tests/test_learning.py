@@ -57,6 +57,34 @@ def test_every_curve_of_fig4a_is_in_every_committed_training_log():
                     assert len(series.get(key, [])) >= 5, (split, agent, seed, key)
 
 
+def test_runs_logged_at_their_own_frames_are_aligned_by_interpolation():
+    from benchmark.learning import aligned
+
+    # seeds log when an update passes each mark: a few frames apart, never the same numbers
+    a = [(100, 0.1), (200, 0.2), (300, 0.3)]
+    b = [(90, 0.0), (210, 0.4), (305, 0.5)]
+    steps, values = aligned([a, b])
+    assert steps.tolist() == [100, 200, 300]
+    np.testing.assert_allclose(values, [[0.1, 0.2, 0.3], [0.0 + 0.4 * 10 / 120, 0.4 * 110 / 120, 0.4 + 0.1 * 90 / 95]])
+    short = [(100, 0.0), (120, 1.0)]  # a run cut short: only the range every run covers
+    assert aligned([a, short])[0].tolist() == [100]
+    assert aligned([a, []])[0].size == 0
+
+
+def test_every_curve_of_the_imitation_figure_is_drawn_from_the_committed_logs():
+    from pathlib import Path
+
+    from benchmark.learning import IL_CURVES, aligned, read_il_logs
+
+    logs = read_il_logs(Path(__file__).resolve().parents[1] / "results" / "training")
+    assert sorted(logs) == ["follownet-il", "no-attention-il"]
+    for agent, seeds in logs.items():
+        assert sorted(seeds) == [0, 1, 2], agent
+        for key, _ in IL_CURVES:
+            steps, values = aligned([series.get(key, []) for series in seeds.values()])
+            assert len(steps) >= 5 and values.shape == (3, len(steps)), (agent, key)
+
+
 def test_attention_of_one_episode_sums_to_one_over_the_direction(tmp_path):
     tokens, attention, outcome = attention_episode(None, "paper-table1-v0", 0)
     assert attention.shape[1] == len(tokens) and len(attention) >= 1
