@@ -47,7 +47,7 @@ import json
 import math
 import sys
 from collections import defaultdict
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -235,18 +235,20 @@ def group_records(paths: Iterable[str | Path]) -> Groups:
     return group_by_language(paths).get("given", {})
 
 
+#: Steps from which a direction counts as long in the language controls' second table.
+LONG = 3
+
+
 def controls_table(by_language: Mapping[str, Groups]) -> str:
     """``tables/language_controls.md``: full success of every agent that has controlled logs, per
-    split, with its own direction and under each control (:mod:`benchmark.controls`)."""
+    split, with its own direction and under each control (:mod:`benchmark.controls`); then the same
+    on the directions of :data:`LONG` or more steps of the splits that also have shorter ones."""
     from benchmark.controls import LANGUAGE_CONTROLS
 
     controls = [c for c in LANGUAGE_CONTROLS[1:] if c in by_language]
     keys = sorted({key for c in controls for key in by_language[c]}, key=lambda k: (k[0], agent_sort_key(k[1])))
     languages = ["given", *controls]
 
-    def played(key: tuple[str, str]) -> set[tuple[int, int]]:  # (seed, episode) of the controlled runs
-        return {(seed, r["episode"]) for c in controls for seed, recs in by_language[c].get(key, {}).items()
-                for r in recs}
     lines = [
         "# Language controls",
         "",
@@ -263,15 +265,29 @@ def controls_table(by_language: Mapping[str, Groups]) -> str:
         "| split | agent | seeds | episodes | " + " | ".join(languages) + " |",
         "|" + "---|" * (4 + len(languages)),
     ]
-    for key in keys:
-        wanted = played(key)
+    def row(key: tuple[str, str], keep: Callable[[dict[str, Any]], bool]) -> str | None:
+        wanted = {(seed, r["episode"]) for c in controls for seed, recs in by_language[c].get(key, {}).items()
+                  for r in recs if keep(r)}
+        if not wanted:
+            return None
         cells = []
         for language in languages:
             by_seed = {seed: kept for seed, recs in by_language.get(language, {}).get(key, {}).items()
                        if (kept := [r for r in recs if (seed, r["episode"]) in wanted])}
             cells.append(_cell(score(by_seed)["full_success"], True) if by_seed else "—")
         seeds = len({seed for seed, _ in wanted})
-        lines.append(f"| {key[0]} | {key[1]} | {seeds} | {len(wanted) // max(seeds, 1)} | " + " | ".join(cells) + " |")
+        return f"| {key[0]} | {key[1]} | {seeds} | {len(wanted) // max(seeds, 1)} | " + " | ".join(cells) + " |"
+
+    header = lines[-2:]
+    lines += [line for key in keys if (line := row(key, lambda r: True))]
+    # The splits that mix short and long directions, again on their directions of LONG steps or more
+    # only: a short direction can be followed from the views alone more often than a long one.
+    given = by_language.get("given", {})
+    mixed = [key for key in keys
+             if len({r["waypoints"] >= LONG for recs in given.get(key, {}).values() for r in recs}) == 2]
+    if mixed:
+        lines += ["", f"On the directions of {LONG} or more steps of the splits that also have shorter ones:", "",
+                  *header, *(line for key in mixed if (line := row(key, lambda r: r["waypoints"] >= LONG)))]
     return "\n".join(lines) + "\n"
 
 

@@ -327,3 +327,32 @@ def test_instructions_look_the_same_in_every_language(novel, tmp_path):
     assert len(looks["given"]) == 1 and looks["given"] == looks["swap"] == looks["shuffle"]
     (kind, dtype, shape, writeable, _, _), = looks["given"]
     assert (kind, dtype, shape, writeable) == ("ndarray", np.dtype(np.int64).str, (64,), True)
+
+
+def test_controls_table_has_the_long_directions_of_splits_that_mix_lengths(tmp_path):
+    """The second table scores only the directions of LONG or more steps, every column on the same
+    episodes; a split whose directions all have the same number of steps is not in it."""
+    from benchmark.records import read_records, write_records
+    from benchmark.tables import LONG, controls_table, group_by_language
+
+    logs = Path(__file__).resolve().parents[1] / "results" / "logs"
+    paths = []
+    for language, folder in (("given", logs), ("swap", logs / "controls" / "swap")):
+        for split in ("gen-novel-v0", "paper-novel-v0"):
+            records = read_records(folder / "follownet-il" / split / "s0" / "episodes.jsonl.gz")[:60]
+            paths.append(tmp_path / language / split / "episodes.jsonl.gz")
+            write_records(paths[-1], records)
+    text = controls_table(group_by_language(paths))
+    first, second = text.split(f"On the directions of {LONG} or more steps")
+    assert "| gen-novel-v0 | follownet-il |" in first and "| paper-novel-v0 | follownet-il |" in first
+    assert "paper-novel-v0" not in second  # its directions are all two steps
+    given = read_records(paths[0])
+    swap = read_records(paths[2])
+    long_given = [r for r in given if r["waypoints"] >= LONG]
+    long_swap = [r for r in swap if r["waypoints"] >= LONG]
+    assert 0 < len(long_given) < len(given) and len(long_swap) == len(long_given)
+    cells = next(line for line in second.splitlines() if line.startswith("| gen-novel-v0 | follownet-il |"))
+    cells = [c.strip() for c in cells.strip("|").split("|")]
+    assert cells[2:4] == ["1", str(len(long_given))]
+    for cell, records in ((cells[4], long_given), (cells[5], long_swap)):
+        assert cell.startswith(f"{100 * sum(r['outcome'] == 'full' for r in records) / len(records):.1f} ["), cell
