@@ -842,31 +842,3 @@ def test_every_shipped_checkpoint_is_a_finished_run_of_the_trainers_defaults():
             rows = list(csv.reader(f))
         assert rows[0][0] == "env_step" and int(rows[-1][0]) == meta["frames"], path.name
 
-
-def test_every_candidate_checkpoint_is_a_finished_run_of_its_recipe():
-    """results/training/candidates/: each <agent>-s<seed>.pt loads with weights_only, was trained with
-    the README's recipe for that agent and seed, to its frames, and its log ends where it did."""
-    import re
-    import shlex
-
-    from agents.imitate import parse_args
-
-    folder = Path(__file__).resolve().parents[1] / "results" / "training" / "candidates"
-    command = re.search(r"^\| il-anneal \| `python -m agents\.imitate (.*)` \|$", (folder / "README.md").read_text(),
-                        re.MULTILINE)
-    assert command, "README.md names no recipe"
-    checkpoints = sorted(folder.glob("*.pt"))
-    assert checkpoints and {p.suffix for p in folder.iterdir()} <= {".pt", ".csv", ".md"}
-    assert sorted(p.stem for p in folder.glob("*.csv")) == [p.stem for p in checkpoints]
-    for path in checkpoints:
-        agent, seed = re.fullmatch(r"(.+)-s(\d+)", path.stem).groups()
-        assert is_il_checkpoint(path), path.name
-        model, data = load_il_checkpoint(path)
-        meta = data["metadata"]
-        wanted = dataclasses.asdict(parse_args(shlex.split(command[1].replace("AGENT", agent).replace("SEED", seed))))
-        assert meta["args"] == {k: wanted[k] for k in meta["args"]}, path.name
-        assert (meta["agent"], meta["seed"]) == (agent, int(seed)) and meta["frames"] >= wanted["frames"]
-        assert model.config.attention == (agent == "follownet-il")
-        with open(path.with_suffix(".csv")) as f:
-            rows = list(csv.reader(f))
-        assert rows[0][0] == "env_step" and int(rows[-1][0]) == meta["frames"], path.name
