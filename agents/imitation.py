@@ -264,8 +264,8 @@ class RecurrentAgent:
     (default) the network's greedy action passes through :meth:`rule`, which is part of the
     registered agents' policy: after two bumps since the robot last moved a forward into a wall
     becomes the better turn, and one into another robot (two robots facing each other in a
-    corridor) backs off or holds by a draw. ``last_attention`` holds each robot's attention weights of the last step
-    (attention models).
+    corridor) backs off or holds by a draw. ``last_attention`` holds each robot's attention weights
+    of the last step (attention models).
     """
 
     #: The deadlock rule's chance of backing off when blocked by a robot, and its longest retreat (nodes).

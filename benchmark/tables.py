@@ -262,10 +262,12 @@ def controls_table(by_language: Mapping[str, Groups]) -> str:
         " episodes that the controls played, so every cell of a row is the same episodes. Logs:"
         " `results/logs/controls/<control>/<agent>/<split>/`; `python -m benchmark controls` replays them.",
         "",
-        "| split | agent | seeds | episodes | " + " | ".join(languages) + " |",
-        "|" + "---|" * (4 + len(languages)),
     ]
+    header = ["| split | agent | seeds | episodes | " + " | ".join(languages) + " |",
+              "|" + "---|" * (4 + len(languages))]
+
     def row(key: tuple[str, str], keep: Callable[[dict[str, Any]], bool]) -> str | None:
+        """The row of ``key`` on the episodes that ``keep`` keeps, every column on the same ones."""
         wanted = {(seed, r["episode"]) for c in controls for seed, recs in by_language[c].get(key, {}).items()
                   for r in recs if keep(r)}
         if not wanted:
@@ -278,8 +280,7 @@ def controls_table(by_language: Mapping[str, Groups]) -> str:
         seeds = len({seed for seed, _ in wanted})
         return f"| {key[0]} | {key[1]} | {seeds} | {len(wanted) // max(seeds, 1)} | " + " | ".join(cells) + " |"
 
-    header = lines[-2:]
-    lines += [line for key in keys if (line := row(key, lambda r: True))]
+    lines += [*header, *(line for key in keys if (line := row(key, lambda r: True)))]
     # The splits that mix short and long directions, again on their directions of LONG steps or more
     # only: a short direction can be followed from the views alone more often than a long one.
     given = by_language.get("given", {})

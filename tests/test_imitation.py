@@ -841,4 +841,3 @@ def test_every_shipped_checkpoint_is_a_finished_run_of_the_trainers_defaults():
         with open(root / "results" / "training" / f"{path.stem}.csv") as f:
             rows = list(csv.reader(f))
         assert rows[0][0] == "env_step" and int(rows[-1][0]) == meta["frames"], path.name
-
